@@ -1,0 +1,1 @@
+//! perch-hil: the aircraft, the transport and the logs around the supervisor.

@@ -1,0 +1,52 @@
+//! The `perch` subcommands. Each lives in its own module; this one only dispatches.
+//!
+//! Exit status: 0 on success, 2 for bad input (unknown keys, parse errors, non-physical
+//! values), 1 for a computation that failed (a solver that did not certify, an I/O error).
+
+use clap::{Parser, Subcommand};
+
+pub mod roa;
+
+/// perch: certified touchdown funnels for a perching aircraft.
+#[derive(Debug, Parser)]
+#[command(name = "perch", version, about)]
+pub struct Cli {
+    /// What to run.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Region of attraction of any polynomial system given as JSON.
+    Roa(roa::RoaArgs),
+}
+
+/// An error that ends a subcommand, with the exit status it maps to.
+#[derive(Debug, thiserror::Error)]
+pub enum CliError {
+    /// The user's input is wrong: exit status 2.
+    #[error("{0}")]
+    Input(String),
+    /// The computation failed: exit status 1.
+    #[error("{0}")]
+    Failed(String),
+}
+
+impl CliError {
+    /// The process exit status for this error.
+    pub fn exit_code(&self) -> i32 {
+        match self {
+            CliError::Input(_) => 2,
+            CliError::Failed(_) => 1,
+        }
+    }
+}
+
+/// Runs one parsed command line.
+pub fn run(cli: Cli) -> Result<(), CliError> {
+    match cli.command {
+        Command::Roa(args) => roa::run(&args),
+    }
+}

@@ -1,0 +1,10 @@
+//! perch-host: the offline side of perch.
+//!
+//! Models the airframe, computes the true region of attraction by simulation, and certifies
+//! an inner estimate with sums-of-squares programs. Runs on the host only; never on the
+//! aircraft, so it may allocate, use threads and write files (always atomically).
+
+pub mod cli;
+pub mod poly;
+pub mod roa;
+pub mod sos;

@@ -1,0 +1,1 @@
+//! Multivariate polynomials with f64 coefficients (filled in by the SOS engine work).

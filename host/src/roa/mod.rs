@@ -1,0 +1,1 @@
+//! Region-of-attraction building blocks: Lyapunov equation, level maximisation.

@@ -1,0 +1,1 @@
+//! Sums-of-squares modelling, lowering to clarabel and certificate validation.

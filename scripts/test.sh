@@ -1,0 +1,7 @@
+#!/usr/bin/env bash
+# The whole test suite, set-up included. Tests run in release: the truth and SOS tests
+# integrate and solve for real, and the release build is the one `perch` itself uses.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+./scripts/setup.sh
+cargo test --workspace --release

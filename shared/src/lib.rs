@@ -1,0 +1,11 @@
+//! perch-shared: the contract between the offline generator and the flight firmware.
+//!
+//! `#![no_std]` and heap-free: everything here must run on the aircraft. It never allocates,
+//! never panics on bad input, and knows nothing of files, threads or clocks.
+#![no_std]
+#![deny(missing_docs)]
+
+pub mod model;
+pub mod scalar;
+
+pub use scalar::Scalar;

@@ -1,0 +1,1 @@
+//! perch-tests: cross-crate end-to-end tests live in `tests/tests/`.
