@@ -5,7 +5,11 @@
 #![no_std]
 #![deny(missing_docs)]
 
+pub mod funnel;
+pub mod interval;
 pub mod model;
+pub mod poly;
 pub mod scalar;
+pub mod sim;
 
 pub use scalar::Scalar;

@@ -1,0 +1,1 @@
+//! The certified funnel artifact: schema, binary and JSON encodings, membership.

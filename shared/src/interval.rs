@@ -1,0 +1,1 @@
+//! Interval arithmetic for robust (box) membership.

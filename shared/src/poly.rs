@@ -1,0 +1,1 @@
+//! Fixed-capacity dense polynomials in the state variables (graded lexicographic order).

@@ -1,0 +1,1 @@
+//! Simulation of the true post-touchdown dynamics to an outcome (perched or failed).
