@@ -1,1 +1,15 @@
-//! Multivariate polynomials with f64 coefficients (filled in by the SOS engine work).
+//! Multivariate polynomials with f64 coefficients: the algebra under the SOS engine.
+//!
+//! Exponent vectors in the fixed graded lexicographic order of `perch_shared::poly`
+//! ([`Monomial`]), arithmetic, differentiation, the Lie derivative ∇p · f, affine changes of
+//! variables, evaluation, and a parser for user-written expressions ([`parse`]).
+//! Coefficients are plain f64: nothing here knows about decision variables (that is
+//! [`crate::sos`]), and nothing here rounds or prunes coefficients unless asked to.
+
+pub mod monomial;
+pub mod parse;
+pub mod polynomial;
+
+pub use monomial::{MAX_VARS, Monomial};
+pub use parse::{ParseError, parse_poly};
+pub use polynomial::Poly;
