@@ -1,0 +1,2 @@
+//! `perch-sitl`: the SITL command line.
+fn main() {}
