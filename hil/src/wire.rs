@@ -166,12 +166,11 @@ impl DecisionRecord {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use iceoryx2::prelude::ZeroCopySend as _;
 
     #[test]
     fn type_names_are_explicit_and_versioned() {
-        // SAFETY-free: `type_name` is an unsafe fn of the trait only because implementors could
-        // lie; reading it is harmless.
+        // SAFETY: `type_name` is unsafe only because an implementor could lie about the type;
+        // reading the name has no precondition.
         let frame = unsafe { <TelemetryFrame as iceoryx2::prelude::ZeroCopySend>::type_name() };
         let decision = unsafe { <DecisionRecord as iceoryx2::prelude::ZeroCopySend>::type_name() };
         assert_eq!(frame, "perch::v1::TelemetryFrame");
