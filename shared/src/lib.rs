@@ -13,3 +13,6 @@ pub mod scalar;
 pub mod sim;
 
 pub use scalar::Scalar;
+pub use funnel::{Funnel, FunnelError};
+pub use interval::Interval;
+pub use poly::Poly2;

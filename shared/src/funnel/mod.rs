@@ -1,1 +1,647 @@
-//! The certified funnel artifact: schema, binary and JSON encodings, membership.
+//! The certified funnel artifact: schema, validation, membership; JSON and binary encodings.
+//!
+//! One schema ([`FunnelData`]), two encodings:
+//! - **JSON** through the serde derives (the host writes it with `serde_json`). Deserialising
+//!   a [`Funnel`] goes through [`Funnel::new`], so a JSON funnel is validated exactly like a
+//!   binary one. For bit-exact float round trips the JSON reader must parse floats correctly
+//!   rounded (`serde_json` feature `float_roundtrip`).
+//! - **Binary** ([`Funnel::encode`] / [`Funnel::decode`], see [`codec`]): a 16-byte header
+//!   (magic `PFNL`, format version, body length, CRC-32) and a postcard body of the same
+//!   [`FunnelData`]. Decoding works from a `&[u8]` without allocation.
+//!
+//! Both loaders end in the one [`FunnelData::validate`], and membership is evaluated by the one
+//! no_std code path here, on the host and on the aircraft alike.
+//!
+//! State is SI: `x = (q_A [rad], q̇_A [rad/s])`. The polynomials live in normalised
+//! coordinates `z = D⁻¹ (x − x0)`, D diagonal. Membership: `V(z) ≤ level` (the certified
+//! level, normally 1) and every barrier `B_i(z) ≥ 0`. Robust membership for a box of states uses sound
+//! interval bounds ([`crate::interval`]): inside only if the upper bound of V is ≤ level and
+//! the lower bound of every barrier is ≥ 0 over the whole box.
+//!
+//! This module never allocates, never panics, and never reports "inside" for a NaN state or a
+//! box it could not bound.
+
+// `!(a <= b)` is deliberate throughout: it is true for NaN, so NaN always fails membership.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
+use heapless::{String, Vec};
+use serde::{Deserialize, Serialize};
+
+use crate::interval::Interval;
+use crate::model::Airframe;
+use crate::poly::{IntervalMonomials, Monomials, Poly2};
+
+pub mod codec;
+mod error;
+pub mod example;
+
+pub use codec::{HEADER_LEN, MAGIC, MAX_ENCODED_LEN};
+pub use error::{FunnelError, PolyRole};
+
+/// Binary and JSON format version this build writes and reads.
+pub const FORMAT_VERSION: u16 = 1;
+
+/// The magic string in the schema header (JSON and binary body).
+pub const MAGIC_STRING: &str = "perch-funnel";
+
+/// Maximum number of barriers in a funnel.
+pub const MAX_BARRIERS: usize = 6;
+
+/// Maximum number of solver steps recorded in the certificate.
+pub const MAX_SOLVER_STEPS: usize = 32;
+
+/// Maximum number of post-hoc checks recorded in the certificate.
+pub const MAX_CHECKS: usize = 8;
+
+/// Capacity of the model identifier.
+pub const MODEL_ID_LEN: usize = 32;
+
+/// Capacity of a barrier name.
+pub const BARRIER_NAME_LEN: usize = 24;
+
+/// Capacity of a solver step label.
+pub const STEP_LABEL_LEN: usize = 24;
+
+/// Capacity of a check name.
+pub const CHECK_NAME_LEN: usize = 32;
+
+/// The monomial order of every polynomial in the artifact (only one exists; recorded so a
+/// reader can refuse anything else).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum MonomialOrder {
+    /// Graded lexicographic, x1 = q_A > x2 = q̇_A: see [`crate::poly`].
+    GrlexX1GtX2,
+}
+
+/// Artifact header: what the funnel is and for which airframe.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Header {
+    /// Always [`MAGIC_STRING`].
+    pub magic: String<16>,
+    /// Always [`FORMAT_VERSION`].
+    pub format_version: u16,
+    /// Identifier of the dynamics model the certificate was computed for.
+    pub model_id: String<MODEL_ID_LEN>,
+    /// The monomial order of the polynomials.
+    pub monomial_order: MonomialOrder,
+    /// Airframe parameters (SI) the certificate holds for.
+    pub airframe: Airframe,
+    /// [`airframe_hash`] of `airframe`.
+    pub airframe_hash: u64,
+}
+
+impl Header {
+    /// A header for `model_id` (at most 32 bytes) and `airframe`, hash computed.
+    pub fn new(model_id: &str, airframe: Airframe) -> Result<Self, FunnelError> {
+        let model_id = String::try_from(model_id).map_err(|_| FunnelError::BadCertificateValue { field: "model_id (too long)" })?;
+        let mut magic = String::new();
+        magic.push_str(MAGIC_STRING).map_err(|_| FunnelError::BadMagicString)?;
+        Ok(Self {
+            magic,
+            format_version: FORMAT_VERSION,
+            model_id,
+            monomial_order: MonomialOrder::GrlexX1GtX2,
+            airframe,
+            airframe_hash: airframe_hash(&airframe),
+        })
+    }
+}
+
+/// The airframe fields in declaration order, with their names (for hashing and validation).
+fn airframe_fields(a: &Airframe) -> [(&'static str, f64); 13] {
+    [
+        ("mass_kg", a.mass_kg),
+        ("inertia_kgm2", a.inertia_kgm2),
+        ("damping_nms_per_rad", a.damping_nms_per_rad),
+        ("stiffness_nm_per_rad", a.stiffness_nm_per_rad),
+        ("leg_length_m", a.leg_length_m),
+        ("hip_offset_m", a.hip_offset_m),
+        ("tail_length_m", a.tail_length_m),
+        ("gravity_mps2", a.gravity_mps2),
+        ("hip_rest_rad", a.hip_rest_rad),
+        ("adhesion_alpha", a.adhesion_alpha),
+        ("friction_mu", a.friction_mu),
+        ("max_force_c", a.max_force_c),
+        ("max_force_n", a.max_force_n),
+    ]
+}
+
+/// Identifier of an airframe parameter set: CRC-64/XZ over the 13 parameters as little-endian
+/// IEEE-754 bytes, in `Airframe` declaration order. Detects a funnel used with other
+/// parameters; not a cryptographic hash.
+pub fn airframe_hash(a: &Airframe) -> u64 {
+    let crc = crc::Crc::<u64>::new(&crc::CRC_64_XZ);
+    let mut d = crc.digest();
+    for (_, v) in airframe_fields(a) {
+        d.update(&v.to_le_bytes());
+    }
+    d.finalize()
+}
+
+/// The Table II constraint (or the nose condition) a barrier stands for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Constraint {
+    /// The nose/hip must not touch the wall: q_A ≥ 90°.
+    NoseHitting,
+    /// The tail must stay on the wall: f_n,tail ≥ 0.
+    TailForce,
+    /// Spine adhesion: −f_n ≤ α f_s.
+    SpineAdhesion,
+    /// Upward sliding: −f_s ≤ μ f_n.
+    UpwardSliding,
+    /// Maximum foot force: √((f_n/c)² + f_s²) ≤ f_max.
+    MaxForce,
+}
+
+/// One barrier `B(z) ≥ 0` bounding the funnel.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Barrier {
+    /// Human-readable name.
+    pub name: String<BARRIER_NAME_LEN>,
+    /// The constraint it stands for.
+    pub constraint: Constraint,
+    /// Whether the polynomial is the constraint itself (e.g. linear q_A ≥ 90°) rather than a
+    /// conservative polynomial fit of it.
+    pub exact: bool,
+    /// The barrier polynomial in z.
+    pub poly: Poly2,
+}
+
+/// How a solver step ended (mirrors clarabel's `SolverStatus`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[allow(missing_docs)]
+pub enum SolverStatus {
+    Solved,
+    AlmostSolved,
+    PrimalInfeasible,
+    DualInfeasible,
+    AlmostPrimalInfeasible,
+    AlmostDualInfeasible,
+    MaxIterations,
+    MaxTime,
+    NumericalError,
+    InsufficientProgress,
+    Other,
+}
+
+/// One solver step of the certificate's history.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SolverStep {
+    /// What the step was (e.g. `"alg1"`, `"mult-3"`, `"V-3"`).
+    pub label: String<STEP_LABEL_LEN>,
+    /// How it ended.
+    pub status: SolverStatus,
+}
+
+/// A post-hoc validation run on the certificate after the solver claimed success.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PostHocCheck {
+    /// What was checked (e.g. `"gram-psd"`, `"sampled-decrease"`, `"truth-containment"`).
+    pub name: String<CHECK_NAME_LEN>,
+    /// Whether it passed. A funnel with a failed check is refused by the loaders.
+    pub passed: bool,
+    /// The worst value the check saw, if it has one (finite).
+    pub worst_value: Option<f64>,
+}
+
+/// What was proved and how well: the certificate record.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Certificate {
+    /// Solver status per step.
+    pub steps: Vec<SolverStep, MAX_SOLVER_STEPS>,
+    /// Worst coefficient-matching residual of the accepted certificate (≥ 0).
+    pub worst_coefficient_residual: f64,
+    /// Smallest eigenvalue over the accepted Gram matrices.
+    pub min_gram_eigenvalue: f64,
+    /// Number of alternation steps of Algorithm 2.
+    pub alternation_steps: u16,
+    /// The post-hoc checks run, with their results.
+    pub checks: Vec<PostHocCheck, MAX_CHECKS>,
+}
+
+/// Size of the certified region and how it compares to the truth.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    /// Area of {V ≤ 1} ∩ {B_i ≥ 0} in the (q_A, q̇_A) plane, deg²/s.
+    pub certified_area_deg2_s: f64,
+    /// Area of the true ROA, deg²/s, if computed.
+    pub true_area_deg2_s: Option<f64>,
+    /// Fraction of the true ROA covered (0..=1), if computed.
+    pub coverage: Option<f64>,
+}
+
+/// The artifact schema, field for field (both encodings serialise exactly this).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FunnelData {
+    /// Header.
+    pub header: Header,
+    /// Diagonal of D (rad, rad/s), strictly positive: z = D⁻¹ (x − x0).
+    pub scaling: [f64; 2],
+    /// Equilibrium x0 (rad, rad/s).
+    pub equilibrium: [f64; 2],
+    /// Lyapunov function V(z).
+    pub v: Poly2,
+    /// Certified level (1 for the paper's normalisation): inside needs V ≤ level.
+    pub level: f64,
+    /// Barriers B_i(z) ≥ 0.
+    pub barriers: Vec<Barrier, MAX_BARRIERS>,
+    /// Certificate record.
+    pub certificate: Certificate,
+    /// Summary.
+    pub summary: Summary,
+}
+
+fn finite_nonneg(v: f64) -> bool {
+    v.is_finite() && v >= 0.0
+}
+
+impl FunnelData {
+    /// The one validation both loaders use: magic, version, model id, airframe (finite,
+    /// hash), scaling (finite, > 0), equilibrium (finite), level (finite, > 0), every
+    /// polynomial (degree, dimension, finite coefficients), barrier names, certificate
+    /// numbers and checks (all passed), summary numbers.
+    pub fn validate(&self) -> Result<(), FunnelError> {
+        let h = &self.header;
+        if h.magic.as_str() != MAGIC_STRING {
+            return Err(FunnelError::BadMagicString);
+        }
+        if h.format_version != FORMAT_VERSION {
+            return Err(FunnelError::UnsupportedVersion { found: h.format_version, supported: FORMAT_VERSION });
+        }
+        if h.model_id.is_empty() {
+            return Err(FunnelError::EmptyModelId);
+        }
+        for (field, v) in airframe_fields(&h.airframe) {
+            if !v.is_finite() {
+                return Err(FunnelError::NonFiniteAirframe { field });
+            }
+        }
+        let computed = airframe_hash(&h.airframe);
+        if computed != h.airframe_hash {
+            return Err(FunnelError::AirframeHashMismatch { stored: h.airframe_hash, computed });
+        }
+        for (axis, d) in (0u8..).zip(self.scaling) {
+            if !(d.is_finite() && d > 0.0) {
+                return Err(FunnelError::BadScaling { axis });
+            }
+        }
+        for (axis, e) in (0u8..).zip(self.equilibrium) {
+            if !e.is_finite() {
+                return Err(FunnelError::NonFiniteEquilibrium { axis });
+            }
+        }
+        if !(self.level.is_finite() && self.level > 0.0) {
+            return Err(FunnelError::BadLevel);
+        }
+        self.v.check().map_err(|e| FunnelError::from_poly(PolyRole::Lyapunov, e))?;
+        if self.barriers.len() > MAX_BARRIERS {
+            return Err(FunnelError::TooManyBarriers);
+        }
+        for (i, b) in (0u8..).zip(self.barriers.iter()) {
+            b.poly.check().map_err(|e| FunnelError::from_poly(PolyRole::Barrier(i), e))?;
+            if b.name.is_empty() {
+                return Err(FunnelError::EmptyBarrierName { index: i });
+            }
+        }
+        let c = &self.certificate;
+        if !finite_nonneg(c.worst_coefficient_residual) {
+            return Err(FunnelError::BadCertificateValue { field: "worst_coefficient_residual" });
+        }
+        if !c.min_gram_eigenvalue.is_finite() {
+            return Err(FunnelError::BadCertificateValue { field: "min_gram_eigenvalue" });
+        }
+        for (i, check) in (0u8..).zip(c.checks.iter()) {
+            if check.worst_value.is_some_and(|v| !v.is_finite()) {
+                return Err(FunnelError::BadCertificateValue { field: "checks.worst_value" });
+            }
+            if !check.passed {
+                return Err(FunnelError::FailedCheck { index: i });
+            }
+        }
+        let s = &self.summary;
+        if !finite_nonneg(s.certified_area_deg2_s) {
+            return Err(FunnelError::BadSummary { field: "certified_area_deg2_s" });
+        }
+        if s.true_area_deg2_s.is_some_and(|v| !finite_nonneg(v)) {
+            return Err(FunnelError::BadSummary { field: "true_area_deg2_s" });
+        }
+        if s.coverage.is_some_and(|v| !(v.is_finite() && (0.0..=1.0).contains(&v))) {
+            return Err(FunnelError::BadSummary { field: "coverage" });
+        }
+        Ok(())
+    }
+}
+
+/// A validated funnel: the only way to evaluate membership.
+///
+/// Constructed by [`Funnel::new`] (host), [`Funnel::decode`] (binary) or serde
+/// deserialisation (JSON); all three validate. Serialises as its [`FunnelData`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "FunnelData", into = "FunnelData")]
+pub struct Funnel {
+    data: FunnelData,
+    /// Highest degree over V and the barriers (monomials computed once per evaluation).
+    max_degree: u8,
+    /// 1 / D, computed once: z = (x − x0) · D⁻¹.
+    inv_scaling: [f64; 2],
+}
+
+impl TryFrom<FunnelData> for Funnel {
+    type Error = FunnelError;
+    fn try_from(data: FunnelData) -> Result<Self, FunnelError> {
+        Self::new(data)
+    }
+}
+
+impl From<Funnel> for FunnelData {
+    fn from(f: Funnel) -> Self {
+        f.data
+    }
+}
+
+/// How a point or box relates to the funnel; the first failing condition wins (V before
+/// barriers, barriers in artifact order).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Membership {
+    /// V ≤ level and every barrier ≥ 0 (for a box: over the whole box).
+    Inside,
+    /// The state is NaN / infinite, or the box could not be bounded.
+    NotFinite,
+    /// V exceeds the level (for a box: its upper bound does).
+    OutsideLevel,
+    /// A barrier is negative (for a box: its lower bound is).
+    Barrier {
+        /// Barrier index in the artifact.
+        index: u8,
+        /// The constraint it stands for.
+        constraint: Constraint,
+    },
+}
+
+/// V and every barrier margin at one state (for `perch eval` and the decision record).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Evaluation {
+    /// V(z).
+    pub v: f64,
+    /// The certified level.
+    pub level: f64,
+    /// B_i(z), first `n_barriers` entries valid (rest 0).
+    pub margins: [f64; MAX_BARRIERS],
+    /// The constraint of each barrier, first `n_barriers` entries valid.
+    pub constraints: [Constraint; MAX_BARRIERS],
+    /// Number of barriers.
+    pub n_barriers: u8,
+}
+
+impl Evaluation {
+    /// The valid barrier margins.
+    pub fn margins(&self) -> &[f64] {
+        self.margins.get(..usize::from(self.n_barriers)).unwrap_or(&self.margins)
+    }
+
+    /// Classify (first failing condition).
+    pub fn membership(&self) -> Membership {
+        if !self.v.is_finite() || self.margins().iter().any(|m| !m.is_finite()) {
+            return Membership::NotFinite;
+        }
+        if !(self.v <= self.level) {
+            return Membership::OutsideLevel;
+        }
+        for ((i, m), c) in (0u8..).zip(self.margins()).zip(self.constraints) {
+            if !(*m >= 0.0) {
+                return Membership::Barrier { index: i, constraint: c };
+            }
+        }
+        Membership::Inside
+    }
+
+    /// `V ≤ level` and every `B_i ≥ 0` (false for NaN).
+    pub fn inside(&self) -> bool {
+        self.membership() == Membership::Inside
+    }
+}
+
+/// Interval bounds of V and every barrier over a box of states.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BoxEvaluation {
+    /// Enclosure of V over the box.
+    pub v: Interval,
+    /// The certified level.
+    pub level: f64,
+    /// Enclosures of B_i over the box, first `n_barriers` valid.
+    pub margins: [Interval; MAX_BARRIERS],
+    /// The constraint of each barrier.
+    pub constraints: [Constraint; MAX_BARRIERS],
+    /// Number of barriers.
+    pub n_barriers: u8,
+}
+
+impl BoxEvaluation {
+    /// The valid barrier enclosures.
+    pub fn margins(&self) -> &[Interval] {
+        self.margins.get(..usize::from(self.n_barriers)).unwrap_or(&self.margins)
+    }
+
+    /// Classify: inside only if `sup V ≤ level` and `inf B_i ≥ 0` for every barrier.
+    pub fn membership(&self) -> Membership {
+        if !self.v.is_bounded() || self.margins().iter().any(|m| !m.is_bounded()) {
+            return Membership::NotFinite;
+        }
+        if !(self.v.hi() <= self.level) {
+            return Membership::OutsideLevel;
+        }
+        for ((i, m), c) in (0u8..).zip(self.margins()).zip(self.constraints) {
+            if !(m.lo() >= 0.0) {
+                return Membership::Barrier { index: i, constraint: c };
+            }
+        }
+        Membership::Inside
+    }
+
+    /// The whole box is inside.
+    pub fn inside(&self) -> bool {
+        self.membership() == Membership::Inside
+    }
+}
+
+impl Funnel {
+    /// Validate `data` into a funnel.
+    pub fn new(data: FunnelData) -> Result<Self, FunnelError> {
+        data.validate()?;
+        let max_degree = data.barriers.iter().map(|b| b.poly.degree()).fold(data.v.degree(), u8::max);
+        let inv_scaling = [1.0 / data.scaling[0], 1.0 / data.scaling[1]];
+        Ok(Self { data, max_degree, inv_scaling })
+    }
+
+    /// The schema contents.
+    pub fn data(&self) -> &FunnelData {
+        &self.data
+    }
+
+    /// Number of barriers.
+    pub fn n_barriers(&self) -> usize {
+        self.data.barriers.len()
+    }
+
+    /// Barrier `i`, if any.
+    pub fn barrier(&self, i: usize) -> Option<&Barrier> {
+        self.data.barriers.get(i)
+    }
+
+    /// Normalised coordinates z = D⁻¹ (x − x0) of an SI state (multiplication by the
+    /// reciprocal of D, computed once at load).
+    #[inline]
+    pub fn normalise(&self, x: [f64; 2]) -> [f64; 2] {
+        let [i0, i1] = self.inv_scaling;
+        let [e0, e1] = self.data.equilibrium;
+        [(x[0] - e0) * i0, (x[1] - e1) * i1]
+    }
+
+    fn constraints(&self) -> [Constraint; MAX_BARRIERS] {
+        let mut c = [Constraint::NoseHitting; MAX_BARRIERS];
+        for (slot, b) in c.iter_mut().zip(self.data.barriers.iter()) {
+            *slot = b.constraint;
+        }
+        c
+    }
+
+    /// V and every barrier margin at the SI state `x = (q_A, q̇_A)`.
+    #[inline]
+    pub fn evaluate(&self, x: [f64; 2]) -> Evaluation {
+        let [z0, z1] = self.normalise(x);
+        let m = Monomials::new(z0, z1, self.max_degree);
+        let mut margins = [0.0; MAX_BARRIERS];
+        for (slot, b) in margins.iter_mut().zip(self.data.barriers.iter()) {
+            *slot = b.poly.eval_monomials(&m);
+        }
+        Evaluation {
+            v: self.data.v.eval_monomials(&m),
+            level: self.data.level,
+            margins,
+            constraints: self.constraints(),
+            n_barriers: self.data.barriers.len() as u8,
+        }
+    }
+
+    /// Point membership: V ≤ level and every B_i ≥ 0 at `x` (false for NaN).
+    #[inline]
+    pub fn inside(&self, x: [f64; 2]) -> bool {
+        let [z0, z1] = self.normalise(x);
+        let m = Monomials::new(z0, z1, self.max_degree);
+        if !(self.data.v.eval_monomials(&m) <= self.data.level) {
+            return false;
+        }
+        self.data.barriers.iter().all(|b| b.poly.eval_monomials(&m) >= 0.0)
+    }
+
+    /// Interval bounds of V and every barrier over the box `q_A ∈ x[0]`, `q̇_A ∈ x[1]` (SI).
+    pub fn evaluate_box(&self, x: [Interval; 2]) -> BoxEvaluation {
+        let [d0, d1] = self.data.scaling;
+        let [e0, e1] = self.data.equilibrium;
+        // z = (x − x0) / D, each step outward-rounded (an exact division, not the rounded
+        // reciprocal the point evaluation uses, so the box encloses the exact z).
+        let z0 = x[0].add_scalar(-e0).div_positive(d0);
+        let z1 = x[1].add_scalar(-e1).div_positive(d1);
+        let m = IntervalMonomials::new(z0, z1, self.max_degree);
+        let mut margins = [Interval::ENTIRE; MAX_BARRIERS];
+        for (slot, b) in margins.iter_mut().zip(self.data.barriers.iter()) {
+            *slot = b.poly.eval_box_with(&m, z0, z1);
+        }
+        BoxEvaluation {
+            v: self.data.v.eval_box_with(&m, z0, z1),
+            level: self.data.level,
+            margins,
+            constraints: self.constraints(),
+            n_barriers: self.data.barriers.len() as u8,
+        }
+    }
+
+    /// Box bounds for a state known to `centre ± radius` (SI, radius ≥ 0 per axis).
+    pub fn evaluate_around(&self, centre: [f64; 2], radius: [f64; 2]) -> BoxEvaluation {
+        self.evaluate_box([Interval::around(centre[0], radius[0]), Interval::around(centre[1], radius[1])])
+    }
+
+    /// Robust membership: the whole box `centre ± radius` is inside.
+    pub fn inside_box(&self, centre: [f64; 2], radius: [f64; 2]) -> bool {
+        self.evaluate_around(centre, radius).inside()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    extern crate std;
+    use super::*;
+    use crate::model::RAD_PER_DEG;
+
+    fn deg(q: f64, qd: f64) -> [f64; 2] {
+        [q * RAD_PER_DEG, qd * RAD_PER_DEG]
+    }
+
+    #[test]
+    fn example_membership_matches_its_geometry() {
+        let f = example::ellipse_with_nose_barrier().unwrap();
+        // Centre (97°, 0) is inside.
+        assert!(f.inside(deg(97.0, 0.0)));
+        assert_eq!(f.evaluate(deg(97.0, 0.0)).membership(), Membership::Inside);
+        // 89° is outside the nose barrier but inside the ellipse.
+        let e = f.evaluate(deg(89.0, 0.0));
+        assert!(e.v <= 1.0);
+        assert_eq!(e.membership(), Membership::Barrier { index: 0, constraint: Constraint::NoseHitting });
+        // Far away: outside the level.
+        assert_eq!(f.evaluate(deg(120.0, 0.0)).membership(), Membership::OutsideLevel);
+        // High rate: the second barrier.
+        assert_eq!(
+            f.evaluate(deg(97.0, 75.0)).membership(),
+            Membership::Barrier { index: 1, constraint: Constraint::TailForce }
+        );
+        assert_eq!(f.evaluate([f64::NAN, 0.0]).membership(), Membership::NotFinite);
+        assert!(!f.inside([f64::NAN, 0.0]));
+    }
+
+    #[test]
+    fn box_membership_is_stricter_than_point() {
+        let f = example::ellipse_with_nose_barrier().unwrap();
+        // 91° ± 0.5° is inside; 91° ± 2° crosses the nose barrier.
+        assert!(f.inside_box(deg(91.0, 0.0), deg(0.5, 1.0)));
+        assert!(f.inside(deg(91.0, 0.0)));
+        assert_eq!(
+            f.evaluate_around(deg(91.0, 0.0), deg(2.0, 1.0)).membership(),
+            Membership::Barrier { index: 0, constraint: Constraint::NoseHitting }
+        );
+        assert!(!f.inside_box(deg(97.0, 0.0), [f64::NAN, 0.0]));
+        assert!(!f.inside_box(deg(97.0, 0.0), [f64::INFINITY, 0.0]));
+    }
+
+    #[test]
+    fn validate_names_each_problem() {
+        let good = example::ellipse_with_nose_barrier().unwrap().data().clone();
+        let mut d = good.clone();
+        d.scaling[1] = 0.0;
+        assert_eq!(Funnel::new(d).unwrap_err(), FunnelError::BadScaling { axis: 1 });
+        let mut d = good.clone();
+        d.equilibrium[0] = f64::NAN;
+        assert_eq!(Funnel::new(d).unwrap_err(), FunnelError::NonFiniteEquilibrium { axis: 0 });
+        let mut d = good.clone();
+        d.level = f64::INFINITY;
+        assert_eq!(Funnel::new(d).unwrap_err(), FunnelError::BadLevel);
+        let mut d = good.clone();
+        d.header.airframe.mass_kg = 0.5;
+        assert!(matches!(Funnel::new(d).unwrap_err(), FunnelError::AirframeHashMismatch { .. }));
+        let mut d = good.clone();
+        d.header.airframe.mass_kg = f64::NAN;
+        assert_eq!(Funnel::new(d).unwrap_err(), FunnelError::NonFiniteAirframe { field: "mass_kg" });
+        let mut d = good.clone();
+        d.header.format_version = 2;
+        assert_eq!(Funnel::new(d).unwrap_err(), FunnelError::UnsupportedVersion { found: 2, supported: 1 });
+        let mut d = good.clone();
+        d.certificate.checks.push(PostHocCheck { name: String::try_from("x").unwrap(), passed: false, worst_value: None }).unwrap();
+        assert_eq!(Funnel::new(d).unwrap_err(), FunnelError::FailedCheck { index: 1 });
+        let mut d = good.clone();
+        d.summary.coverage = Some(1.5);
+        assert_eq!(Funnel::new(d).unwrap_err(), FunnelError::BadSummary { field: "coverage" });
+        let mut d = good.clone();
+        d.header.magic = String::try_from("perch-fennel").unwrap();
+        assert_eq!(Funnel::new(d).unwrap_err(), FunnelError::BadMagicString);
+        assert!(Funnel::new(good).is_ok());
+    }
+}

@@ -1,0 +1,222 @@
+//! The one error type of the funnel artifact: every reason a loader refuses an artifact.
+//!
+//! Flat and descriptive so the firmware can report the exact reason a funnel was refused
+//! (its NO-GO reason) and the host can print it. Never carries heap data.
+
+use core::fmt;
+
+use crate::poly::PolyError;
+
+/// Which polynomial of the artifact an error is about.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PolyRole {
+    /// The Lyapunov function V.
+    Lyapunov,
+    /// Barrier number `i` (0-based, artifact order).
+    Barrier(u8),
+}
+
+impl fmt::Display for PolyRole {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Lyapunov => f.write_str("V"),
+            Self::Barrier(i) => write!(f, "barrier {i}"),
+        }
+    }
+}
+
+/// Why a funnel artifact was refused (or could not be written).
+#[derive(Debug, Clone, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum FunnelError {
+    /// Fewer bytes than the binary header or the body length it announces.
+    Truncated {
+        /// Bytes required.
+        needed: usize,
+        /// Bytes present.
+        found: usize,
+    },
+    /// More bytes after the body than the header announces.
+    TrailingBytes {
+        /// Number of unexpected bytes.
+        extra: usize,
+    },
+    /// The binary magic is not `PFNL`.
+    BadMagic {
+        /// The first four bytes found.
+        found: [u8; 4],
+    },
+    /// The JSON/body magic string is not `perch-funnel`.
+    BadMagicString,
+    /// A format version this loader does not read.
+    UnsupportedVersion {
+        /// Version found in the artifact.
+        found: u16,
+        /// The one version this build reads.
+        supported: u16,
+    },
+    /// The reserved header field is not zero.
+    ReservedNotZero,
+    /// The CRC-32 over header and body does not match.
+    BadCrc {
+        /// CRC stored in the artifact.
+        stored: u32,
+        /// CRC computed over the bytes.
+        computed: u32,
+    },
+    /// The postcard body could not be decoded (malformed, or a capacity exceeded).
+    BodyDecode(postcard::Error),
+    /// The output buffer is too small for the encoded artifact.
+    BufferTooSmall {
+        /// Bytes needed (at least).
+        needed: usize,
+        /// Bytes available.
+        available: usize,
+    },
+    /// The body could not be encoded (larger than the format allows).
+    BodyEncode(postcard::Error),
+    /// The model identifier is empty.
+    EmptyModelId,
+    /// An airframe parameter is NaN or infinite.
+    NonFiniteAirframe {
+        /// The field name (as in `perch_shared::model::Airframe`).
+        field: &'static str,
+    },
+    /// The stored airframe hash does not match the airframe parameters.
+    AirframeHashMismatch {
+        /// Hash stored.
+        stored: u64,
+        /// Hash of the stored parameters.
+        computed: u64,
+    },
+    /// A scaling entry D_i is not finite and strictly positive.
+    BadScaling {
+        /// State axis (0 = q_A, 1 = q̇_A).
+        axis: u8,
+    },
+    /// An equilibrium entry is not finite.
+    NonFiniteEquilibrium {
+        /// State axis (0 = q_A, 1 = q̇_A).
+        axis: u8,
+    },
+    /// The certified level is not finite and strictly positive.
+    BadLevel,
+    /// A polynomial has a degree above the capacity.
+    PolyDegreeTooHigh {
+        /// Which polynomial.
+        polynomial: PolyRole,
+        /// Its degree.
+        degree: u32,
+    },
+    /// A polynomial's coefficient count does not match its degree.
+    PolyWrongTermCount {
+        /// Which polynomial.
+        polynomial: PolyRole,
+        /// Expected count.
+        expected: usize,
+        /// Count found.
+        found: usize,
+    },
+    /// A polynomial coefficient is NaN or infinite.
+    NonFiniteCoefficient {
+        /// Which polynomial.
+        polynomial: PolyRole,
+        /// Coefficient index in grlex order.
+        index: usize,
+    },
+    /// A polynomial has a monomial twice (construction only).
+    PolyDuplicateTerm {
+        /// Which polynomial.
+        polynomial: PolyRole,
+    },
+    /// A barrier has an empty name.
+    EmptyBarrierName {
+        /// Barrier index.
+        index: u8,
+    },
+    /// A certificate number (residual, eigenvalue, check value) is not finite or out of range.
+    BadCertificateValue {
+        /// Which field.
+        field: &'static str,
+    },
+    /// A post-hoc check recorded in the certificate did not pass: not a certified funnel.
+    FailedCheck {
+        /// Index of the check in the certificate record.
+        index: u8,
+    },
+    /// A summary number is not finite or out of range.
+    BadSummary {
+        /// Which field.
+        field: &'static str,
+    },
+    /// More barriers than the fixed capacity.
+    TooManyBarriers,
+}
+
+impl FunnelError {
+    pub(crate) fn from_poly(polynomial: PolyRole, e: PolyError) -> Self {
+        match e {
+            PolyError::DegreeTooHigh { degree } => Self::PolyDegreeTooHigh { polynomial, degree },
+            PolyError::WrongTermCount { expected, found, .. } => {
+                Self::PolyWrongTermCount { polynomial, expected, found }
+            }
+            PolyError::NonFiniteCoefficient { index } => Self::NonFiniteCoefficient { polynomial, index },
+            PolyError::DuplicateTerm { .. } => Self::PolyDuplicateTerm { polynomial },
+        }
+    }
+}
+
+impl fmt::Display for FunnelError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Truncated { needed, found } => {
+                write!(f, "funnel artifact truncated: needs {needed} bytes, has {found}")
+            }
+            Self::TrailingBytes { extra } => write!(f, "funnel artifact has {extra} unexpected trailing bytes"),
+            Self::BadMagic { found } => write!(f, "not a funnel artifact: magic {found:02x?}, expected \"PFNL\""),
+            Self::BadMagicString => f.write_str("not a funnel artifact: magic string is not \"perch-funnel\""),
+            Self::UnsupportedVersion { found, supported } => {
+                write!(f, "funnel format version {found} is not supported (this build reads version {supported})")
+            }
+            Self::ReservedNotZero => f.write_str("funnel artifact header: reserved field is not zero"),
+            Self::BadCrc { stored, computed } => {
+                write!(f, "funnel artifact CRC mismatch: stored {stored:#010x}, computed {computed:#010x}")
+            }
+            Self::BodyDecode(e) => write!(f, "funnel artifact body does not decode: {e}"),
+            Self::BufferTooSmall { needed, available } => {
+                write!(f, "buffer too small for the funnel artifact: needs {needed} bytes, has {available}")
+            }
+            Self::BodyEncode(e) => write!(f, "funnel artifact body does not encode: {e}"),
+            Self::EmptyModelId => f.write_str("funnel model identifier is empty"),
+            Self::NonFiniteAirframe { field } => write!(f, "airframe parameter {field} is not finite"),
+            Self::AirframeHashMismatch { stored, computed } => write!(
+                f,
+                "airframe hash mismatch: stored {stored:#018x}, parameters hash to {computed:#018x}"
+            ),
+            Self::BadScaling { axis } => write!(f, "scaling D[{axis}] is not finite and positive"),
+            Self::NonFiniteEquilibrium { axis } => write!(f, "equilibrium x0[{axis}] is not finite"),
+            Self::BadLevel => f.write_str("certified level is not finite and positive"),
+            Self::PolyDegreeTooHigh { polynomial, degree } => {
+                write!(f, "{polynomial}: degree {degree} exceeds the maximum {}", crate::poly::MAX_DEGREE)
+            }
+            Self::PolyWrongTermCount { polynomial, expected, found } => {
+                write!(f, "{polynomial}: needs {expected} coefficients for its degree, has {found} (dimension mismatch)")
+            }
+            Self::NonFiniteCoefficient { polynomial, index } => {
+                write!(f, "{polynomial}: coefficient {index} is not finite")
+            }
+            Self::PolyDuplicateTerm { polynomial } => write!(f, "{polynomial}: a monomial is given twice"),
+            Self::EmptyBarrierName { index } => write!(f, "barrier {index} has an empty name"),
+            Self::BadCertificateValue { field } => write!(f, "certificate {field} is not finite or out of range"),
+            Self::FailedCheck { index } => {
+                write!(f, "certificate post-hoc check {index} did not pass: the funnel is not certified")
+            }
+            Self::BadSummary { field } => write!(f, "summary {field} is not finite or out of range"),
+            Self::TooManyBarriers => {
+                write!(f, "more than {} barriers", super::MAX_BARRIERS)
+            }
+        }
+    }
+}
+
+impl core::error::Error for FunnelError {}
