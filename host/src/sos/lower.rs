@@ -1,0 +1,540 @@
+//! Lowering of a [`Program`] to clarabel, and the solve. The only module that touches
+//! clarabel.
+//!
+//! Standard form: minimise q'x subject to s = b − A x ∈ K, with K (in this order):
+//! - `ZeroConeT`: one row per monomial of every SOS identity p − m'Qm (coefficient matching),
+//!   of every polynomial equality, and every linear equality;
+//! - `NonnegativeConeT`: linear inequalities, and the cap of a Gram margin (t ≤ cap);
+//! - one `PSDTriangleConeT(k)` per Gram block: s = svec(Q − t·I) (see [`super::svec`]).
+//!
+//! Only `Solved` is passed on as a solution, and even then only through validation
+//! ([`super::validate`]); every other status becomes a typed [`SolveOutcome`]. This module
+//! never decides that a certificate is valid.
+
+use std::collections::HashMap;
+use std::time::Instant;
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, PSDTriangleConeT,
+    SolverStatus as ClarabelStatus, SupportedConeT, ZeroConeT,
+};
+use nalgebra::DMatrix;
+use serde::{Deserialize, Serialize};
+
+use crate::poly::{Monomial, Poly};
+
+use super::expr::{DecisionVar, LinExpr, PolyExpr};
+use super::program::{GramId, Program};
+use super::validate::{CertificateRecord, ValidationSettings, validate};
+use super::{SosError, svec};
+
+/// How the solver ended, mirroring clarabel's status (so callers need not depend on it).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum SolverStatus {
+    /// The solver did not run.
+    Unsolved,
+    /// Converged to the requested accuracy (the only status that can lead to a certificate).
+    Solved,
+    /// Primal infeasible: no certificate of this form exists.
+    PrimalInfeasible,
+    /// Dual infeasible: the objective is unbounded.
+    DualInfeasible,
+    /// Converged to reduced accuracy only: never a certificate.
+    AlmostSolved,
+    /// Primal infeasible to reduced accuracy.
+    AlmostPrimalInfeasible,
+    /// Dual infeasible to reduced accuracy.
+    AlmostDualInfeasible,
+    /// Iteration limit reached.
+    MaxIterations,
+    /// Time limit reached.
+    MaxTime,
+    /// Numerical failure.
+    NumericalError,
+    /// Stalled.
+    InsufficientProgress,
+    /// Stopped by a callback.
+    CallbackTerminated,
+}
+
+impl From<ClarabelStatus> for SolverStatus {
+    fn from(s: ClarabelStatus) -> Self {
+        match s {
+            ClarabelStatus::Unsolved => SolverStatus::Unsolved,
+            ClarabelStatus::Solved => SolverStatus::Solved,
+            ClarabelStatus::PrimalInfeasible => SolverStatus::PrimalInfeasible,
+            ClarabelStatus::DualInfeasible => SolverStatus::DualInfeasible,
+            ClarabelStatus::AlmostSolved => SolverStatus::AlmostSolved,
+            ClarabelStatus::AlmostPrimalInfeasible => SolverStatus::AlmostPrimalInfeasible,
+            ClarabelStatus::AlmostDualInfeasible => SolverStatus::AlmostDualInfeasible,
+            ClarabelStatus::MaxIterations => SolverStatus::MaxIterations,
+            ClarabelStatus::MaxTime => SolverStatus::MaxTime,
+            ClarabelStatus::NumericalError => SolverStatus::NumericalError,
+            ClarabelStatus::InsufficientProgress => SolverStatus::InsufficientProgress,
+            ClarabelStatus::CallbackTerminated => SolverStatus::CallbackTerminated,
+        }
+    }
+}
+
+/// Solver settings. Defaults: clarabel's tolerances (1e-8), 200 iterations, no time limit,
+/// quiet.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SolverSettings {
+    /// Absolute duality-gap tolerance (default 1e-8).
+    pub tol_gap_abs: f64,
+    /// Relative duality-gap tolerance (default 1e-8).
+    pub tol_gap_rel: f64,
+    /// Feasibility tolerance (default 1e-8).
+    pub tol_feas: f64,
+    /// Iteration limit (default 200).
+    pub max_iter: u32,
+    /// Time limit in seconds (default: none, `f64::INFINITY`).
+    pub time_limit_s: f64,
+    /// Solver progress printout (default off).
+    pub verbose: bool,
+    /// How solutions are checked before they count (see [`ValidationSettings`]).
+    pub validation: ValidationSettings,
+}
+
+impl Default for SolverSettings {
+    fn default() -> Self {
+        SolverSettings {
+            tol_gap_abs: 1e-8,
+            tol_gap_rel: 1e-8,
+            tol_feas: 1e-8,
+            max_iter: 200,
+            time_limit_s: f64::INFINITY,
+            verbose: false,
+            validation: ValidationSettings::default(),
+        }
+    }
+}
+
+impl SolverSettings {
+    /// A builder starting from the defaults.
+    pub fn builder() -> SolverSettingsBuilder {
+        SolverSettingsBuilder {
+            s: SolverSettings::default(),
+        }
+    }
+}
+
+/// Builder for [`SolverSettings`]; `build` checks every value.
+#[derive(Debug, Clone)]
+pub struct SolverSettingsBuilder {
+    s: SolverSettings,
+}
+
+impl SolverSettingsBuilder {
+    /// Absolute duality-gap tolerance.
+    pub fn tol_gap_abs(mut self, v: f64) -> Self {
+        self.s.tol_gap_abs = v;
+        self
+    }
+    /// Relative duality-gap tolerance.
+    pub fn tol_gap_rel(mut self, v: f64) -> Self {
+        self.s.tol_gap_rel = v;
+        self
+    }
+    /// Feasibility tolerance.
+    pub fn tol_feas(mut self, v: f64) -> Self {
+        self.s.tol_feas = v;
+        self
+    }
+    /// Iteration limit.
+    pub fn max_iter(mut self, v: u32) -> Self {
+        self.s.max_iter = v;
+        self
+    }
+    /// Time limit in seconds.
+    pub fn time_limit_s(mut self, v: f64) -> Self {
+        self.s.time_limit_s = v;
+        self
+    }
+    /// Solver printout.
+    pub fn verbose(mut self, v: bool) -> Self {
+        self.s.verbose = v;
+        self
+    }
+    /// Validation settings.
+    pub fn validation(mut self, v: ValidationSettings) -> Self {
+        self.s.validation = v;
+        self
+    }
+    /// The settings, if every tolerance is positive and finite, the iteration limit positive
+    /// and the time limit positive.
+    pub fn build(self) -> Result<SolverSettings, SosError> {
+        let s = self.s;
+        for (name, v) in [
+            ("tol_gap_abs", s.tol_gap_abs),
+            ("tol_gap_rel", s.tol_gap_rel),
+            ("tol_feas", s.tol_feas),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(SosError::BadSettings(format!(
+                    "{name} must be positive and finite, got {v}"
+                )));
+            }
+        }
+        if s.max_iter == 0 {
+            return Err(SosError::BadSettings("max_iter must be positive".into()));
+        }
+        if s.time_limit_s.is_nan() || s.time_limit_s <= 0.0 {
+            return Err(SosError::BadSettings(format!(
+                "time_limit_s must be positive, got {}",
+                s.time_limit_s
+            )));
+        }
+        s.validation.check()?;
+        Ok(s)
+    }
+}
+
+/// What the solver reported, whatever the outcome.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SolveInfo {
+    /// Final status.
+    pub status: SolverStatus,
+    /// Interior-point iterations.
+    pub iterations: u32,
+    /// Objective in the program's own sense (maximised value for a maximisation).
+    pub objective: f64,
+    /// Solver time (clarabel's own clock), seconds.
+    pub solver_time_s: f64,
+    /// Assembly + solver set-up + solve + validation, seconds.
+    pub total_time_s: f64,
+    /// Number of decision variables.
+    pub n_variables: usize,
+    /// Number of equality rows (coefficient matching and linear equalities).
+    pub n_equality_rows: usize,
+    /// Sizes of the PSD blocks.
+    pub gram_sizes: Vec<usize>,
+}
+
+/// A solution that the solver reported `Solved`, with its validation record.
+#[derive(Debug, Clone)]
+pub struct Solution {
+    x: Vec<f64>,
+    /// What the solver reported.
+    pub info: SolveInfo,
+    /// The post-solve validation of every identity and Gram matrix.
+    pub record: CertificateRecord,
+    grams: Vec<(Vec<Monomial>, usize)>,
+}
+
+impl Solution {
+    /// The raw decision vector.
+    pub fn values(&self) -> &[f64] {
+        &self.x
+    }
+
+    /// Value of one decision variable.
+    pub fn value(&self, v: DecisionVar) -> f64 {
+        self.x.get(v.index()).copied().unwrap_or(f64::NAN)
+    }
+
+    /// Value of an affine expression.
+    pub fn eval_lin(&self, e: &LinExpr) -> f64 {
+        e.eval(&self.x)
+    }
+
+    /// The fixed polynomial a decision polynomial takes at this solution.
+    pub fn eval_poly(&self, p: &PolyExpr) -> Poly {
+        p.eval(&self.x)
+    }
+
+    /// The Gram matrix Q of a block (and its basis).
+    pub fn gram(&self, id: GramId) -> (DMatrix<f64>, &[Monomial]) {
+        let (basis, first) = &self.grams[id.0];
+        (gram_matrix(&self.x, *first, basis.len()), basis)
+    }
+
+    /// Whether the solution passed validation.
+    pub fn is_valid(&self) -> bool {
+        self.record.valid
+    }
+}
+
+/// Q from the decision vector, for a block of size k whose entry (0,0) is at `first`.
+pub(crate) fn gram_matrix(x: &[f64], first: usize, k: usize) -> DMatrix<f64> {
+    DMatrix::from_fn(k, k, |i, j| {
+        x.get(first + svec::index(i, j))
+            .copied()
+            .unwrap_or(f64::NAN)
+    })
+}
+
+/// How a solve ended.
+#[derive(Debug, Clone)]
+pub enum SolveOutcome {
+    /// `Solved`, and every check of the validation passed: a certificate.
+    Certified(Solution),
+    /// `Solved`, but validation failed: not a certificate (the record says why).
+    Rejected(Solution),
+    /// Primal infeasible (possibly to reduced accuracy): no certificate of this form.
+    Infeasible(SolveInfo),
+    /// Dual infeasible: the objective is unbounded (usually a modelling error).
+    Unbounded(SolveInfo),
+    /// Anything else (`AlmostSolved`, `MaxIterations`, `NumericalError`,
+    /// `InsufficientProgress`, …): inconclusive, never a certificate.
+    Inconclusive(SolveInfo),
+}
+
+impl SolveOutcome {
+    /// The certificate, if there is one.
+    pub fn certified(&self) -> Option<&Solution> {
+        match self {
+            SolveOutcome::Certified(s) => Some(s),
+            _ => None,
+        }
+    }
+
+    /// The solver's report.
+    pub fn info(&self) -> &SolveInfo {
+        match self {
+            SolveOutcome::Certified(s) | SolveOutcome::Rejected(s) => &s.info,
+            SolveOutcome::Infeasible(i)
+            | SolveOutcome::Unbounded(i)
+            | SolveOutcome::Inconclusive(i) => i,
+        }
+    }
+
+    /// The solver status.
+    pub fn status(&self) -> SolverStatus {
+        self.info().status
+    }
+}
+
+/// The assembled standard form (exposed for tests and diagnostics).
+#[derive(Debug, Clone)]
+pub struct Lowered {
+    /// Constraint matrix A (m × n).
+    pub a: CscMatrix<f64>,
+    /// Right-hand side b.
+    pub b: Vec<f64>,
+    /// Linear cost q.
+    pub q: Vec<f64>,
+    /// Cones, in row order.
+    pub cones: Vec<SupportedConeT<f64>>,
+    /// Number of zero-cone rows.
+    pub n_equality_rows: usize,
+}
+
+/// Triplet accumulator for A, and b.
+struct Rows {
+    i: Vec<usize>,
+    j: Vec<usize>,
+    v: Vec<f64>,
+    b: Vec<f64>,
+}
+
+impl Rows {
+    /// Appends the row for `e == 0` (A row = a, b = −c) or, with `negate`, for `e ≥ 0`
+    /// (s = c + a'x ≥ 0: A row = −a, b = c).
+    fn push(&mut self, e: &LinExpr, negate: bool) {
+        let row = self.b.len();
+        let sign = if negate { -1.0 } else { 1.0 };
+        for &(var, c) in e.terms() {
+            self.i.push(row);
+            self.j.push(var.index());
+            self.v.push(sign * c);
+        }
+        self.b.push(if negate {
+            e.constant_part()
+        } else {
+            -e.constant_part()
+        });
+    }
+}
+
+/// Coefficient expressions of p − m'Qm, one per monomial of p's support and of the basis
+/// products, in the fixed monomial order.
+pub(crate) fn identity_rows(prog: &Program, sos_index: usize) -> Vec<(Monomial, LinExpr)> {
+    let c = &prog.sos[sos_index];
+    let g = &prog.grams[c.gram.0];
+    let mut rows: HashMap<Monomial, LinExpr> =
+        HashMap::with_capacity(c.poly.terms().count() + svec::len(g.size()));
+    for (m, e) in c.poly.terms() {
+        rows.insert(*m, e.clone());
+    }
+    for j in 0..g.size() {
+        for i in 0..=j {
+            let coeff = if i == j { -1.0 } else { -2.0 };
+            let m = g.basis[i].mul(&g.basis[j]);
+            rows.entry(m)
+                .or_default()
+                .add_scaled(&LinExpr::term(g.entry(i, j), coeff), 1.0);
+        }
+    }
+    let mut out: Vec<(Monomial, LinExpr)> = rows.into_iter().collect();
+    out.sort_by(|a, b| a.0.cmp(&b.0));
+    out
+}
+
+/// Assembles the standard form of `prog`.
+pub fn lower(prog: &Program) -> Lowered {
+    let n = prog.n_decision();
+    let mut rows = Rows {
+        i: Vec::new(),
+        j: Vec::new(),
+        v: Vec::new(),
+        b: Vec::new(),
+    };
+    // Zero cone: SOS identities, polynomial equalities, linear equalities.
+    for k in 0..prog.sos.len() {
+        for (_, e) in identity_rows(prog, k) {
+            rows.push(&e, false);
+        }
+    }
+    for eq in &prog.poly_eqs {
+        for (_, e) in eq.difference.terms() {
+            rows.push(e, false);
+        }
+    }
+    for eq in &prog.lin_eqs {
+        rows.push(&eq.expr, false);
+    }
+    let n_eq = rows.b.len();
+    // Nonnegative cone: e ≥ 0, and the margin cap t ≤ cap (cap − t ≥ 0).
+    for ge in &prog.lin_ges {
+        rows.push(&ge.expr, true);
+    }
+    if let Some(margin) = prog.margin {
+        let e = &LinExpr::constant(margin.cap) - &LinExpr::var(margin.var);
+        rows.push(&e, true);
+    }
+    let n_nonneg = rows.b.len() - n_eq;
+    // PSD cones: s = svec(Q − t I) = b − A x with b = 0.
+    for g in &prog.grams {
+        let k = g.size();
+        let base = rows.b.len();
+        for j in 0..k {
+            for i in 0..=j {
+                let row = base + svec::index(i, j);
+                rows.i.push(row);
+                rows.j.push(g.entry(i, j).index());
+                rows.v.push(-svec::scale(i, j));
+                if let (true, Some(margin)) = (i == j, prog.margin) {
+                    rows.i.push(row);
+                    rows.j.push(margin.var.index());
+                    rows.v.push(1.0);
+                }
+            }
+        }
+        rows.b.resize(base + svec::len(k), 0.0);
+    }
+    let m = rows.b.len();
+    let a = CscMatrix::new_from_triplets(m, n, rows.i, rows.j, rows.v);
+    let mut q = vec![0.0; n];
+    for &(var, c) in prog.objective.terms() {
+        q[var.index()] += c;
+    }
+    let mut cones = Vec::new();
+    if n_eq > 0 {
+        cones.push(ZeroConeT(n_eq));
+    }
+    if n_nonneg > 0 {
+        cones.push(NonnegativeConeT(n_nonneg));
+    }
+    for g in &prog.grams {
+        if g.size() > 0 {
+            cones.push(PSDTriangleConeT(g.size()));
+        }
+    }
+    Lowered {
+        a,
+        b: rows.b,
+        q,
+        cones,
+        n_equality_rows: n_eq,
+    }
+}
+
+/// Lowers, solves and validates `prog`.
+pub fn solve(prog: &Program, settings: &SolverSettings) -> Result<SolveOutcome, SosError> {
+    let start = Instant::now();
+    let lowered = lower(prog);
+    let n = prog.n_decision();
+    let clarabel_settings = DefaultSettingsBuilder::default()
+        .verbose(settings.verbose)
+        .tol_gap_abs(settings.tol_gap_abs)
+        .tol_gap_rel(settings.tol_gap_rel)
+        .tol_feas(settings.tol_feas)
+        .max_iter(settings.max_iter)
+        .time_limit(settings.time_limit_s)
+        .build()
+        .map_err(|e| SosError::BadSettings(e.to_string()))?;
+    let p = CscMatrix::zeros((n, n));
+    let mut solver = DefaultSolver::new(
+        &p,
+        &lowered.q,
+        &lowered.a,
+        &lowered.b,
+        &lowered.cones,
+        clarabel_settings,
+    )
+    .map_err(|e| SosError::Solver(e.to_string()))?;
+    solver.solve();
+    let sol = &solver.solution;
+    let status = SolverStatus::from(sol.status);
+    let objective_constant = prog.objective.constant_part();
+    let min_obj = sol.obj_val + objective_constant;
+    let mut info = SolveInfo {
+        status,
+        iterations: sol.iterations,
+        objective: if prog.maximize { -min_obj } else { min_obj },
+        solver_time_s: sol.solve_time,
+        total_time_s: 0.0,
+        n_variables: n,
+        n_equality_rows: lowered.n_equality_rows,
+        gram_sizes: prog.grams.iter().map(|g| g.size()).collect(),
+    };
+    let outcome = match status {
+        SolverStatus::Solved => {
+            let x = sol.x.clone();
+            let record = validate(prog, &x, status, &settings.validation);
+            info.total_time_s = start.elapsed().as_secs_f64();
+            let solution = Solution {
+                x,
+                info,
+                record,
+                grams: prog
+                    .grams
+                    .iter()
+                    .map(|g| (g.basis.clone(), g.first))
+                    .collect(),
+            };
+            if solution.record.valid {
+                SolveOutcome::Certified(solution)
+            } else {
+                SolveOutcome::Rejected(solution)
+            }
+        }
+        SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
+            info.total_time_s = start.elapsed().as_secs_f64();
+            SolveOutcome::Infeasible(info)
+        }
+        SolverStatus::DualInfeasible | SolverStatus::AlmostDualInfeasible => {
+            info.total_time_s = start.elapsed().as_secs_f64();
+            SolveOutcome::Unbounded(info)
+        }
+        _ => {
+            info.total_time_s = start.elapsed().as_secs_f64();
+            SolveOutcome::Inconclusive(info)
+        }
+    };
+    Ok(outcome)
+}
+
+impl Program {
+    /// Lowers, solves and validates this program (see [`solve`]).
+    pub fn solve(&self, settings: &SolverSettings) -> Result<SolveOutcome, SosError> {
+        solve(self, settings)
+    }
+
+    /// Re-validates a decision vector against this program (e.g. a stored or modified one).
+    pub fn validate(&self, x: &[f64], settings: &ValidationSettings) -> CertificateRecord {
+        validate(self, x, SolverStatus::Solved, settings)
+    }
+}
