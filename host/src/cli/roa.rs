@@ -1,15 +1,233 @@
-//! `perch roa SYSTEM.json`: region of attraction of a polynomial system.
+//! `perch roa SYSTEM.json`: region of attraction of any polynomial system.
+//!
+//! Reads the system ([`crate::roa::PolySystem`]), takes the quadratic Lyapunov function from
+//! A'P + PA = −I at the equilibrium, certifies the largest level ρ of it (inside the barriers
+//! if any) and prints V, ρ, the certificate record and the solve time; `--json OUT` also
+//! writes them, atomically. Bad input (unreadable file, JSON or expression errors, a point
+//! that is not an equilibrium, an unstable equilibrium) is [`CliError::Input`]; a level that
+//! cannot be certified or an output that cannot be written is [`CliError::Failed`].
+//! It never prints a level that did not pass validation.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use nalgebra::DMatrix;
+use serde::Serialize;
 
 use super::CliError;
+use crate::roa::{
+    LevelCertificate, LevelOptions, LevelOutcome, LevelProblem, PolySystem, RoaError,
+    maximize_level, quadratic_lyapunov,
+};
 
 /// Arguments of `perch roa`.
 #[derive(Debug, clap::Args)]
 pub struct RoaArgs {
-    /// The system, as JSON.
-    pub system: std::path::PathBuf,
+    /// The system, as JSON: {"variables": [...], "dynamics": [...], "equilibrium": [...],
+    /// "barriers": [...] (optional, B ≥ 0 is safe)}.
+    pub system: PathBuf,
+    /// Also write the result as JSON to this file (atomically).
+    #[arg(long, value_name = "OUT")]
+    pub json: Option<PathBuf>,
+    /// Decay rate ε: certify V̇ ≤ −εV instead of V̇ < 0.
+    #[arg(long, default_value_t = 0.0)]
+    pub decay_rate: f64,
+    /// Degree of the free multiplier of the decrease condition (default: deg V̇).
+    #[arg(long)]
+    pub lambda_degree: Option<u32>,
+}
+
+/// One term of a polynomial in the output.
+#[derive(Debug, Serialize)]
+struct TermOut {
+    exponents: Vec<u8>,
+    coefficient: f64,
+}
+
+/// What `--json` writes.
+#[derive(Debug, Serialize)]
+struct RoaReport {
+    system: String,
+    variables: Vec<String>,
+    equilibrium: Vec<f64>,
+    /// P of V(x) = (x − x0)' P (x − x0), row-major.
+    lyapunov_p: Vec<Vec<f64>>,
+    /// V as an expression in the system's variables.
+    lyapunov_v: String,
+    /// V's terms in the fixed graded lexicographic order.
+    lyapunov_terms: Vec<TermOut>,
+    barriers: Vec<String>,
+    /// Certified level: {x : V(x) ≤ rho} is in the region of attraction.
+    rho: f64,
+    certificate: LevelCertificate,
+    solve_time_s: f64,
 }
 
 /// Runs `perch roa`.
-pub fn run(_args: &RoaArgs) -> Result<(), CliError> {
-    Err(CliError::Failed("perch roa is not built yet".into()))
+pub fn run(args: &RoaArgs) -> Result<(), CliError> {
+    let text = std::fs::read_to_string(&args.system)
+        .map_err(|e| CliError::Input(format!("cannot read {}: {e}", args.system.display())))?;
+    let system = PolySystem::from_json(&text)
+        .map_err(|e| CliError::Input(format!("{}: {e}", args.system.display())))?;
+    if !(args.decay_rate.is_finite() && args.decay_rate >= 0.0) {
+        return Err(CliError::Input(format!(
+            "--decay-rate must be ≥ 0, got {}",
+            args.decay_rate
+        )));
+    }
+    let n = system.variables.len();
+    let (p, v) = quadratic_lyapunov(
+        &system.dynamics,
+        &system.equilibrium,
+        &DMatrix::identity(n, n),
+    )
+    .map_err(|e| roa_error(&args.system, e))?;
+    let problem = LevelProblem {
+        dynamics: system.dynamics.clone(),
+        equilibrium: system.equilibrium.clone(),
+        v: v.clone(),
+        barriers: system.barriers.clone(),
+    };
+    let opts = LevelOptions {
+        decay_rate: args.decay_rate,
+        lambda_degree: args.lambda_degree,
+        ..LevelOptions::default()
+    };
+    let cert = match maximize_level(&problem, &opts).map_err(|e| roa_error(&args.system, e))? {
+        LevelOutcome::Certified(c) => c,
+        LevelOutcome::NotCertified {
+            reason, attempts, ..
+        } => {
+            let tried: Vec<String> = attempts
+                .iter()
+                .map(|a| format!("rho {:.6} {:?}", a.rho, a.status))
+                .collect();
+            return Err(CliError::Failed(format!(
+                "no level could be certified: {reason} (attempts: {})",
+                if tried.is_empty() {
+                    "none".into()
+                } else {
+                    tried.join(", ")
+                }
+            )));
+        }
+    };
+    let report = RoaReport {
+        system: args.system.display().to_string(),
+        variables: system.variables.clone(),
+        equilibrium: system.equilibrium.clone(),
+        lyapunov_p: (0..n)
+            .map(|i| (0..n).map(|j| p[(i, j)]).collect())
+            .collect(),
+        lyapunov_v: v.to_string_with(&system.variables),
+        lyapunov_terms: v
+            .terms()
+            .map(|(m, c)| TermOut {
+                exponents: m.exponents()[..n].to_vec(),
+                coefficient: c,
+            })
+            .collect(),
+        barriers: system
+            .barriers
+            .iter()
+            .map(|b| b.to_string_with(&system.variables))
+            .collect(),
+        rho: cert.rho,
+        solve_time_s: cert.solve_time_s,
+        certificate: cert,
+    };
+    print_report(&report);
+    if let Some(out) = &args.json {
+        let json = serde_json::to_string_pretty(&report)
+            .map_err(|e| CliError::Failed(format!("cannot encode the result: {e}")))?;
+        write_atomically(out, json.as_bytes())
+            .map_err(|e| CliError::Failed(format!("cannot write {}: {e}", out.display())))?;
+    }
+    Ok(())
+}
+
+fn roa_error(path: &Path, e: RoaError) -> CliError {
+    match e {
+        RoaError::Sos(_) => CliError::Failed(format!("{}: {e}", path.display())),
+        _ => CliError::Input(format!("{}: {e}", path.display())),
+    }
+}
+
+fn print_report(r: &RoaReport) {
+    let c = &r.certificate;
+    println!("system:      {}", r.system);
+    println!("equilibrium: {:?}", r.equilibrium);
+    println!("P (A'P + PA = -I):");
+    for row in &r.lyapunov_p {
+        let cells: Vec<String> = row.iter().map(|v| format!("{v:>14.8}")).collect();
+        println!("  [{}]", cells.join(" "));
+    }
+    println!("V = {}", r.lyapunov_v);
+    for b in &r.barriers {
+        println!("barrier: {b} >= 0");
+    }
+    println!(
+        "rho = {:.6}   (certified; optimiser {:.6}, back-off {:.0e}{})",
+        r.rho,
+        c.rho_optimum,
+        c.backoff,
+        if c.capped {
+            ", level capped by the program"
+        } else {
+            ""
+        }
+    );
+    println!("region: V(x) <= {:.6}", r.rho);
+    println!(
+        "certificate: {}",
+        if c.certificate.valid {
+            "valid"
+        } else {
+            "INVALID"
+        }
+    );
+    for s in &c.certificate.sos {
+        println!(
+            "  {:<48} basis {:>3}  max residual {:.2e}  min eig {:.2e}  margin {:.2e}  {}",
+            s.name,
+            s.basis_size,
+            s.max_residual,
+            s.min_eigenvalue,
+            s.margin,
+            if s.passed { "ok" } else { "FAIL" }
+        );
+    }
+    println!(
+        "solver: {:?} after {} + {} iterations",
+        c.certificate_info.status, c.optimum_info.iterations, c.certificate_info.iterations
+    );
+    println!("solve time: {:.3} ms", r.solve_time_s * 1e3);
+}
+
+/// Writes `bytes` to `path` through a temporary file in the same directory and a rename, so
+/// a reader never sees a partial file.
+fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let name = path
+        .file_name()
+        .ok_or_else(|| std::io::Error::new(std::io::ErrorKind::InvalidInput, "no file name"))?;
+    let tmp = dir.join(format!(
+        ".{}.tmp-{}",
+        name.to_string_lossy(),
+        std::process::id()
+    ));
+    let result = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.write_all(b"\n")?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
 }
