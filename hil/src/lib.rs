@@ -6,6 +6,8 @@
 //! Recorded `.tlog` files replay through the same path. Nothing in here decides GO / NO-GO:
 //! that is the firmware's job, and this crate only carries its inputs and outputs.
 
+pub mod aircraft;
+pub mod supervisor;
 pub mod telemetry;
 pub mod tlog;
 pub mod transport;

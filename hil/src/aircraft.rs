@@ -1,0 +1,665 @@
+//! The simulated aircraft: a final approach toward the wall, a pitch-up manoeuvre scheduled to
+//! end at a commanded touchdown state, disturbances, wall contact, and the true post-touchdown
+//! dynamics to an outcome. It streams telemetry through a [`Link`] and obeys a go-around.
+//!
+//! Geometry: the foot's horizontal distance to the wall along the wall normal is the range; the
+//! aircraft closes at a nominal speed plus a smooth gust. The autopilot schedules a cubic
+//! Hermite pitch manoeuvre from level flight to the commanded `(q_A, q̇_A)` at the *planned*
+//! contact time; gusts on speed and pitch make the actual touchdown state differ from the
+//! commanded one, and that actual state is what the true dynamics are integrated from.
+//!
+//! The true outcome is never taken from the supervisor: it comes from a [`TouchdownTruth`]
+//! (the shared simulator in production), and a flight that went around is still judged on the
+//! touchdown it would have made, so every decision can be scored.
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use perch_shared::model::{self, Airframe, Equilibrium};
+use perch_shared::sim::{self, Outcome, SimSettings};
+
+use crate::telemetry::{
+    DEG_PER_RAD, EncodedFrame, FlightPhase, FrameFate, TelemetryConfig, TelemetryEncoder,
+    TrueState,
+};
+use crate::wire::{DecisionRecord, DecisionSource, TelemetryFrame, Verdict};
+
+/// A touchdown state in the paper's units.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct TouchdownState {
+    /// Pitch q_A (deg).
+    pub q_a_deg: f64,
+    /// Pitch rate q̇_A (deg/s).
+    pub q_a_dot_deg_s: f64,
+}
+
+impl TouchdownState {
+    /// In SI: (rad, rad/s).
+    pub fn si(&self) -> [f64; 2] {
+        [self.q_a_deg / DEG_PER_RAD, self.q_a_dot_deg_s / DEG_PER_RAD]
+    }
+}
+
+/// What really happened after a touchdown.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct TrueOutcome {
+    /// Converged to the perch without violating a constraint.
+    pub perched: bool,
+    /// `success`, the failed constraint (`nose`, `tail`, `adhesion`, `sliding`, `max_force`) or
+    /// `undecided` (counted as not perched).
+    pub label: String,
+    /// When it settled or failed (s after contact).
+    pub time_s: f64,
+}
+
+/// The referee: touchdown state → outcome, plus the trajectory for post-contact telemetry.
+pub trait TouchdownTruth {
+    /// Outcome from `x0` = (q_A rad, q̇_A rad/s), with the trajectory samples `(t, x)` handed to
+    /// `observer` as they are computed.
+    fn simulate(&self, x0: [f64; 2], observer: &mut dyn FnMut(f64, [f64; 2])) -> TrueOutcome;
+}
+
+/// The true post-touchdown model of `perch_shared::sim`.
+#[derive(Debug, Clone)]
+pub struct SharedSimTruth {
+    airframe: Airframe,
+    equilibrium: Equilibrium,
+    settings: SimSettings,
+}
+
+impl SharedSimTruth {
+    /// The truth for an airframe, with the simulator's default settings.
+    pub fn new(airframe: Airframe) -> Result<Self, String> {
+        let equilibrium =
+            model::equilibrium(&airframe).map_err(|e| format!("no perched equilibrium: {e:?}"))?;
+        Ok(Self { airframe, equilibrium, settings: SimSettings::default() })
+    }
+
+    /// The perched equilibrium.
+    pub fn equilibrium(&self) -> &Equilibrium {
+        &self.equilibrium
+    }
+
+    /// The airframe.
+    pub fn airframe(&self) -> &Airframe {
+        &self.airframe
+    }
+}
+
+impl TouchdownTruth for SharedSimTruth {
+    fn simulate(&self, x0: [f64; 2], observer: &mut dyn FnMut(f64, [f64; 2])) -> TrueOutcome {
+        let outcome =
+            sim::simulate(&self.airframe, &self.equilibrium, x0, &self.settings, |t, x| {
+                observer(t, *x)
+            });
+        let time_s = match outcome {
+            Outcome::Perched { time_s }
+            | Outcome::Failed { time_s, .. }
+            | Outcome::Undecided { time_s } => time_s,
+        };
+        TrueOutcome { perched: outcome.is_perched(), label: outcome.label().to_owned(), time_s }
+    }
+}
+
+/// Approach and disturbance parameters. Defaults are documented per field.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ApproachConfig {
+    /// Range at the start of the final approach (m). Default 6.
+    pub start_range_m: f64,
+    /// Nominal closing speed (m/s). Default 3 (the paper's touchdown speeds are below 3 m/s).
+    pub closing_speed_mps: f64,
+    /// Duration of the pitch-up manoeuvre (s). Default 0.5.
+    pub manoeuvre_s: f64,
+    /// Closing-speed gust, 1σ (m/s). Default 0.05.
+    pub gust_speed_mps: f64,
+    /// Pitch disturbance, 1σ (deg). Default 0.3.
+    pub gust_pitch_deg: f64,
+    /// Telemetry after contact (s), cut short by a failure. Default 0.4.
+    pub post_contact_s: f64,
+    /// Telemetry while climbing away after a go-around (s). Default 0.3.
+    pub go_around_s: f64,
+    /// The aircraft commits (GO: land, NO-GO: go around) this long before the planned contact
+    /// (s). Default 0.1.
+    pub commit_lead_s: f64,
+    /// Time constant of the go-around's deceleration (s); the range at the go-around must
+    /// exceed speed × this or the aircraft hits the wall anyway. Default 0.05.
+    pub go_around_tau_s: f64,
+}
+
+impl Default for ApproachConfig {
+    fn default() -> Self {
+        Self {
+            start_range_m: 6.0,
+            closing_speed_mps: 3.0,
+            manoeuvre_s: 0.5,
+            gust_speed_mps: 0.05,
+            gust_pitch_deg: 0.3,
+            post_contact_s: 0.4,
+            go_around_s: 0.3,
+            commit_lead_s: 0.1,
+            go_around_tau_s: 0.05,
+        }
+    }
+}
+
+impl ApproachConfig {
+    /// Checks the values.
+    pub fn validate(&self) -> Result<(), String> {
+        let positive = [
+            ("start range", self.start_range_m),
+            ("closing speed", self.closing_speed_mps),
+            ("manoeuvre duration", self.manoeuvre_s),
+            ("post-contact duration", self.post_contact_s),
+            ("go-around duration", self.go_around_s),
+            ("commit lead", self.commit_lead_s),
+            ("go-around time constant", self.go_around_tau_s),
+        ];
+        for (name, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("{name} must be positive, got {v}"));
+            }
+        }
+        for (name, v) in [("speed gust", self.gust_speed_mps), ("pitch gust", self.gust_pitch_deg)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("{name} must be non-negative, got {v}"));
+            }
+        }
+        if self.gust_speed_mps > 0.2 * self.closing_speed_mps {
+            return Err("speed gust above 20 % of the closing speed".into());
+        }
+        let planned = self.start_range_m / self.closing_speed_mps;
+        if self.manoeuvre_s + self.commit_lead_s >= planned {
+            return Err(format!(
+                "approach too short: {planned:.2} s to the wall, manoeuvre {} s",
+                self.manoeuvre_s
+            ));
+        }
+        Ok(())
+    }
+
+    /// Planned time from the start of the approach to contact (s).
+    pub fn planned_contact_s(&self) -> f64 {
+        self.start_range_m / self.closing_speed_mps
+    }
+}
+
+/// Number of sinusoids in each gust signal.
+const GUST_TERMS: usize = 3;
+/// Gust frequencies are drawn in this band (Hz).
+const GUST_BAND_HZ: (f64, f64) = (0.3, 3.0);
+
+/// A smooth random signal: a sum of sinusoids with random frequencies and phases, scaled to a
+/// given RMS, shifted to be zero at t = 0.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Gust {
+    amp: [f64; GUST_TERMS],
+    omega: [f64; GUST_TERMS],
+    phase: [f64; GUST_TERMS],
+}
+
+impl Gust {
+    fn new(rms: f64, rng: &mut ChaCha8Rng) -> Self {
+        use rand::RngExt;
+        let mut g = Self { amp: [0.0; GUST_TERMS], omega: [0.0; GUST_TERMS], phase: [0.0; GUST_TERMS] };
+        // equal power per term: RMS of a sinusoid is amp/√2
+        let amp = rms * (2.0 / GUST_TERMS as f64).sqrt();
+        for i in 0..GUST_TERMS {
+            g.amp[i] = amp * (0.5 + rng.random::<f64>());
+            g.omega[i] = 2.0 * core::f64::consts::PI * rng.random_range(GUST_BAND_HZ.0..GUST_BAND_HZ.1);
+            g.phase[i] = 2.0 * core::f64::consts::PI * rng.random::<f64>();
+        }
+        g
+    }
+
+    /// Value at `t`.
+    fn at(&self, t: f64) -> f64 {
+        (0..GUST_TERMS).map(|i| self.amp[i] * ((self.omega[i] * t + self.phase[i]).sin() - self.phase[i].sin())).sum()
+    }
+
+    /// Derivative at `t`.
+    fn rate(&self, t: f64) -> f64 {
+        (0..GUST_TERMS).map(|i| self.amp[i] * self.omega[i] * (self.omega[i] * t + self.phase[i]).cos()).sum()
+    }
+
+    /// Integral from 0 to `t`.
+    fn integral(&self, t: f64) -> f64 {
+        (0..GUST_TERMS)
+            .map(|i| {
+                let (a, w, p) = (self.amp[i], self.omega[i], self.phase[i]);
+                a * ((p.cos() - (w * t + p).cos()) / w - t * p.sin())
+            })
+            .sum()
+    }
+}
+
+/// Cubic Hermite from (0, 0) at s = 0 to (q1, v1) at s = T; value and derivative at s.
+fn hermite(q1: f64, v1: f64, duration: f64, s: f64) -> (f64, f64) {
+    let u = (s / duration).clamp(0.0, 1.0);
+    let h01 = -2.0 * u * u * u + 3.0 * u * u;
+    let h11 = u * u * u - u * u;
+    let dh01 = (-6.0 * u * u + 6.0 * u) / duration;
+    let dh11 = (3.0 * u * u - 2.0 * u) / duration;
+    (q1 * h01 + v1 * duration * h11, q1 * dh01 + v1 * duration * dh11)
+}
+
+/// One touchdown attempt, fully determined by its command, the approach settings and a seed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FlightPlan {
+    /// Flight id (also on the wire).
+    pub flight_id: u32,
+    /// Commanded touchdown state.
+    pub command: TouchdownState,
+    /// Approach settings.
+    pub approach: ApproachConfig,
+    speed_gust: Gust,
+    pitch_gust: Gust,
+}
+
+impl FlightPlan {
+    /// A plan; the disturbances are drawn from `seed`.
+    pub fn new(flight_id: u32, command: TouchdownState, approach: ApproachConfig, seed: u64) -> Self {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let speed_gust = Gust::new(approach.gust_speed_mps, &mut rng);
+        let pitch_gust = Gust::new(approach.gust_pitch_deg / DEG_PER_RAD, &mut rng);
+        Self { flight_id, command, approach, speed_gust, pitch_gust }
+    }
+
+    /// Range to the wall at `t` on the approach (m; negative past the wall).
+    pub fn range_m(&self, t: f64) -> f64 {
+        self.approach.start_range_m - self.approach.closing_speed_mps * t - self.speed_gust.integral(t)
+    }
+
+    /// Closing speed at `t` (m/s).
+    pub fn closing_speed_mps(&self, t: f64) -> f64 {
+        self.approach.closing_speed_mps + self.speed_gust.at(t)
+    }
+
+    /// True pitch and rate at `t` (rad, rad/s): the scheduled manoeuvre plus the disturbance.
+    pub fn pitch(&self, t: f64) -> (f64, f64) {
+        let planned = self.approach.planned_contact_s();
+        let start = planned - self.approach.manoeuvre_s;
+        let [q1, v1] = self.command.si();
+        let (q, v) = if t <= planned {
+            hermite(q1, v1, self.approach.manoeuvre_s, t - start)
+        } else {
+            (q1 + v1 * (t - planned), v1)
+        };
+        let (q, v) = if t < start { (0.0, 0.0) } else { (q, v) };
+        (q + self.pitch_gust.at(t), v + self.pitch_gust.rate(t))
+    }
+
+    /// Actual contact time (s): the range reaches zero (bisection to 1 ns).
+    pub fn contact_s(&self) -> f64 {
+        let (mut lo, mut hi) = (0.0, 2.0 * self.approach.planned_contact_s());
+        // The speed never drops below 80 % of nominal (validated), so the root is bracketed.
+        for _ in 0..64 {
+            let mid = 0.5 * (lo + hi);
+            if self.range_m(mid) > 0.0 { lo = mid } else { hi = mid }
+            if hi - lo < 1e-9 {
+                break;
+            }
+        }
+        hi
+    }
+
+    /// The actual touchdown state (rad, rad/s).
+    pub fn touchdown_si(&self) -> [f64; 2] {
+        let (q, v) = self.pitch(self.contact_s());
+        [q, v]
+    }
+
+    /// The actual touchdown state in degrees.
+    pub fn touchdown(&self) -> TouchdownState {
+        let [q, v] = self.touchdown_si();
+        TouchdownState { q_a_deg: q * DEG_PER_RAD, q_a_dot_deg_s: v * DEG_PER_RAD }
+    }
+
+    /// The planned commit time (s).
+    pub fn commit_s(&self) -> f64 {
+        self.approach.planned_contact_s() - self.approach.commit_lead_s
+    }
+}
+
+/// Where telemetry frames go, and decisions come from.
+pub trait Link {
+    /// Delivers one frame (already faulted) and returns the decisions that came back for it
+    /// (lockstep links wait for them; others return what has arrived so far).
+    fn send(&mut self, frame: TelemetryFrame) -> Result<Vec<DecisionRecord>, LinkError>;
+}
+
+/// A link failure.
+#[derive(Debug, thiserror::Error)]
+pub enum LinkError {
+    /// The transport failed.
+    #[error(transparent)]
+    Transport(#[from] crate::transport::TransportError),
+    /// The supervisor did not answer in time.
+    #[error("no decision for flight {flight_id} frame {frame_index} within {timeout_ms} ms")]
+    Timeout {
+        /// Flight.
+        flight_id: u32,
+        /// Frame.
+        frame_index: u32,
+        /// The bound.
+        timeout_ms: u64,
+    },
+    /// A shutdown was requested.
+    #[error("interrupted by a termination signal")]
+    Interrupted,
+}
+
+/// How the aircraft ended the attempt.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Action {
+    /// Continued to contact on GO.
+    Landed,
+    /// Went around on NO-GO.
+    WentAround,
+    /// NO-GO arrived, but too close to the wall to avoid contact.
+    LandedDespiteNoGo,
+}
+
+/// Everything that happened in one flight.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct FlightReport {
+    /// Flight id.
+    pub flight_id: u32,
+    /// Commanded touchdown state.
+    pub commanded: TouchdownState,
+    /// Actual touchdown state (reached, or that would have been reached after a go-around).
+    pub actual: TouchdownState,
+    /// The true outcome of the actual touchdown state (counterfactual after a go-around).
+    pub outcome: TrueOutcome,
+    /// The decision the aircraft acted on at the commit point.
+    pub verdict: Verdict,
+    /// Its reason code and name.
+    pub reason: String,
+    /// The firmware's estimate of the touchdown state behind that decision, if it had one.
+    pub estimated: Option<TouchdownState>,
+    /// What the aircraft did.
+    pub action: Action,
+    /// Frames produced, including dropped ones.
+    pub frames: u64,
+    /// Frames lost on the link.
+    pub dropped: u64,
+    /// Frames delivered with bit errors.
+    pub corrupted: u64,
+    /// Frame-to-decision latencies of this flight (ns), one per decision that came back.
+    #[serde(skip)]
+    pub latencies_ns: Vec<u64>,
+    /// All frame decisions of this flight, in order.
+    #[serde(skip)]
+    pub decisions: Vec<DecisionRecord>,
+}
+
+/// Fixed simulated epoch: 2026-01-01T00:00:00Z in µs. Receive times are this plus simulated
+/// time, so decisions do not depend on when a run happens.
+pub const SIM_EPOCH_US: u64 = 1_767_225_600_000_000;
+/// Simulated time reserved per flight (s): flights never overlap and are separated by a gap
+/// much longer than any staleness bound.
+pub const FLIGHT_SLOT_S: f64 = 10.0;
+/// Flight-controller boot time before the approach starts (s).
+pub const BOOT_LEAD_S: f64 = 5.0;
+
+/// Receive time (µs since the epoch) of a frame at flight time `t`.
+pub fn receive_time_us(flight_id: u32, t: f64) -> u64 {
+    let flight_start = f64::from(flight_id) * FLIGHT_SLOT_S;
+    SIM_EPOCH_US + ((flight_start + t) * 1e6).round().max(0.0) as u64
+}
+
+/// Linear interpolation in a sampled trajectory (clamped at its ends).
+fn interpolate(samples: &[(f64, [f64; 2])], t: f64) -> [f64; 2] {
+    let Some(first) = samples.first() else { return [0.0, 0.0] };
+    if t <= first.0 {
+        return first.1;
+    }
+    let i = samples.partition_point(|(ts, _)| *ts <= t);
+    match (samples.get(i.wrapping_sub(1)), samples.get(i)) {
+        (Some(a), Some(b)) if b.0 > a.0 => {
+            let w = (t - a.0) / (b.0 - a.0);
+            [a.1[0] + w * (b.1[0] - a.1[0]), a.1[1] + w * (b.1[1] - a.1[1])]
+        }
+        (Some(a), _) => a.1,
+        _ => first.1,
+    }
+}
+
+/// Flies one plan through `link`: approach, commit, then touchdown on the true dynamics or a
+/// go-around. `noise_seed` drives sensor noise and link faults.
+pub fn fly(
+    plan: &FlightPlan,
+    telemetry: TelemetryConfig,
+    faults: crate::telemetry::Faults,
+    noise_seed: u64,
+    truth: &dyn TouchdownTruth,
+    link: &mut dyn Link,
+) -> Result<FlightReport, LinkError> {
+    let mut rng = ChaCha8Rng::seed_from_u64(noise_seed);
+    let mut encoder = TelemetryEncoder::new(telemetry, faults);
+    let dt = telemetry.attitude_period_s();
+    let t_contact = plan.contact_s();
+    let t_commit = plan.commit_s();
+    let touchdown = plan.touchdown_si();
+
+    // The truth of the actual touchdown state, and its trajectory for the on-wall telemetry.
+    let mut trajectory: Vec<(f64, [f64; 2])> = Vec::new();
+    let outcome = truth.simulate(touchdown, &mut |t, x| {
+        if t <= plan.approach.post_contact_s + 0.1 {
+            trajectory.push((t, x));
+        }
+    });
+
+    let mut report = FlightReport {
+        flight_id: plan.flight_id,
+        commanded: plan.command,
+        actual: plan.touchdown(),
+        outcome: outcome.clone(),
+        verdict: Verdict::NoGo,
+        reason: String::from("no-decision"),
+        estimated: None,
+        action: Action::Landed,
+        frames: 0,
+        dropped: 0,
+        corrupted: 0,
+        latencies_ns: Vec::new(),
+        decisions: Vec::new(),
+    };
+    let mut latest: Option<DecisionRecord> = None;
+    let mut committed: Option<Verdict> = None;
+    let mut go_around_at: Option<(f64, f64, f64)> = None; // (t, range, speed)
+    let mut frame_index: u32 = 0;
+    let on_wall_end = t_contact + plan.approach.post_contact_s.min(outcome.time_s.max(dt));
+    let mut k: u64 = 0;
+    loop {
+        let t = k as f64 * dt;
+        k += 1;
+        // Commit: act on the latest frame decision once the commit time has come.
+        if committed.is_none() && t >= t_commit {
+            let verdict = latest.map_or(Verdict::NoGo, |d| d.verdict());
+            committed = Some(verdict);
+            report.verdict = verdict;
+            if let Some(d) = latest {
+                report.reason = crate::supervisor::reason_name(d.reason).to_owned();
+                if d.state_valid == 1 {
+                    report.estimated = Some(TouchdownState {
+                        q_a_deg: d.q_a_rad * DEG_PER_RAD,
+                        q_a_dot_deg_s: d.q_a_dot_rad_s * DEG_PER_RAD,
+                    });
+                }
+            }
+            if verdict == Verdict::NoGo {
+                let range = plan.range_m(t);
+                let speed = plan.closing_speed_mps(t);
+                if range > speed * plan.approach.go_around_tau_s {
+                    go_around_at = Some((t, range, speed));
+                    report.action = Action::WentAround;
+                } else {
+                    report.action = Action::LandedDespiteNoGo;
+                }
+            }
+        }
+        let state = if let Some((tg, r0, v0)) = go_around_at {
+            if t > tg + plan.approach.go_around_s {
+                break;
+            }
+            let tau = plan.approach.go_around_tau_s;
+            let e = (-(t - tg) / tau).exp();
+            let (q, _) = plan.pitch(tg);
+            TrueState {
+                time_s: BOOT_LEAD_S + t,
+                range_m: r0 - v0 * tau * (1.0 - e),
+                closing_speed_mps: v0 * e,
+                height_m: 0.0,
+                climb_rate_mps: 2.0 * (1.0 - e),
+                q_a_rad: q * e,
+                q_a_dot_rad_s: -q / tau * e,
+                phase: FlightPhase::GoAround,
+            }
+        } else if t < t_contact {
+            let (q, v) = plan.pitch(t);
+            TrueState {
+                time_s: BOOT_LEAD_S + t,
+                range_m: plan.range_m(t).max(0.0),
+                closing_speed_mps: plan.closing_speed_mps(t),
+                height_m: 0.0,
+                climb_rate_mps: 0.0,
+                q_a_rad: q,
+                q_a_dot_rad_s: v,
+                phase: FlightPhase::Approach,
+            }
+        } else {
+            if t > on_wall_end {
+                break;
+            }
+            let x = interpolate(&trajectory, t - t_contact);
+            TrueState {
+                time_s: BOOT_LEAD_S + t,
+                range_m: 0.0,
+                closing_speed_mps: 0.0,
+                height_m: 0.0,
+                climb_rate_mps: 0.0,
+                q_a_rad: x[0],
+                q_a_dot_rad_s: x[1],
+                phase: FlightPhase::OnWall,
+            }
+        };
+        for frame in encoder.tick(&state, &mut rng) {
+            report.frames += 1;
+            match frame.fate {
+                FrameFate::Dropped => {
+                    report.dropped += 1;
+                    continue;
+                }
+                FrameFate::Corrupted => report.corrupted += 1,
+                FrameFate::Clean => {}
+            }
+            let wire = wire_frame(plan.flight_id, frame_index, &frame)?;
+            frame_index += 1;
+            for d in link.send(wire)? {
+                if d.source() == DecisionSource::Frame && d.flight_id == plan.flight_id {
+                    if d.frame_published_mono_ns > 0 {
+                        let now = crate::transport::monotonic_ns_or_zero();
+                        report.latencies_ns.push(now.saturating_sub(d.frame_published_mono_ns));
+                    }
+                    latest = Some(d);
+                    report.decisions.push(d);
+                }
+            }
+        }
+    }
+    Ok(report)
+}
+
+/// Wraps an encoded frame for the wire.
+fn wire_frame(flight_id: u32, index: u32, frame: &EncodedFrame) -> Result<TelemetryFrame, LinkError> {
+    let t_us = receive_time_us(flight_id, frame.time_s - BOOT_LEAD_S);
+    TelemetryFrame::new(t_us, flight_id, index, &frame.bytes)
+        .map_err(|e| LinkError::Transport(crate::transport::TransportError::Iceoryx {
+            what: "frame packing",
+            detail: e.to_string(),
+        }))
+}
+
+/// Deterministic per-flight seeds from a campaign seed (SplitMix64).
+pub fn flight_seed(campaign_seed: u64, flight_id: u32, stream: u64) -> u64 {
+    let mut z = campaign_seed
+        ^ (u64::from(flight_id).wrapping_mul(0x9E37_79B9_7F4A_7C15))
+        ^ stream.wrapping_mul(0xD1B5_4A32_D192_ED03);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn plan(q: f64, qd: f64, gusts: bool) -> FlightPlan {
+        let mut a = ApproachConfig::default();
+        if !gusts {
+            a.gust_pitch_deg = 0.0;
+            a.gust_speed_mps = 0.0;
+        }
+        FlightPlan::new(3, TouchdownState { q_a_deg: q, q_a_dot_deg_s: qd }, a, 11)
+    }
+
+    #[test]
+    fn without_gusts_the_touchdown_state_is_the_command() {
+        let p = plan(97.0, -30.0, false);
+        assert!((p.contact_s() - 2.0).abs() < 1e-8);
+        let td = p.touchdown();
+        assert!((td.q_a_deg - 97.0).abs() < 1e-6, "{td:?}");
+        assert!((td.q_a_dot_deg_s + 30.0).abs() < 1e-5, "{td:?}");
+        // level before the manoeuvre
+        assert_eq!(p.pitch(1.0), (0.0, 0.0));
+    }
+
+    #[test]
+    fn gusts_are_smooth_small_and_seeded() {
+        let p = plan(97.0, -30.0, true);
+        let q = plan(97.0, -30.0, true);
+        assert_eq!(p, q);
+        let td = p.touchdown();
+        // 0.3° RMS pitch gust: stay within 5σ of the command; rate within 5σ of ω_max · amp
+        assert!((td.q_a_deg - 97.0).abs() < 1.5, "{td:?}");
+        assert!((p.contact_s() - 2.0).abs() < 0.1);
+        // the pitch rate is the derivative of the pitch (central difference, 1e-6 s)
+        for t in [1.6, 1.8, 1.95, 2.05] {
+            let h = 1e-6;
+            let num = (p.pitch(t + h).0 - p.pitch(t - h).0) / (2.0 * h);
+            assert!((num - p.pitch(t).1).abs() < 1e-4, "t {t}: {num} vs {}", p.pitch(t).1);
+        }
+        // the range's derivative is minus the closing speed
+        let h = 1e-6;
+        let num = (p.range_m(1.0 + h) - p.range_m(1.0 - h)) / (2.0 * h);
+        assert!((num + p.closing_speed_mps(1.0)).abs() < 1e-5);
+    }
+
+    #[test]
+    fn interpolation_is_linear_and_clamped() {
+        let s = vec![(0.0, [0.0, 1.0]), (1.0, [2.0, 3.0])];
+        assert_eq!(interpolate(&s, 0.5), [1.0, 2.0]);
+        assert_eq!(interpolate(&s, -1.0), [0.0, 1.0]);
+        assert_eq!(interpolate(&s, 5.0), [2.0, 3.0]);
+        assert_eq!(interpolate(&[], 1.0), [0.0, 0.0]);
+    }
+
+    #[test]
+    fn flight_seeds_differ_by_flight_and_stream() {
+        let a = flight_seed(1, 0, 0);
+        assert_ne!(a, flight_seed(1, 1, 0));
+        assert_ne!(a, flight_seed(1, 0, 1));
+        assert_ne!(a, flight_seed(2, 0, 0));
+        assert_eq!(a, flight_seed(1, 0, 0));
+    }
+
+    #[test]
+    fn approach_config_is_validated() {
+        assert!(ApproachConfig::default().validate().is_ok());
+        let bad = ApproachConfig { manoeuvre_s: 2.5, ..ApproachConfig::default() };
+        assert!(bad.validate().is_err());
+        let bad = ApproachConfig { closing_speed_mps: -1.0, ..ApproachConfig::default() };
+        assert!(bad.validate().is_err());
+    }
+}
