@@ -1,7 +1,69 @@
 //! perch-firmware: the flight-side touchdown supervisor.
 //!
 //! `#![no_std]`, no `alloc`: it turns MAVLink telemetry into the touchdown state and decides
-//! GO / NO-GO against the certified funnel. It must never issue GO on untrusted data.
+//! GO / NO-GO against the certified funnel. It must never issue GO on untrusted data, never
+//! allocate, never panic, and never read a clock (time is always injected as `now_us`).
+//!
+//! # API summary (for SITL / HIL / replay hosts)
+//!
+//! ```text
+//! let mut sup = Supervisor::new(SupervisorConfig::default(), artifact_bytes); // never fails
+//! sup.funnel_error()                  // Some(&FunnelError) if the artifact was refused
+//!                                     //   (then every decision is NO-GO NoValidFunnel)
+//! sup.push_bytes(&chunk, now_us)      // raw MAVLink v2 bytes, any chunking -> Option<Decision>
+//! sup.push_bytes_with(&chunk, now_us, |d: Decision| ..)   // every decision, in order
+//! sup.step(Input::Attitude{..} | Input::Landed(..) | .. | Input::Tick, now_us) -> Option<Decision>
+//! sup.verdict()                       // Verdict::Go only while a GO contact verdict is latched
+//! sup.phase()                         // Phase::{NoData, Approach, Contact}
+//! sup.latched()                       // Option<&Decision>: the contact verdict
+//! sup.counters()                      // Counters { decoder: DecoderCounters { frames_ok, bad_crc,
+//!                                     //   unknown_id, unsupported_flags, garbage_bytes },
+//!                                     //   ignored, malformed, foreign_system, attitude_rejected,
+//!                                     //   decisions }
+//! decision.write_mavlink(header, time_boot_ms, target_sys, target_comp, &mut buf) -> Result<usize, _>
+//! ```
+//!
+//! A [`Decision`] (`Copy`, no heap) carries: `time_us`, `kind` (`EarlyGoAround` before
+//! contact, `ContactVerdict` at wall contact), `verdict` (`Go` / `NoGo`), `reason`
+//! ([`Reason`]: `InsideFunnel`, `OutsideLevel`, `Barrier{index, constraint}`,
+//! `PredictedOutsideLevel`, `PredictedBarrier{..}`, `StaleAttitude`, `StaleHeartbeat`,
+//! `InvalidData`, `AttitudeOutOfPlane`, `InvalidTiming`, `NoValidFunnel`, `InvalidConfig`;
+//! `reason.code()` is a stable number), `state` ([`StateBox`]: q_A, q̇_A centre and radius,
+//! SI), `v` (V at the centre), `v_upper` (sup of V over the box), `level`, `margins` (barrier
+//! values at the centre), `margins_lower` (inf over the box), `n_barriers`. Fields not
+//! evaluated are NaN.
+//!
+//! Decisions are emitted on events only: at most one early go-around per approach (while
+//! landed_state is LANDING) and one contact verdict per contact (first ON_GROUND after being
+//! airborne; latched until airborne again). No decision means NO-GO. Call `push_bytes` (or
+//! `step(Input::Tick, now)`) periodically even without data so that staleness is noticed.
+//!
+//! MAVLink encoding of a decision (see [`decision`]): early NO-GO = `COMMAND_LONG`
+//! `MAV_CMD_DO_GO_AROUND`; every decision = `NAMED_VALUE_INT "PERCH_VRD"` (+1 GO, −code
+//! NO-GO) and `NAMED_VALUE_FLOAT "PERCH_V"` (sup V over the box).
+//!
+//! Modules: [`decoder`] (frame boundaries, CRC, counters), [`attitude`] (quaternion → q_A,
+//! q̇_A), [`supervisor`] (the state machine), [`decision`] (record and encoding).
 #![no_std]
 #![forbid(unsafe_code)]
 #![deny(missing_docs)]
+#![cfg_attr(
+    not(test),
+    deny(clippy::unwrap_used, clippy::expect_used, clippy::panic, clippy::indexing_slicing)
+)]
+
+pub mod attitude;
+pub mod decision;
+pub mod decoder;
+pub mod supervisor;
+#[cfg(test)]
+mod test_frames;
+
+pub use decision::{Decision, DecisionKind, Reason, StateBox, Verdict};
+pub use decoder::{DecoderCounters, FrameDecoder};
+pub use supervisor::{Counters, Input, LandedState, Phase, Supervisor, SupervisorConfig};
+/// The mavlink crate as this firmware builds it (embedded + dialect-common), for hosts that
+/// build frames.
+pub use mavlink;
+/// The shared crate (funnel artifact types), re-exported for hosts.
+pub use perch_shared;

@@ -1,0 +1,269 @@
+//! The decision record and its MAVLink encoding.
+//!
+//! A [`Decision`] is what the supervisor says and why: time, kind (early go-around or contact
+//! verdict), verdict, reason, the touchdown state box it judged, V and every barrier margin.
+//! It is `Copy` and heap-free, so SITL/HIL can publish it as it is.
+//!
+//! MAVLink encoding (common dialect, documented choice):
+//! - an early NO-GO is a `COMMAND_LONG` with `MAV_CMD_DO_GO_AROUND` (param1 = 0: the
+//!   autopilot's default go-around altitude) addressed to the configured autopilot, followed by
+//!   the verdict message below;
+//! - every decision is a `NAMED_VALUE_INT` named [`VERDICT_NAME`] (`"PERCH_VRD"`) whose value
+//!   is `+1` for GO and `−code` for NO-GO, `code` = [`Reason::code`] (stable numbers, ≥ 1);
+//! - plus a `NAMED_VALUE_FLOAT` named [`V_NAME`] (`"PERCH_V"`) with the upper bound of V over
+//!   the judged box (NaN when none was evaluated).
+//!
+//! Never panics: encoding writes into a caller buffer and reports a short buffer as an error.
+
+use core::fmt;
+
+use mavlink::dialects::common::{COMMAND_LONG_DATA, MavCmd, MavMessage, NAMED_VALUE_FLOAT_DATA, NAMED_VALUE_INT_DATA};
+use mavlink::{MAVLinkV2MessageRaw, MavHeader};
+use perch_shared::funnel::{Constraint, MAX_BARRIERS};
+
+/// `NAMED_VALUE_INT` name carrying the verdict.
+pub const VERDICT_NAME: &str = "PERCH_VRD";
+/// `NAMED_VALUE_FLOAT` name carrying the upper bound of V.
+pub const V_NAME: &str = "PERCH_V";
+/// Largest number of MAVLink frames one decision encodes to.
+pub const MAX_DECISION_FRAMES: usize = 3;
+/// Largest encoding of one decision, bytes (3 unsigned frames of at most 280 bytes).
+pub const MAX_DECISION_BYTES: usize = MAX_DECISION_FRAMES * 280;
+
+/// GO or NO-GO.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Verdict {
+    /// The touchdown is inside the certified funnel, robustly, on trusted data.
+    Go,
+    /// Anything else.
+    NoGo,
+}
+
+/// Which decision this is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DecisionKind {
+    /// Before contact: command a go-around (always NO-GO).
+    EarlyGoAround,
+    /// At wall contact (landed_state ON_GROUND): the latched verdict.
+    ContactVerdict,
+}
+
+/// Why the decision is what it is. Every NO-GO has exactly one reason.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Reason {
+    /// GO: the whole measured box is inside (sup V ≤ level, inf B_i ≥ 0).
+    InsideFunnel,
+    /// The box reaches beyond the certified level of V.
+    OutsideLevel,
+    /// The box crosses a barrier.
+    Barrier {
+        /// Barrier index in the artifact.
+        index: u8,
+        /// The constraint it stands for.
+        constraint: Constraint,
+    },
+    /// Before contact: the predicted touchdown box goes beyond the level of V.
+    PredictedOutsideLevel,
+    /// Before contact: the predicted touchdown box crosses a barrier.
+    PredictedBarrier {
+        /// Barrier index in the artifact.
+        index: u8,
+        /// The constraint it stands for.
+        constraint: Constraint,
+    },
+    /// No trusted attitude within the staleness bound (or none at all).
+    StaleAttitude,
+    /// No HEARTBEAT within the staleness bound (or none at all).
+    StaleHeartbeat,
+    /// The latest attitude sample was not finite, not a unit quaternion, or had implausible
+    /// rates; or the box could not be bounded.
+    InvalidData,
+    /// The latest attitude had the nose out of the wall-normal vertical plane.
+    AttitudeOutOfPlane,
+    /// The injected time went backwards: timing cannot be trusted.
+    InvalidTiming,
+    /// The funnel artifact was refused at boot (see `Supervisor::funnel_error`).
+    NoValidFunnel,
+    /// The supervisor configuration was refused at boot.
+    InvalidConfig,
+}
+
+impl Reason {
+    /// Stable numeric code (GO reason 0; NO-GO reasons ≥ 1; barrier reasons add the index).
+    pub fn code(&self) -> i32 {
+        match self {
+            Self::InsideFunnel => 0,
+            Self::OutsideLevel => 1,
+            Self::Barrier { index, .. } => 10 + i32::from(*index),
+            Self::PredictedOutsideLevel => 2,
+            Self::PredictedBarrier { index, .. } => 20 + i32::from(*index),
+            Self::StaleAttitude => 3,
+            Self::StaleHeartbeat => 4,
+            Self::InvalidData => 5,
+            Self::AttitudeOutOfPlane => 6,
+            Self::InvalidTiming => 7,
+            Self::NoValidFunnel => 8,
+            Self::InvalidConfig => 9,
+        }
+    }
+}
+
+impl fmt::Display for Reason {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::InsideFunnel => f.write_str("inside the certified funnel"),
+            Self::OutsideLevel => f.write_str("outside the V level"),
+            Self::Barrier { index, constraint } => write!(f, "barrier {index} ({constraint:?}) violated"),
+            Self::PredictedOutsideLevel => f.write_str("predicted touchdown outside the V level"),
+            Self::PredictedBarrier { index, constraint } => {
+                write!(f, "predicted touchdown violates barrier {index} ({constraint:?})")
+            }
+            Self::StaleAttitude => f.write_str("stale telemetry: no attitude within the bound"),
+            Self::StaleHeartbeat => f.write_str("stale telemetry: no heartbeat within the bound"),
+            Self::InvalidData => f.write_str("invalid or non-finite data"),
+            Self::AttitudeOutOfPlane => f.write_str("attitude out of the wall-normal plane"),
+            Self::InvalidTiming => f.write_str("time went backwards"),
+            Self::NoValidFunnel => f.write_str("no valid funnel"),
+            Self::InvalidConfig => f.write_str("invalid supervisor configuration"),
+        }
+    }
+}
+
+/// The touchdown state box judged: centre ± radius (SI).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StateBox {
+    /// Centre q_A (rad).
+    pub q_a_rad: f64,
+    /// Centre q̇_A (rad/s).
+    pub q_a_dot_rad_s: f64,
+    /// Half-width in q_A (rad).
+    pub q_a_radius_rad: f64,
+    /// Half-width in q̇_A (rad/s).
+    pub q_a_dot_radius_rad_s: f64,
+}
+
+impl StateBox {
+    /// A box of NaN: no state was available.
+    pub const UNKNOWN: Self =
+        Self { q_a_rad: f64::NAN, q_a_dot_rad_s: f64::NAN, q_a_radius_rad: f64::NAN, q_a_dot_radius_rad_s: f64::NAN };
+}
+
+/// One supervisor decision (see module docs).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Decision {
+    /// Injected time of the decision (µs).
+    pub time_us: u64,
+    /// Early go-around or contact verdict.
+    pub kind: DecisionKind,
+    /// GO / NO-GO.
+    pub verdict: Verdict,
+    /// Why.
+    pub reason: Reason,
+    /// The state box judged ([`StateBox::UNKNOWN`] if none).
+    pub state: StateBox,
+    /// V at the box centre (NaN if not evaluated).
+    pub v: f64,
+    /// Upper bound of V over the box (NaN if not evaluated).
+    pub v_upper: f64,
+    /// The certified level (NaN without a funnel).
+    pub level: f64,
+    /// Barrier values at the box centre (first `n_barriers` valid; NaN if not evaluated).
+    pub margins: [f64; MAX_BARRIERS],
+    /// Lower bounds of the barriers over the box (first `n_barriers` valid).
+    pub margins_lower: [f64; MAX_BARRIERS],
+    /// Number of barriers in the funnel.
+    pub n_barriers: u8,
+}
+
+/// The decision could not be encoded.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EncodeError {
+    /// The output buffer is shorter than needed.
+    BufferTooSmall {
+        /// Bytes needed.
+        needed: usize,
+    },
+}
+
+impl fmt::Display for EncodeError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::BufferTooSmall { needed } => write!(f, "decision encoding needs {needed} bytes"),
+        }
+    }
+}
+
+fn name<const N: usize>(s: &str) -> mavlink::types::CharArray<N> {
+    mavlink::types::CharArray::from(s)
+}
+
+impl Decision {
+    /// The NAMED_VALUE_INT verdict value: +1 for GO, −code for NO-GO.
+    pub fn verdict_value(&self) -> i32 {
+        match self.verdict {
+            Verdict::Go => 1,
+            Verdict::NoGo => -self.reason.code().max(1),
+        }
+    }
+
+    /// The MAVLink messages of this decision, in sending order (see module docs).
+    pub fn to_mavlink(&self, time_boot_ms: u32, target_system: u8, target_component: u8) -> heapless::Vec<MavMessage, MAX_DECISION_FRAMES> {
+        let mut out = heapless::Vec::new();
+        if self.kind == DecisionKind::EarlyGoAround {
+            let _ = out.push(MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+                param1: 0.0,
+                param2: 0.0,
+                param3: 0.0,
+                param4: 0.0,
+                param5: 0.0,
+                param6: 0.0,
+                param7: 0.0,
+                command: MavCmd::MAV_CMD_DO_GO_AROUND,
+                target_system,
+                target_component,
+                confirmation: 0,
+            }));
+        }
+        let _ = out.push(MavMessage::NAMED_VALUE_INT(NAMED_VALUE_INT_DATA {
+            time_boot_ms,
+            value: self.verdict_value(),
+            name: name(VERDICT_NAME),
+        }));
+        let _ = out.push(MavMessage::NAMED_VALUE_FLOAT(NAMED_VALUE_FLOAT_DATA {
+            time_boot_ms,
+            value: self.v_upper as f32,
+            name: name(V_NAME),
+        }));
+        out
+    }
+
+    /// Write the MAVLink v2 frames of this decision into `buf` (sequence numbers from
+    /// `header.sequence` on); returns the bytes written.
+    pub fn write_mavlink(
+        &self,
+        header: MavHeader,
+        time_boot_ms: u32,
+        target_system: u8,
+        target_component: u8,
+        buf: &mut [u8],
+    ) -> Result<usize, EncodeError> {
+        let mut at = 0usize;
+        let mut h = header;
+        // Only 8-bit system ids are standard MAVLink; the crate would otherwise set a
+        // non-standard flag.
+        h.system_id &= 0xff;
+        for msg in self.to_mavlink(time_boot_ms, target_system, target_component) {
+            let mut raw = MAVLinkV2MessageRaw::new();
+            raw.serialize_message(h, &msg);
+            let bytes = raw.raw_bytes();
+            let end = at + bytes.len();
+            let Some(dst) = buf.get_mut(at..end) else {
+                return Err(EncodeError::BufferTooSmall { needed: end });
+            };
+            dst.copy_from_slice(bytes);
+            at = end;
+            h.sequence = h.sequence.wrapping_add(1);
+        }
+        Ok(at)
+    }
+}

@@ -1,0 +1,704 @@
+//! The touchdown supervisor: a pure state machine from telemetry (and injected time) to
+//! decisions.
+//!
+//! Phases: [`Phase::NoData`] (no attitude yet) → [`Phase::Approach`] → [`Phase::Contact`]
+//! (verdict latched until the aircraft is airborne again). Inputs are decoded MAVLink messages
+//! ([`Input`]) or raw bytes ([`Supervisor::push_bytes`]); time is always an argument, there is
+//! no clock inside, so tests, SITL, HIL and log replay drive the identical code.
+//!
+//! Rules (each NO-GO names its [`Reason`]):
+//! - **Contact verdict** on the first `EXTENDED_SYS_STATE.landed_state = ON_GROUND` after the
+//!   aircraft was seen airborne (IN_AIR, TAKEOFF or LANDING): GO iff the funnel and
+//!   configuration are valid, time never went backwards, a HEARTBEAT and a *trusted* attitude
+//!   (the latest sample, not an older good one) are fresh, and the whole uncertainty box of the
+//!   measured touchdown state — the configured ±δ, propagated over the sample's age with the
+//!   configured pitch-acceleration bound — is inside the funnel by interval bounds.
+//! - **Early NO-GO** (go-around), at most once per approach, while landed_state is LANDING:
+//!   no valid funnel/config, timing fault, stale heartbeat or attitude (measured from the
+//!   later of the last sample and the start of LANDING), an untrusted latest attitude, or a
+//!   predicted touchdown box (from time-to-contact = range ÷ closing speed, with their
+//!   uncertainty, once the whole time-to-contact interval is within the prediction horizon)
+//!   that is not inside the funnel. No prediction is made when range or closing speed is
+//!   missing, stale or implausible; the contact verdict still gates.
+//! - No decision at all means NO-GO: [`Supervisor::verdict`] is [`Verdict::Go`] only while a
+//!   GO contact verdict is latched.
+//!
+//! Never allocates, never panics, never issues GO from data it could not check.
+
+use core::fmt;
+
+use mavlink::dialects::common::{MavLandedState, MavMessage, MavSensorOrientation};
+use perch_shared::funnel::{BoxEvaluation, Funnel, FunnelError, MAX_BARRIERS, Membership};
+use perch_shared::interval::Interval;
+
+use crate::attitude::{AttitudeError, AttitudeLimits, TouchdownState, touchdown_state};
+use crate::decision::{Decision, DecisionKind, Reason, StateBox, Verdict};
+use crate::decoder::{DecoderCounters, FrameDecoder, RawFrame};
+
+/// Supervisor configuration (SI units; every field documented with its default).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SupervisorConfig {
+    /// NED heading of the wall's inward normal (the direction flown into the wall), rad.
+    /// Default 0 (north).
+    pub wall_heading_rad: f64,
+    /// Attitude older than this is stale, µs. Default 30 000 (3 samples at 100 Hz).
+    pub attitude_stale_us: u64,
+    /// HEARTBEAT older than this is stale, µs. Default 3 500 000 (HEARTBEAT is 1 Hz).
+    pub heartbeat_stale_us: u64,
+    /// Range and velocity older than this are not used for prediction, µs. Default 200 000.
+    pub prediction_stale_us: u64,
+    /// Half-width of the q_A uncertainty of one attitude sample, rad. Default 1°.
+    pub q_a_uncertainty_rad: f64,
+    /// Half-width of the q̇_A uncertainty of one sample, rad/s. Default 3°/s.
+    pub q_a_dot_uncertainty_rad_s: f64,
+    /// Bound on |q̈_A| used to propagate a sample over its age and over the time to contact,
+    /// rad/s². Default 5.
+    pub pitch_accel_bound_rad_s2: f64,
+    /// Predict only when the whole time-to-contact interval is at most this, s. Default 0.15;
+    /// 0 disables prediction.
+    pub prediction_horizon_s: f64,
+    /// Half-width of the forward range uncertainty, m. Default 0.02.
+    pub range_uncertainty_m: f64,
+    /// Half-width of the closing speed uncertainty, m/s. Default 0.3.
+    pub closing_speed_uncertainty_mps: f64,
+    /// Below this closing speed no prediction is made, m/s. Default 0.5.
+    pub min_closing_speed_mps: f64,
+    /// Largest angle of the nose out of the wall-normal vertical plane, rad. Default 30°.
+    pub max_out_of_plane_rad: f64,
+    /// Allowed deviation of the quaternion norm from 1. Default 0.01.
+    pub quaternion_norm_tolerance: f64,
+    /// Largest plausible body rate, rad/s. Default 35 (2000°/s gyro range).
+    pub max_body_rate_rad_s: f64,
+    /// Accept telemetry only from this MAVLink system id (None: any). Default None.
+    pub source_system: Option<u8>,
+}
+
+const DEG: f64 = core::f64::consts::PI / 180.0;
+
+impl Default for SupervisorConfig {
+    fn default() -> Self {
+        Self {
+            wall_heading_rad: 0.0,
+            attitude_stale_us: 30_000,
+            heartbeat_stale_us: 3_500_000,
+            prediction_stale_us: 200_000,
+            q_a_uncertainty_rad: 1.0 * DEG,
+            q_a_dot_uncertainty_rad_s: 3.0 * DEG,
+            pitch_accel_bound_rad_s2: 5.0,
+            prediction_horizon_s: 0.15,
+            range_uncertainty_m: 0.02,
+            closing_speed_uncertainty_mps: 0.3,
+            min_closing_speed_mps: 0.5,
+            max_out_of_plane_rad: 30.0 * DEG,
+            quaternion_norm_tolerance: 0.01,
+            max_body_rate_rad_s: 35.0,
+            source_system: None,
+        }
+    }
+}
+
+/// A configuration field that is out of range.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ConfigError {
+    /// The field name.
+    pub field: &'static str,
+}
+
+impl fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "supervisor configuration field {} is out of range", self.field)
+    }
+}
+
+fn nonneg(v: f64) -> bool {
+    v.is_finite() && v >= 0.0
+}
+
+impl SupervisorConfig {
+    /// Check every field (finite, non-negative where a bound, sensible ranges).
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let checks: [(&'static str, bool); 14] = [
+            ("wall_heading_rad", self.wall_heading_rad.is_finite()),
+            ("attitude_stale_us", self.attitude_stale_us > 0),
+            ("heartbeat_stale_us", self.heartbeat_stale_us > 0),
+            ("prediction_stale_us", self.prediction_stale_us > 0),
+            ("q_a_uncertainty_rad", nonneg(self.q_a_uncertainty_rad)),
+            ("q_a_dot_uncertainty_rad_s", nonneg(self.q_a_dot_uncertainty_rad_s)),
+            ("pitch_accel_bound_rad_s2", nonneg(self.pitch_accel_bound_rad_s2)),
+            ("prediction_horizon_s", nonneg(self.prediction_horizon_s)),
+            ("range_uncertainty_m", nonneg(self.range_uncertainty_m)),
+            ("closing_speed_uncertainty_mps", nonneg(self.closing_speed_uncertainty_mps)),
+            ("min_closing_speed_mps", self.min_closing_speed_mps.is_finite() && self.min_closing_speed_mps > 0.0),
+            (
+                "max_out_of_plane_rad",
+                self.max_out_of_plane_rad.is_finite()
+                    && self.max_out_of_plane_rad >= 0.0
+                    && self.max_out_of_plane_rad < 90.0 * DEG,
+            ),
+            (
+                "quaternion_norm_tolerance",
+                self.quaternion_norm_tolerance.is_finite()
+                    && self.quaternion_norm_tolerance >= 0.0
+                    && self.quaternion_norm_tolerance < 0.5,
+            ),
+            ("max_body_rate_rad_s", self.max_body_rate_rad_s.is_finite() && self.max_body_rate_rad_s > 0.0),
+        ];
+        match checks.iter().find(|(_, ok)| !ok) {
+            Some((field, _)) => Err(ConfigError { field }),
+            None => Ok(()),
+        }
+    }
+
+    fn limits(&self) -> AttitudeLimits {
+        AttitudeLimits {
+            quaternion_norm_tolerance: self.quaternion_norm_tolerance,
+            max_body_rate_rad_s: self.max_body_rate_rad_s,
+            max_out_of_plane_rad: self.max_out_of_plane_rad,
+        }
+    }
+}
+
+/// `EXTENDED_SYS_STATE.landed_state`, as the supervisor uses it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LandedState {
+    /// MAV_LANDED_STATE_UNDEFINED.
+    Undefined,
+    /// MAV_LANDED_STATE_ON_GROUND: from the instant of wall contact.
+    OnGround,
+    /// MAV_LANDED_STATE_IN_AIR.
+    InAir,
+    /// MAV_LANDED_STATE_TAKEOFF.
+    Takeoff,
+    /// MAV_LANDED_STATE_LANDING: final approach.
+    Landing,
+}
+
+impl LandedState {
+    fn airborne(self) -> bool {
+        matches!(self, Self::InAir | Self::Takeoff | Self::Landing)
+    }
+}
+
+impl From<MavLandedState> for LandedState {
+    fn from(s: MavLandedState) -> Self {
+        match s {
+            MavLandedState::MAV_LANDED_STATE_ON_GROUND => Self::OnGround,
+            MavLandedState::MAV_LANDED_STATE_IN_AIR => Self::InAir,
+            MavLandedState::MAV_LANDED_STATE_TAKEOFF => Self::Takeoff,
+            MavLandedState::MAV_LANDED_STATE_LANDING => Self::Landing,
+            MavLandedState::MAV_LANDED_STATE_UNDEFINED => Self::Undefined,
+        }
+    }
+}
+
+/// One decoded telemetry input (the fields of the MAVLink messages the supervisor uses).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Input {
+    /// ATTITUDE_QUATERNION: `[q1, q2, q3, q4]` = `[w, x, y, z]` (body FRD → NED) and body
+    /// rates `[rollspeed, pitchspeed, yawspeed]` (rad/s).
+    Attitude {
+        /// Quaternion `[w, x, y, z]`.
+        quaternion: [f32; 4],
+        /// Body rates `[p, q, r]`, rad/s.
+        body_rates_rad_s: [f32; 3],
+    },
+    /// EXTENDED_SYS_STATE.landed_state.
+    Landed(LandedState),
+    /// DISTANCE_SENSOR (forward-facing, orientation ROTATION_NONE), centimetres.
+    Range {
+        /// current_distance, cm.
+        current_cm: u16,
+        /// min_distance, cm.
+        min_cm: u16,
+        /// max_distance, cm.
+        max_cm: u16,
+    },
+    /// LOCAL_POSITION_NED velocity, m/s.
+    Velocity {
+        /// vx (north), m/s.
+        north_mps: f32,
+        /// vy (east), m/s.
+        east_mps: f32,
+        /// vz (down), m/s.
+        down_mps: f32,
+    },
+    /// HEARTBEAT.
+    Heartbeat,
+    /// No message: only time passed (lets staleness be noticed).
+    Tick,
+}
+
+/// Supervisor phase.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Phase {
+    /// No attitude received yet.
+    NoData,
+    /// Attitude flowing, no contact yet.
+    Approach,
+    /// Contact happened; the verdict is latched until airborne again.
+    Contact,
+}
+
+/// Counters of what the supervisor received and refused, since boot.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Counters {
+    /// Frame decoder counters (ok, bad CRC, unknown id, unsupported flags, garbage bytes).
+    pub decoder: DecoderCounters,
+    /// Valid frames of messages the supervisor does not use (or DISTANCE_SENSOR not facing
+    /// forward).
+    pub ignored: u32,
+    /// Valid-CRC frames whose payload did not parse (e.g. an invalid enum value).
+    pub malformed: u32,
+    /// Frames from a system other than `source_system`.
+    pub foreign_system: u32,
+    /// Attitude samples refused as untrustworthy.
+    pub attitude_rejected: u32,
+    /// Decisions emitted.
+    pub decisions: u32,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct AttitudeSample {
+    time_us: u64,
+    state: Result<TouchdownState, AttitudeError>,
+}
+
+/// The touchdown supervisor (see module docs).
+#[derive(Debug, Clone)]
+pub struct Supervisor {
+    config: SupervisorConfig,
+    config_error: Option<ConfigError>,
+    funnel: Result<Funnel, FunnelError>,
+    decoder: FrameDecoder,
+    counters: Counters,
+    phase: Phase,
+    last_now_us: Option<u64>,
+    timing_fault: bool,
+    heartbeat_us: Option<u64>,
+    attitude: Option<AttitudeSample>,
+    range: Option<(u64, f64)>,
+    closing_speed: Option<(u64, f64)>,
+    landed: Option<LandedState>,
+    landing_since_us: Option<u64>,
+    airborne_seen: bool,
+    early_issued: bool,
+    latched: Option<Decision>,
+}
+
+impl Supervisor {
+    /// A supervisor for `config` and the binary funnel artifact `artifact` (e.g.
+    /// `include_bytes!` of a built-in artifact, or a slice supplied at boot). Never fails: a
+    /// refused artifact or configuration leaves it in a permanent NO-GO naming the reason
+    /// ([`Supervisor::funnel_error`], [`Supervisor::config_error`]).
+    pub fn new(config: SupervisorConfig, artifact: &[u8]) -> Self {
+        Self::with_funnel(config, Funnel::decode(artifact))
+    }
+
+    /// As [`Supervisor::new`] with an already loaded funnel (or the error loading it).
+    pub fn with_funnel(config: SupervisorConfig, funnel: Result<Funnel, FunnelError>) -> Self {
+        Self {
+            config_error: config.validate().err(),
+            config,
+            funnel,
+            decoder: FrameDecoder::new(),
+            counters: Counters::default(),
+            phase: Phase::NoData,
+            last_now_us: None,
+            timing_fault: false,
+            heartbeat_us: None,
+            attitude: None,
+            range: None,
+            closing_speed: None,
+            landed: None,
+            landing_since_us: None,
+            airborne_seen: false,
+            early_issued: false,
+            latched: None,
+        }
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &SupervisorConfig {
+        &self.config
+    }
+
+    /// The funnel, if the artifact was accepted.
+    pub fn funnel(&self) -> Option<&Funnel> {
+        self.funnel.as_ref().ok()
+    }
+
+    /// Why the artifact was refused, if it was.
+    pub fn funnel_error(&self) -> Option<&FunnelError> {
+        self.funnel.as_ref().err()
+    }
+
+    /// Why the configuration was refused, if it was.
+    pub fn config_error(&self) -> Option<ConfigError> {
+        self.config_error
+    }
+
+    /// Current phase.
+    pub fn phase(&self) -> Phase {
+        self.phase
+    }
+
+    /// The latched contact verdict, if contact happened.
+    pub fn latched(&self) -> Option<&Decision> {
+        self.latched.as_ref()
+    }
+
+    /// GO only while a GO contact verdict is latched; NO-GO otherwise (including "no
+    /// decision yet").
+    pub fn verdict(&self) -> Verdict {
+        match &self.latched {
+            Some(d) if d.verdict == Verdict::Go => Verdict::Go,
+            _ => Verdict::NoGo,
+        }
+    }
+
+    /// Counters since boot (decoder counters included).
+    pub fn counters(&self) -> Counters {
+        let mut c = self.counters;
+        c.decoder = self.decoder.counters();
+        c
+    }
+
+    /// The measured touchdown state of the latest attitude sample, if it was trusted.
+    pub fn touchdown_state(&self) -> Option<TouchdownState> {
+        self.attitude.and_then(|a| a.state.ok())
+    }
+
+    /// Feed raw bytes (any chunking) received at `now_us`; `emit` receives every decision in
+    /// order. Staleness is checked after the chunk is processed.
+    pub fn push_bytes_with(&mut self, bytes: &[u8], now_us: u64, mut emit: impl FnMut(Decision)) {
+        let mut decoder = core::mem::take(&mut self.decoder);
+        decoder.push(bytes, |frame| {
+            if let Some(d) = self.handle_frame(&frame, now_us) {
+                emit(d);
+            }
+        });
+        self.decoder = decoder;
+        if let Some(d) = self.step(Input::Tick, now_us) {
+            emit(d);
+        }
+    }
+
+    /// Feed raw bytes received at `now_us`; returns the last decision they caused (a chunk
+    /// normally causes at most one; use [`Supervisor::push_bytes_with`] to see all).
+    pub fn push_bytes(&mut self, bytes: &[u8], now_us: u64) -> Option<Decision> {
+        let mut last = None;
+        self.push_bytes_with(bytes, now_us, |d| last = Some(d));
+        last
+    }
+
+    /// Map one CRC-valid frame to an input and step.
+    fn handle_frame(&mut self, frame: &RawFrame<'_>, now_us: u64) -> Option<Decision> {
+        if let Some(sys) = self.config.source_system {
+            if frame.system_id != sys {
+                self.counters.foreign_system = self.counters.foreign_system.saturating_add(1);
+                return None;
+            }
+        }
+        let input = match frame.parse() {
+            Ok(msg) => input_from_message(&msg),
+            Err(_) => {
+                self.counters.malformed = self.counters.malformed.saturating_add(1);
+                return None;
+            }
+        };
+        match input {
+            Some(i) => self.step(i, now_us),
+            None => {
+                self.counters.ignored = self.counters.ignored.saturating_add(1);
+                None
+            }
+        }
+    }
+
+    /// One input at `now_us`: update the state and return a decision if one is due.
+    pub fn step(&mut self, input: Input, now_us: u64) -> Option<Decision> {
+        if let Some(last) = self.last_now_us {
+            if now_us < last {
+                self.timing_fault = true;
+            }
+        }
+        self.last_now_us = Some(self.last_now_us.map_or(now_us, |l| l.max(now_us)));
+        let mut contact = false;
+        let mut new_attitude = false;
+        match input {
+            Input::Attitude { quaternion, body_rates_rad_s } => {
+                let q = quaternion.map(f64::from);
+                let w = body_rates_rad_s.map(f64::from);
+                let state = touchdown_state(q, w, self.config.wall_heading_rad, &self.config.limits());
+                if state.is_err() {
+                    self.counters.attitude_rejected = self.counters.attitude_rejected.saturating_add(1);
+                }
+                self.attitude = Some(AttitudeSample { time_us: now_us, state });
+                if self.phase == Phase::NoData {
+                    self.phase = Phase::Approach;
+                }
+                new_attitude = true;
+            }
+            Input::Landed(s) => {
+                let previous = self.landed;
+                self.landed = Some(s);
+                if s == LandedState::Landing && previous != Some(LandedState::Landing) {
+                    self.landing_since_us = Some(now_us);
+                }
+                if s != LandedState::Landing {
+                    self.landing_since_us = None;
+                }
+                if s.airborne() {
+                    if self.phase == Phase::Contact {
+                        // Airborne again: a new approach, new verdict at the next contact.
+                        self.phase = if self.attitude.is_some() { Phase::Approach } else { Phase::NoData };
+                        self.latched = None;
+                        self.early_issued = false;
+                    }
+                    self.airborne_seen = true;
+                } else if s == LandedState::OnGround && self.airborne_seen && self.phase != Phase::Contact {
+                    contact = true;
+                }
+            }
+            Input::Range { current_cm, min_cm, max_cm } => {
+                let valid = current_cm > 0 && current_cm >= min_cm && (max_cm == 0 || current_cm <= max_cm);
+                self.range = valid.then_some((now_us, f64::from(current_cm) / 100.0));
+            }
+            Input::Velocity { north_mps, east_mps, down_mps } => {
+                let (n, e) = (f64::from(north_mps), f64::from(east_mps));
+                let valid = n.is_finite() && e.is_finite() && down_mps.is_finite();
+                let heading = self.config.wall_heading_rad;
+                self.closing_speed =
+                    valid.then(|| (now_us, n * libm::cos(heading) + e * libm::sin(heading)));
+            }
+            Input::Heartbeat => self.heartbeat_us = Some(now_us),
+            Input::Tick => {}
+        }
+        let decision = if contact {
+            let d = self.contact_verdict(now_us);
+            self.phase = Phase::Contact;
+            self.latched = Some(d);
+            Some(d)
+        } else if self.phase != Phase::Contact && self.landed == Some(LandedState::Landing) && !self.early_issued {
+            let d = self.early_check(now_us, new_attitude);
+            if d.is_some() {
+                self.early_issued = true;
+            }
+            d
+        } else {
+            None
+        };
+        if decision.is_some() {
+            self.counters.decisions = self.counters.decisions.saturating_add(1);
+        }
+        decision
+    }
+
+    fn age_us(&self, since: u64, now_us: u64) -> u64 {
+        now_us.saturating_sub(since)
+    }
+
+    /// The reason a precondition fails (funnel, config, timing, heartbeat, attitude), or the
+    /// trusted sample. `grace_from` is when waiting started (start of LANDING), if any.
+    fn preconditions(&self, now_us: u64, grace_from: Option<u64>) -> Result<(&Funnel, AttitudeSample, TouchdownState), Reason> {
+        if self.config_error.is_some() {
+            return Err(Reason::InvalidConfig);
+        }
+        let Ok(funnel) = &self.funnel else { return Err(Reason::NoValidFunnel) };
+        if self.timing_fault {
+            return Err(Reason::InvalidTiming);
+        }
+        let stale = |t: Option<u64>, bound: u64| {
+            let since = match (t, grace_from) {
+                (Some(a), Some(g)) => a.max(g),
+                (Some(a), None) => a,
+                (None, Some(g)) => g,
+                (None, None) => return true,
+            };
+            self.age_us(since, now_us) > bound
+        };
+        if stale(self.heartbeat_us, self.config.heartbeat_stale_us) {
+            return Err(Reason::StaleHeartbeat);
+        }
+        let attitude_time = self.attitude.map(|a| a.time_us);
+        if stale(attitude_time, self.config.attitude_stale_us) {
+            return Err(Reason::StaleAttitude);
+        }
+        let Some(sample) = self.attitude else {
+            // Within the grace period of LANDING with no sample yet: nothing to judge, but
+            // not (yet) stale; the caller treats this as "no decision".
+            return Err(Reason::StaleAttitude);
+        };
+        match sample.state {
+            Ok(s) => Ok((funnel, sample, s)),
+            Err(AttitudeError::OutOfPlane) => Err(Reason::AttitudeOutOfPlane),
+            Err(_) => Err(Reason::InvalidData),
+        }
+    }
+
+    fn contact_verdict(&self, now_us: u64) -> Decision {
+        let (funnel, sample, state) = match self.preconditions(now_us, None) {
+            Ok(v) => v,
+            Err(reason) => return self.bare(DecisionKind::ContactVerdict, reason, now_us),
+        };
+        // The sample is `age` old: propagate its box over T = [0, age].
+        let age_s = self.age_us(sample.time_us, now_us) as f64 * 1e-6;
+        let t = Interval::new(0.0, age_s.next_up()).unwrap_or(Interval::ENTIRE);
+        let bx = self.propagate(&state, t);
+        let eval = funnel.evaluate_box(bx);
+        let reason = match eval.membership() {
+            Membership::Inside => Reason::InsideFunnel,
+            Membership::OutsideLevel => Reason::OutsideLevel,
+            Membership::Barrier { index, constraint } => Reason::Barrier { index, constraint },
+            Membership::NotFinite => Reason::InvalidData,
+        };
+        self.judged(DecisionKind::ContactVerdict, reason, now_us, funnel, bx, &eval)
+    }
+
+    fn early_check(&self, now_us: u64, new_attitude: bool) -> Option<Decision> {
+        let grace = self.landing_since_us;
+        let (funnel, sample, state) = match self.preconditions(now_us, grace) {
+            Ok(v) => v,
+            Err(Reason::StaleAttitude) if self.attitude.is_none() && !self.grace_expired(now_us) => return None,
+            Err(reason) => return Some(self.bare(DecisionKind::EarlyGoAround, reason, now_us)),
+        };
+        if !new_attitude || self.config.prediction_horizon_s <= 0.0 {
+            return None;
+        }
+        let t = self.time_to_contact(now_us)?;
+        if !(t.hi() <= self.config.prediction_horizon_s) {
+            return None;
+        }
+        let _ = sample;
+        let bx = self.propagate(&state, t);
+        let eval = funnel.evaluate_box(bx);
+        let reason = match eval.membership() {
+            Membership::Inside => return None,
+            Membership::OutsideLevel => Reason::PredictedOutsideLevel,
+            Membership::Barrier { index, constraint } => Reason::PredictedBarrier { index, constraint },
+            Membership::NotFinite => Reason::InvalidData,
+        };
+        Some(self.judged(DecisionKind::EarlyGoAround, reason, now_us, funnel, bx, &eval))
+    }
+
+    fn grace_expired(&self, now_us: u64) -> bool {
+        match self.landing_since_us {
+            Some(g) => self.age_us(g, now_us) > self.config.attitude_stale_us,
+            None => true,
+        }
+    }
+
+    /// Time to contact from now, as an interval (s): (range − travelled since it was
+    /// measured) ÷ closing speed, both with their uncertainty. None if either is missing,
+    /// stale or the closing speed is too low.
+    fn time_to_contact(&self, now_us: u64) -> Option<Interval> {
+        let (t_r, r) = self.range?;
+        let (t_v, v) = self.closing_speed?;
+        let c = &self.config;
+        if self.age_us(t_r, now_us) > c.prediction_stale_us || self.age_us(t_v, now_us) > c.prediction_stale_us {
+            return None;
+        }
+        if !(v >= c.min_closing_speed_mps) {
+            return None;
+        }
+        let speed = Interval::around(v, c.closing_speed_uncertainty_mps);
+        if !(speed.lo() > 0.0) {
+            return None;
+        }
+        let range_age_s = self.age_us(t_r, now_us) as f64 * 1e-6;
+        let range_now = Interval::around(r, c.range_uncertainty_m) - speed * Interval::point(range_age_s);
+        let lo = if range_now.lo() > 0.0 { (range_now.lo() / speed.hi()).next_down().max(0.0) } else { 0.0 };
+        let hi = (range_now.hi().max(0.0) / speed.lo()).next_up();
+        Interval::new(lo, hi)
+    }
+
+    /// The state box after `t` (an interval of durations ≥ 0): q ∈ q0 ± δq + Q̇0·T + ½[−a, a]T²,
+    /// q̇ ∈ q̇0 ± δq̇ + [−a, a]T (outward-rounded interval arithmetic).
+    fn propagate(&self, s: &TouchdownState, t: Interval) -> [Interval; 2] {
+        let c = &self.config;
+        let q0 = Interval::around(s.q_a_rad, c.q_a_uncertainty_rad);
+        let qd0 = Interval::around(s.q_a_dot_rad_s, c.q_a_dot_uncertainty_rad_s);
+        let a = Interval::around(0.0, c.pitch_accel_bound_rad_s2);
+        let q = q0 + qd0 * t + (a * t.powi(2)).scale(0.5);
+        let qd = qd0 + a * t;
+        [q, qd]
+    }
+
+    fn bare(&self, kind: DecisionKind, reason: Reason, now_us: u64) -> Decision {
+        Decision {
+            time_us: now_us,
+            kind,
+            verdict: Verdict::NoGo,
+            reason,
+            state: StateBox::UNKNOWN,
+            v: f64::NAN,
+            v_upper: f64::NAN,
+            level: self.funnel.as_ref().map_or(f64::NAN, |f| f.data().level),
+            margins: [f64::NAN; MAX_BARRIERS],
+            margins_lower: [f64::NAN; MAX_BARRIERS],
+            n_barriers: self.funnel.as_ref().map_or(0, |f| f.n_barriers() as u8),
+        }
+    }
+
+    fn judged(
+        &self,
+        kind: DecisionKind,
+        reason: Reason,
+        now_us: u64,
+        funnel: &Funnel,
+        bx: [Interval; 2],
+        eval: &BoxEvaluation,
+    ) -> Decision {
+        let centre = |i: Interval| 0.5 * i.lo() + 0.5 * i.hi();
+        let radius = |i: Interval| (0.5 * i.hi() - 0.5 * i.lo()).next_up();
+        let c = [centre(bx[0]), centre(bx[1])];
+        let point = funnel.evaluate(c);
+        let mut margins_lower = [f64::NAN; MAX_BARRIERS];
+        for (slot, m) in margins_lower.iter_mut().zip(eval.margins()) {
+            *slot = m.lo();
+        }
+        let mut margins = [f64::NAN; MAX_BARRIERS];
+        for (slot, m) in margins.iter_mut().zip(point.margins()) {
+            *slot = *m;
+        }
+        Decision {
+            time_us: now_us,
+            kind,
+            verdict: if reason == Reason::InsideFunnel && kind == DecisionKind::ContactVerdict {
+                Verdict::Go
+            } else {
+                Verdict::NoGo
+            },
+            reason,
+            state: StateBox {
+                q_a_rad: c[0],
+                q_a_dot_rad_s: c[1],
+                q_a_radius_rad: radius(bx[0]),
+                q_a_dot_radius_rad_s: radius(bx[1]),
+            },
+            v: point.v,
+            v_upper: eval.v.hi(),
+            level: eval.level,
+            margins,
+            margins_lower,
+            n_barriers: eval.n_barriers,
+        }
+    }
+}
+
+/// The supervisor input carried by a decoded message, if it uses that message.
+pub fn input_from_message(msg: &MavMessage) -> Option<Input> {
+    match msg {
+        MavMessage::ATTITUDE_QUATERNION(a) => Some(Input::Attitude {
+            quaternion: [a.q1, a.q2, a.q3, a.q4],
+            body_rates_rad_s: [a.rollspeed, a.pitchspeed, a.yawspeed],
+        }),
+        MavMessage::EXTENDED_SYS_STATE(s) => Some(Input::Landed(s.landed_state.into())),
+        MavMessage::DISTANCE_SENSOR(d) if d.orientation == MavSensorOrientation::MAV_SENSOR_ROTATION_NONE => {
+            Some(Input::Range { current_cm: d.current_distance, min_cm: d.min_distance, max_cm: d.max_distance })
+        }
+        MavMessage::LOCAL_POSITION_NED(p) => Some(Input::Velocity { north_mps: p.vx, east_mps: p.vy, down_mps: p.vz }),
+        MavMessage::HEARTBEAT(_) => Some(Input::Heartbeat),
+        _ => None,
+    }
+}
