@@ -4,7 +4,10 @@
 //! an inner estimate with sums-of-squares programs. Runs on the host only; never on the
 //! aircraft, so it may allocate, use threads and write files (always atomically).
 
+pub mod airframe;
 pub mod cli;
+pub mod io;
 pub mod poly;
 pub mod roa;
 pub mod sos;
+pub mod truth;

@@ -6,6 +6,7 @@
 use clap::{Parser, Subcommand};
 
 pub mod roa;
+pub mod truth;
 
 /// perch: certified touchdown funnels for a perching aircraft.
 #[derive(Debug, Parser)]
@@ -19,6 +20,8 @@ pub struct Cli {
 /// The subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// The true region of attraction of an airframe, by simulation.
+    Truth(truth::TruthArgs),
     /// Region of attraction of any polynomial system given as JSON.
     Roa(roa::RoaArgs),
 }
@@ -47,6 +50,7 @@ impl CliError {
 /// Runs one parsed command line.
 pub fn run(cli: Cli) -> Result<(), CliError> {
     match cli.command {
+        Command::Truth(args) => truth::run(&args),
         Command::Roa(args) => roa::run(&args),
     }
 }

@@ -14,10 +14,13 @@
 //! (for a quadratic V the sublevel sets are ellipsoids, hence connected). Both are linear
 //! in (ρ, λ, μ): one convex program, no bisection.
 //!
-//! The optimum lies on the boundary of the PSD cone, where validation cannot prove anything;
-//! so the certificate comes from a second program at ρ_c = (1 − δ)ρ* that maximises a margin
-//! t with every Gram matrix ⪰ t·I, validated in f64 (see [`crate::sos::validate`]). Back-offs
-//! δ are tried in order until one validates; only a validated ρ_c is ever returned.
+//! The plain optimum lies on the boundary of the PSD cone, where validation cannot prove
+//! anything. So the program is first solved with every Gram matrix ⪰ t₀·I for a small fixed
+//! t₀ (`gram_margin`): its optimum keeps that distance from the boundary and usually
+//! validates at once (one solve). If it does not, the plain optimum ρ* is computed and the
+//! certificate comes from programs at ρ_c = (1 − δ)ρ* that maximise a margin t with every
+//! Gram matrix ⪰ t·I; back-offs δ are tried in order until one validates (see
+//! [`crate::sos::validate`]). Only a validated level is ever returned.
 //!
 //! Scaling: the programs are solved in w with x = x0 + D w, D = diag(√(ρ̂ / P_ii)) where P is
 //! V's Hessian/2 at x0 and ρ̂ an upper bound on the level found by scanning rays for V̇ = 0
@@ -50,12 +53,20 @@ pub struct LevelOptions {
     /// Relative back-offs δ tried for the certificate, in order
     /// (default 1e-4, 1e-3, 1e-2, 5e-2).
     pub backoffs: Vec<f64>,
-    /// Upper bound on the Gram margin t (default 1, the programs being normalised).
+    /// Upper bound on the Gram margin t of the back-off programs (default 1, the programs
+    /// being normalised).
     pub margin_cap: f64,
+    /// Fixed Gram margin t₀ of the first, single-solve attempt (default 1e-6 in the
+    /// normalised program, where coefficients are O(1) and residuals about 1e-13; 0 skips
+    /// the attempt).
+    pub gram_margin: f64,
     /// Relative tolerance for f(x0) = 0, V(x0) = 0 and ∇V(x0) = 0 (default 1e-9, relative
     /// to the size of the coefficients involved).
     pub equilibrium_tolerance: f64,
-    /// Solver settings for every program.
+    /// Solver settings of the fixed-margin attempt (default: [`SolverSettings`] defaults
+    /// with iterative refinement off — about 30% faster; its residuals, ~1e-11, are far
+    /// below the margin, and validation decides anyway). The fallback programs use the same
+    /// settings with iterative refinement on.
     pub settings: SolverSettings,
 }
 
@@ -67,8 +78,12 @@ impl Default for LevelOptions {
             barrier_extra_degree: 0,
             backoffs: vec![1e-4, 1e-3, 1e-2, 5e-2],
             margin_cap: 1.0,
+            gram_margin: 1e-6,
             equilibrium_tolerance: 1e-9,
-            settings: SolverSettings::default(),
+            settings: SolverSettings {
+                iterative_refinement: false,
+                ..SolverSettings::default()
+            },
         }
     }
 }
@@ -76,7 +91,7 @@ impl Default for LevelOptions {
 /// One certification attempt.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct LevelAttempt {
-    /// Relative back-off δ.
+    /// Relative back-off δ (0 for the fixed-margin optimisation).
     pub backoff: f64,
     /// Level tried (V units).
     pub rho: f64,
@@ -92,10 +107,13 @@ pub struct LevelCertificate {
     /// Certified level: {x : V(x) ≤ rho} is in the region of attraction (and inside every
     /// barrier).
     pub rho: f64,
-    /// The optimiser's level before back-off (not certified).
+    /// The optimiser's level (not certified): of the fixed-margin program when that one
+    /// validated (then equal to `rho`), of the plain program otherwise.
     pub rho_optimum: f64,
-    /// Back-off δ of the certificate.
+    /// Back-off δ of the certificate (0: the fixed-margin optimum itself).
     pub backoff: f64,
+    /// Fixed Gram margin of the certifying program (0 when it maximised its margin).
+    pub gram_margin: f64,
     /// Whether ρ reached the cap of the program (the true level may be larger).
     pub capped: bool,
     /// D of x = x0 + D w (diagonal).
@@ -422,11 +440,13 @@ fn first_crossing(p: &Poly, u: &[f64], to_nonnegative: bool) -> Option<f64> {
 }
 
 /// Builds the level program in w; `rho` fixed (certification) or free (optimisation).
+/// `fixed_margin`: with a free ρ, require every Gram matrix ⪰ t₀·I.
 fn build_program(
     norm: &Normalised,
     opts: &LevelOptions,
     rho: Option<f64>,
     rho_cap: f64,
+    fixed_margin: Option<f64>,
 ) -> Result<(Program, Option<crate::sos::DecisionVar>), RoaError> {
     let n = norm.n;
     let mut prog = Program::new(n);
@@ -462,6 +482,9 @@ fn build_program(
     if let Some(v) = rho_var {
         prog.add_lin_ge("rho <= cap", &LinExpr::constant(rho_cap) - &LinExpr::var(v))?;
         prog.maximize(LinExpr::var(v));
+        if let Some(t) = fixed_margin {
+            prog.require_gram_margin(t)?;
+        }
     } else {
         prog.maximize_gram_margin(opts.margin_cap)?;
     }
@@ -478,8 +501,43 @@ pub fn maximize_level(
     // ρ in normalised units is ≤ 1 when the ray scan found a crossing (ρ̂ is then an upper
     // bound on the level); the cap only bounds the program.
     let rho_cap = if norm.capped_scale { 1e6 } else { 2.0 };
-    let (prog, rho_var) = build_program(&norm, opts, None, rho_cap)?;
-    let outcome = prog.solve(&opts.settings)?;
+    let mut attempts = Vec::new();
+    if opts.gram_margin > 0.0 {
+        let (prog, rho_var) = build_program(&norm, opts, None, rho_cap, Some(opts.gram_margin))?;
+        let outcome = prog.solve(&opts.settings)?;
+        let rho_t0 = match (&outcome, rho_var) {
+            (SolveOutcome::Certified(s) | SolveOutcome::Rejected(s), Some(v)) => s.value(v),
+            _ => f64::NAN,
+        };
+        attempts.push(LevelAttempt {
+            backoff: 0.0,
+            rho: rho_t0 * norm.level_scale,
+            status: outcome.status(),
+            valid: matches!(outcome, SolveOutcome::Certified(_)) && rho_t0 > 0.0,
+        });
+        if let (SolveOutcome::Certified(sol), true) = (outcome, rho_t0 > 0.0) {
+            return Ok(LevelOutcome::Certified(LevelCertificate {
+                rho: rho_t0 * norm.level_scale,
+                rho_optimum: rho_t0 * norm.level_scale,
+                backoff: 0.0,
+                gram_margin: opts.gram_margin,
+                capped: rho_t0 >= rho_cap * (1.0 - 1e-6),
+                scaling: norm.scaling.clone(),
+                level_scale: norm.level_scale,
+                optimum_info: sol.info.clone(),
+                certificate_info: sol.info.clone(),
+                certificate: sol.record,
+                attempts,
+                solve_time_s: start.elapsed().as_secs_f64(),
+            }));
+        }
+    }
+    let robust = SolverSettings {
+        iterative_refinement: true,
+        ..opts.settings.clone()
+    };
+    let (prog, rho_var) = build_program(&norm, opts, None, rho_cap, None)?;
+    let outcome = prog.solve(&robust)?;
     let (rho_opt, optimum_info) = match (&outcome, rho_var) {
         (SolveOutcome::Certified(s) | SolveOutcome::Rejected(s), Some(v)) => {
             (s.value(v), s.info.clone())
@@ -488,7 +546,7 @@ pub fn maximize_level(
             return Ok(LevelOutcome::NotCertified {
                 reason: format!("the level optimisation ended {:?}", outcome.status()),
                 optimum_status: outcome.status(),
-                attempts: Vec::new(),
+                attempts,
             });
         }
     };
@@ -496,11 +554,10 @@ pub fn maximize_level(
         return Ok(LevelOutcome::NotCertified {
             reason: format!("the optimal level is not positive ({rho_opt:.3e})"),
             optimum_status: optimum_info.status,
-            attempts: Vec::new(),
+            attempts,
         });
     }
     let capped = rho_opt >= rho_cap * (1.0 - 1e-6);
-    let mut attempts = Vec::new();
     for &delta in &opts.backoffs {
         if !(delta > 0.0 && delta < 1.0) {
             return Err(RoaError::BadSystem(format!(
@@ -508,8 +565,8 @@ pub fn maximize_level(
             )));
         }
         let rho_c = rho_opt * (1.0 - delta);
-        let (prog, _) = build_program(&norm, opts, Some(rho_c), rho_cap)?;
-        let out = prog.solve(&opts.settings)?;
+        let (prog, _) = build_program(&norm, opts, Some(rho_c), rho_cap, None)?;
+        let out = prog.solve(&robust)?;
         let valid = matches!(out, SolveOutcome::Certified(_));
         attempts.push(LevelAttempt {
             backoff: delta,
@@ -522,6 +579,7 @@ pub fn maximize_level(
                 rho: rho_c * norm.level_scale,
                 rho_optimum: rho_opt * norm.level_scale,
                 backoff: delta,
+                gram_margin: 0.0,
                 capped,
                 scaling: norm.scaling.clone(),
                 level_scale: norm.level_scale,

@@ -5,7 +5,8 @@
 //! - `ZeroConeT`: one row per monomial of every SOS identity p − m'Qm (coefficient matching),
 //!   of every polynomial equality, and every linear equality;
 //! - `NonnegativeConeT`: linear inequalities, and the cap of a Gram margin (t ≤ cap);
-//! - one `PSDTriangleConeT(k)` per Gram block: s = svec(Q − t·I) (see [`super::svec`]).
+//! - one `PSDTriangleConeT(k)` per Gram block: s = svec(Q − t·I) (see [`super::svec`]), t the
+//!   Gram margin (a variable, a constant, or 0).
 //!
 //! Only `Solved` is passed on as a solution, and even then only through validation
 //! ([`super::validate`]); every other status becomes a typed [`SolveOutcome`]. This module
@@ -25,7 +26,7 @@ use serde::{Deserialize, Serialize};
 use crate::poly::{Monomial, Poly};
 
 use super::expr::{DecisionVar, LinExpr, PolyExpr};
-use super::program::{GramId, Program};
+use super::program::{GramId, GramMargin, Program};
 use super::validate::{CertificateRecord, ValidationSettings, validate};
 use super::{SosError, svec};
 
@@ -95,6 +96,13 @@ pub struct SolverSettings {
     pub verbose: bool,
     /// How solutions are checked before they count (see [`ValidationSettings`]).
     pub validation: ValidationSettings,
+    /// Iterative refinement of the KKT solves (default on). Off is about 30% faster on small
+    /// programs; validation still decides what counts, but more solutions may be rejected.
+    pub iterative_refinement: bool,
+    /// Threads OpenBLAS may use in clarabel's dense PSD kernels (default 1: the Gram blocks
+    /// here are small, and thread hand-offs cost more than they gain — about 2.5× on the
+    /// Van der Pol benchmark). Process-wide; 0 leaves OpenBLAS's own setting alone.
+    pub blas_threads: u32,
 }
 
 impl Default for SolverSettings {
@@ -107,6 +115,8 @@ impl Default for SolverSettings {
             time_limit_s: f64::INFINITY,
             verbose: false,
             validation: ValidationSettings::default(),
+            iterative_refinement: true,
+            blas_threads: 1,
         }
     }
 }
@@ -157,6 +167,16 @@ impl SolverSettingsBuilder {
         self.s.verbose = v;
         self
     }
+    /// Iterative refinement of the KKT solves.
+    pub fn iterative_refinement(mut self, v: bool) -> Self {
+        self.s.iterative_refinement = v;
+        self
+    }
+    /// OpenBLAS threads (0: leave alone).
+    pub fn blas_threads(mut self, v: u32) -> Self {
+        self.s.blas_threads = v;
+        self
+    }
     /// Validation settings.
     pub fn validation(mut self, v: ValidationSettings) -> Self {
         self.s.validation = v;
@@ -184,6 +204,12 @@ impl SolverSettingsBuilder {
             return Err(SosError::BadSettings(format!(
                 "time_limit_s must be positive, got {}",
                 s.time_limit_s
+            )));
+        }
+        if s.blas_threads > 1024 {
+            return Err(SosError::BadSettings(format!(
+                "blas_threads must be at most 1024, got {}",
+                s.blas_threads
             )));
         }
         s.validation.check()?;
@@ -400,8 +426,8 @@ pub fn lower(prog: &Program) -> Lowered {
     for ge in &prog.lin_ges {
         rows.push(&ge.expr, true);
     }
-    if let Some(margin) = prog.margin {
-        let e = &LinExpr::constant(margin.cap) - &LinExpr::var(margin.var);
+    if let Some(GramMargin::Variable { var, cap }) = prog.margin {
+        let e = &LinExpr::constant(cap) - &LinExpr::var(var);
         rows.push(&e, true);
     }
     let n_nonneg = rows.b.len() - n_eq;
@@ -415,14 +441,20 @@ pub fn lower(prog: &Program) -> Lowered {
                 rows.i.push(row);
                 rows.j.push(g.entry(i, j).index());
                 rows.v.push(-svec::scale(i, j));
-                if let (true, Some(margin)) = (i == j, prog.margin) {
+                if let (true, Some(GramMargin::Variable { var, .. })) = (i == j, prog.margin) {
                     rows.i.push(row);
-                    rows.j.push(margin.var.index());
+                    rows.j.push(var.index());
                     rows.v.push(1.0);
                 }
             }
         }
         rows.b.resize(base + svec::len(k), 0.0);
+        if let Some(GramMargin::Fixed(t)) = prog.margin {
+            // s_ii = Q_ii − t = b_ii − (−1)·Q_ii
+            for i in 0..k {
+                rows.b[base + svec::index(i, i)] = -t;
+            }
+        }
     }
     let m = rows.b.len();
     let a = CscMatrix::new_from_triplets(m, n, rows.i, rows.j, rows.v);
@@ -463,8 +495,12 @@ pub fn solve(prog: &Program, settings: &SolverSettings) -> Result<SolveOutcome, 
         .tol_feas(settings.tol_feas)
         .max_iter(settings.max_iter)
         .time_limit(settings.time_limit_s)
+        .iterative_refinement_enable(settings.iterative_refinement)
         .build()
         .map_err(|e| SosError::BadSettings(e.to_string()))?;
+    if settings.blas_threads > 0 {
+        openblas::set_threads(settings.blas_threads);
+    }
     let p = CscMatrix::zeros((n, n));
     let mut solver = DefaultSolver::new(
         &p,
@@ -536,5 +572,28 @@ impl Program {
     /// Re-validates a decision vector against this program (e.g. a stored or modified one).
     pub fn validate(&self, x: &[f64], settings: &ValidationSettings) -> CertificateRecord {
         validate(self, x, SolverStatus::Solved, settings)
+    }
+}
+
+/// OpenBLAS's global thread count, the one setting clarabel does not expose.
+#[allow(unsafe_code)]
+mod openblas {
+    use std::sync::atomic::{AtomicU32, Ordering};
+
+    unsafe extern "C" {
+        fn openblas_set_num_threads(num_threads: std::ffi::c_int);
+    }
+
+    /// Last value set (0: never).
+    static CURRENT: AtomicU32 = AtomicU32::new(0);
+
+    /// Sets the thread count if it differs from the last one set here.
+    pub(super) fn set_threads(n: u32) {
+        if CURRENT.swap(n, Ordering::Relaxed) != n {
+            let n = std::ffi::c_int::try_from(n).unwrap_or(1);
+            // SAFETY: a setter of OpenBLAS's global thread count taking a plain integer;
+            // OpenBLAS is linked for clarabel's SDP backend (sdp-openblas, openblas-src).
+            unsafe { openblas_set_num_threads(n) }
+        }
     }
 }

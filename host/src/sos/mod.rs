@@ -42,7 +42,7 @@ pub use lower::{
     Lowered, Solution, SolveInfo, SolveOutcome, SolverSettings, SolverSettingsBuilder,
     SolverStatus, lower,
 };
-pub use program::{GramBlock, GramId, Program, SosId, newton_basis};
+pub use program::{GramBlock, GramId, GramMargin, Program, SosId, newton_basis};
 pub use sprocedure::{MultiplierDegree, SProcedure, s_procedure};
 pub use validate::{CertificateRecord, GramCheck, SosCheck, ToleranceCheck, ValidationSettings};
 

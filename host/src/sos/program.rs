@@ -78,14 +78,18 @@ pub struct LinearConstraint {
     pub expr: LinExpr,
 }
 
-/// A uniform margin t on every Gram matrix: Q − t·I ⪰ 0, with 0 ≤ t ≤ cap enforced only
-/// through t ≤ cap (t may go negative if the program needs it; validation decides).
-#[derive(Debug, Clone, Copy)]
-pub struct GramMargin {
-    /// The margin variable.
-    pub var: DecisionVar,
-    /// Upper bound that keeps the margin objective bounded.
-    pub cap: f64,
+/// A uniform margin t on every Gram matrix: Q − t·I ⪰ 0.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum GramMargin {
+    /// t is a decision variable, bounded by t ≤ `cap` (and maximised).
+    Variable {
+        /// The margin variable.
+        var: DecisionVar,
+        /// Upper bound that keeps the margin objective bounded.
+        cap: f64,
+    },
+    /// t is a fixed positive constant: every Gram matrix is required to be ⪰ t·I.
+    Fixed(f64),
 }
 
 /// A sums-of-squares program in `nvars` indeterminates.
@@ -293,15 +297,28 @@ impl Program {
             )));
         }
         let t = match self.margin {
-            Some(m) => m.var,
-            None => self.new_var(),
+            Some(GramMargin::Variable { var, .. }) => var,
+            _ => self.new_var(),
         };
-        self.margin = Some(GramMargin { var: t, cap });
+        self.margin = Some(GramMargin::Variable { var: t, cap });
         self.maximize(LinExpr::var(t));
         Ok(t)
     }
 
-    /// The margin variable, if [`Program::maximize_gram_margin`] was called.
+    /// Requires every Gram block (existing and later) to satisfy Q ⪰ t·I for a fixed t > 0.
+    /// An optimum then keeps a known distance from the PSD boundary, so that one solve can
+    /// give a certificate that validates (at the price of a slightly smaller objective).
+    pub fn require_gram_margin(&mut self, t: f64) -> Result<(), SosError> {
+        if !(t.is_finite() && t > 0.0) {
+            return Err(SosError::BadInput(format!(
+                "Gram margin must be positive, got {t}"
+            )));
+        }
+        self.margin = Some(GramMargin::Fixed(t));
+        Ok(())
+    }
+
+    /// The Gram margin, if one was set.
     pub fn margin(&self) -> Option<GramMargin> {
         self.margin
     }

@@ -1,0 +1,338 @@
+//! The phase portrait of the true ROA in the style of the paper's Fig. 5 (left): vector
+//! field, every constraint boundary labelled, the ROA shaded with its area in the legend,
+//! the equilibrium and the backward trajectory from (90°, 0).
+//!
+//! Rendering only; it computes nothing the truth does not already hold except the constraint
+//! contours, which it samples from the model. Files are written atomically.
+
+use std::path::Path;
+use std::sync::Once;
+
+use perch_shared::model::{self, Airframe, Constraint, Margins, RAD_PER_DEG};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+use super::{CellLabel, Painted, Truth};
+use crate::io::write_atomic;
+
+/// The font every perch picture uses, shipped with the source (DejaVu Sans, free licence in
+/// `host/assets/DejaVuSans.LICENSE`), so no system fonts are needed.
+static FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
+static REGISTER: Once = Once::new();
+
+/// Registers the bundled font with plotters (once per process).
+pub fn register_font() {
+    REGISTER.call_once(|| {
+        // A bundled, known-good font cannot fail to parse; if it ever did, text would be
+        // missing from the picture but nothing else would break.
+        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
+    });
+}
+
+/// A rendering failure.
+#[derive(Debug, thiserror::Error)]
+#[error("cannot draw {what}: {message}")]
+pub struct PlotError {
+    what: String,
+    message: String,
+}
+
+impl PlotError {
+    /// A failure while drawing `what`.
+    pub fn new(what: &str, message: impl ToString) -> Self {
+        Self {
+            what: what.into(),
+            message: message.to_string(),
+        }
+    }
+}
+
+/// Picture size in pixels.
+pub const SIZE: (u32, u32) = (1000, 760);
+
+/// Colours of the constraint boundaries, one per constraint.
+pub fn constraint_colour(c: Constraint) -> RGBColor {
+    match c {
+        Constraint::Nose => RGBColor(200, 30, 30),
+        Constraint::Tail => RGBColor(30, 90, 200),
+        Constraint::Adhesion => RGBColor(200, 120, 0),
+        Constraint::Sliding => RGBColor(140, 40, 160),
+        Constraint::MaxForce => RGBColor(90, 90, 90),
+    }
+}
+
+/// Zero-level segments of `f` on an `n × n` sampling of the box (marching squares; corners
+/// where `f` is undefined are skipped).
+pub fn zero_contour(
+    f: &dyn Fn(f64, f64) -> Option<f64>,
+    x: (f64, f64),
+    y: (f64, f64),
+    n: usize,
+) -> Vec<[(f64, f64); 2]> {
+    let xs: Vec<f64> = (0..=n)
+        .map(|i| x.0 + (x.1 - x.0) * i as f64 / n as f64)
+        .collect();
+    let ys: Vec<f64> = (0..=n)
+        .map(|j| y.0 + (y.1 - y.0) * j as f64 / n as f64)
+        .collect();
+    let values: Vec<Vec<Option<f64>>> = xs
+        .iter()
+        .map(|&xi| ys.iter().map(|&yj| f(xi, yj)).collect())
+        .collect();
+    let mut segments = Vec::new();
+    for i in 0..n {
+        for j in 0..n {
+            let corners = [(i, j), (i + 1, j), (i + 1, j + 1), (i, j + 1)];
+            let Some(v): Option<Vec<f64>> = corners.iter().map(|&(a, b)| values[a][b]).collect()
+            else {
+                continue;
+            };
+            let mut crossings = Vec::with_capacity(4);
+            for k in 0..4 {
+                let (a, b) = (k, (k + 1) % 4);
+                if (v[a] < 0.0) != (v[b] < 0.0) {
+                    let t = v[a] / (v[a] - v[b]);
+                    let (pa, pb) = (corners[a], corners[b]);
+                    crossings.push((
+                        xs[pa.0] + t * (xs[pb.0] - xs[pa.0]),
+                        ys[pa.1] + t * (ys[pb.1] - ys[pa.1]),
+                    ));
+                }
+            }
+            for pair in crossings.chunks_exact(2) {
+                segments.push([pair[0], pair[1]]);
+            }
+        }
+    }
+    segments
+}
+
+/// The zero contour of one constraint's margin over a box in (deg, deg/s).
+pub fn constraint_contour(
+    af: &Airframe,
+    c: Constraint,
+    x: (f64, f64),
+    y: (f64, f64),
+) -> Vec<[(f64, f64); 2]> {
+    if c == Constraint::Nose {
+        // q_A = 90° while q̇_A ≤ 0.
+        return vec![[(90.0, y.0), (90.0, y.1.min(0.0))]];
+    }
+    let f = |q: f64, r: f64| {
+        Margins::at(af, q * RAD_PER_DEG, r * RAD_PER_DEG)
+            .ok()
+            .map(|m| m.get(c))
+    };
+    zero_contour(&f, x, y, 240)
+}
+
+/// Vertical runs of successful cells at the finest resolution, as rectangles (deg, deg/s).
+fn success_runs(truth: &Truth) -> Vec<[(f64, f64); 2]> {
+    let p = Painted::new(&truth.cells, truth.grid.base_cells, truth.grid.levels);
+    let (dq, dr) = truth.grid.finest_cell;
+    let (q0, r0) = (truth.grid.q_a_deg.0, truth.grid.q_a_dot_deg_s.0);
+    let mut rects = Vec::new();
+    for i in 0..p.n as i64 {
+        let mut j = 0i64;
+        while j < p.n as i64 {
+            if p.get(i, j) == Some(CellLabel::Success) {
+                let start = j;
+                while p.get(i, j) == Some(CellLabel::Success) {
+                    j += 1;
+                }
+                let x = q0 + i as f64 * dq;
+                rects.push([(x, r0 + start as f64 * dr), (x + dq, r0 + j as f64 * dr)]);
+            } else {
+                j += 1;
+            }
+        }
+    }
+    rects
+}
+
+/// The plot box: the pitch range and the pitch-rate extent of the ROA with a margin.
+pub fn view_box(truth: &Truth) -> ((f64, f64), (f64, f64)) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for c in truth.cells.iter().filter(|c| c.label == CellLabel::Success) {
+        let (_, r) = truth.grid.centre(c.level, c.i, c.j);
+        lo = lo.min(r);
+        hi = hi.max(r);
+    }
+    let pad = 0.25 * (hi - lo).max(10.0);
+    let y = (
+        (lo - pad).max(truth.grid.q_a_dot_deg_s.0),
+        (hi + pad).min(truth.grid.q_a_dot_deg_s.1),
+    );
+    ((truth.grid.q_a_deg.0 - 1.0, truth.grid.q_a_deg.1 + 0.5), y)
+}
+
+type Chart<'a, DB> = ChartContext<
+    'a,
+    DB,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
+
+/// Draws the layers of the true ROA onto a chart: the shaded ROA, the vector field, the
+/// constraint boundaries (labelled), the backward trajectory and the equilibrium.
+pub fn draw_truth_layers<DB: DrawingBackend>(
+    chart: &mut Chart<'_, DB>,
+    truth: &Truth,
+    view: ((f64, f64), (f64, f64)),
+    shade_roa: bool,
+) -> Result<(), PlotError> {
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| PlotError::new("phase portrait", e);
+    let (x, y) = view;
+    let af = &truth.airframe;
+    if shade_roa {
+        let green = RGBColor(60, 170, 80).mix(0.45);
+        chart
+            .draw_series(
+                success_runs(truth)
+                    .into_iter()
+                    .map(|r| Rectangle::new(r, green.filled())),
+            )
+            .map_err(err)?
+            .label(format!("true ROA: {:.0} deg²/s", truth.area_deg2_per_s))
+            .legend(move |(a, b)| Rectangle::new([(a, b - 6), (a + 18, b + 6)], green.filled()));
+    }
+    // Vector field: short arrows of the flow direction, scaled to the picture.
+    let grey = RGBColor(150, 150, 150);
+    let (nx, ny) = (26, 20);
+    let (sx, sy) = ((x.1 - x.0) / nx as f64, (y.1 - y.0) / ny as f64);
+    let mut arrows = Vec::new();
+    for i in 0..nx {
+        for j in 0..ny {
+            let (q, r) = (x.0 + (i as f64 + 0.5) * sx, y.0 + (j as f64 + 0.5) * sy);
+            let Ok(f) = model::vector_field(af, &[q * RAD_PER_DEG, r * RAD_PER_DEG]) else {
+                continue;
+            };
+            let (u, v) = (f[0] / RAD_PER_DEG / sx, f[1] / RAD_PER_DEG / sy);
+            let norm = (u * u + v * v).sqrt();
+            if !(norm.is_finite() && norm > 0.0) {
+                continue;
+            }
+            let (u, v) = (0.4 * u / norm, 0.4 * v / norm);
+            let tip = (q + u * sx, r + v * sy);
+            arrows.push(PathElement::new(vec![(q, r), tip], grey));
+            arrows.push(PathElement::new(
+                vec![
+                    (
+                        tip.0 - 0.3 * (u - 0.5 * v) * sx,
+                        tip.1 - 0.3 * (v + 0.5 * u) * sy,
+                    ),
+                    tip,
+                ],
+                grey,
+            ));
+        }
+    }
+    chart.draw_series(arrows).map_err(err)?;
+    for c in Constraint::ALL {
+        let segments = constraint_contour(af, c, x, y);
+        if segments.is_empty() {
+            continue;
+        }
+        let colour = constraint_colour(c);
+        let label = segments[segments.len() / 2][0];
+        chart
+            .draw_series(
+                segments
+                    .into_iter()
+                    .map(move |s| PathElement::new(s.to_vec(), colour.stroke_width(2))),
+            )
+            .map_err(err)?
+            .label(format!("{} constraint", c.label()))
+            .legend(move |(a, b)| {
+                PathElement::new(vec![(a, b), (a + 18, b)], colour.stroke_width(2))
+            });
+        chart
+            .draw_series(std::iter::once(Text::new(
+                c.label().to_string(),
+                label,
+                ("sans-serif", 15).into_font().color(&colour),
+            )))
+            .map_err(err)?;
+    }
+    let back: Vec<(f64, f64)> = truth.backward.iter().map(|p| (p[0], p[1])).collect();
+    chart
+        .draw_series(std::iter::once(PathElement::new(
+            back,
+            BLACK.stroke_width(2),
+        )))
+        .map_err(err)?
+        .label("backward trajectory from (90°, 0)")
+        .legend(|(a, b)| PathElement::new(vec![(a, b), (a + 18, b)], BLACK.stroke_width(2)));
+    let eq = (truth.equilibrium.q_a_rad / RAD_PER_DEG, 0.0);
+    chart
+        .draw_series(std::iter::once(Circle::new(eq, 5, RED.filled())))
+        .map_err(err)?
+        .label(format!("equilibrium ({:.2}°, 0)", eq.0))
+        .legend(|(a, b)| Circle::new((a + 9, b), 5, RED.filled()));
+    Ok(())
+}
+
+fn draw_phase<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    truth: &Truth,
+) -> Result<(), PlotError> {
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| PlotError::new("phase portrait", e);
+    root.fill(&WHITE).map_err(err)?;
+    let view = view_box(truth);
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            format!(
+                "True region of attraction, m_A = {:.3} kg",
+                truth.airframe.mass_kg
+            ),
+            ("sans-serif", 24),
+        )
+        .margin(12)
+        .x_label_area_size(45)
+        .y_label_area_size(65)
+        .build_cartesian_2d(view.0.0..view.0.1, view.1.0..view.1.1)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .light_line_style(WHITE)
+        .x_desc("q_A (deg)")
+        .y_desc("dq_A/dt (deg/s)")
+        .label_style(("sans-serif", 15))
+        .draw()
+        .map_err(err)?;
+    draw_truth_layers(&mut chart, truth, view, true)?;
+    chart
+        .configure_series_labels()
+        .label_font(("sans-serif", 14))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::LowerRight)
+        .draw()
+        .map_err(err)?;
+    root.present().map_err(err)?;
+    Ok(())
+}
+
+/// Writes `phase.png` and `phase.svg` for a truth into `dir`.
+pub fn write_phase(truth: &Truth, png: &Path, svg: &Path) -> Result<(), PlotError> {
+    register_font();
+    // The bitmap backend picks the encoder from the extension, so the temporary keeps `.png`.
+    let dir = png.parent().unwrap_or_else(|| Path::new("."));
+    let tmp = dir.join(format!(".phase.tmp-{}.png", std::process::id()));
+    {
+        let root = BitMapBackend::new(&tmp, SIZE).into_drawing_area();
+        if let Err(e) = draw_phase(root, truth) {
+            let _ = std::fs::remove_file(&tmp);
+            return Err(e);
+        }
+    }
+    std::fs::rename(&tmp, png).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        PlotError::new("phase.png", e)
+    })?;
+    let mut text = String::new();
+    {
+        let root = SVGBackend::with_string(&mut text, SIZE).into_drawing_area();
+        draw_phase(root, truth)?;
+    }
+    write_atomic(svg, text.as_bytes()).map_err(|e| PlotError::new("phase.svg", e))
+}

@@ -1,0 +1,143 @@
+//! The files of `perch truth`: `truth.json`, `labels.csv` and the phase portrait.
+//!
+//! Everything is rendered in memory first and each file is written atomically, so a failed
+//! run leaves no partial output.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use perch_shared::model::{Airframe, RAD_PER_DEG};
+use perch_shared::sim::SimSettings;
+use serde::Serialize;
+
+use super::{BackwardCheck, BoundaryStretch, GridSpec, LevelReport, Timings, Truth};
+use crate::io::write_atomic;
+
+/// The schema of `truth.json`.
+#[derive(Debug, Serialize)]
+pub struct TruthReport<'a> {
+    /// Schema identifier.
+    pub schema: &'static str,
+    /// Area of the true ROA (deg²/s).
+    pub area_deg2_per_s: f64,
+    /// True when the refinement met its tolerance.
+    pub converged: bool,
+    /// Perched equilibrium (q_A, q_H) in degrees.
+    pub equilibrium_deg: EquilibriumDeg,
+    /// Jacobian of the vector field at rest, in SI (rad, rad/s), row-major.
+    pub jacobian: [[f64; 2]; 2],
+    /// Its eigenvalues as [real, imaginary] (1/s).
+    pub jacobian_eigenvalues: [[f64; 2]; 2],
+    /// Straight-leg limit (deg).
+    pub kinematic_limit_deg: f64,
+    /// Which constraint bounds which share of the boundary.
+    pub boundary: &'a [BoundaryStretch],
+    /// The grid and its refinement.
+    pub grid: &'a GridSpec,
+    /// Area per refinement level.
+    pub refinement: &'a [LevelReport],
+    /// Lower boundary against the backward trajectory from (90°, 0).
+    pub backward_check: &'a BackwardCheck,
+    /// Trajectories simulated.
+    pub trajectories: usize,
+    /// Cells whose trajectory neither settled nor failed (counted as failures).
+    pub undecided: usize,
+    /// Integrator settings.
+    pub integrator: IntegratorReport,
+    /// Wall-clock time per phase (s).
+    pub timings: &'a Timings,
+    /// All parameters in SI.
+    pub airframe_si: &'a Airframe,
+}
+
+/// The equilibrium in degrees.
+#[derive(Debug, Serialize)]
+pub struct EquilibriumDeg {
+    /// Pitch (deg).
+    pub q_a: f64,
+    /// Hip angle (deg).
+    pub q_h: f64,
+}
+
+/// The integrator settings, as reported.
+#[derive(Debug, Serialize)]
+pub struct IntegratorReport {
+    /// Method.
+    pub method: &'static str,
+    /// Relative tolerance.
+    pub rel_tol: f64,
+    /// Absolute tolerance.
+    pub abs_tol: f64,
+    /// Settle box half-width in pitch (deg).
+    pub settle_angle_deg: f64,
+    /// Settle box half-width in rate (deg/s).
+    pub settle_rate_deg_s: f64,
+    /// Time budget per trajectory (s).
+    pub max_time_s: f64,
+}
+
+impl IntegratorReport {
+    fn new(s: &SimSettings) -> Self {
+        Self {
+            method: "Dormand-Prince 5(4), error-controlled, events bisected on the continuous extension",
+            rel_tol: s.rel_tol,
+            abs_tol: s.abs_tol,
+            settle_angle_deg: s.settle_angle_rad / RAD_PER_DEG,
+            settle_rate_deg_s: s.settle_rate_rad_s / RAD_PER_DEG,
+            max_time_s: s.max_time_s,
+        }
+    }
+}
+
+/// The JSON report of a truth.
+pub fn to_json(truth: &Truth, sim: &SimSettings) -> String {
+    let eq = &truth.equilibrium;
+    let report = TruthReport {
+        schema: "perch.truth.v1",
+        area_deg2_per_s: truth.area_deg2_per_s,
+        converged: truth.converged,
+        equilibrium_deg: EquilibriumDeg {
+            q_a: eq.q_a_rad / RAD_PER_DEG,
+            q_h: eq.q_h_rad / RAD_PER_DEG,
+        },
+        jacobian: eq.jacobian,
+        jacobian_eigenvalues: eq.eigenvalues.map(|(re, im)| [re, im]),
+        kinematic_limit_deg: truth.airframe.kinematic_limit_rad() / RAD_PER_DEG,
+        boundary: &truth.boundary,
+        grid: &truth.grid,
+        refinement: &truth.levels,
+        backward_check: &truth.backward_check,
+        trajectories: truth.simulated,
+        undecided: truth.undecided,
+        integrator: IntegratorReport::new(sim),
+        timings: &truth.timings,
+        airframe_si: &truth.airframe,
+    };
+    // Serialising plain numbers and strings cannot fail.
+    serde_json::to_string_pretty(&report).unwrap_or_default()
+}
+
+/// `labels.csv`: every quadtree leaf's centre and label.
+pub fn to_csv(truth: &Truth) -> String {
+    let mut out = String::with_capacity(truth.cells.len() * 32);
+    out.push_str("q_a_deg,q_a_dot_deg_s,label\n");
+    for c in &truth.cells {
+        let (q, r) = truth.grid.centre(c.level, c.i, c.j);
+        let _ = writeln!(out, "{q:.6},{r:.6},{}", c.label.as_str());
+    }
+    out
+}
+
+/// Writes all outputs into `dir`.
+pub fn write_all(truth: &Truth, sim: &SimSettings, dir: &Path) -> Result<(), String> {
+    std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+    let json = to_json(truth, sim);
+    let csv = to_csv(truth);
+    super::plot::write_phase(truth, &dir.join("phase.png"), &dir.join("phase.svg"))
+        .map_err(|e| e.to_string())?;
+    write_atomic(&dir.join("labels.csv"), csv.as_bytes())
+        .map_err(|e| format!("labels.csv: {e}"))?;
+    write_atomic(&dir.join("truth.json"), json.as_bytes())
+        .map_err(|e| format!("truth.json: {e}"))?;
+    Ok(())
+}
