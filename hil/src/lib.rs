@@ -7,6 +7,7 @@
 //! that is the firmware's job, and this crate only carries its inputs and outputs.
 
 pub mod aircraft;
+pub mod funnel_io;
 pub mod supervisor;
 pub mod telemetry;
 pub mod tlog;

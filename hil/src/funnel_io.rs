@@ -1,0 +1,372 @@
+//! Loading and writing funnel artifacts for SITL, and the conservative hand-built test funnel
+//! campaigns use until the real generator (issue 4) exists.
+//!
+//! A funnel file is either the binary encoding (starts with the `PFNL` magic) or JSON; both go
+//! through the one validating loader of `perch_shared::funnel`. Files are written atomically.
+//!
+//! The test funnel is a rotated ellipse `V(z) = z₁² + 2ρ z₁z₂ + z₂²` plus the exact nose
+//! barrier `q_A ≥ 90°`, shrunk until the true simulation perches from every grid state inside
+//! it *and* from every corner of a margin box around each of those states. It is labelled
+//! `sitl-test-uncertified`: it proves nothing and exists only so that the soundness assertion
+//! (zero GO & failed) can be tested against the truth before certified funnels exist.
+
+use std::path::Path;
+
+use perch_shared::funnel::{
+    self, Barrier, Certificate, Constraint, Funnel, FunnelData, Header, PostHocCheck, Summary,
+};
+use perch_shared::model::{Airframe, RAD_PER_DEG};
+use perch_shared::poly::Poly2;
+
+use crate::aircraft::TouchdownTruth;
+
+/// Errors loading or writing a funnel.
+#[derive(Debug, thiserror::Error)]
+pub enum FunnelIoError {
+    /// File I/O.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The error.
+        source: std::io::Error,
+    },
+    /// The binary artifact did not decode or validate.
+    #[error("{path}: not a valid binary funnel: {detail}")]
+    Binary {
+        /// The file.
+        path: String,
+        /// The loader's error.
+        detail: String,
+    },
+    /// The JSON artifact did not parse or validate.
+    #[error("{path}: not a valid JSON funnel: {detail}")]
+    Json {
+        /// The file.
+        path: String,
+        /// The loader's error.
+        detail: String,
+    },
+    /// Building the test funnel failed.
+    #[error("test funnel: {0}")]
+    Build(String),
+}
+
+/// Loads a funnel from a binary or JSON file.
+pub fn load(path: &Path) -> Result<(Funnel, Vec<u8>), FunnelIoError> {
+    let shown = path.display().to_string();
+    let bytes =
+        std::fs::read(path).map_err(|source| FunnelIoError::Io { path: shown.clone(), source })?;
+    let funnel = parse(&bytes, &shown)?;
+    Ok((funnel, bytes))
+}
+
+/// Parses a funnel from bytes (binary if they start with the magic, JSON otherwise).
+pub fn parse(bytes: &[u8], shown: &str) -> Result<Funnel, FunnelIoError> {
+    if bytes.starts_with(&funnel::MAGIC) {
+        Funnel::decode(bytes)
+            .map_err(|e| FunnelIoError::Binary { path: shown.to_owned(), detail: format!("{e:?}") })
+    } else {
+        serde_json::from_slice::<Funnel>(bytes)
+            .map_err(|e| FunnelIoError::Json { path: shown.to_owned(), detail: e.to_string() })
+    }
+}
+
+/// The binary encoding of a funnel.
+pub fn encode_binary(funnel: &Funnel) -> Result<Vec<u8>, FunnelIoError> {
+    let mut buf = vec![0u8; funnel::MAX_ENCODED_LEN];
+    let n = funnel.encode(&mut buf).map_err(|e| FunnelIoError::Build(format!("{e:?}")))?;
+    buf.truncate(n);
+    Ok(buf)
+}
+
+/// Writes `bytes` to `path` atomically (temporary file beside it, then rename).
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), FunnelIoError> {
+    let shown = path.display().to_string();
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".partial");
+    let tmp = std::path::PathBuf::from(tmp);
+    std::fs::write(&tmp, bytes)
+        .and_then(|()| std::fs::rename(&tmp, path))
+        .map_err(|source| FunnelIoError::Io { path: shown, source })
+}
+
+/// Writes a funnel: binary when the path ends in `.bin` or `.pfnl`, JSON otherwise.
+pub fn save(path: &Path, funnel: &Funnel) -> Result<(), FunnelIoError> {
+    let binary = path.extension().is_some_and(|e| e == "bin" || e == "pfnl");
+    let bytes = if binary {
+        encode_binary(funnel)?
+    } else {
+        serde_json::to_vec_pretty(funnel).map_err(|e| FunnelIoError::Build(e.to_string()))?
+    };
+    write_atomic(path, &bytes)
+}
+
+/// Model identifier of the test funnel.
+pub const TEST_FUNNEL_MODEL_ID: &str = "sitl-test-uncertified";
+
+/// Shape and safety margins of the test funnel. Defaults are documented per field.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct TestFunnelSpec {
+    /// Centre offset from the perched equilibrium angle (deg). Default +2.
+    pub centre_offset_deg: f64,
+    /// Centre rate (deg/s). Default −25: the true region reaches much further into negative
+    /// rates (the nose barrier only bites while q̇_A ≤ 0) than into positive ones.
+    pub centre_rate_deg_s: f64,
+    /// Initial half-axis scale in q_A (deg). Default 6.
+    pub radius_deg: f64,
+    /// Initial half-axis scale in q̇_A (deg/s). Default 45.
+    pub radius_deg_s: f64,
+    /// Correlation ρ of the ellipse in normalised coordinates (|ρ| < 1). Default 0.5: the
+    /// true region is slanted (higher pitch needs lower rate).
+    pub rho: f64,
+    /// Margin box half-width in q_A (deg) that must be safe around every funnel state.
+    /// Default 1.
+    pub margin_deg: f64,
+    /// Margin box half-width in q̇_A (deg/s). Default 10.
+    pub margin_deg_s: f64,
+    /// Grid points per axis of the soundness check. Default 41.
+    pub grid: u32,
+    /// Shrink factor per failed check. Default 0.9.
+    pub shrink: f64,
+    /// Give up after this many shrinks. Default 40.
+    pub max_shrinks: u32,
+}
+
+impl Default for TestFunnelSpec {
+    fn default() -> Self {
+        Self {
+            centre_offset_deg: 2.0,
+            centre_rate_deg_s: -25.0,
+            radius_deg: 6.0,
+            radius_deg_s: 45.0,
+            rho: 0.5,
+            margin_deg: 1.0,
+            margin_deg_s: 10.0,
+            grid: 41,
+            shrink: 0.9,
+            max_shrinks: 40,
+        }
+    }
+}
+
+/// How the test funnel came out.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct TestFunnelReport {
+    /// Final scale applied to the radii.
+    pub scale: f64,
+    /// Shrinks needed.
+    pub shrinks: u32,
+    /// Grid states inside the final funnel that were checked.
+    pub states_checked: u32,
+    /// Simulations run in the last (passing) check.
+    pub simulations: u32,
+}
+
+fn heapless_str<const N: usize>(s: &str) -> Result<heapless::String<N>, FunnelIoError> {
+    heapless::String::try_from(s).map_err(|_| FunnelIoError::Build(format!("name too long: {s}")))
+}
+
+/// The test funnel at a given scale (no soundness check).
+pub fn test_funnel_at_scale(
+    airframe: &Airframe,
+    equilibrium_q_rad: f64,
+    spec: &TestFunnelSpec,
+    scale: f64,
+) -> Result<Funnel, FunnelIoError> {
+    let build = |e: funnel::FunnelError| FunnelIoError::Build(format!("{e:?}"));
+    let poly = |p: Result<Poly2, perch_shared::poly::PolyError>| {
+        p.map_err(|e| FunnelIoError::Build(format!("{e:?}")))
+    };
+    let centre = [
+        equilibrium_q_rad + spec.centre_offset_deg * RAD_PER_DEG,
+        spec.centre_rate_deg_s * RAD_PER_DEG,
+    ];
+    let d = [spec.radius_deg * scale * RAD_PER_DEG, spec.radius_deg_s * scale * RAD_PER_DEG];
+    let v = poly(Poly2::from_terms([([2, 0], 1.0), ([1, 1], 2.0 * spec.rho), ([0, 2], 1.0)]))?;
+    // q_A − 90° ≥ 0  ⇔  z₁ + (q_c − 90°)/D₁ ≥ 0, exact (linear).
+    let offset = (centre[0] - 90.0 * RAD_PER_DEG) / d[0];
+    let nose = poly(Poly2::from_terms([([0, 0], offset), ([1, 0], 1.0)]))?;
+    let mut barriers = heapless::Vec::new();
+    barriers
+        .push(Barrier {
+            name: heapless_str("nose q_A >= 90deg")?,
+            constraint: Constraint::NoseHitting,
+            exact: true,
+            poly: nose,
+        })
+        .map_err(|_| FunnelIoError::Build("too many barriers".into()))?;
+    let mut checks = heapless::Vec::new();
+    checks
+        .push(PostHocCheck {
+            name: heapless_str("sitl-truth-grid-with-margin")?,
+            passed: true,
+            worst_value: None,
+        })
+        .map_err(|_| FunnelIoError::Build("too many checks".into()))?;
+    let data = FunnelData {
+        header: Header::new(TEST_FUNNEL_MODEL_ID, *airframe).map_err(build)?,
+        scaling: d,
+        equilibrium: centre,
+        v,
+        level: 1.0,
+        barriers,
+        certificate: Certificate {
+            steps: heapless::Vec::new(),
+            worst_coefficient_residual: 0.0,
+            min_gram_eigenvalue: 0.0,
+            alternation_steps: 0,
+            checks,
+        },
+        summary: Summary { certified_area_deg2_s: 0.0, true_area_deg2_s: None, coverage: None },
+    };
+    Funnel::new(data).map_err(build)
+}
+
+/// Bounding box of a funnel's inside, found on a grid over `window` (SI), or None if no grid
+/// point is inside. Returned as `[[q_lo, q_hi], [qd_lo, qd_hi]]` (SI).
+pub fn bounding_box(funnel: &Funnel, window: [[f64; 2]; 2], n: u32) -> Option<[[f64; 2]; 2]> {
+    let mut bb: Option<[[f64; 2]; 2]> = None;
+    let n = n.max(2);
+    for i in 0..n {
+        let q = window[0][0] + (window[0][1] - window[0][0]) * f64::from(i) / f64::from(n - 1);
+        for j in 0..n {
+            let qd = window[1][0] + (window[1][1] - window[1][0]) * f64::from(j) / f64::from(n - 1);
+            if funnel.inside([q, qd]) {
+                let b = bb.get_or_insert([[q, q], [qd, qd]]);
+                b[0][0] = b[0][0].min(q);
+                b[0][1] = b[0][1].max(q);
+                b[1][0] = b[1][0].min(qd);
+                b[1][1] = b[1][1].max(qd);
+            }
+        }
+    }
+    bb
+}
+
+/// Builds the test funnel: the largest scale (from 1, shrinking) at which every grid state
+/// inside, and every corner of its margin box, perches under the true dynamics.
+pub fn build_test_funnel(
+    airframe: &Airframe,
+    equilibrium_q_rad: f64,
+    truth: &dyn TouchdownTruth,
+    spec: &TestFunnelSpec,
+) -> Result<(Funnel, TestFunnelReport), FunnelIoError> {
+    if !(spec.rho.abs() < 1.0) || !(spec.shrink > 0.0 && spec.shrink < 1.0) || spec.grid < 5 {
+        return Err(FunnelIoError::Build("need |rho| < 1, 0 < shrink < 1, grid >= 5".into()));
+    }
+    let margin = [spec.margin_deg * RAD_PER_DEG, spec.margin_deg_s * RAD_PER_DEG];
+    let mut scale = 1.0;
+    for shrinks in 0..=spec.max_shrinks {
+        let funnel = test_funnel_at_scale(airframe, equilibrium_q_rad, spec, scale)?;
+        // The ellipse lies within centre ± D·(1/√(1−ρ²)) on each axis.
+        let data = funnel.data();
+        let reach = 1.0 / (1.0 - spec.rho * spec.rho).sqrt();
+        let window = [
+            [data.equilibrium[0] - reach * data.scaling[0], data.equilibrium[0] + reach * data.scaling[0]],
+            [data.equilibrium[1] - reach * data.scaling[1], data.equilibrium[1] + reach * data.scaling[1]],
+        ];
+        let mut states = 0u32;
+        let mut sims = 0u32;
+        let mut sound = true;
+        'grid: for i in 0..spec.grid {
+            for j in 0..spec.grid {
+                let t = |k: u32| f64::from(k) / f64::from(spec.grid - 1);
+                let x = [
+                    window[0][0] + (window[0][1] - window[0][0]) * t(i),
+                    window[1][0] + (window[1][1] - window[1][0]) * t(j),
+                ];
+                if !funnel.inside(x) {
+                    continue;
+                }
+                states += 1;
+                for (sq, sd) in [(0.0, 0.0), (-1.0, -1.0), (-1.0, 1.0), (1.0, -1.0), (1.0, 1.0)] {
+                    let probe = [x[0] + sq * margin[0], x[1] + sd * margin[1]];
+                    sims += 1;
+                    if !truth.simulate(probe, &mut |_, _| {}).perched {
+                        sound = false;
+                        break 'grid;
+                    }
+                }
+            }
+        }
+        if sound && states > 0 {
+            return Ok((funnel, TestFunnelReport { scale, shrinks, states_checked: states, simulations: sims }));
+        }
+        scale *= spec.shrink;
+    }
+    Err(FunnelIoError::Build(format!(
+        "no sound test funnel after {} shrinks (scale {scale:.3})",
+        spec.max_shrinks
+    )))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::aircraft::{SharedSimTruth, TrueOutcome};
+
+    /// A made-up truth: perched inside a disc around (95°, −20°/s) of radius 8 in (deg, deg/s/10).
+    struct Disc;
+    impl TouchdownTruth for Disc {
+        fn simulate(&self, x: [f64; 2], _: &mut dyn FnMut(f64, [f64; 2])) -> TrueOutcome {
+            let dq = x[0] / RAD_PER_DEG - 95.0;
+            let dv = (x[1] / RAD_PER_DEG + 20.0) / 10.0;
+            let perched = dq * dq + dv * dv <= 64.0;
+            TrueOutcome { perched, label: if perched { "success" } else { "tail" }.into(), time_s: 1.0 }
+        }
+    }
+
+    #[test]
+    fn test_funnel_shrinks_until_sound_against_the_given_truth() {
+        let af = Airframe::nominal();
+        let spec = TestFunnelSpec { grid: 21, ..TestFunnelSpec::default() };
+        let (f, report) = build_test_funnel(&af, 93.0 * RAD_PER_DEG, &Disc, &spec).unwrap();
+        assert!(report.states_checked > 10);
+        // independent check on a finer grid, with the margins
+        let bb = bounding_box(&f, [[80.0 * RAD_PER_DEG, 110.0 * RAD_PER_DEG], [-3.0, 3.0]], 101).unwrap();
+        for i in 0..=60 {
+            for j in 0..=60 {
+                let x = [
+                    bb[0][0] + (bb[0][1] - bb[0][0]) * f64::from(i) / 60.0,
+                    bb[1][0] + (bb[1][1] - bb[1][0]) * f64::from(j) / 60.0,
+                ];
+                if f.inside(x) {
+                    assert!(Disc.simulate(x, &mut |_, _| {}).perched, "unsound at {x:?}");
+                    assert!(x[0] >= 90.0 * RAD_PER_DEG - 1e-12);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn funnels_round_trip_through_both_encodings() {
+        let af = Airframe::nominal();
+        let f = test_funnel_at_scale(&af, 93.4 * RAD_PER_DEG, &TestFunnelSpec::default(), 0.5).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        for name in ["f.json", "f.bin"] {
+            let p = dir.path().join(name);
+            save(&p, &f).unwrap();
+            let (g, _) = load(&p).unwrap();
+            assert_eq!(f, g, "{name}");
+        }
+        std::fs::write(dir.path().join("bad.json"), b"{").unwrap();
+        assert!(matches!(load(&dir.path().join("bad.json")), Err(FunnelIoError::Json { .. })));
+        let mut bin = encode_binary(&f).unwrap();
+        let last = bin.len() - 1;
+        bin[last] ^= 1;
+        std::fs::write(dir.path().join("bad.bin"), &bin).unwrap();
+        assert!(matches!(load(&dir.path().join("bad.bin")), Err(FunnelIoError::Binary { .. })));
+        assert!(matches!(load(&dir.path().join("missing")), Err(FunnelIoError::Io { .. })));
+    }
+
+    #[test]
+    fn test_funnel_is_sound_against_the_shared_simulator() {
+        let af = Airframe::nominal();
+        let truth = SharedSimTruth::new(af).unwrap();
+        let eq = truth.equilibrium().q_a_rad;
+        let (_, report) = build_test_funnel(&af, eq, &truth, &TestFunnelSpec::default()).unwrap();
+        assert!(report.states_checked > 50, "{report:?}");
+        assert!(report.scale > 0.2, "the test funnel collapsed: {report:?}");
+    }
+}
