@@ -194,7 +194,7 @@ mod tests {
         for (pitch, roll, yaw_off) in [(70.0, 0.0, 0.0), (95.0, 15.0, 0.0), (110.0, -20.0, 10.0), (88.0, 5.0, -12.0)] {
             let wall = 40.0 * DEG;
             let q0 = ypr(wall + yaw_off * DEG, pitch * DEG, roll * DEG);
-            let rates = [0.3, -1.7, 0.4];
+            let rates: [f64; 3] = [0.3, -1.7, 0.4];
             // Body-rate kinematics: q(t+h) = q(t) ⊗ exp(ω h / 2).
             let h = 1e-6;
             let wn = (rates[0] * rates[0] + rates[1] * rates[1] + rates[2] * rates[2]).sqrt();

@@ -393,11 +393,11 @@ impl Supervisor {
 
     /// Map one CRC-valid frame to an input and step.
     fn handle_frame(&mut self, frame: &RawFrame<'_>, now_us: u64) -> Option<Decision> {
-        if let Some(sys) = self.config.source_system {
-            if frame.system_id != sys {
-                self.counters.foreign_system = self.counters.foreign_system.saturating_add(1);
-                return None;
-            }
+        if let Some(sys) = self.config.source_system
+            && frame.system_id != sys
+        {
+            self.counters.foreign_system = self.counters.foreign_system.saturating_add(1);
+            return None;
         }
         let input = match frame.parse() {
             Ok(msg) => input_from_message(&msg),
@@ -417,10 +417,10 @@ impl Supervisor {
 
     /// One input at `now_us`: update the state and return a decision if one is due.
     pub fn step(&mut self, input: Input, now_us: u64) -> Option<Decision> {
-        if let Some(last) = self.last_now_us {
-            if now_us < last {
-                self.timing_fault = true;
-            }
+        if let Some(last) = self.last_now_us
+            && now_us < last
+        {
+            self.timing_fault = true;
         }
         self.last_now_us = Some(self.last_now_us.map_or(now_us, |l| l.max(now_us)));
         let mut contact = false;

@@ -1,0 +1,540 @@
+//! The supervisor end to end: every NO-GO reason triggered, GO only inside, early go-around
+//! from the prediction, MAVLink encoding of decisions, and a property test that no input
+//! sequence yields GO unless the last trusted touchdown box is inside the funnel.
+#![allow(clippy::unwrap_used, clippy::indexing_slicing)]
+
+#[path = "../src/test_frames.rs"]
+mod test_frames;
+
+use mavlink::dialects::common::{MavCmd, MavLandedState, MavMessage};
+use perch_firmware::decoder::FrameDecoder;
+use perch_firmware::perch_shared::funnel::{Constraint, Funnel, FunnelError, MAX_ENCODED_LEN, example};
+use perch_firmware::{DecisionKind, Input, LandedState, Phase, Reason, Supervisor, SupervisorConfig, Verdict};
+use proptest::prelude::*;
+use test_frames::*;
+
+const DEG: f64 = std::f64::consts::PI / 180.0;
+
+fn artifact() -> Vec<u8> {
+    let f = example::ellipse_with_nose_barrier().unwrap();
+    let mut buf = vec![0u8; MAX_ENCODED_LEN];
+    let n = f.encode(&mut buf).unwrap();
+    buf.truncate(n);
+    buf
+}
+
+fn supervisor() -> Supervisor {
+    Supervisor::new(SupervisorConfig::default(), &artifact())
+}
+
+fn attitude(pitch_deg: f64, rate_deg_s: f64) -> Input {
+    let q = yaw_pitch_quaternion(0.0, pitch_deg * DEG);
+    Input::Attitude { quaternion: q, body_rates_rad_s: [0.0, (rate_deg_s * DEG) as f32, 0.0] }
+}
+
+/// Heartbeat, LANDING, then 10 attitude samples at 100 Hz ending at t = 100 ms; no range, so
+/// no prediction. Returns every decision.
+fn approach(s: &mut Supervisor, pitch_deg: f64, rate_deg_s: f64) -> Vec<perch_firmware::Decision> {
+    let mut out = Vec::new();
+    out.extend(s.step(Input::Heartbeat, 0));
+    out.extend(s.step(Input::Landed(LandedState::Landing), 0));
+    for k in 1..=10u64 {
+        out.extend(s.step(attitude(pitch_deg, rate_deg_s), k * 10_000));
+    }
+    out
+}
+
+fn contact(s: &mut Supervisor, now_us: u64) -> perch_firmware::Decision {
+    s.step(Input::Landed(LandedState::OnGround), now_us).expect("contact verdict")
+}
+
+#[test]
+fn go_inside_the_funnel_end_to_end_over_bytes() {
+    let mut s = supervisor();
+    assert!(s.funnel_error().is_none());
+    let mut stream = Vec::new();
+    stream.extend(frame_bytes(0, &heartbeat_msg()));
+    stream.extend(frame_bytes(1, &landed_msg(MavLandedState::MAV_LANDED_STATE_LANDING)));
+    for k in 0..10u8 {
+        stream.extend(frame_bytes(2 + k, &attitude_msg(97.0 * DEG, 0.0)));
+    }
+    // Any chunking gives the same result.
+    for chunk in [1usize, 7, 64, stream.len()] {
+        let mut s2 = supervisor();
+        let mut decisions = Vec::new();
+        let mut t = 0u64;
+        for c in stream.chunks(chunk) {
+            t += 10;
+            s2.push_bytes_with(c, t, |d| decisions.push(d));
+        }
+        assert!(decisions.is_empty(), "{decisions:?}");
+        let d = s2.push_bytes(&frame_bytes(20, &landed_msg(MavLandedState::MAV_LANDED_STATE_ON_GROUND)), t + 5_000).unwrap();
+        assert_eq!((d.verdict, d.reason, d.kind), (Verdict::Go, Reason::InsideFunnel, DecisionKind::ContactVerdict));
+        assert!((d.state.q_a_rad - 97.0 * DEG).abs() < 1e-3);
+        assert!(d.v_upper <= d.level && d.margins_lower[..2].iter().all(|m| *m >= 0.0));
+        assert_eq!(s2.verdict(), Verdict::Go);
+        assert_eq!(s2.phase(), Phase::Contact);
+        assert_eq!(s2.counters().decoder.frames_ok, 13);
+    }
+    let _ = s.push_bytes(&stream, 0);
+}
+
+#[test]
+fn outside_level() {
+    let mut s = supervisor();
+    assert!(approach(&mut s, 110.0, 0.0).is_empty());
+    let d = contact(&mut s, 105_000);
+    assert_eq!((d.verdict, d.reason), (Verdict::NoGo, Reason::OutsideLevel));
+    assert!(d.v_upper > 1.0);
+    assert_eq!(s.verdict(), Verdict::NoGo);
+}
+
+#[test]
+fn nose_barrier_and_tail_barrier() {
+    let mut s = supervisor();
+    approach(&mut s, 89.0, 0.0);
+    let d = contact(&mut s, 105_000);
+    assert_eq!(d.reason, Reason::Barrier { index: 0, constraint: Constraint::NoseHitting });
+    let mut s = supervisor();
+    approach(&mut s, 97.0, 76.0);
+    let d = contact(&mut s, 105_000);
+    assert_eq!(d.reason, Reason::Barrier { index: 1, constraint: Constraint::TailForce });
+}
+
+#[test]
+fn box_not_point_decides() {
+    // 90.5°: the point is inside (q_A ≥ 90°), the ±1° box is not.
+    let f = example::ellipse_with_nose_barrier().unwrap();
+    assert!(f.inside([90.5 * DEG, 0.0]));
+    let mut s = supervisor();
+    approach(&mut s, 90.5, 0.0);
+    let d = contact(&mut s, 105_000);
+    assert_eq!(d.reason, Reason::Barrier { index: 0, constraint: Constraint::NoseHitting });
+    assert!(d.margins[0] > 0.0 && d.margins_lower[0] < 0.0);
+}
+
+#[test]
+fn verdict_is_latched_until_airborne_again() {
+    let mut s = supervisor();
+    approach(&mut s, 97.0, 0.0);
+    assert_eq!(contact(&mut s, 105_000).verdict, Verdict::Go);
+    // More data after contact changes nothing.
+    assert!(s.step(attitude(60.0, 0.0), 110_000).is_none());
+    assert!(s.step(Input::Landed(LandedState::OnGround), 120_000).is_none());
+    assert_eq!(s.verdict(), Verdict::Go);
+    // Airborne again: a new approach.
+    assert!(s.step(Input::Landed(LandedState::InAir), 130_000).is_none());
+    assert_eq!(s.verdict(), Verdict::NoGo);
+    assert_eq!(s.phase(), Phase::Approach);
+}
+
+#[test]
+fn no_verdict_without_having_been_airborne() {
+    let mut s = supervisor();
+    s.step(Input::Heartbeat, 0);
+    s.step(attitude(97.0, 0.0), 1000);
+    assert!(s.step(Input::Landed(LandedState::OnGround), 2000).is_none());
+    assert_eq!(s.verdict(), Verdict::NoGo);
+}
+
+fn prediction_inputs(s: &mut Supervisor, pitch_deg: f64, rate_deg_s: f64) -> Option<perch_firmware::Decision> {
+    s.step(Input::Heartbeat, 0);
+    s.step(Input::Landed(LandedState::Landing), 0);
+    s.step(Input::Range { current_cm: 30, min_cm: 5, max_cm: 1000 }, 5_000);
+    s.step(Input::Velocity { north_mps: 5.0, east_mps: 0.0, down_mps: 0.0 }, 5_000);
+    s.step(attitude(pitch_deg, rate_deg_s), 5_000)
+}
+
+#[test]
+fn early_no_go_from_prediction() {
+    // T ≈ 0.3/5 = 0.06 s: predicted q_A = 91.5° ± 1.9° (±1° measured, rate ±3°/s and
+    // ±5 rad/s² over T): inside the ellipse, across the nose barrier. The point 91.5° itself
+    // is inside: the prediction's uncertainty makes the NO-GO.
+    let mut s = supervisor();
+    let d = prediction_inputs(&mut s, 91.5, 0.0).unwrap();
+    assert_eq!(d.kind, DecisionKind::EarlyGoAround);
+    assert_eq!(d.reason, Reason::PredictedBarrier { index: 0, constraint: Constraint::NoseHitting }, "{d:?}");
+    // Only once per approach.
+    assert!(d.margins[0] > 0.0 && d.margins_lower[0] < 0.0);
+    assert!(s.step(attitude(89.0, 0.0), 6_000).is_none());
+    // Very fast pitch rate: outside the level of V first.
+    let mut s = supervisor();
+    let d = prediction_inputs(&mut s, 97.0, 150.0).unwrap();
+    assert_eq!(d.reason, Reason::PredictedOutsideLevel);
+    // A touchdown predicted inside: no early decision.
+    let mut s = supervisor();
+    assert!(prediction_inputs(&mut s, 96.0, 10.0).is_none());
+    // Far from the wall (T beyond the horizon): no prediction, no early decision.
+    let mut s = supervisor();
+    s.step(Input::Heartbeat, 0);
+    s.step(Input::Landed(LandedState::Landing), 0);
+    s.step(Input::Range { current_cm: 900, min_cm: 5, max_cm: 1000 }, 5_000);
+    s.step(Input::Velocity { north_mps: 5.0, east_mps: 0.0, down_mps: 0.0 }, 5_000);
+    assert!(s.step(attitude(60.0, 0.0), 5_000).is_none());
+}
+
+#[test]
+fn early_go_around_is_encoded_as_command_long_and_named_value() {
+    let mut s = supervisor();
+    let d = prediction_inputs(&mut s, 80.0, 0.0).unwrap();
+    let mut buf = [0u8; perch_firmware::decision::MAX_DECISION_BYTES];
+    let header = mavlink::MavHeader { system_id: 42, component_id: 191, sequence: 7 };
+    let n = d.write_mavlink(header, 1234, 1, 1, &mut buf).unwrap();
+    let mut dec = FrameDecoder::new();
+    let mut msgs = Vec::new();
+    dec.push(&buf[..n], |f| msgs.push((f.sequence, f.system_id, f.parse().unwrap())));
+    assert_eq!(msgs.len(), 3);
+    let MavMessage::COMMAND_LONG(c) = &msgs[0].2 else { panic!() };
+    assert_eq!(c.command, MavCmd::MAV_CMD_DO_GO_AROUND);
+    assert_eq!((c.target_system, c.target_component), (1, 1));
+    let MavMessage::NAMED_VALUE_INT(v) = &msgs[1].2 else { panic!() };
+    assert_eq!(v.value, -d.reason.code());
+    assert_eq!(v.name.to_str().unwrap().trim_end_matches('\0'), "PERCH_VRD");
+    assert_eq!((msgs[0].0, msgs[1].0, msgs[2].0), (7, 8, 9));
+    assert_eq!(msgs[0].1, 42);
+    assert!(d.write_mavlink(header, 0, 1, 1, &mut buf[..10]).is_err());
+}
+
+#[test]
+fn stale_attitude_early_and_at_contact() {
+    let mut s = supervisor();
+    approach(&mut s, 97.0, 0.0);
+    // Last sample at 100 ms; 131 ms is beyond the 30 ms bound.
+    assert!(s.step(Input::Tick, 129_000).is_none());
+    let d = s.step(Input::Tick, 131_000).unwrap();
+    assert_eq!((d.kind, d.reason), (DecisionKind::EarlyGoAround, Reason::StaleAttitude));
+    let d = contact(&mut s, 140_000);
+    assert_eq!((d.kind, d.reason), (DecisionKind::ContactVerdict, Reason::StaleAttitude));
+    // No attitude at all.
+    let mut s = supervisor();
+    s.step(Input::Heartbeat, 0);
+    s.step(Input::Landed(LandedState::InAir), 0);
+    assert_eq!(contact(&mut s, 10).reason, Reason::StaleAttitude);
+}
+
+#[test]
+fn stale_heartbeat() {
+    let mut s = supervisor();
+    s.step(Input::Landed(LandedState::InAir), 0);
+    s.step(attitude(97.0, 0.0), 1000);
+    assert_eq!(contact(&mut s, 2000).reason, Reason::StaleHeartbeat);
+    let mut s = supervisor();
+    approach(&mut s, 97.0, 0.0);
+    for k in 0..400u64 {
+        let _ = s.step(attitude(97.0, 0.0), 100_000 + k * 10_000);
+    }
+    // Heartbeat at 0, now 4.1 s.
+    assert_eq!(contact(&mut s, 4_100_000).reason, Reason::StaleHeartbeat);
+}
+
+#[test]
+fn invalid_data_and_out_of_plane() {
+    let mut s = supervisor();
+    approach(&mut s, 97.0, 0.0);
+    // A NaN sample during LANDING is an early NO-GO; at contact the latest sample decides,
+    // an older good one is not used.
+    let d = s.step(Input::Attitude { quaternion: [f32::NAN, 0.0, 0.0, 0.0], body_rates_rad_s: [0.0; 3] }, 105_000).unwrap();
+    assert_eq!((d.kind, d.reason), (DecisionKind::EarlyGoAround, Reason::InvalidData));
+    assert_eq!(contact(&mut s, 106_000).reason, Reason::InvalidData);
+
+    let mut s = supervisor();
+    approach(&mut s, 97.0, 0.0);
+    s.step(Input::Attitude { quaternion: [0.5, 0.0, 0.0, 0.0], body_rates_rad_s: [0.0; 3] }, 105_000);
+    assert_eq!(contact(&mut s, 106_000).reason, Reason::InvalidData);
+
+    let mut s = supervisor();
+    approach(&mut s, 97.0, 0.0);
+    // Nose pointing east along a north-facing wall.
+    let q = yaw_pitch_quaternion(90.0 * DEG, 10.0 * DEG);
+    let d = s.step(Input::Attitude { quaternion: q, body_rates_rad_s: [0.0; 3] }, 105_000).unwrap();
+    assert_eq!(d.reason, Reason::AttitudeOutOfPlane);
+    assert_eq!(contact(&mut s, 106_000).reason, Reason::AttitudeOutOfPlane);
+}
+
+#[test]
+fn time_going_backwards() {
+    let mut s = supervisor();
+    approach(&mut s, 97.0, 0.0);
+    let d = s.step(attitude(97.0, 0.0), 50_000).unwrap();
+    assert_eq!(d.reason, Reason::InvalidTiming);
+    assert_eq!(contact(&mut s, 110_000).reason, Reason::InvalidTiming);
+}
+
+#[test]
+fn refused_artifact_is_a_permanent_no_go() {
+    let mut bytes = artifact();
+    let mid = bytes.len() / 2;
+    bytes[mid] ^= 0x40;
+    let mut s = Supervisor::new(SupervisorConfig::default(), &bytes);
+    assert!(matches!(s.funnel_error(), Some(FunnelError::BadCrc { .. })));
+    let d = approach(&mut s, 97.0, 0.0);
+    assert_eq!(d.len(), 1);
+    assert_eq!((d[0].kind, d[0].reason), (DecisionKind::EarlyGoAround, Reason::NoValidFunnel));
+    assert_eq!(contact(&mut s, 105_000).reason, Reason::NoValidFunnel);
+    let s = Supervisor::new(SupervisorConfig::default(), &[]);
+    assert!(matches!(s.funnel_error(), Some(FunnelError::Truncated { .. })));
+}
+
+#[test]
+fn invalid_config() {
+    let cfg = SupervisorConfig { q_a_uncertainty_rad: f64::NAN, ..SupervisorConfig::default() };
+    let mut s = Supervisor::new(cfg, &artifact());
+    assert_eq!(s.config_error().unwrap().field, "q_a_uncertainty_rad");
+    approach(&mut s, 97.0, 0.0);
+    assert_eq!(contact(&mut s, 105_000).reason, Reason::InvalidConfig);
+}
+
+#[test]
+fn corrupted_frames_are_counted_and_never_decide() {
+    let mut s = supervisor();
+    let mut stream = Vec::new();
+    stream.extend(frame_bytes(0, &heartbeat_msg()));
+    stream.extend(frame_bytes(1, &landed_msg(MavLandedState::MAV_LANDED_STATE_LANDING)));
+    stream.extend(frame_bytes(2, &attitude_msg(97.0 * DEG, 0.0)));
+    let mut onground = frame_bytes(3, &landed_msg(MavLandedState::MAV_LANDED_STATE_ON_GROUND));
+    let last = onground.len() - 1;
+    onground[last] ^= 1;
+    stream.extend(onground);
+    assert!(s.push_bytes(&stream, 1000).is_none());
+    assert_eq!(s.counters().decoder.bad_crc, 1);
+    assert_eq!(s.phase(), Phase::Approach);
+}
+
+#[test]
+fn foreign_system_is_ignored() {
+    let cfg = SupervisorConfig { source_system: Some(1), ..SupervisorConfig::default() };
+    let mut s = Supervisor::new(cfg, &artifact());
+    let _ = s.push_bytes(&frame_bytes_from(2, 0, &heartbeat_msg()), 0);
+    assert_eq!(s.counters().foreign_system, 1);
+}
+
+// ---------------------------------------------------------------- property tests
+
+#[derive(Debug, Clone)]
+enum Ev {
+    Att { pitch_deg: f64, rate_deg_s: f64, roll_deg: f64, bad: u8 },
+    Landed(u8),
+    Heartbeat,
+    Range(u16),
+    Vel(f32),
+    Tick,
+}
+
+fn arb_ev() -> impl Strategy<Value = Ev> {
+    prop_oneof![
+        6 => (75.0f64..120.0, -90.0f64..90.0, -25.0f64..25.0, 0u8..20).prop_map(|(p, r, roll, bad)| Ev::Att { pitch_deg: p, rate_deg_s: r, roll_deg: roll, bad }),
+        2 => (0u8..5).prop_map(Ev::Landed),
+        1 => Just(Ev::Heartbeat),
+        1 => (0u16..600).prop_map(Ev::Range),
+        1 => (-2.0f32..10.0).prop_map(Ev::Vel),
+        1 => Just(Ev::Tick),
+    ]
+}
+
+fn landed(k: u8) -> LandedState {
+    [LandedState::Undefined, LandedState::OnGround, LandedState::InAir, LandedState::Takeoff, LandedState::Landing][usize::from(k % 5)]
+}
+
+/// Quaternion of yaw 0, pitch θ, roll φ (pitch may exceed 90°).
+fn quat(pitch: f64, roll: f64) -> [f32; 4] {
+    let (cp, sp) = ((pitch / 2.0).cos(), (pitch / 2.0).sin());
+    let (cr, sr) = ((roll / 2.0).cos(), (roll / 2.0).sin());
+    // (cp, 0, sp, 0) ⊗ (cr, sr, 0, 0)
+    [(cp * cr) as f32, (cp * sr) as f32, (sp * cr) as f32, (-sp * sr) as f32]
+}
+
+fn input_of(ev: &Ev) -> Input {
+    match *ev {
+        Ev::Att { pitch_deg, rate_deg_s, roll_deg, bad } => {
+            let mut q = quat(pitch_deg * DEG, roll_deg * DEG);
+            let mut w = [0.0f32, (rate_deg_s * DEG) as f32, 0.0];
+            match bad {
+                0 => q[0] = f32::NAN,
+                1 => q[0] *= 1.5,
+                2 => w[2] = f32::INFINITY,
+                _ => {}
+            }
+            Input::Attitude { quaternion: q, body_rates_rad_s: w }
+        }
+        Ev::Landed(k) => Input::Landed(landed(k)),
+        Ev::Heartbeat => Input::Heartbeat,
+        Ev::Range(cm) => Input::Range { current_cm: cm, min_cm: 5, max_cm: 1000 },
+        Ev::Vel(v) => Input::Velocity { north_mps: v, east_mps: 0.0, down_mps: 0.0 },
+        Ev::Tick => Input::Tick,
+    }
+}
+
+/// The oracle's view of the last attitude sample: time and the pitch/rate it encodes (by
+/// construction, yaw 0 = wall heading, so q_A is the applied pitch), or None if the sample
+/// was corrupted on purpose.
+struct Oracle {
+    last_att: Option<(u64, Option<(f64, f64)>)>,
+    heartbeat: Option<u64>,
+    went_backwards: bool,
+    last_now: u64,
+}
+
+fn check_go(o: &Oracle, funnel: &Funnel, cfg: &SupervisorConfig, now: u64) -> Result<(), TestCaseError> {
+    prop_assert!(!o.went_backwards, "GO after time went backwards");
+    let hb = o.heartbeat.ok_or_else(|| TestCaseError::fail("GO without heartbeat"))?;
+    prop_assert!(now - hb <= cfg.heartbeat_stale_us);
+    let (t, sample) = o.last_att.ok_or_else(|| TestCaseError::fail("GO without attitude"))?;
+    prop_assert!(now - t <= cfg.attitude_stale_us, "GO on stale attitude");
+    let (q, qd) = sample.ok_or_else(|| TestCaseError::fail("GO on an untrusted latest sample"))?;
+    // Every point of the nominal measured box (±δ, no propagation) must be inside. The
+    // attitude went through f32: allow 1e-6 rad of representation error by shrinking nothing
+    // and checking a grid that includes the corners.
+    for i in 0..=4 {
+        for j in 0..=4 {
+            let x = [
+                q + cfg.q_a_uncertainty_rad * (f64::from(i) / 2.0 - 1.0) * 0.999,
+                qd + cfg.q_a_dot_uncertainty_rad_s * (f64::from(j) / 2.0 - 1.0) * 0.999,
+            ];
+            prop_assert!(funnel.inside(x), "GO but {:?} (deg {:?}) is outside", x, [x[0] / DEG, x[1] / DEG]);
+        }
+    }
+    Ok(())
+}
+
+/// One random input sequence through `step`; returns how many GO decisions it produced.
+fn run_sequence(evs: &[(Ev, u64, u8)]) -> Result<usize, TestCaseError> {
+    let funnel = example::ellipse_with_nose_barrier().unwrap();
+    let cfg = SupervisorConfig::default();
+    let mut s = Supervisor::new(cfg, &artifact());
+    let mut o = Oracle { last_att: None, heartbeat: None, went_backwards: false, last_now: 0 };
+    let mut now = 0u64;
+    let mut gos = 0;
+    for (ev, dt, back) in evs {
+        // Occasionally step time backwards.
+        now = if *back == 0 { now.saturating_sub(*dt) } else { now + dt };
+        if now < o.last_now {
+            o.went_backwards = true;
+        }
+        o.last_now = o.last_now.max(now);
+        match ev {
+            Ev::Att { pitch_deg, rate_deg_s, roll_deg, bad } => {
+                let ok = *bad > 2;
+                // Nose in the wall plane (yaw = wall heading), rolled by φ: a body pitch rate
+                // q moves the nose in the plane by q·cos φ (the q·sin φ part moves it out of
+                // the plane, not changing q_A to first order).
+                let q_a_dot = rate_deg_s * DEG * (roll_deg * DEG).cos();
+                o.last_att = Some((now, ok.then_some((pitch_deg * DEG, q_a_dot))));
+            }
+            Ev::Heartbeat => o.heartbeat = Some(now),
+            _ => {}
+        }
+        if let Some(d) = s.step(input_of(ev), now)
+            && d.verdict == Verdict::Go
+        {
+            gos += 1;
+            prop_assert_eq!(d.kind, DecisionKind::ContactVerdict);
+            check_go(&o, &funnel, &cfg, now)?;
+        }
+        if s.verdict() == Verdict::Go {
+            prop_assert_eq!(s.latched().map(|d| d.verdict), Some(Verdict::Go));
+        }
+    }
+    Ok(gos)
+}
+
+#[test]
+fn no_go_unless_last_trusted_box_inside() {
+    use proptest::test_runner::{Config, TestRunner};
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let total = AtomicUsize::new(0);
+    let mut runner = TestRunner::new(Config { cases: 600, ..Config::default() });
+    let strategy = proptest::collection::vec((arb_ev(), 0u64..20_000, 0u8..50), 1..120);
+    runner
+        .run(&strategy, |evs| {
+            total.fetch_add(run_sequence(&evs)?, Ordering::Relaxed);
+            Ok(())
+        })
+        .unwrap();
+    // The property must have been exercised: some random sequences do reach a GO.
+    let gos = total.load(Ordering::Relaxed);
+    assert!(gos >= 5, "only {gos} GO decisions in 600 random sequences: the property is not exercised");
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 300, ..ProptestConfig::default() })]
+
+    /// The same through bytes, with random corruption of the byte stream: a GO still needs
+    /// the last trusted sample (as decoded) inside.
+    #[test]
+    fn corrupted_byte_streams_never_go_outside(
+        evs in proptest::collection::vec((arb_ev(), 0u64..15_000), 1..80),
+        flips in proptest::collection::vec((any::<prop::sample::Index>(), 1u8..=255), 0..6),
+        chunk in 1usize..300,
+    ) {
+        let funnel = example::ellipse_with_nose_barrier().unwrap();
+        let cfg = SupervisorConfig::default();
+        let mut s = Supervisor::new(cfg, &artifact());
+        // Build the stream and remember each frame's receive time.
+        let mut stream = Vec::new();
+        let mut times = Vec::new();
+        let mut now = 0u64;
+        for (seq, (ev, dt)) in evs.iter().enumerate() {
+            now += dt;
+            let msg = match input_of(ev) {
+                Input::Attitude { quaternion: q, body_rates_rad_s: w } => MavMessage::ATTITUDE_QUATERNION(mavlink::dialects::common::ATTITUDE_QUATERNION_DATA {
+                    time_boot_ms: 0, q1: q[0], q2: q[1], q3: q[2], q4: q[3], rollspeed: w[0], pitchspeed: w[1], yawspeed: w[2],
+                }),
+                Input::Landed(l) => landed_msg(match l {
+                    LandedState::Undefined => MavLandedState::MAV_LANDED_STATE_UNDEFINED,
+                    LandedState::OnGround => MavLandedState::MAV_LANDED_STATE_ON_GROUND,
+                    LandedState::InAir => MavLandedState::MAV_LANDED_STATE_IN_AIR,
+                    LandedState::Takeoff => MavLandedState::MAV_LANDED_STATE_TAKEOFF,
+                    LandedState::Landing => MavLandedState::MAV_LANDED_STATE_LANDING,
+                }),
+                Input::Heartbeat => heartbeat_msg(),
+                Input::Range { current_cm, .. } => range_msg(current_cm),
+                Input::Velocity { north_mps, .. } => velocity_msg(north_mps),
+                Input::Tick => continue,
+            };
+            let f = frame_bytes(seq as u8, &msg);
+            times.extend(std::iter::repeat_n(now, f.len()));
+            stream.extend(f);
+        }
+        for (at, x) in &flips {
+            if !stream.is_empty() {
+                let i = at.index(stream.len());
+                stream[i] ^= x;
+            }
+        }
+        // Oracle: decode the same (corrupted) bytes with an independent decoder instance and
+        // track what the supervisor can have seen, frame by frame.
+        let mut o = Oracle { last_att: None, heartbeat: None, went_backwards: false, last_now: 0 };
+        // The supervisor's own decoder and state machine, frame by frame, so the oracle is
+        // updated in lock-step with the supervisor (push_bytes is this loop plus the
+        // source-system filter); a Tick after every chunk as push_bytes does.
+        let mut dec = FrameDecoder::new();
+        for (k, c) in stream.chunks(chunk).enumerate() {
+            let t = times[(k * chunk + c.len() - 1).min(stream.len() - 1)];
+            let mut inputs = Vec::new();
+            dec.push(c, |f| {
+                if let Ok(m) = f.parse() {
+                    inputs.extend(perch_firmware::supervisor::input_from_message(&m));
+                }
+            });
+            inputs.push(Input::Tick);
+            for input in inputs {
+                match input {
+                    Input::Heartbeat => o.heartbeat = Some(t),
+                    Input::Attitude { quaternion, body_rates_rad_s } => {
+                        let st = perch_firmware::attitude::touchdown_state(
+                            quaternion.map(f64::from), body_rates_rad_s.map(f64::from), 0.0,
+                            &perch_firmware::attitude::AttitudeLimits { quaternion_norm_tolerance: cfg.quaternion_norm_tolerance, max_body_rate_rad_s: cfg.max_body_rate_rad_s, max_out_of_plane_rad: cfg.max_out_of_plane_rad },
+                        );
+                        o.last_att = Some((t, st.ok().map(|s| (s.q_a_rad, s.q_a_dot_rad_s))));
+                    }
+                    _ => {}
+                }
+                if let Some(d) = s.step(input, t)
+                    && d.verdict == Verdict::Go
+                {
+                    check_go(&o, &funnel, &cfg, t)?;
+                }
+            }
+        }
+    }
+}
