@@ -94,9 +94,13 @@ fn line_col(text: &str, pos: usize) -> (usize, usize) {
     (line, col)
 }
 
-/// Locates the `index`-th string of the array under `"field"` in the raw text, returning the
-/// character offset of its first character; `None` if the literal is escaped or not found.
-fn locate(text: &str, field: &str, index: usize, expr: &str) -> Option<usize> {
+/// Locates string `list[index]` of the array under `"field"` in the raw text (the first
+/// occurrence after the key, skipping as many as there are identical earlier entries),
+/// returning the character offset of its first character; `None` if the literal is escaped
+/// or not found.
+fn locate(text: &str, field: &str, list: &[String], index: usize) -> Option<usize> {
+    let expr = list.get(index)?;
+    let repeats = list[..index].iter().filter(|e| *e == expr).count();
     let encoded = serde_json::to_string(expr).ok()?;
     if encoded.len() != expr.len() + 2 {
         return None; // escapes: columns would not map one to one
@@ -105,7 +109,7 @@ fn locate(text: &str, field: &str, index: usize, expr: &str) -> Option<usize> {
     let key_at = text.find(&key)?;
     let mut from = key_at + key.len();
     let mut found = None;
-    for _ in 0..=index {
+    for _ in 0..=repeats {
         let at = text[from..].find(&encoded)? + from;
         found = Some(at);
         from = at + encoded.len();
@@ -165,7 +169,7 @@ impl PolySystem {
                     parse_poly(expr, &raw.variables)
                         .map(|p| p.with_nvars(n))
                         .map_err(|e| {
-                            let (line, column) = match locate(text, field, index, expr) {
+                            let (line, column) = match locate(text, field, list, index) {
                                 Some(start) => line_col(text, start + e.column - 1),
                                 None => (1, e.column),
                             };
@@ -217,8 +221,9 @@ mod tests {
             } => {
                 assert_eq!((field, index), ("dynamics", 1));
                 assert_eq!(line, 3);
-                // `  "dynamics": ["-y", "x + * y"]`: the '*' is character 24
-                assert_eq!(column, 24);
+                // `  "dynamics": ["-y", "x + * y"]`: the expression starts at character 23,
+                // its '*' is at 27
+                assert_eq!(column, 27);
             }
             e => panic!("wrong error {e:?}"),
         }

@@ -1,0 +1,114 @@
+//! `perch roa` through the real binary: the known Van der Pol answer, `--json`, exit status
+//! 2 with line and column for bad input.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn perch(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_perch"))
+        .args(args)
+        .output()
+        .expect("the perch binary runs")
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> String {
+    let path = dir.join(name);
+    std::fs::write(&path, text).unwrap();
+    path.to_string_lossy().into_owned()
+}
+
+const VDP: &str = r#"{"variables": ["x1","x2"], "dynamics": ["-x2", "x1 + (x1^2 - 1)*x2"], "equilibrium": [0, 0]}"#;
+
+#[test]
+fn van_der_pol_through_the_front_door() {
+    let dir = tempfile::tempdir().unwrap();
+    let system = write(dir.path(), "vdp.json", VDP);
+    let out_path = dir.path().join("out.json");
+    let out = perch(&["roa", &system, "--json", out_path.to_str().unwrap()]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(stdout.contains("rho = 2.304"), "{stdout}");
+    assert!(stdout.contains("certificate: valid"), "{stdout}");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out_path).unwrap()).unwrap();
+    let rho = report["rho"].as_f64().unwrap();
+    // the known level, relative 1e-3
+    assert!((rho - 2.3045).abs() / 2.3045 < 1e-3, "rho = {rho}");
+    // P from A'P + PA = −I is [[1.5, −0.5], [−0.5, 1]] (exact rationals; LU roundings)
+    let p = &report["lyapunov_p"];
+    assert!((p[0][0].as_f64().unwrap() - 1.5).abs() < 1e-12);
+    assert!((p[0][1].as_f64().unwrap() + 0.5).abs() < 1e-12);
+    assert!((p[1][1].as_f64().unwrap() - 1.0).abs() < 1e-12);
+    assert_eq!(report["certificate"]["certificate"]["valid"], true);
+    assert!(report["solve_time_s"].as_f64().unwrap() > 0.0);
+    // the write was atomic: only the two files are left
+    let names: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(names.len(), 2, "{names:?}");
+}
+
+#[test]
+fn barrier_limits_the_level() {
+    let dir = tempfile::tempdir().unwrap();
+    let system = write(
+        dir.path(),
+        "vdp_barrier.json",
+        r#"{"variables": ["x1","x2"], "dynamics": ["-x2", "x1 + (x1^2 - 1)*x2"], "equilibrium": [0, 0], "barriers": ["x1 + 1"]}"#,
+    );
+    let out = perch(&["roa", &system]);
+    assert!(out.status.success());
+    // min of V on x1 = −1 is 1.25
+    assert!(String::from_utf8_lossy(&out.stdout).contains("rho = 1.24"));
+}
+
+#[test]
+fn bad_input_exits_2_with_position() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases = [
+        (
+            "parse.json",
+            "{\n  \"variables\": [\"x1\", \"x2\"],\n  \"dynamics\": [\"-x2\", \"x1 + (x1^2 - 1)*\"],\n  \"equilibrium\": [0, 0]\n}",
+            "line 3, column 40",
+        ),
+        (
+            "json.json",
+            "{\n  \"variables\": [\"x1\"],\n  \"dynamics\": [\"-x1\"],,\n}",
+            "line 3",
+        ),
+        (
+            "unknown_var.json",
+            r#"{"variables": ["x"], "dynamics": ["-y"], "equilibrium": [0]}"#,
+            "unknown variable 'y'",
+        ),
+        (
+            "not_equilibrium.json",
+            r#"{"variables": ["x"], "dynamics": ["-x + 1"], "equilibrium": [0]}"#,
+            "not an equilibrium",
+        ),
+        (
+            "unstable.json",
+            r#"{"variables": ["x"], "dynamics": ["x - x^3"], "equilibrium": [0]}"#,
+            "not exponentially stable",
+        ),
+        (
+            "dims.json",
+            r#"{"variables": ["x", "y"], "dynamics": ["-x"], "equilibrium": [0, 0]}"#,
+            "2 variables but 1 dynamics",
+        ),
+    ];
+    for (name, text, expected) in cases {
+        let path = write(dir.path(), name, text);
+        let out = perch(&["roa", &path]);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{name}: {stderr}");
+        assert!(stderr.contains(expected), "{name}: {stderr}");
+    }
+    let out = perch(&["roa", dir.path().join("missing.json").to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+}
