@@ -18,7 +18,7 @@
 use core::fmt;
 
 use mavlink::dialects::common::{COMMAND_LONG_DATA, MavCmd, MavMessage, NAMED_VALUE_FLOAT_DATA, NAMED_VALUE_INT_DATA};
-use mavlink::{MAVLinkV2MessageRaw, MavHeader};
+use mavlink::{MAVLinkV2MessageRaw, MavHeader, MessageData};
 use perch_shared::funnel::{Constraint, MAX_BARRIERS};
 
 /// `NAMED_VALUE_INT` name carrying the verdict.
@@ -206,34 +206,38 @@ impl Decision {
         }
     }
 
+    fn go_around(&self, target_system: u8, target_component: u8) -> Option<COMMAND_LONG_DATA> {
+        (self.kind == DecisionKind::EarlyGoAround).then_some(COMMAND_LONG_DATA {
+            param1: 0.0,
+            param2: 0.0,
+            param3: 0.0,
+            param4: 0.0,
+            param5: 0.0,
+            param6: 0.0,
+            param7: 0.0,
+            command: MavCmd::MAV_CMD_DO_GO_AROUND,
+            target_system,
+            target_component,
+            confirmation: 0,
+        })
+    }
+
+    fn verdict_message(&self, time_boot_ms: u32) -> NAMED_VALUE_INT_DATA {
+        NAMED_VALUE_INT_DATA { time_boot_ms, value: self.verdict_value(), name: name(VERDICT_NAME) }
+    }
+
+    fn v_message(&self, time_boot_ms: u32) -> NAMED_VALUE_FLOAT_DATA {
+        NAMED_VALUE_FLOAT_DATA { time_boot_ms, value: self.v_upper as f32, name: name(V_NAME) }
+    }
+
     /// The MAVLink messages of this decision, in sending order (see module docs).
     pub fn to_mavlink(&self, time_boot_ms: u32, target_system: u8, target_component: u8) -> heapless::Vec<MavMessage, MAX_DECISION_FRAMES> {
         let mut out = heapless::Vec::new();
-        if self.kind == DecisionKind::EarlyGoAround {
-            let _ = out.push(MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-                param1: 0.0,
-                param2: 0.0,
-                param3: 0.0,
-                param4: 0.0,
-                param5: 0.0,
-                param6: 0.0,
-                param7: 0.0,
-                command: MavCmd::MAV_CMD_DO_GO_AROUND,
-                target_system,
-                target_component,
-                confirmation: 0,
-            }));
+        if let Some(c) = self.go_around(target_system, target_component) {
+            let _ = out.push(MavMessage::COMMAND_LONG(c));
         }
-        let _ = out.push(MavMessage::NAMED_VALUE_INT(NAMED_VALUE_INT_DATA {
-            time_boot_ms,
-            value: self.verdict_value(),
-            name: name(VERDICT_NAME),
-        }));
-        let _ = out.push(MavMessage::NAMED_VALUE_FLOAT(NAMED_VALUE_FLOAT_DATA {
-            time_boot_ms,
-            value: self.v_upper as f32,
-            name: name(V_NAME),
-        }));
+        let _ = out.push(MavMessage::NAMED_VALUE_INT(self.verdict_message(time_boot_ms)));
+        let _ = out.push(MavMessage::NAMED_VALUE_FLOAT(self.v_message(time_boot_ms)));
         out
     }
 
@@ -252,18 +256,27 @@ impl Decision {
         // Only 8-bit system ids are standard MAVLink; the crate would otherwise set a
         // non-standard flag.
         h.system_id &= 0xff;
-        for msg in self.to_mavlink(time_boot_ms, target_system, target_component) {
-            let mut raw = MAVLinkV2MessageRaw::new();
-            raw.serialize_message(h, &msg);
-            let bytes = raw.raw_bytes();
-            let end = at + bytes.len();
-            let Some(dst) = buf.get_mut(at..end) else {
-                return Err(EncodeError::BufferTooSmall { needed: end });
-            };
-            dst.copy_from_slice(bytes);
-            at = end;
-            h.sequence = h.sequence.wrapping_add(1);
+        // Each message through its own MessageData serializer: serialising a `MavMessage`
+        // would link the serializer of every message of the dialect (30 KB on thumbv7em).
+        if let Some(c) = self.go_around(target_system, target_component) {
+            at = put(buf, at, &mut h, &c)?;
         }
+        at = put(buf, at, &mut h, &self.verdict_message(time_boot_ms))?;
+        at = put(buf, at, &mut h, &self.v_message(time_boot_ms))?;
         Ok(at)
     }
+}
+
+/// Serialise one message at `at` in `buf`, advance the sequence number; returns the new end.
+fn put<D: MessageData>(buf: &mut [u8], at: usize, h: &mut MavHeader, msg: &D) -> Result<usize, EncodeError> {
+    let mut raw = MAVLinkV2MessageRaw::new();
+    raw.serialize_message_data(*h, msg);
+    let bytes = raw.raw_bytes();
+    let end = at + bytes.len();
+    let Some(dst) = buf.get_mut(at..end) else {
+        return Err(EncodeError::BufferTooSmall { needed: end });
+    };
+    dst.copy_from_slice(bytes);
+    h.sequence = h.sequence.wrapping_add(1);
+    Ok(end)
 }

@@ -218,11 +218,12 @@ impl FrameDecoder {
     }
 }
 
-/// Whether `id` is a message of the common dialect. CRC_EXTRA 0 is what the generated code
-/// returns for unknown ids, but a few real messages may have CRC_EXTRA 0 too, so confirm with
-/// the dialect's message table.
+/// Whether `id` is a message of the common dialect: the generated `extra_crc` returns 0 for
+/// unknown ids. (A dialect message whose CRC_EXTRA happened to be 0 would be counted as
+/// unknown and dropped; none of the five messages the supervisor uses is such a message,
+/// tested.) Deliberately not `default_message_from_id`, which links every message type.
 fn is_known(id: u32) -> bool {
-    MavMessage::extra_crc(id) != 0 || MavMessage::default_message_from_id(id).is_some()
+    MavMessage::extra_crc(id) != 0
 }
 
 #[cfg(test)]
@@ -322,6 +323,24 @@ mod tests {
         let mut d = FrameDecoder::new();
         assert_eq!(decode_all(&mut d, &stream).len(), 1);
         assert_eq!(d.counters().unsupported_flags, 1);
+    }
+
+    #[test]
+    fn used_messages_are_known() {
+        use mavlink::MessageData;
+        use mavlink::dialects::common::*;
+        for id in [
+            HEARTBEAT_DATA::ID,
+            ATTITUDE_QUATERNION_DATA::ID,
+            EXTENDED_SYS_STATE_DATA::ID,
+            DISTANCE_SENSOR_DATA::ID,
+            LOCAL_POSITION_NED_DATA::ID,
+            COMMAND_LONG_DATA::ID,
+            NAMED_VALUE_INT_DATA::ID,
+        ] {
+            assert!(is_known(id), "{id}");
+        }
+        assert!(!is_known(0x00AB_CDEF & 0x00FF_FFFF));
     }
 
     #[test]

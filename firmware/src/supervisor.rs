@@ -27,7 +27,12 @@
 
 use core::fmt;
 
-use mavlink::dialects::common::{MavLandedState, MavMessage, MavSensorOrientation};
+use mavlink::dialects::common::{
+    ATTITUDE_QUATERNION_DATA, DISTANCE_SENSOR_DATA, EXTENDED_SYS_STATE_DATA, HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA,
+    MavLandedState, MavMessage, MavSensorOrientation,
+};
+use mavlink::error::ParserError;
+use mavlink::{MavlinkVersion, MessageData};
 use perch_shared::funnel::{BoxEvaluation, Funnel, FunnelError, MAX_BARRIERS, Membership};
 use perch_shared::interval::Interval;
 
@@ -399,8 +404,8 @@ impl Supervisor {
             self.counters.foreign_system = self.counters.foreign_system.saturating_add(1);
             return None;
         }
-        let input = match frame.parse() {
-            Ok(msg) => input_from_message(&msg),
+        let input = match input_from_frame(frame) {
+            Ok(i) => i,
             Err(_) => {
                 self.counters.malformed = self.counters.malformed.saturating_add(1);
                 return None;
@@ -684,6 +689,23 @@ impl Supervisor {
             n_barriers: eval.n_barriers,
         }
     }
+}
+
+/// The supervisor input carried by a CRC-valid frame, parsing only the five messages the
+/// supervisor uses (each with its own `MessageData::deser`, so the firmware does not link a
+/// parser for the whole dialect). `Ok(None)` for any other message.
+pub fn input_from_frame(frame: &RawFrame<'_>) -> Result<Option<Input>, ParserError> {
+    let v = MavlinkVersion::V2;
+    let p = frame.payload;
+    let msg = match frame.message_id {
+        ATTITUDE_QUATERNION_DATA::ID => MavMessage::ATTITUDE_QUATERNION(ATTITUDE_QUATERNION_DATA::deser(v, p)?),
+        EXTENDED_SYS_STATE_DATA::ID => MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA::deser(v, p)?),
+        DISTANCE_SENSOR_DATA::ID => MavMessage::DISTANCE_SENSOR(DISTANCE_SENSOR_DATA::deser(v, p)?),
+        LOCAL_POSITION_NED_DATA::ID => MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA::deser(v, p)?),
+        HEARTBEAT_DATA::ID => MavMessage::HEARTBEAT(HEARTBEAT_DATA::deser(v, p)?),
+        _ => return Ok(None),
+    };
+    Ok(input_from_message(&msg))
 }
 
 /// The supervisor input carried by a decoded message, if it uses that message.
