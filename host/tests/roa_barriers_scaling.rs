@@ -31,7 +31,7 @@ fn level(
     match maximize_level(&problem, &LevelOptions::default()).unwrap() {
         LevelOutcome::Certified(c) => {
             assert!(c.certificate.valid);
-            (pm, c)
+            (pm, *c)
         }
         LevelOutcome::NotCertified { reason, .. } => panic!("not certified: {reason}"),
     }

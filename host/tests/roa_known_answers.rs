@@ -20,7 +20,7 @@ fn certified(problem: &LevelProblem) -> LevelCertificate {
         LevelOutcome::Certified(c) => {
             assert!(c.certificate.valid);
             assert!(c.rho <= c.rho_optimum);
-            c
+            *c
         }
         LevelOutcome::NotCertified { reason, attempts, .. } => {
             panic!("not certified: {reason} {attempts:?}")

@@ -72,7 +72,7 @@ fn psd_triangle_convention_min_eigenvalue() {
     );
     let (x, _) = sol.gram(gram);
     let v = eig.eigenvectors.column(imin);
-    let vv = &v * v.transpose();
+    let vv = v * v.transpose();
     assert!(
         (x - vv).amax() < 1e-4,
         "X is not the eigenvector's outer product"

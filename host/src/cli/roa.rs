@@ -94,7 +94,7 @@ pub fn run(args: &RoaArgs) -> Result<(), CliError> {
         ..LevelOptions::default()
     };
     let cert = match maximize_level(&problem, &opts).map_err(|e| roa_error(&args.system, e))? {
-        LevelOutcome::Certified(c) => c,
+        LevelOutcome::Certified(c) => *c,
         LevelOutcome::NotCertified {
             reason, attempts, ..
         } => {

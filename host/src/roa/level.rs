@@ -136,7 +136,7 @@ pub struct LevelCertificate {
 #[derive(Debug, Clone)]
 pub enum LevelOutcome {
     /// A validated level.
-    Certified(LevelCertificate),
+    Certified(Box<LevelCertificate>),
     /// No level could be certified (the reason, the optimiser's status, the attempts).
     NotCertified {
         /// Why.
@@ -516,7 +516,7 @@ pub fn maximize_level(
             valid: matches!(outcome, SolveOutcome::Certified(_)) && rho_t0 > 0.0,
         });
         if let (SolveOutcome::Certified(sol), true) = (outcome, rho_t0 > 0.0) {
-            return Ok(LevelOutcome::Certified(LevelCertificate {
+            return Ok(LevelOutcome::Certified(Box::new(LevelCertificate {
                 rho: rho_t0 * norm.level_scale,
                 rho_optimum: rho_t0 * norm.level_scale,
                 backoff: 0.0,
@@ -529,7 +529,7 @@ pub fn maximize_level(
                 certificate: sol.record,
                 attempts,
                 solve_time_s: start.elapsed().as_secs_f64(),
-            }));
+            })));
         }
     }
     let robust = SolverSettings {
@@ -575,7 +575,7 @@ pub fn maximize_level(
             valid,
         });
         if let SolveOutcome::Certified(sol) = out {
-            return Ok(LevelOutcome::Certified(LevelCertificate {
+            return Ok(LevelOutcome::Certified(Box::new(LevelCertificate {
                 rho: rho_c * norm.level_scale,
                 rho_optimum: rho_opt * norm.level_scale,
                 backoff: delta,
@@ -588,7 +588,7 @@ pub fn maximize_level(
                 certificate: sol.record,
                 attempts,
                 solve_time_s: start.elapsed().as_secs_f64(),
-            }));
+            })));
         }
     }
     Ok(LevelOutcome::NotCertified {

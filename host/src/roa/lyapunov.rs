@@ -50,7 +50,7 @@ pub fn solve_lyapunov(a: &DMatrix<f64>, q: &DMatrix<f64>) -> Result<DMatrix<f64>
     });
     let residual = (a.transpose() * &p + &p * a + q).amax();
     let scale = (a.amax() * p.amax()).max(q.amax());
-    if !(residual <= 1e-9 * scale.max(1e-300)) {
+    if residual.is_nan() || residual > 1e-9 * scale.max(1e-300) {
         return Err(RoaError::NotStable(format!(
             "the Lyapunov equation is ill-conditioned (residual {residual:.3e})"
         )));

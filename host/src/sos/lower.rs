@@ -394,7 +394,7 @@ pub(crate) fn identity_rows(prog: &Program, sos_index: usize) -> Vec<(Monomial, 
         }
     }
     let mut out: Vec<(Monomial, LinExpr)> = rows.into_iter().collect();
-    out.sort_by(|a, b| a.0.cmp(&b.0));
+    out.sort_by_key(|a| a.0);
     out
 }
 
