@@ -22,7 +22,9 @@ fn certified(problem: &LevelProblem) -> LevelCertificate {
             assert!(c.rho <= c.rho_optimum);
             *c
         }
-        LevelOutcome::NotCertified { reason, attempts, .. } => {
+        LevelOutcome::NotCertified {
+            reason, attempts, ..
+        } => {
             panic!("not certified: {reason} {attempts:?}")
         }
     }
@@ -45,9 +47,16 @@ fn cubic_level_is_one() {
         barriers: vec![],
     };
     let c = certified(&problem);
-    eprintln!("cubic: rho {} optimum {} backoff {}", c.rho, c.rho_optimum, c.backoff);
+    eprintln!(
+        "cubic: rho {} optimum {} backoff {}",
+        c.rho, c.rho_optimum, c.backoff
+    );
     assert!(rel(c.rho, 1.0) < 1e-3, "rho = {}", c.rho);
-    assert!(c.rho <= 1.0, "certified level above the true one: {}", c.rho);
+    assert!(
+        c.rho <= 1.0,
+        "certified level above the true one: {}",
+        c.rho
+    );
 }
 
 #[test]
@@ -82,7 +91,10 @@ fn parrilo_example() {
         barriers: vec![],
     };
     let c = certified(&problem);
-    eprintln!("parrilo: rho {} optimum {} time {}", c.rho, c.rho_optimum, c.solve_time_s);
+    eprintln!(
+        "parrilo: rho {} optimum {} time {}",
+        c.rho, c.rho_optimum, c.solve_time_s
+    );
     assert!(rel(c.rho, 7.1114) < 1e-3, "rho = {}", c.rho);
 }
 
@@ -99,6 +111,81 @@ fn time_reversed_van_der_pol() {
         barriers: vec![],
     };
     let c = certified(&problem);
-    eprintln!("vdp: rho {} optimum {} time {} {:?}", c.rho, c.rho_optimum, c.solve_time_s, c.attempts);
+    eprintln!(
+        "vdp: rho {} optimum {} time {} {:?}",
+        c.rho, c.rho_optimum, c.solve_time_s, c.attempts
+    );
     assert!(rel(c.rho, 2.3045) < 1e-3, "rho = {}", c.rho);
+}
+
+#[test]
+fn fallback_path_gives_the_same_level() {
+    // Without the fixed-margin attempt the level comes from the plain optimum and a back-off
+    // program: the same Van der Pol level (relative 1e-3), never above the optimum.
+    let v = names(&["x1", "x2"]);
+    let f = polys(&["-x2", "x1 + (x1^2 - 1)*x2"], &v);
+    let (_, vq) = quadratic_lyapunov(&f, &[0.0, 0.0], &DMatrix::identity(2, 2)).unwrap();
+    let problem = LevelProblem {
+        dynamics: f,
+        equilibrium: vec![0.0, 0.0],
+        v: vq,
+        barriers: vec![],
+    };
+    let opts = LevelOptions {
+        gram_margin: 0.0,
+        ..LevelOptions::default()
+    };
+    match maximize_level(&problem, &opts).unwrap() {
+        LevelOutcome::Certified(c) => {
+            assert!(c.backoff > 0.0);
+            assert!(c.rho < c.rho_optimum);
+            assert!(rel(c.rho, 2.3045) < 1e-3, "rho = {}", c.rho);
+            assert!(c.certificate.valid);
+        }
+        LevelOutcome::NotCertified { reason, .. } => panic!("{reason}"),
+    }
+}
+
+#[test]
+fn decay_rate_shrinks_the_level() {
+    // ẋ = −x + x³, V = x², ε: V̇ + εV = (ε − 2)x² + 2x⁴ vanishes at x² = 1 − ε/2, so the
+    // level is 1 − ε/2 (relative 1e-3).
+    let v = names(&["x"]);
+    let problem = LevelProblem {
+        dynamics: polys(&["-x + x^3"], &v),
+        equilibrium: vec![0.0],
+        v: parse_poly("x^2", &v).unwrap(),
+        barriers: vec![],
+    };
+    let opts = LevelOptions {
+        decay_rate: 0.5,
+        ..LevelOptions::default()
+    };
+    match maximize_level(&problem, &opts).unwrap() {
+        LevelOutcome::Certified(c) => assert!(rel(c.rho, 0.75) < 1e-3, "rho = {}", c.rho),
+        LevelOutcome::NotCertified { reason, .. } => panic!("{reason}"),
+    }
+}
+
+#[test]
+fn odd_multiplier_degree_is_evened() {
+    // deg λ = 3 with deg V̇ = 4 would leave odd top-degree rows; it is lowered to 2 and the
+    // Van der Pol level still certifies (it may be lower, never higher: 1e-3 above at most).
+    let v = names(&["x1", "x2"]);
+    let f = polys(&["-x2", "x1 + (x1^2 - 1)*x2"], &v);
+    let (_, vq) = quadratic_lyapunov(&f, &[0.0, 0.0], &DMatrix::identity(2, 2)).unwrap();
+    let problem = LevelProblem {
+        dynamics: f,
+        equilibrium: vec![0.0, 0.0],
+        v: vq,
+        barriers: vec![],
+    };
+    let opts = LevelOptions {
+        lambda_degree: Some(3),
+        ..LevelOptions::default()
+    };
+    match maximize_level(&problem, &opts).unwrap() {
+        LevelOutcome::Certified(c) => assert!(c.rho <= 2.3045 * (1.0 + 1e-3), "rho = {}", c.rho),
+        LevelOutcome::NotCertified { reason, .. } => panic!("{reason}"),
+    }
 }

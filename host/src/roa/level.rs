@@ -45,7 +45,8 @@ use super::RoaError;
 pub struct LevelOptions {
     /// ε ≥ 0 in V̇ ≤ −εV (default 0: the largest level on which V̇ < 0).
     pub decay_rate: f64,
-    /// Degree of the free multiplier λ (default: deg V̇, as Drake does).
+    /// Degree of the free multiplier λ (default: deg V̇, as Drake does). Lowered by one if
+    /// deg λ + deg V̇ would be odd.
     pub lambda_degree: Option<u32>,
     /// Extra powers of w'w on the barrier conditions (default 0: the least that makes
     /// degrees match).
@@ -459,7 +460,12 @@ fn build_program(
     };
     let deg_v = norm.v.degree();
     let deg_vdot = norm.vdot.degree();
-    let lambda_deg = opts.lambda_degree.unwrap_or(deg_vdot);
+    // λV̇ must have even top degree, or its top coefficients could only be matched by
+    // forcing them to zero (rows no Gram entry reaches, which validation cannot accept)
+    let mut lambda_deg = opts.lambda_degree.unwrap_or(deg_vdot);
+    if (lambda_deg + deg_vdot) % 2 == 1 {
+        lambda_deg = lambda_deg.saturating_sub(1);
+    }
     let d = (lambda_deg + deg_vdot).saturating_sub(deg_v) / 2;
     let ww: Poly = (0..n)
         .map(|i| Poly::var(n, i).pow(2))
