@@ -22,7 +22,7 @@ use crate::telemetry::{
     DEG_PER_RAD, EncodedFrame, FlightPhase, FrameFate, TelemetryConfig, TelemetryEncoder,
     TrueState,
 };
-use crate::wire::{DecisionRecord, DecisionSource, TelemetryFrame, Verdict};
+use crate::wire::{DecisionEvent, DecisionRecord, DecisionSource, TelemetryFrame, Verdict};
 
 /// A touchdown state in the paper's units.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -116,13 +116,15 @@ pub struct ApproachConfig {
     pub gust_pitch_deg: f64,
     /// Telemetry after contact (s), cut short by a failure. Default 0.4.
     pub post_contact_s: f64,
+    /// Constant-rate glide between the end of the manoeuvre and the planned contact (s):
+    /// the pitch rate is already the commanded touchdown rate and the pitch acceleration is
+    /// zero (plus the gust), so a pre-contact prediction has something to extrapolate.
+    /// Default 0.2.
+    pub glide_s: f64,
     /// Telemetry while climbing away after a go-around (s). Default 0.3.
     pub go_around_s: f64,
-    /// The aircraft commits (GO: land, NO-GO: go around) this long before the planned contact
-    /// (s). Default 0.1.
-    pub commit_lead_s: f64,
-    /// Time constant of the go-around's deceleration (s); the range at the go-around must
-    /// exceed speed × this or the aircraft hits the wall anyway. Default 0.05.
+    /// Time constant of the go-around's deceleration (s); the range when the go-around is
+    /// commanded must exceed speed × this or the aircraft hits the wall anyway. Default 0.01.
     pub go_around_tau_s: f64,
 }
 
@@ -135,9 +137,9 @@ impl Default for ApproachConfig {
             gust_speed_mps: 0.05,
             gust_pitch_deg: 0.3,
             post_contact_s: 0.4,
+            glide_s: 0.2,
             go_around_s: 0.3,
-            commit_lead_s: 0.1,
-            go_around_tau_s: 0.05,
+            go_around_tau_s: 0.01,
         }
     }
 }
@@ -151,7 +153,7 @@ impl ApproachConfig {
             ("manoeuvre duration", self.manoeuvre_s),
             ("post-contact duration", self.post_contact_s),
             ("go-around duration", self.go_around_s),
-            ("commit lead", self.commit_lead_s),
+            ("glide duration", self.glide_s),
             ("go-around time constant", self.go_around_tau_s),
         ];
         for (name, v) in positive {
@@ -168,7 +170,7 @@ impl ApproachConfig {
             return Err("speed gust above 20 % of the closing speed".into());
         }
         let planned = self.start_range_m / self.closing_speed_mps;
-        if self.manoeuvre_s + self.commit_lead_s >= planned {
+        if self.manoeuvre_s + self.glide_s >= planned {
             return Err(format!(
                 "approach too short: {planned:.2} s to the wall, manoeuvre {} s",
                 self.manoeuvre_s
@@ -186,7 +188,9 @@ impl ApproachConfig {
 /// Number of sinusoids in each gust signal.
 const GUST_TERMS: usize = 3;
 /// Gust frequencies are drawn in this band (Hz).
-const GUST_BAND_HZ: (f64, f64) = (0.3, 3.0);
+/// With the default 0.3° RMS this bounds the gust's pitch acceleration by about 3 rad/s²
+/// (three terms at most 0.37° each at 2 Hz), inside the firmware's default bound of 5 rad/s².
+const GUST_BAND_HZ: (f64, f64) = (0.3, 2.0);
 
 /// A smooth random signal: a sum of sinusoids with random frequencies and phases, scaled to a
 /// given RMS, shifted to be zero at t = 0.
@@ -232,14 +236,15 @@ impl Gust {
     }
 }
 
-/// Cubic Hermite from (0, 0) at s = 0 to (q1, v1) at s = T; value and derivative at s.
-fn hermite(q1: f64, v1: f64, duration: f64, s: f64) -> (f64, f64) {
+/// Quintic from rest (q, q̇, q̈ = 0) at s = 0 to (q1, v1, q̈ = 0) at s = T; value and derivative
+/// at s (clamped to [0, T]). Zero acceleration at both ends: no jump in pitch acceleration.
+fn quintic(q1: f64, v1: f64, duration: f64, s: f64) -> (f64, f64) {
     let u = (s / duration).clamp(0.0, 1.0);
-    let h01 = -2.0 * u * u * u + 3.0 * u * u;
-    let h11 = u * u * u - u * u;
-    let dh01 = (-6.0 * u * u + 6.0 * u) / duration;
-    let dh11 = (3.0 * u * u - 2.0 * u) / duration;
-    (q1 * h01 + v1 * duration * h11, q1 * dh01 + v1 * duration * dh11)
+    let vt = v1 * duration;
+    let (b3, b4, b5) = (10.0 * q1 - 4.0 * vt, 7.0 * vt - 15.0 * q1, 6.0 * q1 - 3.0 * vt);
+    let q = u * u * u * (b3 + u * (b4 + u * b5));
+    let dq = u * u * (3.0 * b3 + u * (4.0 * b4 + u * 5.0 * b5)) / duration;
+    (q, dq)
 }
 
 /// One touchdown attempt, fully determined by its command, the approach settings and a seed.
@@ -274,18 +279,30 @@ impl FlightPlan {
         self.approach.closing_speed_mps + self.speed_gust.at(t)
     }
 
-    /// True pitch and rate at `t` (rad, rad/s): the scheduled manoeuvre plus the disturbance.
+    /// True pitch and rate at `t` (rad, rad/s): level flight, the manoeuvre, the glide at the
+    /// commanded rate (continued past the planned contact if the wall comes late), plus the
+    /// disturbance.
     pub fn pitch(&self, t: f64) -> (f64, f64) {
         let planned = self.approach.planned_contact_s();
-        let start = planned - self.approach.manoeuvre_s;
+        let glide_start = planned - self.approach.glide_s;
+        let start = glide_start - self.approach.manoeuvre_s;
         let [q1, v1] = self.command.si();
-        let (q, v) = if t <= planned {
-            hermite(q1, v1, self.approach.manoeuvre_s, t - start)
+        let q_glide = q1 - v1 * self.approach.glide_s;
+        let (q, v) = if t < start {
+            (0.0, 0.0)
+        } else if t < glide_start {
+            quintic(q_glide, v1, self.approach.manoeuvre_s, t - start)
         } else {
             (q1 + v1 * (t - planned), v1)
         };
-        let (q, v) = if t < start { (0.0, 0.0) } else { (q, v) };
         (q + self.pitch_gust.at(t), v + self.pitch_gust.rate(t))
+    }
+
+    /// True pitch acceleration at `t` (rad/s², central difference of the rate; for tests and
+    /// for sizing the supervisor's acceleration bound).
+    pub fn pitch_acceleration(&self, t: f64) -> f64 {
+        let h = 1e-5;
+        (self.pitch(t + h).1 - self.pitch(t - h).1) / (2.0 * h)
     }
 
     /// Actual contact time (s): the range reaches zero (bisection to 1 ns).
@@ -314,10 +331,6 @@ impl FlightPlan {
         TouchdownState { q_a_deg: q * DEG_PER_RAD, q_a_dot_deg_s: v * DEG_PER_RAD }
     }
 
-    /// The planned commit time (s).
-    pub fn commit_s(&self) -> f64 {
-        self.approach.planned_contact_s() - self.approach.commit_lead_s
-    }
 }
 
 /// Where telemetry frames go, and decisions come from.
@@ -346,17 +359,29 @@ pub enum LinkError {
     /// A shutdown was requested.
     #[error("interrupted by a termination signal")]
     Interrupted,
+    /// Nobody to talk to.
+    #[error(
+        "no supervisor after {waited_ms} ms: {subscribers} of {wanted} telemetry subscribers, or no decision publisher"
+    )]
+    NoPeer {
+        /// How long we waited.
+        waited_ms: u64,
+        /// Telemetry subscribers seen.
+        subscribers: usize,
+        /// Telemetry subscribers wanted.
+        wanted: usize,
+    },
 }
 
 /// How the aircraft ended the attempt.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Action {
-    /// Continued to contact on GO.
+    /// Flew to contact.
     Landed,
-    /// Went around on NO-GO.
+    /// Went around on the supervisor's early NO-GO.
     WentAround,
-    /// NO-GO arrived, but too close to the wall to avoid contact.
+    /// The early NO-GO came too close to the wall to avoid contact.
     LandedDespiteNoGo,
 }
 
@@ -371,12 +396,15 @@ pub struct FlightReport {
     pub actual: TouchdownState,
     /// The true outcome of the actual touchdown state (counterfactual after a go-around).
     pub outcome: TrueOutcome,
-    /// The decision the aircraft acted on at the commit point.
+    /// The verdict this flight is scored on: the contact verdict; NO-GO after an early
+    /// go-around; NO-GO when no contact verdict arrived (no decision means NO-GO).
     pub verdict: Verdict,
-    /// Its reason code and name.
+    /// Which decision that was: `contact-verdict`, `early-go-around` or `status` (none came).
+    pub decided_by: DecisionEvent,
+    /// Reason name of that decision.
     pub reason: String,
-    /// The firmware's estimate of the touchdown state behind that decision, if it had one.
-    pub estimated: Option<TouchdownState>,
+    /// The judged touchdown box centre behind that decision, if any.
+    pub judged: Option<TouchdownState>,
     /// What the aircraft did.
     pub action: Action,
     /// Frames produced, including dropped ones.
@@ -385,10 +413,10 @@ pub struct FlightReport {
     pub dropped: u64,
     /// Frames delivered with bit errors.
     pub corrupted: u64,
-    /// Frame-to-decision latencies of this flight (ns), one per decision that came back.
+    /// Frame-to-decision latencies of this flight (ns), one per frame answered.
     #[serde(skip)]
     pub latencies_ns: Vec<u64>,
-    /// All frame decisions of this flight, in order.
+    /// All records the supervisor produced for this flight's frames, in order.
     #[serde(skip)]
     pub decisions: Vec<DecisionRecord>,
 }
@@ -425,8 +453,15 @@ fn interpolate(samples: &[(f64, [f64; 2])], t: f64) -> [f64; 2] {
     }
 }
 
-/// Flies one plan through `link`: approach, commit, then touchdown on the true dynamics or a
-/// go-around. `noise_seed` drives sensor noise and link faults.
+fn judged_state(d: &DecisionRecord) -> Option<TouchdownState> {
+    (d.state_valid == 1).then(|| TouchdownState {
+        q_a_deg: d.q_a_rad * DEG_PER_RAD,
+        q_a_dot_deg_s: d.q_a_dot_rad_s * DEG_PER_RAD,
+    })
+}
+
+/// Flies one plan through `link`: approach; on an early NO-GO a go-around; otherwise contact
+/// and the true post-touchdown dynamics. `noise_seed` drives sensor noise and link faults.
 pub fn fly(
     plan: &FlightPlan,
     telemetry: TelemetryConfig,
@@ -439,13 +474,13 @@ pub fn fly(
     let mut encoder = TelemetryEncoder::new(telemetry, faults);
     let dt = telemetry.attitude_period_s();
     let t_contact = plan.contact_s();
-    let t_commit = plan.commit_s();
     let touchdown = plan.touchdown_si();
 
     // The truth of the actual touchdown state, and its trajectory for the on-wall telemetry.
     let mut trajectory: Vec<(f64, [f64; 2])> = Vec::new();
+    let keep_s = plan.approach.post_contact_s + 0.1;
     let outcome = truth.simulate(touchdown, &mut |t, x| {
-        if t <= plan.approach.post_contact_s + 0.1 {
+        if t <= keep_s {
             trajectory.push((t, x));
         }
     });
@@ -456,8 +491,9 @@ pub fn fly(
         actual: plan.touchdown(),
         outcome: outcome.clone(),
         verdict: Verdict::NoGo,
-        reason: String::from("no-decision"),
-        estimated: None,
+        decided_by: DecisionEvent::Status,
+        reason: String::from("no-contact-verdict"),
+        judged: None,
         action: Action::Landed,
         frames: 0,
         dropped: 0,
@@ -465,55 +501,34 @@ pub fn fly(
         latencies_ns: Vec::new(),
         decisions: Vec::new(),
     };
-    let mut latest: Option<DecisionRecord> = None;
-    let mut committed: Option<Verdict> = None;
-    let mut go_around_at: Option<(f64, f64, f64)> = None; // (t, range, speed)
+    let mut early: Option<DecisionRecord> = None;
+    let mut contact: Option<DecisionRecord> = None;
+    let mut go_around_at: Option<(f64, f64, f64, f64)> = None; // (t, range, speed, pitch)
     let mut frame_index: u32 = 0;
-    let on_wall_end = t_contact + plan.approach.post_contact_s.min(outcome.time_s.max(dt));
+    // On the wall until the post-contact time, cut short by a failure (at least one tick).
+    let on_wall_end = t_contact + plan.approach.post_contact_s.min(outcome.time_s).max(dt);
     let mut k: u64 = 0;
     loop {
         let t = k as f64 * dt;
         k += 1;
-        // Commit: act on the latest frame decision once the commit time has come.
-        if committed.is_none() && t >= t_commit {
-            let verdict = latest.map_or(Verdict::NoGo, |d| d.verdict());
-            committed = Some(verdict);
-            report.verdict = verdict;
-            if let Some(d) = latest {
-                report.reason = crate::supervisor::reason_name(d.reason).to_owned();
-                if d.state_valid == 1 {
-                    report.estimated = Some(TouchdownState {
-                        q_a_deg: d.q_a_rad * DEG_PER_RAD,
-                        q_a_dot_deg_s: d.q_a_dot_rad_s * DEG_PER_RAD,
-                    });
-                }
-            }
-            if verdict == Verdict::NoGo {
-                let range = plan.range_m(t);
-                let speed = plan.closing_speed_mps(t);
-                if range > speed * plan.approach.go_around_tau_s {
-                    go_around_at = Some((t, range, speed));
-                    report.action = Action::WentAround;
-                } else {
-                    report.action = Action::LandedDespiteNoGo;
-                }
-            }
-        }
-        let state = if let Some((tg, r0, v0)) = go_around_at {
+        let state = if let Some((tg, r0, v0, q0)) = go_around_at {
             if t > tg + plan.approach.go_around_s {
                 break;
             }
             let tau = plan.approach.go_around_tau_s;
             let e = (-(t - tg) / tau).exp();
-            let (q, _) = plan.pitch(tg);
+            // Thrust up: the closing speed decays to zero and the nose comes back down toward
+            // a climb attitude of 20°, with a 0.1 s time constant.
+            let climb_q = 20.0 / DEG_PER_RAD;
+            let ep = (-(t - tg) / 0.1).exp();
             TrueState {
                 time_s: BOOT_LEAD_S + t,
                 range_m: r0 - v0 * tau * (1.0 - e),
                 closing_speed_mps: v0 * e,
-                height_m: 0.0,
-                climb_rate_mps: 2.0 * (1.0 - e),
-                q_a_rad: q * e,
-                q_a_dot_rad_s: -q / tau * e,
+                height_m: 2.0 * (t - tg),
+                climb_rate_mps: 2.0,
+                q_a_rad: climb_q + (q0 - climb_q) * ep,
+                q_a_dot_rad_s: -(q0 - climb_q) / 0.1 * ep,
                 phase: FlightPhase::GoAround,
             }
         } else if t < t_contact {
@@ -556,17 +571,50 @@ pub fn fly(
             }
             let wire = wire_frame(plan.flight_id, frame_index, &frame)?;
             frame_index += 1;
-            for d in link.send(wire)? {
-                if d.source() == DecisionSource::Frame && d.flight_id == plan.flight_id {
-                    if d.frame_published_mono_ns > 0 {
-                        let now = crate::transport::monotonic_ns_or_zero();
-                        report.latencies_ns.push(now.saturating_sub(d.frame_published_mono_ns));
-                    }
-                    latest = Some(d);
-                    report.decisions.push(d);
+            let answers = link.send(wire)?;
+            let mut answered = false;
+            for d in answers {
+                if d.source() != DecisionSource::Frame || d.flight_id != plan.flight_id {
+                    continue;
                 }
+                if d.frame_last == 1 && d.frame_published_mono_ns > 0 && !answered {
+                    answered = true;
+                    let now = crate::transport::monotonic_ns_or_zero();
+                    report.latencies_ns.push(now.saturating_sub(d.frame_published_mono_ns));
+                }
+                match d.event() {
+                    DecisionEvent::EarlyGoAround if early.is_none() && contact.is_none() => {
+                        early = Some(d)
+                    }
+                    DecisionEvent::ContactVerdict if contact.is_none() => contact = Some(d),
+                    _ => {}
+                }
+                report.decisions.push(d);
             }
         }
+        // Obey a go-around the moment it is commanded: from this tick's state on.
+        if go_around_at.is_none() && report.action == Action::Landed && t < t_contact && early.is_some() {
+            let range = plan.range_m(t);
+            let speed = plan.closing_speed_mps(t);
+            if range > speed * plan.approach.go_around_tau_s {
+                go_around_at = Some((t, range, speed, plan.pitch(t).0));
+                report.action = Action::WentAround;
+            } else {
+                report.action = Action::LandedDespiteNoGo;
+            }
+        }
+    }
+    // Score: an early go-around is the NO-GO; else the contact verdict; else none (NO-GO).
+    let scored = match (report.action, early, contact) {
+        (Action::WentAround | Action::LandedDespiteNoGo, Some(d), _) => Some(d),
+        (_, _, Some(d)) => Some(d),
+        _ => None,
+    };
+    if let Some(d) = scored {
+        report.verdict = d.verdict();
+        report.decided_by = d.event();
+        report.reason = crate::supervisor::reason_name(d.reason).to_owned();
+        report.judged = judged_state(&d);
     }
     Ok(report)
 }
@@ -611,8 +659,19 @@ mod tests {
         let td = p.touchdown();
         assert!((td.q_a_deg - 97.0).abs() < 1e-6, "{td:?}");
         assert!((td.q_a_dot_deg_s + 30.0).abs() < 1e-5, "{td:?}");
-        // level before the manoeuvre
+        // level before the manoeuvre, continuous through its start and end
         assert_eq!(p.pitch(1.0), (0.0, 0.0));
+        let a = p.approach;
+        let start = a.planned_contact_s() - a.glide_s - a.manoeuvre_s;
+        let end = start + a.manoeuvre_s;
+        for t in [start, end] {
+            let (l, r) = (p.pitch(t - 1e-9), p.pitch(t + 1e-9));
+            assert!((l.0 - r.0).abs() < 1e-6 && (l.1 - r.1).abs() < 1e-5, "jump at {t}");
+        }
+        // no pitch acceleration during the glide: a prediction can extrapolate linearly
+        for t in [end + 0.01, 1.9, 1.99] {
+            assert!(p.pitch_acceleration(t).abs() < 1e-3, "t {t}: {}", p.pitch_acceleration(t));
+        }
     }
 
     #[test]
@@ -657,7 +716,7 @@ mod tests {
     #[test]
     fn approach_config_is_validated() {
         assert!(ApproachConfig::default().validate().is_ok());
-        let bad = ApproachConfig { manoeuvre_s: 2.5, ..ApproachConfig::default() };
+        let bad = ApproachConfig { manoeuvre_s: 1.9, ..ApproachConfig::default() };
         assert!(bad.validate().is_err());
         let bad = ApproachConfig { closing_speed_mps: -1.0, ..ApproachConfig::default() };
         assert!(bad.validate().is_err());

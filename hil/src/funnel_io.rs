@@ -121,9 +121,10 @@ pub struct TestFunnelSpec {
     /// true region is slanted (higher pitch needs lower rate).
     pub rho: f64,
     /// Margin box half-width in q_A (deg) that must be safe around every funnel state.
-    /// Default 1.
+    /// Default 0.5, more than twice the grid spacing at the default grid: the check says
+    /// nothing about states between grid points, the margin does.
     pub margin_deg: f64,
-    /// Margin box half-width in q̇_A (deg/s). Default 10.
+    /// Margin box half-width in q̇_A (deg/s). Default 5 (more than twice the grid spacing).
     pub margin_deg_s: f64,
     /// Grid points per axis of the soundness check. Default 41.
     pub grid: u32,
@@ -141,8 +142,8 @@ impl Default for TestFunnelSpec {
             radius_deg: 6.0,
             radius_deg_s: 45.0,
             rho: 0.5,
-            margin_deg: 1.0,
-            margin_deg_s: 10.0,
+            margin_deg: 0.5,
+            margin_deg_s: 5.0,
             grid: 41,
             shrink: 0.9,
             max_shrinks: 40,
@@ -366,6 +367,7 @@ mod tests {
         let truth = SharedSimTruth::new(af).unwrap();
         let eq = truth.equilibrium().q_a_rad;
         let (_, report) = build_test_funnel(&af, eq, &truth, &TestFunnelSpec::default()).unwrap();
+        eprintln!("test funnel: {report:?}");
         assert!(report.states_checked > 50, "{report:?}");
         assert!(report.scale > 0.2, "the test funnel collapsed: {report:?}");
     }

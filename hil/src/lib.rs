@@ -8,6 +8,7 @@
 
 pub mod aircraft;
 pub mod funnel_io;
+pub mod link;
 pub mod supervisor;
 pub mod telemetry;
 pub mod tlog;

@@ -17,94 +17,226 @@ use std::time::Instant;
 use crate::transport::{
     self, DecisionPublisher, TelemetrySubscriber, Transport, TransportError,
 };
-use crate::wire::{DecisionRecord, TelemetryFrame, Verdict};
+use crate::wire::{DecisionEvent, DecisionRecord, TelemetryFrame, Verdict, event_code};
 
-/// Reason codes on the wire. Codes below [`REASON_WATCHDOG_BASE`] come from the engine.
+/// Reason codes on the wire: the firmware's stable `Reason::code()` (0..=29), plus the codes
+/// the host adds (≥ 200). Only [`reason::INSIDE_FUNNEL`] goes with a GO.
 pub mod reason {
-    /// Inside the funnel.
-    pub const GO: u8 = 0;
-    /// No touchdown estimate yet (not enough trusted telemetry).
-    pub const NO_ESTIMATE: u8 = 1;
-    /// The estimate is outside the funnel (or not robustly inside).
-    pub const OUTSIDE_FUNNEL: u8 = 2;
-    /// Attitude older than the staleness bound at the frame's receive time.
-    pub const STALE_ATTITUDE: u8 = 3;
-    /// A frame, field or timing could not be trusted.
-    pub const UNTRUSTED: u8 = 4;
-    /// The frame failed its CRC and was dropped (the verdict stays NO-GO until trusted data).
-    pub const BAD_CRC: u8 = 5;
-    /// Not on final approach or on the wall.
-    pub const WRONG_PHASE: u8 = 6;
-    /// Any other engine reason.
-    pub const OTHER: u8 = 99;
+    /// GO: the whole judged box is inside the funnel.
+    pub const INSIDE_FUNNEL: u8 = 0;
     /// First watchdog code.
     pub const WATCHDOG_BASE: u8 = 200;
     /// Watchdog: no frame for longer than the staleness bound.
     pub const WATCHDOG_STALE: u8 = 200;
     /// Watchdog: the telemetry publisher's process died (its node was found dead).
     pub const WATCHDOG_PUBLISHER_DEAD: u8 = 201;
+    /// A status record with no decision yet in this session.
+    pub const NO_DECISION: u8 = 254;
+    /// A firmware code outside the documented range.
+    pub const UNKNOWN: u8 = 255;
 }
 
 /// First watchdog reason code.
 pub const REASON_WATCHDOG_BASE: u8 = reason::WATCHDOG_BASE;
 
-/// The name of a reason code.
+/// The name of a reason code (the firmware's `Reason` variants in kebab case).
 pub fn reason_name(code: u8) -> &'static str {
     match code {
-        reason::GO => "go",
-        reason::NO_ESTIMATE => "no-estimate",
-        reason::OUTSIDE_FUNNEL => "outside-funnel",
-        reason::STALE_ATTITUDE => "stale-attitude",
-        reason::UNTRUSTED => "untrusted",
-        reason::BAD_CRC => "bad-crc",
-        reason::WRONG_PHASE => "wrong-phase",
+        0 => "inside-funnel",
+        1 => "outside-level",
+        2 => "predicted-outside-level",
+        3 => "stale-attitude",
+        4 => "stale-heartbeat",
+        5 => "invalid-data",
+        6 => "attitude-out-of-plane",
+        7 => "invalid-timing",
+        8 => "no-valid-funnel",
+        9 => "invalid-config",
+        10..=19 => "barrier",
+        20..=29 => "predicted-barrier",
         reason::WATCHDOG_STALE => "stale",
         reason::WATCHDOG_PUBLISHER_DEAD => "publisher-dead",
-        _ => "other",
+        reason::NO_DECISION => "no-decision",
+        _ => "unknown",
     }
 }
 
-/// The engine's estimate of the touchdown state behind a decision.
+/// One decision as the engine reports it, already in wire terms.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Estimate {
-    /// q_A (rad).
-    pub q_a_rad: f64,
-    /// q̇_A (rad/s).
-    pub q_a_dot_rad_s: f64,
-    /// V at the estimate.
-    pub v_value: f64,
-    /// Signed margin to the funnel boundary (positive inside).
-    pub margin: f64,
-}
-
-/// What the engine said after one frame.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct EngineOutput {
+pub struct EngineDecision {
+    /// Early go-around or contact verdict.
+    pub event: DecisionEvent,
     /// GO or NO-GO.
     pub verdict: Verdict,
-    /// Reason code (see [`reason`]).
+    /// Reason code.
     pub reason: u8,
-    /// The estimate, if any.
-    pub estimate: Option<Estimate>,
-    /// True when this is the engine's touchdown decision (made on contact data).
-    pub touchdown: bool,
+    /// Judged box `[q, q̇, radius q, radius q̇]` (SI), if any.
+    pub state: Option<[f64; 4]>,
+    /// V at the centre, sup V over the box, level, smallest barrier lower bound (NaN if not
+    /// evaluated).
+    pub funnel_values: [f64; 4],
 }
 
-/// A touchdown decision engine: bytes and `now_us` in, a decision out. Implemented for the
+/// Counters an engine keeps.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct EngineCounters {
+    /// Frames that passed the CRC.
+    pub frames_ok: u64,
+    /// Frames dropped for a bad CRC.
+    pub bad_crc: u64,
+    /// Bytes outside any frame.
+    pub garbage_bytes: u64,
+    /// Decisions emitted.
+    pub decisions: u64,
+}
+
+/// A touchdown decision engine: bytes and `now_us` in, decisions out. Implemented for the
 /// firmware core; anything implementing it is driven identically live and in replay.
 pub trait DecisionEngine {
-    /// Forgets everything (a new flight).
+    /// Forgets everything (a new flight); counters keep running.
     fn reset(&mut self);
-    /// Processes one received frame (possibly corrupted) at receive time `now_us`.
-    fn process(&mut self, frame: &[u8], now_us: u64) -> EngineOutput;
-    /// Frames the engine rejected for a bad CRC so far (since creation).
-    fn crc_rejected(&self) -> u64;
+    /// Processes one received frame (possibly corrupted) at receive time `now_us`, appending
+    /// the decisions it caused.
+    fn process(&mut self, frame: &[u8], now_us: u64, out: &mut Vec<EngineDecision>);
+    /// Only time passed (staleness); appends any decision that caused.
+    fn tick(&mut self, now_us: u64, out: &mut Vec<EngineDecision>);
+    /// The standing verdict and its reason and values (the latched contact verdict, if any).
+    fn standing(&self) -> Option<EngineDecision>;
+    /// Counters since creation.
+    fn counters(&self) -> EngineCounters;
+}
+
+/// `perch-firmware`'s supervisor as a [`DecisionEngine`].
+#[derive(Debug, Clone)]
+pub struct FirmwareEngine {
+    pristine: perch_firmware::Supervisor,
+    live: perch_firmware::Supervisor,
+    carried: EngineCounters,
+}
+
+impl FirmwareEngine {
+    /// An engine for a binary funnel artifact and a firmware configuration. A refused artifact
+    /// or configuration is an error here (the firmware itself would only ever say NO-GO).
+    pub fn new(config: perch_firmware::SupervisorConfig, artifact: &[u8]) -> Result<Self, String> {
+        let sup = perch_firmware::Supervisor::new(config, artifact);
+        if let Some(e) = sup.funnel_error() {
+            return Err(format!("the firmware refused the funnel artifact: {e:?}"));
+        }
+        if let Some(e) = sup.config_error() {
+            return Err(format!("the firmware refused its configuration: {e}"));
+        }
+        Ok(Self { pristine: sup.clone(), live: sup, carried: EngineCounters::default() })
+    }
+
+    fn convert(d: &perch_firmware::Decision) -> EngineDecision {
+        let code = d.reason.code();
+        let reason = u8::try_from(code).ok().filter(|c| *c < REASON_WATCHDOG_BASE).unwrap_or(reason::UNKNOWN);
+        let s = d.state;
+        let state_known = [s.q_a_rad, s.q_a_dot_rad_s].iter().all(|v| v.is_finite());
+        let n = usize::from(d.n_barriers).min(d.margins_lower.len());
+        let margin = d.margins_lower.get(..n).unwrap_or(&[]).iter().copied().fold(f64::INFINITY, f64::min);
+        let margin = if n == 0 || !d.v_upper.is_finite() { f64::NAN } else { margin };
+        EngineDecision {
+            event: match d.kind {
+                perch_firmware::DecisionKind::EarlyGoAround => DecisionEvent::EarlyGoAround,
+                perch_firmware::DecisionKind::ContactVerdict => DecisionEvent::ContactVerdict,
+            },
+            // GO only when the firmware says GO for the one GO reason.
+            verdict: if d.verdict == perch_firmware::Verdict::Go && reason == reason::INSIDE_FUNNEL {
+                Verdict::Go
+            } else {
+                Verdict::NoGo
+            },
+            reason,
+            state: state_known.then_some([s.q_a_rad, s.q_a_dot_rad_s, s.q_a_radius_rad, s.q_a_dot_radius_rad_s]),
+            funnel_values: [d.v, d.v_upper, d.level, margin],
+        }
+    }
+
+    fn live_counters(&self) -> EngineCounters {
+        let c = self.live.counters();
+        EngineCounters {
+            frames_ok: u64::from(c.decoder.frames_ok),
+            bad_crc: u64::from(c.decoder.bad_crc),
+            garbage_bytes: u64::from(c.decoder.garbage_bytes),
+            decisions: u64::from(c.decisions),
+        }
+    }
+}
+
+impl DecisionEngine for FirmwareEngine {
+    fn reset(&mut self) {
+        let c = self.live_counters();
+        self.carried.frames_ok += c.frames_ok;
+        self.carried.bad_crc += c.bad_crc;
+        self.carried.garbage_bytes += c.garbage_bytes;
+        self.carried.decisions += c.decisions;
+        self.live = self.pristine.clone();
+    }
+
+    fn process(&mut self, frame: &[u8], now_us: u64, out: &mut Vec<EngineDecision>) {
+        self.live.push_bytes_with(frame, now_us, |d| out.push(Self::convert(&d)));
+    }
+
+    fn tick(&mut self, now_us: u64, out: &mut Vec<EngineDecision>) {
+        if let Some(d) = self.live.step(perch_firmware::Input::Tick, now_us) {
+            out.push(Self::convert(&d));
+        }
+    }
+
+    fn standing(&self) -> Option<EngineDecision> {
+        self.live.latched().map(Self::convert)
+    }
+
+    fn counters(&self) -> EngineCounters {
+        let c = self.live_counters();
+        EngineCounters {
+            frames_ok: self.carried.frames_ok + c.frames_ok,
+            bad_crc: self.carried.bad_crc + c.bad_crc,
+            garbage_bytes: self.carried.garbage_bytes + c.garbage_bytes,
+            decisions: self.carried.decisions + c.decisions,
+        }
+    }
+}
+
+/// Prediction horizon SITL gives the firmware by default (s); see [`sitl_firmware_config`].
+pub const SITL_PREDICTION_HORIZON_S: f64 = 0.03;
+
+/// The firmware configuration SITL uses by default: the firmware's defaults, except a
+/// prediction horizon of 30 ms. With the firmware's default 150 ms the predicted box (pitch
+/// acceleration bound 5 rad/s² over up to 150 ms: ±43°/s in rate) is wider than the small
+/// hand-built test funnel, so every approach would be sent around and no contact verdict would
+/// ever be exercised. At 3 m/s, 30 ms is 9 cm from the wall, still enough to go around.
+pub fn sitl_firmware_config() -> perch_firmware::SupervisorConfig {
+    perch_firmware::SupervisorConfig {
+        prediction_horizon_s: SITL_PREDICTION_HORIZON_S,
+        ..Default::default()
+    }
 }
 
 /// Receive-time jump that starts a new session even without a flight-id change (µs): a
 /// restarted aircraft or the next flight in a log. Much longer than any staleness bound and
 /// much shorter than the gap between simulated flights.
 pub const SESSION_GAP_US: u64 = 3_000_000;
+
+fn fill(rec: &mut DecisionRecord, d: &EngineDecision) {
+    rec.verdict = u8::from(d.verdict == Verdict::Go);
+    rec.event = match d.event {
+        DecisionEvent::Status => event_code::STATUS,
+        DecisionEvent::EarlyGoAround => event_code::EARLY_GO_AROUND,
+        DecisionEvent::ContactVerdict => event_code::CONTACT_VERDICT,
+        DecisionEvent::Watchdog => event_code::WATCHDOG,
+    };
+    rec.reason = d.reason;
+    if let Some([q, qd, rq, rqd]) = d.state {
+        rec.state_valid = 1;
+        rec.q_a_rad = q;
+        rec.q_a_dot_rad_s = qd;
+        rec.q_a_radius_rad = rq;
+        rec.q_a_dot_radius_rad_s = rqd;
+    }
+    [rec.v_value, rec.v_upper, rec.level, rec.margin] = d.funnel_values;
+}
 
 /// Hosts an engine: session boundaries and decision records. Pure: no transport, no clock.
 #[derive(Debug)]
@@ -114,12 +246,20 @@ pub struct SupervisorCore<E> {
     last_receive_us: Option<u64>,
     sessions: u64,
     frames: u64,
+    scratch: Vec<EngineDecision>,
 }
 
 impl<E: DecisionEngine> SupervisorCore<E> {
     /// A core around `engine`.
     pub fn new(engine: E) -> Self {
-        Self { engine, session_flight: None, last_receive_us: None, sessions: 0, frames: 0 }
+        Self {
+            engine,
+            session_flight: None,
+            last_receive_us: None,
+            sessions: 0,
+            frames: 0,
+            scratch: Vec::with_capacity(4),
+        }
     }
 
     /// The engine.
@@ -137,7 +277,7 @@ impl<E: DecisionEngine> SupervisorCore<E> {
         self.frames
     }
 
-    /// Receive time of the last frame.
+    /// Receive time of the last frame (or watchdog tick).
     pub fn last_receive_us(&self) -> Option<u64> {
         self.last_receive_us
     }
@@ -160,8 +300,9 @@ impl<E: DecisionEngine> SupervisorCore<E> {
         }
     }
 
-    /// Processes one frame into its decision record.
-    pub fn on_frame(&mut self, frame: &TelemetryFrame) -> DecisionRecord {
+    /// Processes one frame; `emit` receives its records in order, the last flagged
+    /// `frame_last` (a status record when the frame caused no decision).
+    pub fn on_frame(&mut self, frame: &TelemetryFrame, mut emit: impl FnMut(DecisionRecord)) {
         if self.starts_session(frame) {
             self.engine.reset();
             self.sessions += 1;
@@ -169,37 +310,62 @@ impl<E: DecisionEngine> SupervisorCore<E> {
         }
         self.last_receive_us = Some(frame.receive_time_us);
         self.frames += 1;
-        let out = self.engine.process(frame.frame_bytes(), frame.receive_time_us);
-        let mut rec = DecisionRecord::empty();
-        rec.time_us = frame.receive_time_us;
-        rec.frame_published_mono_ns = frame.published_mono_ns;
-        rec.flight_id = frame.flight_id;
-        rec.frame_index = frame.frame_index;
-        // Only an explicit GO from the engine is a GO; its reason code must agree.
-        rec.verdict = u8::from(out.verdict == Verdict::Go);
-        rec.reason = if out.reason >= REASON_WATCHDOG_BASE { reason::OTHER } else { out.reason };
-        rec.source = 0;
-        rec.touchdown = u8::from(out.touchdown);
-        if let Some(e) = out.estimate {
-            rec.state_valid = 1;
-            rec.q_a_rad = e.q_a_rad;
-            rec.q_a_dot_rad_s = e.q_a_dot_rad_s;
-            rec.v_value = e.v_value;
-            rec.margin = e.margin;
+        self.scratch.clear();
+        self.engine.process(frame.frame_bytes(), frame.receive_time_us, &mut self.scratch);
+        let mut base = DecisionRecord::empty();
+        base.time_us = frame.receive_time_us;
+        base.frame_published_mono_ns = frame.published_mono_ns;
+        base.flight_id = frame.flight_id;
+        base.frame_index = frame.frame_index;
+        let n = self.scratch.len();
+        for (i, d) in self.scratch.iter().enumerate() {
+            let mut rec = base;
+            fill(&mut rec, d);
+            rec.frame_last = u8::from(i + 1 == n);
+            emit(rec);
         }
-        rec
+        if n == 0 {
+            let mut rec = base;
+            match self.engine.standing() {
+                Some(latched) => {
+                    fill(&mut rec, &latched);
+                    rec.event = event_code::STATUS;
+                }
+                None => rec.reason = reason::NO_DECISION,
+            }
+            rec.frame_last = 1;
+            emit(rec);
+        }
     }
 
-    /// A watchdog NO-GO for the current session, `silent_us` after the last frame.
-    pub fn watchdog_record(&self, reason_code: u8, silent_us: u64) -> DecisionRecord {
-        let mut rec = DecisionRecord::empty();
-        rec.time_us = self.last_receive_us.unwrap_or(0).saturating_add(silent_us);
-        rec.flight_id = self.session_flight.unwrap_or(0);
-        rec.frame_index = u32::MAX;
+    /// Watchdog: `silent_us` of silence since the last frame. Ticks the engine at the
+    /// extrapolated time (its own staleness rules apply) and returns its decisions followed by
+    /// a watchdog NO-GO naming `reason_code`. All records are marked as watchdog records.
+    pub fn on_silence(&mut self, reason_code: u8, silent_us: u64) -> Vec<DecisionRecord> {
+        let now_us = self.last_receive_us.unwrap_or(0).saturating_add(silent_us);
+        let mut out = Vec::new();
+        self.scratch.clear();
+        if self.session_flight.is_some() {
+            self.engine.tick(now_us, &mut self.scratch);
+            // Later frames of a resumed publisher with earlier times start a new session.
+            self.last_receive_us = Some(now_us);
+        }
+        let mut base = DecisionRecord::empty();
+        base.time_us = now_us;
+        base.flight_id = self.session_flight.unwrap_or(0);
+        base.frame_index = u32::MAX;
+        base.source = 1;
+        for d in &self.scratch {
+            let mut rec = base;
+            fill(&mut rec, d);
+            out.push(rec);
+        }
+        let mut rec = base;
         rec.verdict = 0;
+        rec.event = event_code::WATCHDOG;
         rec.reason = reason_code;
-        rec.source = 1;
-        rec
+        out.push(rec);
+        out
     }
 }
 
@@ -228,16 +394,16 @@ impl Default for SupervisorOptions {
 pub struct SupervisorStats {
     /// Frames processed.
     pub frames: u64,
-    /// Frames the engine rejected for a bad CRC.
-    pub crc_rejected: u64,
+    /// Engine counters (CRC-valid frames, bad CRC, garbage bytes, decisions).
+    pub engine: EngineCounters,
     /// Sessions (flights) started.
     pub sessions: u64,
-    /// Frame decisions published.
-    pub decisions: u64,
-    /// Watchdog stale records published.
+    /// Records published (frame and watchdog).
+    pub records: u64,
+    /// Watchdog stale events.
     pub stale_events: u64,
-    /// Dead publishers detected (and their nodes cleaned up).
-    pub dead_publishers: u64,
+    /// Dead nodes detected and cleaned up while the telemetry was silent.
+    pub dead_nodes_cleaned: u64,
     /// Frames the subscriber lost to buffer overflow (gaps in the frame index).
     pub lost_frames: u64,
 }
@@ -251,6 +417,10 @@ pub fn run<E: DecisionEngine>(
     let subscriber = transport.telemetry_subscriber()?;
     let publisher = transport.decision_publisher()?;
     run_with(transport, &subscriber, &publisher, core, options)
+}
+
+fn micros(d: Duration) -> u64 {
+    u64::try_from(d.as_micros()).unwrap_or(u64::MAX)
 }
 
 /// Runs with given ports (the loop body of [`run`]).
@@ -267,6 +437,7 @@ pub fn run_with<E: DecisionEngine>(
     let mut last_liveness = Instant::now();
     let mut last_index: Option<(u32, u32)> = None;
     let mut polls: u32 = 0;
+    let mut send_error: Option<TransportError> = None;
     let stale = Duration::from_millis(options.stale_ms);
     let spin = Duration::from_micros(options.spin_us);
     let liveness = Duration::from_millis(options.liveness_check_ms);
@@ -276,14 +447,22 @@ pub fn run_with<E: DecisionEngine>(
             got = true;
             if let Some((f, i)) = last_index
                 && f == frame.flight_id
-                && frame.frame_index > i + 1
+                && frame.frame_index > i.saturating_add(1)
             {
                 stats.lost_frames += u64::from(frame.frame_index - i - 1);
             }
             last_index = Some((frame.flight_id, frame.frame_index));
-            let rec = core.on_frame(&frame);
-            transport::publish_decision(publisher, rec)?;
-            stats.decisions += 1;
+            core.on_frame(&frame, |rec| {
+                if send_error.is_none() {
+                    match transport::publish_decision(publisher, rec) {
+                        Ok(()) => stats.records += 1,
+                        Err(e) => send_error = Some(e),
+                    }
+                }
+            });
+            if let Some(e) = send_error.take() {
+                return Err(e);
+            }
         }
         let now = Instant::now();
         if got {
@@ -304,11 +483,10 @@ pub fn run_with<E: DecisionEngine>(
         {
             stale_reported = true;
             stats.stale_events += 1;
-            let silent_us = u64::try_from(idle.as_micros()).unwrap_or(u64::MAX);
-            transport::publish_decision(
-                publisher,
-                core.watchdog_record(reason::WATCHDOG_STALE, silent_us),
-            )?;
+            for rec in core.on_silence(reason::WATCHDOG_STALE, micros(idle)) {
+                transport::publish_decision(publisher, rec)?;
+                stats.records += 1;
+            }
             eprintln!(
                 "supervisor: NO-GO stale: no telemetry for {} ms (flight {})",
                 idle.as_millis(),
@@ -321,14 +499,13 @@ pub fn run_with<E: DecisionEngine>(
             if transport.dead_nodes() > 0 {
                 let cleaned = transport.cleanup_dead_nodes();
                 if cleaned > 0 {
-                    stats.dead_publishers += cleaned;
-                    let silent_us = idle_for
-                        .map_or(0, |i| u64::try_from(i.as_micros()).unwrap_or(u64::MAX));
-                    transport::publish_decision(
-                        publisher,
-                        core.watchdog_record(reason::WATCHDOG_PUBLISHER_DEAD, silent_us),
-                    )?;
-                    eprintln!("supervisor: NO-GO: publisher died; cleaned up {cleaned} dead node(s)");
+                    stats.dead_nodes_cleaned += cleaned;
+                    let silent = idle_for.map_or(0, micros);
+                    for rec in core.on_silence(reason::WATCHDOG_PUBLISHER_DEAD, silent) {
+                        transport::publish_decision(publisher, rec)?;
+                        stats.records += 1;
+                    }
+                    eprintln!("supervisor: NO-GO: a peer died; cleaned up {cleaned} dead node(s)");
                 }
             }
         }
@@ -344,7 +521,7 @@ pub fn run_with<E: DecisionEngine>(
     }
     stats.frames = core.frames();
     stats.sessions = core.sessions();
-    stats.crc_rejected = core.engine().crc_rejected();
+    stats.engine = core.engine().counters();
     Ok(stats)
 }
 
@@ -352,29 +529,55 @@ pub fn run_with<E: DecisionEngine>(
 pub(crate) mod tests {
     use super::*;
 
-    /// A test engine with a visible rule, to exercise the host (never used outside tests).
+    /// A test engine with a visible rule, to exercise the host (never used outside tests):
+    /// a frame starting with 1 is a GO contact verdict, 2 an early go-around, anything else
+    /// no decision; 250 as the second byte is an out-of-range reason.
     #[derive(Debug, Default)]
-    pub(crate) struct EchoEngine {
+    pub(crate) struct RuleEngine {
         pub resets: u32,
         pub seen: Vec<(usize, u64)>,
+        pub latched: Option<EngineDecision>,
     }
 
-    impl DecisionEngine for EchoEngine {
+    impl DecisionEngine for RuleEngine {
         fn reset(&mut self) {
             self.resets += 1;
             self.seen.clear();
+            self.latched = None;
         }
-        fn process(&mut self, frame: &[u8], now_us: u64) -> EngineOutput {
+        fn process(&mut self, frame: &[u8], now_us: u64, out: &mut Vec<EngineDecision>) {
             self.seen.push((frame.len(), now_us));
-            EngineOutput {
-                verdict: if frame.first() == Some(&1) { Verdict::Go } else { Verdict::NoGo },
-                reason: if frame.first() == Some(&1) { reason::GO } else { 250 },
-                estimate: None,
-                touchdown: false,
+            let d = |event, verdict, reason| EngineDecision {
+                event,
+                verdict,
+                reason,
+                state: Some([1.0, 2.0, 0.1, 0.2]),
+                funnel_values: [0.5, 0.6, 1.0, 0.3],
+            };
+            match frame.first() {
+                Some(1) => {
+                    let v = d(DecisionEvent::ContactVerdict, Verdict::Go, 0);
+                    self.latched = Some(v);
+                    out.push(v);
+                }
+                Some(2) => out.push(d(DecisionEvent::EarlyGoAround, Verdict::NoGo, 2)),
+                _ => {}
             }
         }
-        fn crc_rejected(&self) -> u64 {
-            0
+        fn tick(&mut self, _now_us: u64, out: &mut Vec<EngineDecision>) {
+            out.push(EngineDecision {
+                event: DecisionEvent::EarlyGoAround,
+                verdict: Verdict::NoGo,
+                reason: 3,
+                state: None,
+                funnel_values: [f64::NAN; 4],
+            });
+        }
+        fn standing(&self) -> Option<EngineDecision> {
+            self.latched
+        }
+        fn counters(&self) -> EngineCounters {
+            EngineCounters::default()
         }
     }
 
@@ -382,39 +585,73 @@ pub(crate) mod tests {
         TelemetryFrame::new(t, flight, index, bytes).unwrap()
     }
 
+    fn records<E: DecisionEngine>(core: &mut SupervisorCore<E>, f: &TelemetryFrame) -> Vec<DecisionRecord> {
+        let mut v = Vec::new();
+        core.on_frame(f, |r| v.push(r));
+        v
+    }
+
     #[test]
     fn sessions_follow_flight_ids_and_time_jumps() {
-        let mut core = SupervisorCore::new(EchoEngine::default());
+        let mut core = SupervisorCore::new(RuleEngine::default());
         let t0 = 1_000_000_000;
-        core.on_frame(&frame(0, 0, t0, &[1]));
-        core.on_frame(&frame(0, 1, t0 + 5_000, &[1]));
+        records(&mut core, &frame(0, 0, t0, &[0]));
+        records(&mut core, &frame(0, 1, t0 + 5_000, &[0]));
         assert_eq!(core.sessions(), 1);
-        core.on_frame(&frame(1, 0, t0 + 10_000, &[1])); // new flight
+        records(&mut core, &frame(1, 0, t0 + 10_000, &[0])); // new flight
         assert_eq!(core.sessions(), 2);
-        core.on_frame(&frame(1, 1, t0 + 5_000, &[1])); // time went backwards: restart
+        records(&mut core, &frame(1, 1, t0 + 5_000, &[0])); // time went backwards: restart
         assert_eq!(core.sessions(), 3);
-        core.on_frame(&frame(1, 2, t0 + 5_000 + SESSION_GAP_US + 1, &[1])); // long gap
+        records(&mut core, &frame(1, 2, t0 + 5_000 + SESSION_GAP_US + 1, &[0])); // long gap
         assert_eq!(core.sessions(), 4);
-        core.on_frame(&frame(1, 3, t0 + 5_000 + 2 * SESSION_GAP_US, &[1])); // within the gap
+        records(&mut core, &frame(1, 3, t0 + 5_000 + 2 * SESSION_GAP_US, &[0])); // within
         assert_eq!(core.sessions(), 4);
         assert_eq!(core.engine().resets, 4);
     }
 
     #[test]
-    fn records_carry_the_frame_and_never_upgrade_a_no_go() {
-        let mut core = SupervisorCore::new(EchoEngine::default());
-        let mut f = frame(4, 9, 77, &[1, 2]);
+    fn every_frame_ends_with_one_last_record_carrying_the_frame() {
+        let mut core = SupervisorCore::new(RuleEngine::default());
+        let mut f = frame(4, 9, 77, &[0, 9]);
         f.published_mono_ns = 123;
-        let go = core.on_frame(&f);
-        assert_eq!((go.verdict(), go.reason, go.flight_id, go.frame_index), (Verdict::Go, 0, 4, 9));
-        assert_eq!((go.time_us, go.frame_published_mono_ns, go.source), (77, 123, 0));
-        let no = core.on_frame(&frame(4, 10, 78, &[0]));
-        assert_eq!(no.verdict(), Verdict::NoGo);
-        // an engine reason in the watchdog range is folded into OTHER
-        assert_eq!(no.reason, reason::OTHER);
-        assert_eq!(core.engine().seen, vec![(2, 77), (1, 78)]);
-        let w = core.watchdog_record(reason::WATCHDOG_STALE, 500);
-        assert_eq!((w.verdict(), w.time_us, w.source, w.flight_id), (Verdict::NoGo, 578, 1, 4));
-        assert_eq!(reason_name(w.reason), "stale");
+        let r = records(&mut core, &f);
+        assert_eq!(r.len(), 1);
+        let status = r[0];
+        assert_eq!((status.verdict(), status.event(), status.frame_last), (Verdict::NoGo, DecisionEvent::Status, 1));
+        assert_eq!(reason_name(status.reason), "no-decision");
+        assert_eq!((status.time_us, status.frame_published_mono_ns, status.flight_id, status.frame_index), (77, 123, 4, 9));
+
+        let r = records(&mut core, &frame(4, 10, 78, &[2]));
+        assert_eq!(r.len(), 1);
+        assert_eq!((r[0].event(), r[0].verdict(), r[0].frame_last, r[0].reason), (DecisionEvent::EarlyGoAround, Verdict::NoGo, 1, 2));
+        assert_eq!((r[0].state_valid, r[0].q_a_rad, r[0].v_upper), (1, 1.0, 0.6));
+
+        let r = records(&mut core, &frame(4, 11, 79, &[1]));
+        assert_eq!((r[0].event(), r[0].verdict()), (DecisionEvent::ContactVerdict, Verdict::Go));
+        // the latched GO shows in later status records
+        let r = records(&mut core, &frame(4, 12, 80, &[0]));
+        assert_eq!((r[0].event(), r[0].verdict(), reason_name(r[0].reason)), (DecisionEvent::Status, Verdict::Go, "inside-funnel"));
+        assert_eq!(core.engine().seen, vec![(2, 77), (1, 78), (1, 79), (1, 80)]);
+    }
+
+    #[test]
+    fn silence_ticks_the_engine_and_adds_a_watchdog_no_go() {
+        let mut core = SupervisorCore::new(RuleEngine::default());
+        records(&mut core, &frame(4, 0, 1_000, &[0]));
+        let w = core.on_silence(reason::WATCHDOG_STALE, 500);
+        assert_eq!(w.len(), 2);
+        assert!(w.iter().all(|r| r.source == 1 && r.verdict() == Verdict::NoGo && r.time_us == 1_500));
+        assert_eq!(w[0].event(), DecisionEvent::EarlyGoAround);
+        assert_eq!((w[1].event(), reason_name(w[1].reason)), (DecisionEvent::Watchdog, "stale"));
+        // a resumed stream with an earlier time starts a new session
+        records(&mut core, &frame(4, 1, 1_200, &[0]));
+        assert_eq!(core.sessions(), 2);
+    }
+
+    #[test]
+    fn reason_names_cover_the_firmware_codes() {
+        for (code, name) in [(0, "inside-funnel"), (1, "outside-level"), (2, "predicted-outside-level"), (3, "stale-attitude"), (7, "invalid-timing"), (12, "barrier"), (21, "predicted-barrier"), (200, "stale"), (201, "publisher-dead"), (254, "no-decision"), (99, "unknown")] {
+            assert_eq!(reason_name(code), name);
+        }
     }
 }

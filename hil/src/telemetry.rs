@@ -246,13 +246,32 @@ pub struct TelemetryEncoder {
     sequence: u8,
     tick: u64,
     last_phase: Option<FlightPhase>,
+    phase_repeats: u8,
     last_heartbeat_s: Option<f64>,
+}
+
+/// Extra EXTENDED_SYS_STATE frames after a phase change (one per tick).
+pub const PHASE_CHANGE_REPEATS: u8 = 2;
+
+fn sys_state(phase: FlightPhase) -> MavMessage {
+    MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA {
+        vtol_state: MavVtolState::MAV_VTOL_STATE_UNDEFINED,
+        landed_state: phase.landed_state(),
+    })
 }
 
 impl TelemetryEncoder {
     /// A new encoder (sequence numbers start at 0).
     pub fn new(config: TelemetryConfig, faults: Faults) -> Self {
-        Self { config, faults, sequence: 0, tick: 0, last_phase: None, last_heartbeat_s: None }
+        Self {
+            config,
+            faults,
+            sequence: 0,
+            tick: 0,
+            last_phase: None,
+            phase_repeats: 0,
+            last_heartbeat_s: None,
+        }
     }
 
     /// The configuration.
@@ -299,16 +318,6 @@ impl TelemetryEncoder {
                 mavlink_version: 3,
             }));
         }
-        if self.last_phase != Some(s.phase)
-            || self.tick.is_multiple_of(u64::from(self.config.sys_state_divider))
-        {
-            self.last_phase = Some(s.phase);
-            msgs.push(MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA {
-                vtol_state: MavVtolState::MAV_VTOL_STATE_UNDEFINED,
-                landed_state: s.phase.landed_state(),
-            }));
-        }
-
         let pitch = s.q_a_rad + (f.pitch_bias_deg + f.pitch_noise_deg * gaussian(rng)) / DEG_PER_RAD;
         let rate =
             s.q_a_dot_rad_s + (f.rate_bias_deg_s + f.rate_noise_deg_s * gaussian(rng)) / DEG_PER_RAD;
@@ -324,6 +333,18 @@ impl TelemetryEncoder {
             yawspeed: 0.0,
         }));
 
+        // The system state follows the attitude, so a contact verdict judges a fresh sample;
+        // a phase change is repeated on the next two ticks in case a frame is lost.
+        if self.last_phase != Some(s.phase) {
+            self.last_phase = Some(s.phase);
+            self.phase_repeats = PHASE_CHANGE_REPEATS;
+            msgs.push(sys_state(s.phase));
+        } else if self.phase_repeats > 0 {
+            self.phase_repeats -= 1;
+            msgs.push(sys_state(s.phase));
+        } else if self.tick.is_multiple_of(u64::from(self.config.sys_state_divider)) {
+            msgs.push(sys_state(s.phase));
+        }
         if self.tick.is_multiple_of(u64::from(self.config.position_divider)) {
             let range = (s.range_m + f.range_bias_m + f.range_noise_m * gaussian(rng))
                 .clamp(0.0, self.config.range_max_m);
@@ -439,12 +460,12 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         let frames = enc.tick(&state(105.0, FlightPhase::Approach), &mut rng);
         let ids: Vec<u32> = frames.iter().map(|f| f.message_id).collect();
-        assert_eq!(ids, vec![0, 245, 31, 132, 32]);
+        assert_eq!(ids, vec![0, 31, 245, 132, 32]);
         for f in &frames {
             assert_eq!(f.fate, FrameFate::Clean);
             assert!(frame_crc_ok(&f.bytes));
         }
-        match decode(&frames[2].bytes) {
+        match decode(&frames[1].bytes) {
             MavMessage::ATTITUDE_QUATERNION(a) => {
                 let q = [a.q1, a.q2, a.q3, a.q4].map(f64::from);
                 let pitch = q_a_from_quaternion(q, 0.0) * DEG_PER_RAD;
@@ -462,19 +483,28 @@ mod tests {
             MavMessage::LOCAL_POSITION_NED(p) => assert!((p.vx - 3.0).abs() < 1e-6),
             other => panic!("{other:?}"),
         }
-        match decode(&frames[1].bytes) {
+        match decode(&frames[2].bytes) {
             MavMessage::EXTENDED_SYS_STATE(s) => {
                 assert_eq!(s.landed_state, MavLandedState::MAV_LANDED_STATE_LANDING)
             }
             other => panic!("{other:?}"),
         }
-        // next tick: attitude only; a phase change brings the system state at once
-        let f2 = enc.tick(&state(105.0, FlightPhase::Approach), &mut rng);
-        assert_eq!(f2.iter().map(|f| f.message_id).collect::<Vec<_>>(), vec![31]);
+        // the phase change is repeated twice, then attitude only
+        let ids = |f: &[EncodedFrame]| f.iter().map(|f| f.message_id).collect::<Vec<_>>();
+        for _ in 0..PHASE_CHANGE_REPEATS {
+            assert_eq!(ids(&enc.tick(&state(105.0, FlightPhase::Approach), &mut rng)), vec![31, 245]);
+        }
+        assert_eq!(ids(&enc.tick(&state(105.0, FlightPhase::Approach), &mut rng)), vec![31]);
+        // a phase change brings the system state at once, right after the attitude
         let f3 = enc.tick(&state(105.0, FlightPhase::OnWall), &mut rng);
-        assert_eq!(f3.iter().map(|f| f.message_id).collect::<Vec<_>>(), vec![245, 31]);
-        // sequence numbers run on
-        assert_eq!((f3[0].bytes[4], f3[1].bytes[4]), (6, 7));
+        assert_eq!(ids(&f3), vec![31, 245, 132, 32]);
+        assert_eq!(f3[0].bytes[4], 10);
+        match decode(&f3[1].bytes) {
+            MavMessage::EXTENDED_SYS_STATE(s) => {
+                assert_eq!(s.landed_state, MavLandedState::MAV_LANDED_STATE_ON_GROUND)
+            }
+            other => panic!("{other:?}"),
+        }
     }
 
     #[test]

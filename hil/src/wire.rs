@@ -96,7 +96,35 @@ pub enum DecisionSource {
     Watchdog,
 }
 
-/// One decision on `perch/v1/decision`.
+/// Which firmware event a record carries.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DecisionEvent {
+    /// No event: the supervisor's standing verdict after the frame (GO only while a GO contact
+    /// verdict is latched).
+    Status,
+    /// The firmware commanded a go-around before contact (always NO-GO).
+    EarlyGoAround,
+    /// The firmware's verdict at wall contact.
+    ContactVerdict,
+    /// A watchdog record (see [`DecisionSource::Watchdog`]).
+    Watchdog,
+}
+
+/// Event codes on the wire.
+pub mod event_code {
+    /// [`super::DecisionEvent::Status`].
+    pub const STATUS: u8 = 0;
+    /// [`super::DecisionEvent::EarlyGoAround`].
+    pub const EARLY_GO_AROUND: u8 = 1;
+    /// [`super::DecisionEvent::ContactVerdict`].
+    pub const CONTACT_VERDICT: u8 = 2;
+    /// [`super::DecisionEvent::Watchdog`].
+    pub const WATCHDOG: u8 = 3;
+}
+
+/// One decision on `perch/v1/decision`. Every frame produces its firmware events (if any) and
+/// ends with a record flagged `frame_last`; with no event that last record is a status record.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[type_name("perch::v1::DecisionRecord")]
@@ -107,27 +135,37 @@ pub struct DecisionRecord {
     pub frame_published_mono_ns: u64,
     /// Flight of that frame.
     pub flight_id: u32,
-    /// Index of that frame within its flight.
+    /// Index of that frame within its flight (`u32::MAX` for a watchdog record).
     pub frame_index: u32,
     /// 1 = GO, 0 = NO-GO; anything else reads as NO-GO.
     pub verdict: u8,
+    /// Event code (see [`event_code`]).
+    pub event: u8,
     /// Reason code (see [`crate::supervisor::reason_name`]).
     pub reason: u8,
     /// 0 = frame, 1 = watchdog.
     pub source: u8,
-    /// 1 when `q_a_rad`, `q_a_dot_rad_s`, `v_value` and `margin` hold an estimate.
+    /// 1 on the last record produced by a frame.
+    pub frame_last: u8,
+    /// 1 when the state box and funnel values below are valid.
     pub state_valid: u8,
-    /// 1 when this is the firmware's touchdown decision (the one the flight is scored on).
-    pub touchdown: u8,
     /// Reserved, zero.
-    pub reserved: [u8; 3],
-    /// Estimated touchdown pitch q_A (rad).
+    pub reserved: [u8; 2],
+    /// Judged touchdown pitch q_A, box centre (rad).
     pub q_a_rad: f64,
-    /// Estimated touchdown pitch rate (rad/s).
+    /// Judged pitch rate, box centre (rad/s).
     pub q_a_dot_rad_s: f64,
-    /// Funnel value V at the estimate (inside needs ≤ 1).
+    /// Box half-width in q_A (rad).
+    pub q_a_radius_rad: f64,
+    /// Box half-width in q̇_A (rad/s).
+    pub q_a_dot_radius_rad_s: f64,
+    /// V at the box centre.
     pub v_value: f64,
-    /// Signed margin to the funnel boundary (positive inside).
+    /// Upper bound of V over the box.
+    pub v_upper: f64,
+    /// The funnel's certified level.
+    pub level: f64,
+    /// Smallest lower bound over the box of any barrier (positive: all barriers satisfied).
     pub margin: f64,
 }
 
@@ -142,6 +180,16 @@ impl DecisionRecord {
         if self.source == 0 { DecisionSource::Frame } else { DecisionSource::Watchdog }
     }
 
+    /// The event; unknown codes read as watchdog (never as a verdict).
+    pub fn event(&self) -> DecisionEvent {
+        match self.event {
+            event_code::STATUS => DecisionEvent::Status,
+            event_code::EARLY_GO_AROUND => DecisionEvent::EarlyGoAround,
+            event_code::CONTACT_VERDICT => DecisionEvent::ContactVerdict,
+            _ => DecisionEvent::Watchdog,
+        }
+    }
+
     /// An all-zero record (NO-GO, no state).
     pub const fn empty() -> Self {
         Self {
@@ -150,14 +198,19 @@ impl DecisionRecord {
             flight_id: 0,
             frame_index: 0,
             verdict: 0,
+            event: 0,
             reason: 0,
             source: 0,
+            frame_last: 0,
             state_valid: 0,
-            touchdown: 0,
-            reserved: [0; 3],
+            reserved: [0; 2],
             q_a_rad: 0.0,
             q_a_dot_rad_s: 0.0,
+            q_a_radius_rad: 0.0,
+            q_a_dot_radius_rad_s: 0.0,
             v_value: 0.0,
+            v_upper: 0.0,
+            level: 0.0,
             margin: 0.0,
         }
     }
@@ -199,5 +252,7 @@ mod tests {
         }
         d.verdict = 1;
         assert_eq!(d.verdict(), Verdict::Go);
+        d.event = 77;
+        assert_eq!(d.event(), DecisionEvent::Watchdog);
     }
 }
