@@ -315,6 +315,40 @@ impl PolyExpr {
         out
     }
 
+    /// ∂/∂x_i (still affine in the decisions).
+    pub fn derivative(&self, i: usize) -> PolyExpr {
+        let mut out = PolyExpr::zero(self.nvars);
+        for (m, e) in &self.terms {
+            if let Some((k, dm)) = m.derivative(i) {
+                out.add_term(dm, &e.scale(f64::from(k)));
+            }
+        }
+        out
+    }
+
+    /// ∇p · f for a fixed vector field f: the derivative along the flow of a decision
+    /// polynomial (e.g. V̇ of an unknown V), affine in the decisions.
+    pub fn lie_derivative(&self, field: &[Poly]) -> PolyExpr {
+        let mut out = PolyExpr::zero(self.nvars);
+        for (i, fi) in field.iter().enumerate().take(self.nvars) {
+            let d = self.derivative(i);
+            if !d.is_zero() {
+                out += &d.mul_poly(fi);
+            }
+        }
+        out
+    }
+
+    /// The value at the point `x` of the indeterminates: an affine expression in the
+    /// decisions (e.g. for V(x0) = 0 or a sample constraint).
+    pub fn eval_point(&self, x: &[f64]) -> LinExpr {
+        let mut out = LinExpr::default();
+        for (m, e) in &self.terms {
+            out.add_scaled(e, m.eval(x));
+        }
+        out
+    }
+
     /// The fixed polynomial obtained at the decision values `x`.
     pub fn eval(&self, x: &[f64]) -> Poly {
         Poly::from_terms(self.nvars, self.terms.iter().map(|(m, e)| (*m, e.eval(x))))
@@ -426,6 +460,28 @@ mod tests {
         let s = &e1 + &e2;
         assert_eq!(s.terms(), &[(a, 1.0), (b, 3.0)]);
         assert_eq!(s.eval(&[1.0, 2.0, 100.0]), 1.0 + 1.0 + 6.0);
+    }
+
+    #[test]
+    fn lie_derivative_of_a_decision_polynomial() {
+        // V = a x² + b x⁴ with decisions a, b; f = −x + x³: V̇ = 2a(−x² + x⁴) + 4b(−x⁴ + x⁶)
+        let (a, b) = (DecisionVar(0), DecisionVar(1));
+        let mut v = PolyExpr::zero(1);
+        v.add_term(Monomial::new(&[2]).unwrap(), &LinExpr::var(a));
+        v.add_term(Monomial::new(&[4]).unwrap(), &LinExpr::var(b));
+        let f = &Poly::var(1, 0).pow(3) - &Poly::var(1, 0);
+        let vdot = v.lie_derivative(&[f.clone()]);
+        let (av, bv) = (1.5, -0.25);
+        let fixed = Poly::from_terms(
+            1,
+            [
+                (Monomial::new(&[2]).unwrap(), av),
+                (Monomial::new(&[4]).unwrap(), bv),
+            ],
+        );
+        assert_eq!(vdot.eval(&[av, bv]), fixed.lie_derivative(&[f]));
+        // V(2) = 4a + 16b
+        assert_eq!(v.eval_point(&[2.0]).eval(&[av, bv]), 4.0 * av + 16.0 * bv);
     }
 
     #[test]
