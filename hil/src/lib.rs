@@ -7,8 +7,10 @@
 //! that is the firmware's job, and this crate only carries its inputs and outputs.
 
 pub mod aircraft;
+pub mod campaign;
 pub mod funnel_io;
 pub mod link;
+pub mod plot;
 pub mod supervisor;
 pub mod telemetry;
 pub mod tlog;
