@@ -1,21 +1,88 @@
 //! One funnel membership evaluation (target < 50 ns) and one box evaluation, on the example
-//! funnel (quadratic V, two barriers) and on a full-size one (quartic V, six quartic barriers).
+//! funnel (quadratic V, two barriers) and on a full-size one (quartic V, six quartic
+//! barriers: the capacity, more than the paper's Algorithm 2 output).
+//!
+//! Two measurements of the same functions: wall time (criterion's default) and the thread's
+//! CPU time (`clock_gettime(CLOCK_THREAD_CPUTIME_ID)`), because this machine is shared by
+//! several builds and wall time then counts time the benchmark thread was not even running.
+// The only unsafe: one libc call to read the thread CPU clock.
+#![allow(unsafe_code)]
+
 use std::hint::black_box;
 
-use criterion::{Criterion, criterion_group, criterion_main};
+use criterion::measurement::{Measurement, ValueFormatter};
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use perch_shared::funnel::{Funnel, example};
 use perch_shared::model::RAD_PER_DEG;
-use perch_shared::poly::Poly2;
+use perch_shared::poly::{EXPONENTS, Poly2, n_monomials};
 
-/// The example funnel with V and six barriers replaced by dense quartics (same level sets near
-/// the centre): the size of the paper's Algorithm 2 output.
+#[repr(C)]
+struct Timespec {
+    tv_sec: i64,
+    tv_nsec: i64,
+}
+
+unsafe extern "C" {
+    fn clock_gettime(clock: i32, ts: *mut Timespec) -> i32;
+}
+
+const CLOCK_THREAD_CPUTIME_ID: i32 = 3;
+
+fn thread_cpu_ns() -> u64 {
+    let mut ts = Timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: `ts` is a valid, writable timespec; the clock id is a Linux constant.
+    let rc = unsafe { clock_gettime(CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    assert_eq!(rc, 0, "clock_gettime(CLOCK_THREAD_CPUTIME_ID) failed");
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// Thread CPU time in nanoseconds.
+struct CpuTime;
+struct NsFormatter;
+
+impl ValueFormatter for NsFormatter {
+    fn scale_values(&self, _typical: f64, _values: &mut [f64]) -> &'static str {
+        "ns (cpu)"
+    }
+    fn scale_throughputs(&self, _typical: f64, _t: &Throughput, _values: &mut [f64]) -> &'static str {
+        "ns (cpu)"
+    }
+    fn scale_for_machines(&self, _values: &mut [f64]) -> &'static str {
+        "ns"
+    }
+}
+
+impl Measurement for CpuTime {
+    type Intermediate = u64;
+    type Value = u64;
+    fn start(&self) -> u64 {
+        thread_cpu_ns()
+    }
+    fn end(&self, i: u64) -> u64 {
+        thread_cpu_ns().saturating_sub(i)
+    }
+    fn add(&self, a: &u64, b: &u64) -> u64 {
+        a + b
+    }
+    fn zero(&self) -> u64 {
+        0
+    }
+    fn to_f64(&self, v: &u64) -> f64 {
+        *v as f64
+    }
+    fn formatter(&self) -> &dyn ValueFormatter {
+        &NsFormatter
+    }
+}
+
+/// The example funnel with V and six barriers replaced by dense quartics.
 fn quartic_funnel() -> Funnel {
     let base = example::ellipse_with_nose_barrier().expect("example funnel");
     let mut data = base.data().clone();
     let quartic = |c0: f64, s: f64| {
-        let terms = perch_shared::poly::EXPONENTS
+        let terms = EXPONENTS
             .iter()
-            .take(perch_shared::poly::n_monomials(4))
+            .take(n_monomials(4))
             .enumerate()
             .map(|(k, [i, j])| ([u32::from(*i), u32::from(*j)], if k == 0 { c0 } else { s / (k as f64 + 1.0) }));
         Poly2::from_terms(terms).expect("quartic")
@@ -30,18 +97,37 @@ fn quartic_funnel() -> Funnel {
     Funnel::new(data).expect("valid")
 }
 
-fn bench(c: &mut Criterion) {
+fn bench<M: Measurement + 'static>(c: &mut Criterion<M>, tag: &str) {
     let ex = example::ellipse_with_nose_barrier().expect("example funnel");
     let q = quartic_funnel();
     let x = [95.0 * RAD_PER_DEG, 10.0 * RAD_PER_DEG];
-    assert!(ex.inside(x));
+    assert!(ex.inside(x) && q.inside(x), "the benchmark state must be inside (worst case: no early exit)");
     let r = [0.5 * RAD_PER_DEG, 2.0 * RAD_PER_DEG];
-    c.bench_function("inside/example (quadratic V, 2 barriers)", |b| b.iter(|| black_box(&ex).inside(black_box(x))));
-    c.bench_function("inside/quartic (quartic V, 6 quartic barriers)", |b| b.iter(|| black_box(&q).inside(black_box(x))));
-    c.bench_function("evaluate/quartic (V + all margins)", |b| b.iter(|| black_box(&q).evaluate(black_box(x))));
-    c.bench_function("inside_box/example", |b| b.iter(|| black_box(&ex).inside_box(black_box(x), black_box(r))));
-    c.bench_function("inside_box/quartic", |b| b.iter(|| black_box(&q).inside_box(black_box(x), black_box(r))));
+    c.bench_function(&format!("{tag}/inside/example (quadratic V, 2 barriers)"), |b| {
+        b.iter(|| black_box(&ex).inside(black_box(x)))
+    });
+    c.bench_function(&format!("{tag}/inside/quartic (quartic V, 6 quartic barriers)"), |b| {
+        b.iter(|| black_box(&q).inside(black_box(x)))
+    });
+    c.bench_function(&format!("{tag}/evaluate/quartic (V + all margins)"), |b| {
+        b.iter(|| black_box(&q).evaluate(black_box(x)))
+    });
+    c.bench_function(&format!("{tag}/inside_box/example"), |b| b.iter(|| black_box(&ex).inside_box(black_box(x), black_box(r))));
+    c.bench_function(&format!("{tag}/inside_box/quartic"), |b| b.iter(|| black_box(&q).inside_box(black_box(x), black_box(r))));
 }
 
-criterion_group!(benches, bench);
-criterion_main!(benches);
+fn wall(c: &mut Criterion) {
+    bench(c, "wall");
+}
+
+fn cpu(c: &mut Criterion<CpuTime>) {
+    bench(c, "cpu");
+}
+
+criterion_group!(wall_time, wall);
+criterion_group! {
+    name = cpu_time;
+    config = Criterion::default().with_measurement(CpuTime);
+    targets = cpu
+}
+criterion_main!(wall_time, cpu_time);

@@ -29,7 +29,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::interval::Interval;
 use crate::model::Airframe;
-use crate::poly::{IntervalMonomials, Monomials, Poly2};
+use crate::poly::{IntervalMonomials, Poly2};
 
 pub mod codec;
 mod error;
@@ -344,6 +344,64 @@ pub struct Funnel {
     max_degree: u8,
     /// 1 / D, computed once: z = (x − x0) · D⁻¹.
     inv_scaling: [f64; 2],
+    /// The coefficients of V and every barrier side by side, per monomial (see `Packed`).
+    packed: Packed,
+}
+
+/// Lanes of the packed coefficient table: V and up to [`MAX_BARRIERS`] barriers, padded to 8.
+const LANES: usize = 8;
+
+/// All polynomials of the funnel in one table, `rows[k][lane]` = coefficient of monomial `k`
+/// in polynomial `lane` (0 = V, 1.. = barriers; 0 beyond a polynomial's degree and in unused
+/// lanes). One pass over the monomials then evaluates everything with vectorisable 8-wide
+/// multiply-adds: this is the point-membership fast path. (A monomial that overflows to ∞
+/// turns the zero coefficients of lower-degree polynomials into NaN; such a state is absurdly
+/// far outside and NaN is never inside, so this only ever errs toward NO-GO.)
+#[derive(Debug, Clone, PartialEq)]
+struct Packed {
+    rows: [[f64; LANES]; crate::poly::MAX_TERMS],
+}
+
+impl Packed {
+    fn new(data: &FunnelData) -> Self {
+        let mut rows = [[0.0; LANES]; crate::poly::MAX_TERMS];
+        let polys = core::iter::once(&data.v).chain(data.barriers.iter().map(|b| &b.poly));
+        for (lane, p) in polys.enumerate().take(LANES) {
+            for (row, c) in rows.iter_mut().zip(p.coefficients()) {
+                if let Some(slot) = row.get_mut(lane) {
+                    *slot = *c;
+                }
+            }
+        }
+        Self { rows }
+    }
+
+    /// `[V, B_1, …]` at `z`, for monomials up to `degree`: each grlex row of monomials is
+    /// built from the previous one (row d+1 = row d · x, then last · y, the same recurrence
+    /// as `poly::Monomials`) and consumed at once, so nothing larger than one row is stored.
+    #[inline]
+    fn eval(&self, z0: f64, z1: f64, degree: u8) -> [f64; LANES] {
+        let mut acc = [0.0f64; LANES];
+        let mut row = [0.0f64; crate::poly::MAX_DEGREE as usize + 1];
+        row[0] = 1.0;
+        let mut coeff_rows = self.rows.iter();
+        for d in 0..=usize::from(degree.min(crate::poly::MAX_DEGREE)) {
+            for (mk, coeffs) in row.iter().take(d + 1).zip(&mut coeff_rows) {
+                for (a, c) in acc.iter_mut().zip(coeffs) {
+                    *a += c * mk;
+                }
+            }
+            // Advance to degree d + 1.
+            let last = row.get(d).copied().unwrap_or(0.0);
+            for r in row.iter_mut().take(d + 1) {
+                *r *= z0;
+            }
+            if let Some(next) = row.get_mut(d + 1) {
+                *next = last * z1;
+            }
+        }
+        acc
+    }
 }
 
 impl TryFrom<FunnelData> for Funnel {
@@ -470,7 +528,8 @@ impl Funnel {
         data.validate()?;
         let max_degree = data.barriers.iter().map(|b| b.poly.degree()).fold(data.v.degree(), u8::max);
         let inv_scaling = [1.0 / data.scaling[0], 1.0 / data.scaling[1]];
-        Ok(Self { data, max_degree, inv_scaling })
+        let packed = Packed::new(&data);
+        Ok(Self { data, max_degree, inv_scaling, packed })
     }
 
     /// The schema contents.
@@ -509,13 +568,13 @@ impl Funnel {
     #[inline]
     pub fn evaluate(&self, x: [f64; 2]) -> Evaluation {
         let [z0, z1] = self.normalise(x);
-        let m = Monomials::new(z0, z1, self.max_degree);
+        let [v, rest @ ..] = self.packed.eval(z0, z1, self.max_degree);
         let mut margins = [0.0; MAX_BARRIERS];
-        for (slot, b) in margins.iter_mut().zip(self.data.barriers.iter()) {
-            *slot = b.poly.eval_monomials(&m);
+        for (slot, b) in margins.iter_mut().zip(rest).take(self.data.barriers.len()) {
+            *slot = b;
         }
         Evaluation {
-            v: self.data.v.eval_monomials(&m),
+            v,
             level: self.data.level,
             margins,
             constraints: self.constraints(),
@@ -527,11 +586,8 @@ impl Funnel {
     #[inline]
     pub fn inside(&self, x: [f64; 2]) -> bool {
         let [z0, z1] = self.normalise(x);
-        let m = Monomials::new(z0, z1, self.max_degree);
-        if !(self.data.v.eval_monomials(&m) <= self.data.level) {
-            return false;
-        }
-        self.data.barriers.iter().all(|b| b.poly.eval_monomials(&m) >= 0.0)
+        let [v, rest @ ..] = self.packed.eval(z0, z1, self.max_degree);
+        v <= self.data.level && rest.iter().take(self.data.barriers.len()).all(|b| *b >= 0.0)
     }
 
     /// Interval bounds of V and every barrier over the box `q_A ∈ x[0]`, `q̇_A ∈ x[1]` (SI).
