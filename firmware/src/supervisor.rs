@@ -13,13 +13,18 @@
 //!   (the latest sample, not an older good one) are fresh, and the whole uncertainty box of the
 //!   measured touchdown state — the configured ±δ, propagated over the sample's age with the
 //!   configured pitch-acceleration bound — is inside the funnel by interval bounds.
-//! - **Early NO-GO** (go-around), at most once per approach, while landed_state is LANDING:
+//! - **Early NO-GO** (go-around), at most once per LANDING episode (a new LANDING after a
+//!   go-around gets its own), while landed_state is LANDING:
 //!   no valid funnel/config, timing fault, stale heartbeat or attitude (measured from the
 //!   later of the last sample and the start of LANDING), an untrusted latest attitude, or a
 //!   predicted touchdown box (from time-to-contact = range ÷ closing speed, with their
 //!   uncertainty, once the whole time-to-contact interval is within the prediction horizon)
 //!   that is not inside the funnel. No prediction is made when range or closing speed is
 //!   missing, stale or implausible; the contact verdict still gates.
+//! - A timing fault (time going backwards) is latched until the supervisor is rebuilt: replay
+//!   a new log with a new supervisor.
+//! - The contact verdict judges the touchdown itself, whether or not a go-around was
+//!   commanded before.
 //! - No decision at all means NO-GO: [`Supervisor::verdict`] is [`Verdict::Go`] only while a
 //!   GO contact verdict is latched.
 //!
@@ -74,7 +79,9 @@ pub struct SupervisorConfig {
     pub quaternion_norm_tolerance: f64,
     /// Largest plausible body rate, rad/s. Default 35 (2000°/s gyro range).
     pub max_body_rate_rad_s: f64,
-    /// Accept telemetry only from this MAVLink system id (None: any). Default None.
+    /// Accept telemetry only from this MAVLink system id (None: any). Default None. Set it in
+    /// flight: with None, a ground station's HEARTBEAT also counts as fresh, and two vehicles'
+    /// attitudes would mix.
     pub source_system: Option<u8>,
 }
 
@@ -448,7 +455,9 @@ impl Supervisor {
                 let previous = self.landed;
                 self.landed = Some(s);
                 if s == LandedState::Landing && previous != Some(LandedState::Landing) {
+                    // A new final approach (also after a go-around): its own early decision.
                     self.landing_since_us = Some(now_us);
+                    self.early_issued = false;
                 }
                 if s != LandedState::Landing {
                     self.landing_since_us = None;

@@ -157,6 +157,13 @@ fn early_no_go_from_prediction() {
     // Only once per approach.
     assert!(d.margins[0] > 0.0 && d.margins_lower[0] < 0.0);
     assert!(s.step(attitude(89.0, 0.0), 6_000).is_none());
+    // After the go-around (IN_AIR), a new LANDING gets its own early decision.
+    assert!(s.step(Input::Landed(LandedState::InAir), 7_000).is_none());
+    assert!(s.step(Input::Landed(LandedState::Landing), 8_000).is_none());
+    s.step(Input::Range { current_cm: 30, min_cm: 5, max_cm: 1000 }, 9_000);
+    s.step(Input::Velocity { north_mps: 5.0, east_mps: 0.0, down_mps: 0.0 }, 9_000);
+    let again = s.step(attitude(91.5, 0.0), 9_000).unwrap();
+    assert_eq!(again.kind, DecisionKind::EarlyGoAround);
     // Very fast pitch rate: outside the level of V first.
     let mut s = supervisor();
     let d = prediction_inputs(&mut s, 97.0, 150.0).unwrap();

@@ -137,6 +137,27 @@ proptest! {
     }
 
     #[test]
+    fn funnel_evaluation_matches_each_polynomial(f in arb_funnel(), q in -3.0f64..3.0, qd in -8.0f64..8.0) {
+        // The packed all-polynomials fast path against each polynomial's own evaluation at
+        // the same z; both are sums of rounded products: agree to 1e-12 of the absolute sum.
+        let e = f.evaluate([q, qd]);
+        let z = f.normalise([q, qd]);
+        let abs_sum = |p: &Poly2| p.terms().map(|([i, j], c)| (c * z[0].powi(i32::from(i)) * z[1].powi(i32::from(j))).abs()).sum::<f64>();
+        let tol = |p: &Poly2| 1e-12 * abs_sum(p) + 1e-300;
+        let v = f.data().v.eval(z[0], z[1]);
+        if v.is_finite() && e.v.is_finite() {
+            prop_assert!((e.v - v).abs() <= tol(&f.data().v), "V {} vs {}", e.v, v);
+        }
+        for (m, b) in e.margins().iter().zip(&f.data().barriers) {
+            let want = b.poly.eval(z[0], z[1]);
+            if want.is_finite() && m.is_finite() {
+                prop_assert!((m - want).abs() <= tol(&b.poly), "{m} vs {want}");
+            }
+        }
+        prop_assert_eq!(e.margins().len(), f.n_barriers());
+    }
+
+    #[test]
     fn decoder_never_panics_on_garbage(bytes in proptest::collection::vec(any::<u8>(), 0..600)) {
         let _ = Funnel::decode(&bytes);
     }
