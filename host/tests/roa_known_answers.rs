@@ -77,6 +77,17 @@ fn shifted_cubic_level_is_one() {
     eprintln!("shifted cubic: rho {} optimum {}", c.rho, c.rho_optimum);
     assert!(rel(c.rho, 1.0) < 1e-3, "rho = {}", c.rho);
     assert!(c.rho <= 1.0);
+    // Drake's form of the answer: with V from the Lyapunov equation, V/ρ = (x − 2)²
+    // (coefficients to 1e-3 relative)
+    let (_, v_lyap) =
+        quadratic_lyapunov(&problem.dynamics, &[2.0], &DMatrix::identity(1, 1)).unwrap();
+    let c = certified(&LevelProblem {
+        v: v_lyap.clone(),
+        ..problem
+    });
+    let scaled = v_lyap.scale(1.0 / c.rho);
+    let expected = parse_poly("(x - 2)^2", &v).unwrap();
+    assert!((&scaled - &expected).max_abs_coeff() < 4e-3, "{scaled}");
 }
 
 #[test]

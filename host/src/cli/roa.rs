@@ -166,17 +166,20 @@ fn print_report(r: &RoaReport) {
     for b in &r.barriers {
         println!("barrier: {b} >= 0");
     }
-    println!(
-        "rho = {:.6}   (certified; optimiser {:.6}, back-off {:.0e}{})",
-        r.rho,
-        c.rho_optimum,
-        c.backoff,
-        if c.capped {
-            ", level capped by the program"
-        } else {
-            ""
-        }
-    );
+    let how = if c.backoff > 0.0 {
+        format!(
+            "optimiser {:.6}, backed off by {:.0e}",
+            c.rho_optimum, c.backoff
+        )
+    } else {
+        format!("optimum with every Gram matrix >= {:.0e} I", c.gram_margin)
+    };
+    let capped = if c.capped {
+        "; the level hit the program's cap, the true one may be larger"
+    } else {
+        ""
+    };
+    println!("rho = {:.6}   (certified: {how}{capped})", r.rho);
     println!("region: V(x) <= {:.6}", r.rho);
     println!(
         "certificate: {}",

@@ -12,22 +12,34 @@
 //! This module must never call a certificate valid because the solver said "solved": only a
 //! [`SolveOutcome::Certified`] (status `Solved` *and* a passing [`CertificateRecord`]) is one.
 //!
-//! ```
-//! use perch_host::poly::{Monomial, Poly};
-//! use perch_host::sos::{LinExpr, PolyExpr, Program, SolverSettings};
+//! Typical use, an S-procedure certificate (1 − x² ≥ 0 wherever 1/4 − x² ≥ 0):
 //!
-//! // Largest γ with x⁴ − 2x² + 1 ≥ γ... i.e. maximise γ s.t. x⁴ − 2x² + 1 − γ is SOS (γ = 0).
-//! let x = Poly::var(1, 0);
-//! let p = &(&x.pow(4) - &x.pow(2).scale(2.0)) + &Poly::constant(1, 1.0);
-//! let mut prog = Program::new(1);
-//! let gamma = prog.new_var();
-//! let target = &PolyExpr::from_poly(&p) - &PolyExpr::from_lin(1, &LinExpr::var(gamma));
-//! prog.add_sos("p - gamma", target).unwrap();
-//! prog.maximize(LinExpr::var(gamma));
-//! let out = prog.solve(&SolverSettings::default()).unwrap();
-//! // the optimum sits on the PSD boundary, so validation may rightly refuse it: look at the
-//! // solver's value either way
-//! assert!(out.info().objective.abs() < 1e-6);
+//! ```
+//! use perch_host::poly::parse_poly;
+//! use perch_host::sos::{MultiplierDegree, PolyExpr, Program, SolveOutcome, SolverSettings, s_procedure};
+//!
+//! let x = vec!["x".to_string()];
+//! let p = parse_poly("1 - x^2", &x).unwrap();
+//! let g = parse_poly("0.25 - x^2", &x).unwrap();
+//! let mut prog = Program::new(1); // a fresh program per step
+//! let cert = s_procedure(
+//!     &mut prog,
+//!     "claim",
+//!     &PolyExpr::from_poly(&p),
+//!     &[(&g, MultiplierDegree::up_to(2))], // σ SOS, degree ≤ 2
+//!     &[],                                  // no equalities
+//! )
+//! .unwrap();
+//! // a feasibility program: push the Gram matrices away from the PSD boundary so the
+//! // certificate survives validation
+//! prog.maximize_gram_margin(1.0).unwrap();
+//! match prog.solve(&SolverSettings::default()).unwrap() {
+//!     SolveOutcome::Certified(sol) => {
+//!         let sigma = sol.eval_poly(&cert.sigmas[0].0); // the multiplier, a fixed Poly now
+//!         assert!(sol.record.valid && sigma.eval(&[0.0]) >= 0.0);
+//!     }
+//!     other => panic!("no certificate: {:?}", other.status()),
+//! }
 //! ```
 
 pub mod expr;

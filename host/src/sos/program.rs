@@ -348,9 +348,9 @@ fn check_finite_lin(name: &str, e: &LinExpr) -> Result<(), SosError> {
 /// half Newton polytope). Then, repeatedly, a candidate m is dropped when x^{2m} is not in the
 /// support and no two *other* distinct candidates multiply to x^{2m}: the coefficient of
 /// x^{2m} in m'Qm is then Q_mm alone, which must vanish, and a PSD Q with a zero diagonal
-/// entry has a zero row, so dropping m loses no certificate. An error if the support has an
-/// odd lowest degree term that no square can produce is *not* raised here: the coefficient
-/// rows without Gram entries force it to zero in the solve, and validation reports it.
+/// entry has a zero row, so dropping m loses no certificate. A support term that no basis
+/// product reaches (e.g. an odd top degree) is not an error here: its coefficient row has no
+/// Gram entry, the solve forces it to zero, and validation refuses any residual left on it.
 pub fn newton_basis(p: &PolyExpr) -> Result<Vec<Monomial>, SosError> {
     let support: BTreeSet<Monomial> = p.support().copied().collect();
     if support.is_empty() {

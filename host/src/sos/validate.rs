@@ -138,9 +138,10 @@ pub struct CertificateRecord {
 
 /// The acceptance rule as stored in every record.
 pub const ACCEPTANCE_RULE: &str = "SOS identity p = m'Qm accepted iff every coefficient residual \
-is carried by a basis pair and min eig(Q) - 16 k eps ||Q||_F >= ||R||_F, where R carries the \
-residuals (with rounding bounds); then Q + R is PSD and p = m'(Q+R)m exactly. SOS unknowns: \
-min eig(Q) - 16 k eps ||Q||_F >= 0. Plain equalities: |residual| <= equality_tolerance.";
+is carried by a basis pair and min eig(Q) - c k eps ||Q||_F >= ||R||_F (c = eig_error_factor, \
+default 16), where R carries the residuals with their rounding bounds; then Q + R is PSD and \
+p = m'(Q+R)m exactly, so p is SOS. SOS unknowns: min eig(Q) - c k eps ||Q||_F >= 0. Plain \
+equalities and inequalities: |violation| <= equality_tolerance.";
 
 impl CertificateRecord {
     /// Largest coefficient residual over all SOS identities.
