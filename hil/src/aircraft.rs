@@ -454,7 +454,7 @@ fn interpolate(samples: &[(f64, [f64; 2])], t: f64) -> [f64; 2] {
 }
 
 fn judged_state(d: &DecisionRecord) -> Option<TouchdownState> {
-    (d.state_valid == 1).then(|| TouchdownState {
+    (d.state_valid == 1).then_some(TouchdownState {
         q_a_deg: d.q_a_rad * DEG_PER_RAD,
         q_a_dot_deg_s: d.q_a_dot_rad_s * DEG_PER_RAD,
     })

@@ -253,7 +253,8 @@ pub fn build_test_funnel(
     truth: &dyn TouchdownTruth,
     spec: &TestFunnelSpec,
 ) -> Result<(Funnel, TestFunnelReport), FunnelIoError> {
-    if !(spec.rho.abs() < 1.0) || !(spec.shrink > 0.0 && spec.shrink < 1.0) || spec.grid < 5 {
+    let valid = spec.rho.abs() < 1.0 && spec.shrink > 0.0 && spec.shrink < 1.0 && spec.grid >= 5;
+    if !valid {
         return Err(FunnelIoError::Build("need |rho| < 1, 0 < shrink < 1, grid >= 5".into()));
     }
     let margin = [spec.margin_deg * RAD_PER_DEG, spec.margin_deg_s * RAD_PER_DEG];

@@ -8,6 +8,7 @@
 
 pub mod aircraft;
 pub mod campaign;
+pub mod cli;
 pub mod funnel_io;
 pub mod link;
 pub mod plot;

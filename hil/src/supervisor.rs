@@ -341,11 +341,11 @@ impl<E: DecisionEngine> SupervisorCore<E> {
     /// Watchdog: `silent_us` of silence since the last frame. Ticks the engine at the
     /// extrapolated time (its own staleness rules apply) and returns its decisions followed by
     /// a watchdog NO-GO naming `reason_code`. All records are marked as watchdog records.
-    pub fn on_silence(&mut self, reason_code: u8, silent_us: u64) -> Vec<DecisionRecord> {
+    pub fn on_silence(&mut self, reason_code: u8, silent_us: u64, tick_engine: bool) -> Vec<DecisionRecord> {
         let now_us = self.last_receive_us.unwrap_or(0).saturating_add(silent_us);
         let mut out = Vec::new();
         self.scratch.clear();
-        if self.session_flight.is_some() {
+        if tick_engine && self.session_flight.is_some() {
             self.engine.tick(now_us, &mut self.scratch);
             // Later frames of a resumed publisher with earlier times start a new session.
             self.last_receive_us = Some(now_us);
@@ -381,11 +381,20 @@ pub struct SupervisorOptions {
     pub idle_sleep_us: u64,
     /// Interval of the dead-node scan while silent (ms). Default 50.
     pub liveness_check_ms: u64,
+    /// On silence, also tick the engine at the extrapolated time so its own staleness rules
+    /// apply (default true). Replay turns it off: its decisions then depend on frames only.
+    pub tick_engine_on_silence: bool,
 }
 
 impl Default for SupervisorOptions {
     fn default() -> Self {
-        Self { stale_ms: 100, spin_us: 20_000, idle_sleep_us: 200, liveness_check_ms: 50 }
+        Self {
+            stale_ms: 100,
+            spin_us: 20_000,
+            idle_sleep_us: 200,
+            liveness_check_ms: 50,
+            tick_engine_on_silence: true,
+        }
     }
 }
 
@@ -483,7 +492,7 @@ pub fn run_with<E: DecisionEngine>(
         {
             stale_reported = true;
             stats.stale_events += 1;
-            for rec in core.on_silence(reason::WATCHDOG_STALE, micros(idle)) {
+            for rec in core.on_silence(reason::WATCHDOG_STALE, micros(idle), options.tick_engine_on_silence) {
                 transport::publish_decision(publisher, rec)?;
                 stats.records += 1;
             }
@@ -501,7 +510,7 @@ pub fn run_with<E: DecisionEngine>(
                 if cleaned > 0 {
                     stats.dead_nodes_cleaned += cleaned;
                     let silent = idle_for.map_or(0, micros);
-                    for rec in core.on_silence(reason::WATCHDOG_PUBLISHER_DEAD, silent) {
+                    for rec in core.on_silence(reason::WATCHDOG_PUBLISHER_DEAD, silent, options.tick_engine_on_silence) {
                         transport::publish_decision(publisher, rec)?;
                         stats.records += 1;
                     }
@@ -638,9 +647,10 @@ pub(crate) mod tests {
     fn silence_ticks_the_engine_and_adds_a_watchdog_no_go() {
         let mut core = SupervisorCore::new(RuleEngine::default());
         records(&mut core, &frame(4, 0, 1_000, &[0]));
-        let w = core.on_silence(reason::WATCHDOG_STALE, 500);
+        assert_eq!(core.on_silence(reason::WATCHDOG_STALE, 100, false).len(), 1);
+        let w = core.on_silence(reason::WATCHDOG_STALE, 400, true);
         assert_eq!(w.len(), 2);
-        assert!(w.iter().all(|r| r.source == 1 && r.verdict() == Verdict::NoGo && r.time_us == 1_500));
+        assert!(w.iter().all(|r| r.source == 1 && r.verdict() == Verdict::NoGo && r.time_us == 1_400));
         assert_eq!(w[0].event(), DecisionEvent::EarlyGoAround);
         assert_eq!((w[1].event(), reason_name(w[1].reason)), (DecisionEvent::Watchdog, "stale"));
         // a resumed stream with an earlier time starts a new session

@@ -118,7 +118,7 @@ impl TelemetryConfig {
         if self.position_divider == 0 || self.sys_state_divider == 0 {
             return Err("telemetry dividers must be at least 1".into());
         }
-        if !self.wall_heading_deg.is_finite() || !(self.range_max_m > 0.0) {
+        if !self.wall_heading_deg.is_finite() || self.range_max_m.is_nan() || self.range_max_m <= 0.0 {
             return Err("wall heading must be finite and range maximum positive".into());
         }
         Ok(())
