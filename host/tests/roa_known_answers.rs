@@ -200,3 +200,32 @@ fn odd_multiplier_degree_is_evened() {
         LevelOutcome::NotCertified { reason, .. } => panic!("{reason}"),
     }
 }
+
+#[test]
+fn bisection_path_gives_the_same_level() {
+    // No fixed-margin attempt, no back-offs: the level is bisected over fixed-ρ programs
+    // below the optimum (tolerance 1e-4 relative width, so 1e-3 on the answer holds).
+    let v = names(&["x1", "x2"]);
+    let f = polys(&["-x2", "x1 + (x1^2 - 1)*x2"], &v);
+    let (_, vq) = quadratic_lyapunov(&f, &[0.0, 0.0], &DMatrix::identity(2, 2)).unwrap();
+    let problem = LevelProblem {
+        dynamics: f,
+        equilibrium: vec![0.0, 0.0],
+        v: vq,
+        barriers: vec![],
+    };
+    let opts = LevelOptions {
+        gram_margin: 0.0,
+        backoffs: vec![],
+        ..LevelOptions::default()
+    };
+    match maximize_level(&problem, &opts).unwrap() {
+        LevelOutcome::Certified(c) => {
+            assert_eq!(c.method, perch_host::roa::LevelMethod::Bisection);
+            assert!(rel(c.rho, 2.3045) < 1e-3, "rho = {}", c.rho);
+            assert!(c.certificate.valid);
+            assert!(c.attempts.len() <= 30);
+        }
+        LevelOutcome::NotCertified { reason, .. } => panic!("{reason}"),
+    }
+}

@@ -20,7 +20,14 @@
 //! validates at once (one solve). If it does not, the plain optimum ρ* is computed and the
 //! certificate comes from programs at ρ_c = (1 − δ)ρ* that maximise a margin t with every
 //! Gram matrix ⪰ t·I; back-offs δ are tried in order until one validates (see
-//! [`crate::sos::validate`]). Only a validated level is ever returned.
+//! [`crate::sos::validate`]). If the optimisation itself is inconclusive (clarabel stalls
+//! near the feasibility edge) or no back-off validates, the level is bisected over fixed-ρ
+//! programs, a probe that does not certify counting as infeasible. Only a validated level is
+//! ever returned.
+//!
+//! The paper writes (13) as ‖x − x0‖²(V0 − ρ) = 0 ⇒ V̇0 ≤ −εV0 and explains it as "except at
+//! x0, V0 ≤ ρ ⇒ V̇0 + εV0 ≠ 0"; the program above is that explanation (Drake's form):
+//! V̇ + εV = 0 ⇒ ‖w‖^{2d}(V − ρ) ≥ 0.
 //!
 //! Scaling: the programs are solved in w with x = x0 + D w, D = diag(√(ρ̂ / P_ii)) where P is
 //! V's Hessian/2 at x0 and ρ̂ an upper bound on the level found by scanning rays for V̇ = 0
@@ -61,6 +68,10 @@ pub struct LevelOptions {
     /// normalised program, where coefficients are O(1) and residuals about 1e-13; 0 skips
     /// the attempt).
     pub gram_margin: f64,
+    /// Largest number of bisection probes when the optimisation is inconclusive (default 30).
+    pub bisection_probes: u32,
+    /// Relative width at which the bisection stops (default 1e-4).
+    pub bisection_tolerance: f64,
     /// Relative tolerance for f(x0) = 0, V(x0) = 0 and ∇V(x0) = 0 (default 1e-9, relative
     /// to the size of the coefficients involved).
     pub equilibrium_tolerance: f64,
@@ -80,6 +91,8 @@ impl Default for LevelOptions {
             backoffs: vec![1e-4, 1e-3, 1e-2, 5e-2],
             margin_cap: 1.0,
             gram_margin: 1e-6,
+            bisection_probes: 30,
+            bisection_tolerance: 1e-4,
             equilibrium_tolerance: 1e-9,
             settings: SolverSettings {
                 iterative_refinement: false,
@@ -102,6 +115,17 @@ pub struct LevelAttempt {
     pub valid: bool,
 }
 
+/// Which program produced the certificate.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum LevelMethod {
+    /// The level optimisation with every Gram matrix ⪰ t₀·I (one solve).
+    FixedMargin,
+    /// A back-off (1 − δ)ρ* of the plain optimum, with a maximised Gram margin.
+    BackOff,
+    /// Bisection over fixed levels (when the optimisation was inconclusive).
+    Bisection,
+}
+
 /// A validated level.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct LevelCertificate {
@@ -115,6 +139,8 @@ pub struct LevelCertificate {
     pub backoff: f64,
     /// Fixed Gram margin of the certifying program (0 when it maximised its margin).
     pub gram_margin: f64,
+    /// Which program certified the level.
+    pub method: LevelMethod,
     /// Whether ρ reached the cap of the program (the true level may be larger).
     pub capped: bool,
     /// D of x = x0 + D w (diagonal).
@@ -527,6 +553,7 @@ pub fn maximize_level(
                 rho_optimum: rho_t0 * norm.level_scale,
                 backoff: 0.0,
                 gram_margin: opts.gram_margin,
+                method: LevelMethod::FixedMargin,
                 capped: rho_t0 >= rho_cap * (1.0 - 1e-6),
                 scaling: norm.scaling.clone(),
                 level_scale: norm.level_scale,
@@ -544,62 +571,124 @@ pub fn maximize_level(
     };
     let (prog, rho_var) = build_program(&norm, opts, None, rho_cap, None)?;
     let outcome = prog.solve(&robust)?;
-    let (rho_opt, optimum_info) = match (&outcome, rho_var) {
+    let optimum_status = outcome.status();
+    let plain = match (&outcome, rho_var) {
         (SolveOutcome::Certified(s) | SolveOutcome::Rejected(s), Some(v)) => {
-            (s.value(v), s.info.clone())
+            Some((s.value(v), s.info.clone()))
         }
-        _ => {
-            return Ok(LevelOutcome::NotCertified {
-                reason: format!("the level optimisation ended {:?}", outcome.status()),
-                optimum_status: outcome.status(),
-                attempts,
-            });
-        }
+        _ => None,
     };
-    if !(rho_opt.is_finite() && rho_opt > 0.0) {
+    if let SolveOutcome::Infeasible(_) | SolveOutcome::Unbounded(_) = outcome {
         return Ok(LevelOutcome::NotCertified {
-            reason: format!("the optimal level is not positive ({rho_opt:.3e})"),
-            optimum_status: optimum_info.status,
+            reason: format!("the level optimisation ended {optimum_status:?}"),
+            optimum_status,
             attempts,
         });
     }
-    let capped = rho_opt >= rho_cap * (1.0 - 1e-6);
-    for &delta in &opts.backoffs {
-        if !(delta > 0.0 && delta < 1.0) {
-            return Err(RoaError::BadSystem(format!(
-                "back-off must be in (0, 1), got {delta}"
-            )));
-        }
-        let rho_c = rho_opt * (1.0 - delta);
-        let (prog, _) = build_program(&norm, opts, Some(rho_c), rho_cap, None)?;
-        let out = prog.solve(&robust)?;
-        let valid = matches!(out, SolveOutcome::Certified(_));
-        attempts.push(LevelAttempt {
-            backoff: delta,
+    let mut upper = rho_cap;
+    let certificate = |rho_c: f64,
+                       rho_opt: f64,
+                       backoff: f64,
+                       method: LevelMethod,
+                       optimum_info: SolveInfo,
+                       sol: crate::sos::Solution,
+                       attempts: Vec<LevelAttempt>| {
+        LevelOutcome::Certified(Box::new(LevelCertificate {
             rho: rho_c * norm.level_scale,
-            status: out.status(),
-            valid,
-        });
-        if let SolveOutcome::Certified(sol) = out {
-            return Ok(LevelOutcome::Certified(Box::new(LevelCertificate {
-                rho: rho_c * norm.level_scale,
-                rho_optimum: rho_opt * norm.level_scale,
-                backoff: delta,
-                gram_margin: 0.0,
-                capped,
-                scaling: norm.scaling.clone(),
-                level_scale: norm.level_scale,
-                optimum_info,
-                certificate_info: sol.info.clone(),
-                certificate: sol.record,
+            rho_optimum: rho_opt * norm.level_scale,
+            backoff,
+            gram_margin: 0.0,
+            method,
+            capped: rho_opt >= rho_cap * (1.0 - 1e-6),
+            scaling: norm.scaling.clone(),
+            level_scale: norm.level_scale,
+            optimum_info,
+            certificate_info: sol.info.clone(),
+            certificate: sol.record,
+            attempts,
+            solve_time_s: start.elapsed().as_secs_f64(),
+        }))
+    };
+    if let Some((rho_opt, optimum_info)) = plain.clone() {
+        if !(rho_opt.is_finite() && rho_opt > 0.0) {
+            return Ok(LevelOutcome::NotCertified {
+                reason: format!("the optimal level is not positive ({rho_opt:.3e})"),
+                optimum_status,
                 attempts,
-                solve_time_s: start.elapsed().as_secs_f64(),
-            })));
+            });
+        }
+        upper = rho_opt.min(rho_cap);
+        for &delta in &opts.backoffs {
+            if !(delta > 0.0 && delta < 1.0) {
+                return Err(RoaError::BadSystem(format!(
+                    "back-off must be in (0, 1), got {delta}"
+                )));
+            }
+            let rho_c = rho_opt * (1.0 - delta);
+            let (prog, _) = build_program(&norm, opts, Some(rho_c), rho_cap, None)?;
+            let out = prog.solve(&robust)?;
+            attempts.push(LevelAttempt {
+                backoff: delta,
+                rho: rho_c * norm.level_scale,
+                status: out.status(),
+                valid: matches!(out, SolveOutcome::Certified(_)),
+            });
+            if let SolveOutcome::Certified(sol) = out {
+                return Ok(certificate(
+                    rho_c,
+                    rho_opt,
+                    delta,
+                    LevelMethod::BackOff,
+                    optimum_info,
+                    sol,
+                    attempts,
+                ));
+            }
         }
     }
-    Ok(LevelOutcome::NotCertified {
-        reason: "no back-off of the optimal level passed validation".into(),
-        optimum_status: optimum_info.status,
-        attempts,
-    })
+    // Bisection over fixed levels: a probe that does not certify counts as infeasible, which
+    // can only lower the level (clarabel often stalls near the feasibility edge).
+    let (mut lo, mut hi) = (0.0f64, upper);
+    let mut best: Option<(f64, crate::sos::Solution)> = None;
+    for _ in 0..opts.bisection_probes {
+        if best.is_some() && hi - lo <= opts.bisection_tolerance * hi {
+            break;
+        }
+        let mid = 0.5 * (lo + hi);
+        let (prog, _) = build_program(&norm, opts, Some(mid), rho_cap, None)?;
+        let out = prog.solve(&robust)?;
+        attempts.push(LevelAttempt {
+            backoff: 1.0 - mid / upper,
+            rho: mid * norm.level_scale,
+            status: out.status(),
+            valid: matches!(out, SolveOutcome::Certified(_)),
+        });
+        if let SolveOutcome::Certified(sol) = out {
+            lo = mid;
+            best = Some((mid, sol));
+        } else {
+            hi = mid;
+        }
+    }
+    match best {
+        Some((rho_c, sol)) => {
+            let optimum_info = plain.map_or_else(|| sol.info.clone(), |(_, info)| info);
+            Ok(certificate(
+                rho_c,
+                upper,
+                1.0 - rho_c / upper,
+                LevelMethod::Bisection,
+                optimum_info,
+                sol,
+                attempts,
+            ))
+        }
+        None => Ok(LevelOutcome::NotCertified {
+            reason: "neither the optimum, its back-offs nor a bisection of the level passed \
+                     validation"
+                .into(),
+            optimum_status,
+            attempts,
+        }),
+    }
 }

@@ -15,7 +15,8 @@ use crate::poly::Poly;
 use crate::sos::SosError;
 
 pub use level::{
-    LevelAttempt, LevelCertificate, LevelOptions, LevelOutcome, LevelProblem, maximize_level,
+    LevelAttempt, LevelCertificate, LevelMethod, LevelOptions, LevelOutcome, LevelProblem,
+    maximize_level,
 };
 pub use lyapunov::solve_lyapunov;
 pub use system::{PolySystem, SystemError};
