@@ -470,7 +470,7 @@ mod tests {
         v.add_term(Monomial::new(&[2]).unwrap(), &LinExpr::var(a));
         v.add_term(Monomial::new(&[4]).unwrap(), &LinExpr::var(b));
         let f = &Poly::var(1, 0).pow(3) - &Poly::var(1, 0);
-        let vdot = v.lie_derivative(&[f.clone()]);
+        let vdot = v.lie_derivative(std::slice::from_ref(&f));
         let (av, bv) = (1.5, -0.25);
         let fixed = Poly::from_terms(
             1,
