@@ -148,7 +148,9 @@ pub fn run(args: &RoaArgs) -> Result<(), CliError> {
 
 fn roa_error(path: &Path, e: RoaError) -> CliError {
     match e {
-        RoaError::Sos(_) => CliError::Failed(format!("{}: {e}", path.display())),
+        RoaError::Sos(_) | RoaError::TooLarge(_) => {
+            CliError::Failed(format!("{}: {e}", path.display()))
+        }
         _ => CliError::Input(format!("{}: {e}", path.display())),
     }
 }

@@ -68,6 +68,9 @@ pub struct LevelOptions {
     /// normalised program, where coefficients are O(1) and residuals about 1e-13; 0 skips
     /// the attempt).
     pub gram_margin: f64,
+    /// Largest Gram basis the decrease condition may need (default 120: a 120×120 block
+    /// already takes clarabel about a minute; the Van der Pol program needs 14).
+    pub max_gram_size: usize,
     /// Largest number of bisection probes when the optimisation is inconclusive (default 30).
     pub bisection_probes: u32,
     /// Relative width at which the bisection stops (default 1e-4).
@@ -91,6 +94,7 @@ impl Default for LevelOptions {
             backoffs: vec![1e-4, 1e-3, 1e-2, 5e-2],
             margin_cap: 1.0,
             gram_margin: 1e-6,
+            max_gram_size: 120,
             bisection_probes: 30,
             bisection_tolerance: 1e-4,
             equilibrium_tolerance: 1e-9,
@@ -493,6 +497,18 @@ fn build_program(
         lambda_deg = lambda_deg.saturating_sub(1);
     }
     let d = (lambda_deg + deg_vdot).saturating_sub(deg_v) / 2;
+    // refuse programs this engine cannot solve in reasonable time or memory, before building
+    let half = (2 * d + deg_v).max(lambda_deg + deg_vdot) / 2;
+    let basis_bound = (0..=half)
+        .map(|k| Monomial::count_of_degree(n, k))
+        .sum::<usize>();
+    if basis_bound > opts.max_gram_size {
+        return Err(RoaError::TooLarge(format!(
+            "the decrease condition needs a Gram basis of up to {basis_bound} monomials \
+             (degree {half} in {n} variables), above the limit of {}",
+            opts.max_gram_size
+        )));
+    }
     let ww: Poly = (0..n)
         .map(|i| Poly::var(n, i).pow(2))
         .fold(Poly::zero(n), |a, b| a + b);

@@ -34,6 +34,9 @@ pub enum RoaError {
     /// The equilibrium is not exponentially stable (for this V).
     #[error("not exponentially stable: {0}")]
     NotStable(String),
+    /// The program would be too large to solve (degree and dimension too high).
+    #[error("program too large: {0}")]
+    TooLarge(String),
     /// The SOS layer refused the program.
     #[error(transparent)]
     Sos(#[from] SosError),
