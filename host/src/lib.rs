@@ -6,6 +6,7 @@
 
 pub mod airframe;
 pub mod cli;
+pub mod funnel;
 pub mod io;
 pub mod poly;
 pub mod roa;

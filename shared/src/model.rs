@@ -455,6 +455,8 @@ impl Equilibrium {
 
 /// Number of samples of the kinematic range scanned for a sign change of q̈(q, 0).
 const EQUILIBRIUM_SCAN_SAMPLES: usize = 400;
+/// |q̈(q, 0)| (rad/s²) at which Newton stops: a few ulps of the terms that cancel in q̈.
+const EQUILIBRIUM_TOLERANCE: f64 = 1e-13;
 /// Step of the central difference for dq̈/dq at rest (rad). With q̈ smooth and O(1)-scaled,
 /// the truncation error h² ~ 1e-10 balances the rounding error ε/h ~ 1e-11 relative.
 const JACOBIAN_STEP_RAD: f64 = 1e-5;
@@ -486,6 +488,9 @@ pub fn equilibrium(af: &Airframe) -> Result<Equilibrium, ModelError> {
     let mut q = 0.5 * (lo + hi);
     for _ in 0..100 {
         let a = accel(q)?;
+        if a.abs() < EQUILIBRIUM_TOLERANCE || (hi - lo) < 1e-15 {
+            break;
+        }
         if a > 0.0 {
             lo = q;
         } else {
@@ -499,9 +504,6 @@ pub fn equilibrium(af: &Airframe) -> Result<Equilibrium, ModelError> {
         } else {
             0.5 * (lo + hi)
         };
-        if (hi - lo) < 1e-15 || a.abs() < 1e-15 {
-            break;
-        }
     }
     let r = rate_coefficients(af, q)?;
     let slope =
@@ -681,6 +683,18 @@ mod tests {
         let eq = equilibrium(&af).unwrap();
         assert!(eq.q_a_rad > 90.0 * DEG && eq.q_a_rad < af.kinematic_limit_rad());
         assert!(pitch_acceleration(&af, eq.q_a_rad, 0.0).unwrap().abs() < 1e-12);
+        // Every airframe of a mass sweep converges as tightly (this once stopped early).
+        for mass in [0.1, 0.2, 0.3, 0.5, 0.8] {
+            let light = Airframe {
+                mass_kg: mass,
+                ..af
+            };
+            let q = equilibrium(&light).unwrap().q_a_rad;
+            assert!(
+                pitch_acceleration(&light, q, 0.0).unwrap().abs() < 1e-12,
+                "m = {mass}"
+            );
+        }
         assert!(eq.is_exponentially_stable());
         let m = Margins::at(&af, eq.q_a_rad, 0.0).unwrap();
         assert_eq!(

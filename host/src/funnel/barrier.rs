@@ -1,0 +1,345 @@
+//! Conservative polynomial barriers for the constraints of Table II.
+//!
+//! Nose hitting (q_A ≥ 90°) is linear and stays exact. The force constraints are not
+//! polynomial; each gets a polynomial B̂ in z, fitted by a linear program over a grid of
+//! samples of its true margin m (solved with clarabel):
+//!
+//!   minimise Σ_i s_i   subject to   B̂(z_j) ≤ −δ        at every sample with m < 0,
+//!                                   B̂(z_i) + s_i ≥ t_i  at every sample with m ≥ 0, s_i ≥ 0,
+//!
+//! with targets t_i = min(m_i/σ, 1) (σ the median |m|): a hinge loss that asks B̂ to follow the
+//! margin near its zero set and to be ≥ 1 deep inside, while the unsafe samples are hard
+//! constraints. We chose this over the paper's soft-margin SVM because conservatism is then a
+//! constraint of the fit rather than a property to tune for afterwards, the LP has no kernel
+//! or cost parameter to choose, and it runs on the solver we already ship.
+//!
+//! Samples only bind at samples, so every fit is then checked on a grid `verify_factor` times
+//! finer in each direction, and shifted down by the largest value it takes on a fine unsafe
+//! point, if any: B̂ ≥ 0 then implies m ≥ 0 on the whole fine grid. The safe area given up is
+//! measured on the same fine grid. Never returns a barrier that admits a fine unsafe point.
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus,
+};
+use perch_shared::model::{Airframe, Constraint, Margins, RAD_PER_DEG};
+use serde::Serialize;
+
+use super::taylor::Scaling;
+use crate::poly::{Monomial, Poly};
+
+/// Settings of the barrier fit; defaults documented per field.
+#[derive(Debug, Clone, Copy)]
+pub struct BarrierSettings {
+    /// Total degree of each fitted barrier in z (default 4).
+    pub degree: u32,
+    /// Samples per axis of the fitting grid (default 36).
+    pub samples: usize,
+    /// The verification grid is this many times finer per axis (default 4).
+    pub verify_factor: usize,
+    /// Required value −δ of B̂ at unsafe samples (default 0.02, in target units).
+    pub unsafe_margin: f64,
+    /// Margins below this fraction of the median |margin| count as unsafe (default 0.02).
+    pub guard_fraction: f64,
+    /// Rounds of constraint generation from the fine grid (default 4).
+    pub cut_rounds: usize,
+    /// Most fine points added per round (default 200).
+    pub cuts_per_round: usize,
+}
+
+impl Default for BarrierSettings {
+    fn default() -> Self {
+        Self {
+            degree: 4,
+            samples: 36,
+            verify_factor: 4,
+            unsafe_margin: 0.02,
+            guard_fraction: 0.02,
+            cut_rounds: 4,
+            cuts_per_round: 200,
+        }
+    }
+}
+
+/// The box over which barriers are fitted and verified (deg, deg/s).
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Region {
+    /// Pitch range (deg).
+    pub q_a_deg: (f64, f64),
+    /// Pitch-rate range (deg/s).
+    pub q_a_dot_deg_s: (f64, f64),
+}
+
+impl Region {
+    fn grid(&self, n: usize) -> impl Iterator<Item = (f64, f64)> + '_ {
+        let (q, r) = (self.q_a_deg, self.q_a_dot_deg_s);
+        (0..n).flat_map(move |i| {
+            (0..n).map(move |j| {
+                (
+                    q.0 + (q.1 - q.0) * i as f64 / (n - 1) as f64,
+                    r.0 + (r.1 - r.0) * j as f64 / (n - 1) as f64,
+                )
+            })
+        })
+    }
+
+    fn cell_area(&self, n: usize) -> f64 {
+        (self.q_a_deg.1 - self.q_a_deg.0) * (self.q_a_dot_deg_s.1 - self.q_a_dot_deg_s.0)
+            / ((n - 1) * (n - 1)) as f64
+    }
+}
+
+/// How well a barrier stands for its constraint.
+#[derive(Debug, Clone, Serialize)]
+pub struct BarrierReport {
+    /// Samples used in the fit.
+    pub fit_samples: usize,
+    /// Points of the verification grid.
+    pub verify_points: usize,
+    /// Fine unsafe points the first fit admitted (before constraint generation).
+    pub unsafe_admitted_before_cuts: usize,
+    /// Unsafe points held as hard constraints in the final fit.
+    pub hard_constraints: usize,
+    /// The downward shift applied (target units; 0 when none was needed).
+    pub shift: f64,
+    /// Truly safe area of the region (deg²/s, on the fine grid).
+    pub safe_area_deg2_per_s: f64,
+    /// Truly safe area that B̂ gives up (deg²/s).
+    pub lost_area_deg2_per_s: f64,
+}
+
+/// One barrier: B(z) ≥ 0 is safe.
+#[derive(Debug, Clone)]
+pub struct Barrier {
+    /// The constraint it stands for.
+    pub constraint: Constraint,
+    /// The polynomial in z.
+    pub poly: Poly,
+    /// True for the exact linear nose barrier.
+    pub exact: bool,
+    /// The fit's account (None for exact barriers).
+    pub report: Option<BarrierReport>,
+}
+
+/// Why a barrier could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum BarrierError {
+    /// The LP did not solve.
+    #[error("barrier fit for {constraint}: the LP ended with {status}")]
+    Solver {
+        /// The constraint.
+        constraint: &'static str,
+        /// clarabel's status.
+        status: String,
+    },
+    /// Nothing to fit.
+    #[error("barrier fit for {0}: the region has no safe or no unsafe samples")]
+    Degenerate(&'static str),
+    /// The nose barrier is exact; it is not fitted.
+    #[error("the nose constraint is linear and is not fitted")]
+    NotFitted,
+}
+
+/// The exact nose barrier (q_A − 90°)/D1 ≥ 0, in z.
+pub fn nose_barrier(scaling: &Scaling) -> Barrier {
+    let offset = (scaling.x0[0] - 90.0 * RAD_PER_DEG) / scaling.d[0];
+    let mut poly = Poly::var(2, 0);
+    poly.add_term(
+        Monomial::new(&[0, 0]).unwrap_or_else(|| unreachable!()),
+        offset,
+    );
+    Barrier {
+        constraint: Constraint::Nose,
+        poly,
+        exact: true,
+        report: None,
+    }
+}
+
+fn margin(af: &Airframe, c: Constraint, q_deg: f64, r_deg: f64) -> Option<f64> {
+    Margins::at(af, q_deg * RAD_PER_DEG, r_deg * RAD_PER_DEG)
+        .ok()
+        .map(|m| m.get(c))
+}
+
+/// Fits a conservative polynomial barrier for a force constraint over `region`.
+pub fn fit_barrier(
+    af: &Airframe,
+    c: Constraint,
+    scaling: &Scaling,
+    region: &Region,
+    settings: &BarrierSettings,
+) -> Result<Barrier, BarrierError> {
+    if c == Constraint::Nose {
+        return Err(BarrierError::NotFitted);
+    }
+    let basis = Monomial::all(2, 0, settings.degree);
+    let z_of = |q: f64, r: f64| scaling.to_z(&[q * RAD_PER_DEG, r * RAD_PER_DEG]);
+    let samples: Vec<([f64; 2], f64)> = region
+        .grid(settings.samples)
+        .filter_map(|(q, r)| margin(af, c, q, r).map(|m| (z_of(q, r), m)))
+        .collect();
+    let mut abs: Vec<f64> = samples.iter().map(|(_, m)| m.abs()).collect();
+    abs.sort_by(f64::total_cmp);
+    let sigma = abs
+        .get(abs.len() / 2)
+        .copied()
+        .unwrap_or(0.0)
+        .max(f64::MIN_POSITIVE);
+    // Points whose margin is positive but below the guard count as unsafe: where the zero
+    // set is nearly tangent to a grid line, the unsafe side can be a sliver thinner than the
+    // grid, and the guard band is what the grid can see.
+    let guard = settings.guard_fraction * sigma;
+    let (safe, unsafe_): (Vec<_>, Vec<_>) = samples.iter().copied().partition(|(_, m)| *m >= guard);
+    if safe.is_empty() || unsafe_.is_empty() {
+        return Err(BarrierError::Degenerate(c.label()));
+    }
+
+    let nf = settings.samples * settings.verify_factor;
+    let fine: Vec<([f64; 2], f64)> = region
+        .grid(nf)
+        .filter_map(|(q, r)| margin(af, c, q, r).map(|m| (z_of(q, r), m)))
+        .collect();
+    // Constraint generation: fine unsafe points the fit admits (or nearly admits) join the
+    // hard constraints and the LP is solved again, a few rounds at most.
+    let mut hard: Vec<[f64; 2]> = unsafe_.iter().map(|(z, _)| *z).collect();
+    let safe: Vec<([f64; 2], f64)> = safe.into_iter().map(|(z, m)| (z, m - guard)).collect();
+    let mut poly = solve_lp(c, &basis, &hard, &safe, sigma, settings.unsafe_margin)?;
+    let mut admitted_first = None;
+    for _ in 0..settings.cut_rounds {
+        let mut cuts: Vec<([f64; 2], f64)> = fine
+            .iter()
+            .filter(|(z, mi)| *mi < guard && poly.eval(z) > -0.5 * settings.unsafe_margin)
+            .map(|(z, _)| (*z, poly.eval(z)))
+            .collect();
+        let admitted = fine
+            .iter()
+            .filter(|(z, mi)| *mi < guard && poly.eval(z) >= 0.0)
+            .count();
+        admitted_first.get_or_insert(admitted);
+        if cuts.is_empty() {
+            break;
+        }
+        cuts.sort_by(|a, b| b.1.total_cmp(&a.1));
+        hard.extend(cuts.iter().take(settings.cuts_per_round).map(|(z, _)| *z));
+        poly = solve_lp(c, &basis, &hard, &safe, sigma, settings.unsafe_margin)?;
+    }
+    // Whatever the fine grid still finds is removed by a downward shift.
+    let admitted: Vec<f64> = fine
+        .iter()
+        .filter(|(z, mi)| *mi < guard && poly.eval(z) >= 0.0)
+        .map(|(z, _)| poly.eval(z))
+        .collect();
+    let shift = if admitted.is_empty() {
+        0.0
+    } else {
+        admitted.iter().copied().fold(0.0f64, f64::max) * (1.0 + 1e-9) + 1e-12
+    };
+    if shift > 0.0 {
+        poly.add_term(
+            Monomial::new(&[0, 0]).unwrap_or_else(|| unreachable!()),
+            -shift,
+        );
+    }
+    let cell = region.cell_area(nf);
+    let safe_area = fine.iter().filter(|(_, mi)| *mi >= 0.0).count() as f64 * cell;
+    let lost = fine
+        .iter()
+        .filter(|(z, mi)| *mi >= 0.0 && poly.eval(z) < 0.0)
+        .count() as f64
+        * cell;
+    Ok(Barrier {
+        constraint: c,
+        poly,
+        exact: false,
+        report: Some(BarrierReport {
+            fit_samples: samples.len(),
+            verify_points: fine.len(),
+            unsafe_admitted_before_cuts: admitted_first.unwrap_or(0),
+            hard_constraints: hard.len(),
+            shift,
+            safe_area_deg2_per_s: safe_area,
+            lost_area_deg2_per_s: lost,
+        }),
+    })
+}
+
+/// The fitting LP (see the module docs) for hard unsafe points and soft safe samples.
+fn solve_lp(
+    c: Constraint,
+    basis: &[Monomial],
+    hard: &[[f64; 2]],
+    safe: &[([f64; 2], f64)],
+    sigma: f64,
+    unsafe_margin: f64,
+) -> Result<Poly, BarrierError> {
+    // Variables: the coefficients, then one slack per safe sample. Rows: unsafe, safe, slacks.
+    let m = basis.len();
+    let ns = safe.len();
+    let n = m + ns;
+    let rows = hard.len() + 2 * ns;
+    let nnz = (hard.len() + ns) * m + 2 * ns;
+    let (mut ii, mut jj, mut vv) = (
+        Vec::with_capacity(nnz),
+        Vec::with_capacity(nnz),
+        Vec::with_capacity(nnz),
+    );
+    let mut b = Vec::with_capacity(rows);
+    for (row, z) in hard.iter().enumerate() {
+        for (k, mono) in basis.iter().enumerate() {
+            ii.push(row);
+            jj.push(k);
+            vv.push(mono.eval(z));
+        }
+        b.push(-unsafe_margin);
+    }
+    for (s, (z, mi)) in safe.iter().enumerate() {
+        let row = hard.len() + s;
+        for (k, mono) in basis.iter().enumerate() {
+            ii.push(row);
+            jj.push(k);
+            vv.push(-mono.eval(z));
+        }
+        ii.push(row);
+        jj.push(m + s);
+        vv.push(-1.0);
+        b.push(-(mi / sigma).min(1.0));
+    }
+    for s in 0..ns {
+        ii.push(hard.len() + ns + s);
+        jj.push(m + s);
+        vv.push(-1.0);
+        b.push(0.0);
+    }
+    let a = CscMatrix::new_from_triplets(rows, n, ii, jj, vv);
+    let p = CscMatrix::zeros((n, n));
+    let mut q = vec![0.0; n];
+    q[m..].fill(1.0 / ns as f64);
+    let cones = [NonnegativeConeT(rows)];
+    let fail = |status: String| BarrierError::Solver {
+        constraint: c.label(),
+        status,
+    };
+    let lp_settings = DefaultSettingsBuilder::default()
+        .verbose(false)
+        .build()
+        .map_err(|e| fail(format!("{e:?}")))?;
+    let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, lp_settings)
+        .map_err(|e| fail(format!("{e:?}")))?;
+    solver.solve();
+    // The LP's optimality is not what makes a barrier sound (the fine-grid check and shift
+    // are), so a reduced-accuracy solution is still a usable fit.
+    if !matches!(
+        solver.solution.status,
+        SolverStatus::Solved | SolverStatus::AlmostSolved
+    ) {
+        return Err(fail(format!("{:?}", solver.solution.status)));
+    }
+    Ok(Poly::from_terms(
+        2,
+        basis
+            .iter()
+            .copied()
+            .zip(solver.solution.x[..m].iter().copied()),
+    ))
+}
