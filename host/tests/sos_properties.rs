@@ -4,7 +4,7 @@
 
 use nalgebra::{DMatrix, DVector};
 use perch_host::poly::{Monomial, Poly, parse_poly};
-use perch_host::sos::svec;
+use perch_host::sos::{PolyExpr, Program, ValidationSettings, svec};
 use proptest::prelude::*;
 
 const N: usize = 3;
@@ -93,6 +93,47 @@ proptest! {
         let (a, b) = (Monomial::new(&e1).unwrap(), Monomial::new(&e2).unwrap());
         let expected = a.degree().cmp(&b.degree()).then_with(|| e2.cmp(&e1));
         prop_assert_eq!(a.cmp(&b), expected);
+    }
+
+    #[test]
+    fn validation_accepts_exact_certificates_and_refuses_indefinite_ones(
+        k in 2usize..7,
+        vals in prop::collection::vec(-1.0f64..1.0, 36),
+        shift in 0.05f64..1.0,
+    ) {
+        // basis: the first k monomials of degree ≤ 2 in 2 variables
+        let basis = Monomial::all(2, 0, 2)[..k].to_vec();
+        let l = DMatrix::from_fn(k, k, |i, j| if j <= i { vals[i * 6 + j] } else { 0.0 });
+        let gram = |q: &DMatrix<f64>| {
+            let mut p = Poly::zero(2);
+            for i in 0..k {
+                for j in 0..k {
+                    p.add_term(basis[i].mul(&basis[j]), q[(i, j)]);
+                }
+            }
+            p
+        };
+        for definite in [true, false] {
+            let lmin_base = {
+                let q = &l * l.transpose();
+                nalgebra::SymmetricEigen::new(q).eigenvalues.min()
+            };
+            // Q ≻ 0 with λ_min ≥ shift, or Q with λ_min = −shift
+            let q = &l * l.transpose()
+                + DMatrix::identity(k, k) * if definite { shift } else { -(lmin_base + shift) };
+            let p = gram(&q);
+            let mut prog = Program::new(2);
+            prog.add_sos_with_basis("p", PolyExpr::from_poly(&p), &basis).unwrap();
+            let g = prog.grams()[0].clone();
+            let mut x = vec![0.0; prog.n_decision()];
+            for j in 0..k {
+                for i in 0..=j {
+                    x[g.entry(i, j).index()] = q[(i, j)];
+                }
+            }
+            let rec = prog.validate(&x, &ValidationSettings::default());
+            prop_assert_eq!(rec.valid, definite, "{:?}", rec.sos[0]);
+        }
     }
 
     #[test]
