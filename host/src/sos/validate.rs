@@ -4,8 +4,12 @@
 //!
 //! # Acceptance rule for `p is SOS` with Gram matrix Q over a basis m of size k
 //! 1. Recompute every coefficient residual r_α = p_α − (m'Qm)_α from the decision vector,
-//!    with a bound on its own rounding error: |r_α| ≤ |r̂_α| + 2(t+1)·u·Σ|terms| (t terms,
-//!    u = f64::EPSILON).
+//!    with a bound on rounding: |r_α| ≤ |r̂_α| + 2(t + 1 + K)·u·Σ|terms| (t terms,
+//!    u = f64::EPSILON). The t + 1 cover this evaluation; K = [`ASSEMBLY_ROUNDING_OPS`] covers
+//!    the rounding made when the coefficients were assembled (products and sums of f64
+//!    coefficients in [`super::expr`]). Scope: the identity is proved for the polynomial as
+//!    assembled in f64 (V̇ computed from the stored V and f, and so on), as every SOS tool
+//!    does; the allowance assumes no catastrophic cancellation during assembly.
 //! 2. Every residual must be carried by the basis: assign r_α to one pair (i, j) with
 //!    m_i m_j = x^α (the diagonal pair when there is one), giving a symmetric R with
 //!    p = m'(Q + R)m *exactly*. A residual on a monomial that no pair produces cannot be
@@ -32,6 +36,10 @@ use crate::poly::Monomial;
 use super::SosError;
 use super::lower::{SolverStatus, gram_matrix, identity_rows};
 use super::program::Program;
+
+/// Floating-point operations per coefficient allowed for in the rounding bound of assembly
+/// (see the module documentation, step 1).
+pub const ASSEMBLY_ROUNDING_OPS: f64 = 64.0;
 
 /// How strictly validation checks.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -233,8 +241,8 @@ pub fn validate(
         let (mut max_residual, mut frob2, mut unrepresentable) = (0.0f64, 0.0f64, 0.0f64);
         for (m, e) in &rows {
             let r = e.eval(x);
-            let rounding =
-                2.0 * (e.terms().len() as f64 + 1.0) * f64::EPSILON * e.eval_magnitude(x);
+            let ops = e.terms().len() as f64 + 1.0 + ASSEMBLY_ROUNDING_OPS;
+            let rounding = 2.0 * ops * f64::EPSILON * e.eval_magnitude(x);
             let bound = r.abs() + rounding;
             max_residual = max_residual.max(bound);
             match carrier.get(m) {
