@@ -134,7 +134,8 @@ pub enum LevelMethod {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct LevelCertificate {
     /// Certified level: {x : V(x) ≤ rho} is in the region of attraction (and inside every
-    /// barrier).
+    /// barrier). For a quadratic V this set is an ellipsoid; for a general V the claim is for
+    /// the connected component of it that contains x0, when that component is bounded.
     pub rho: f64,
     /// The optimiser's level (not certified): of the fixed-margin program when that one
     /// validated (then equal to `rho`), of the plain program otherwise.
