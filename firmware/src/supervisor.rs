@@ -28,6 +28,25 @@
 //! - No decision at all means NO-GO: [`Supervisor::verdict`] is [`Verdict::Go`] only while a
 //!   GO contact verdict is latched.
 //!
+//! ```
+//! use perch_firmware::perch_shared::funnel::{MAX_ENCODED_LEN, example};
+//! use perch_firmware::{Input, LandedState, Reason, Supervisor, SupervisorConfig, Verdict};
+//!
+//! let mut artifact = [0u8; MAX_ENCODED_LEN];
+//! let n = example::ellipse_with_nose_barrier()?.encode(&mut artifact)?;
+//! let mut sup = Supervisor::new(SupervisorConfig::default(), &artifact[..n]);
+//!
+//! // 97° nose-up, no rates (yaw 0 = wall heading 0): quaternion of a rotation about y.
+//! let h = 97f64.to_radians() / 2.0;
+//! let attitude = Input::Attitude { quaternion: [h.cos() as f32, 0.0, h.sin() as f32, 0.0], body_rates_rad_s: [0.0; 3] };
+//! assert!(sup.step(Input::Heartbeat, 0).is_none());
+//! assert!(sup.step(Input::Landed(LandedState::Landing), 0).is_none());
+//! assert!(sup.step(attitude, 10_000).is_none());
+//! let d = sup.step(Input::Landed(LandedState::OnGround), 15_000).unwrap();
+//! assert_eq!((d.verdict, d.reason), (Verdict::Go, Reason::InsideFunnel));
+//! # Ok::<(), perch_firmware::perch_shared::funnel::FunnelError>(())
+//! ```
+//!
 //! Never allocates, never panics, never issues GO from data it could not check.
 
 use core::fmt;

@@ -12,6 +12,21 @@
 //! evaluation ([`Poly2::eval_box`]) is the intersection of the natural interval extension and
 //! the mean-value form, both sound under floating-point rounding (see [`crate::interval`]).
 //!
+//! ```
+//! use perch_shared::poly::{Poly2, PolyError};
+//! use perch_shared::interval::Interval;
+//!
+//! // p = 1 + 2x − y² from (exponents, coefficient) pairs, in any order.
+//! let p = Poly2::from_terms([([0, 2], -1.0), ([0, 0], 1.0), ([1, 0], 2.0)])?;
+//! assert_eq!(p.degree(), 2);
+//! assert_eq!(p.coefficients(), &[1.0, 2.0, 0.0, 0.0, 0.0, -1.0]); // 1, x, y, x², xy, y²
+//! assert_eq!(p.eval(0.5, 2.0), -2.0);
+//! let b = p.eval_box(Interval::around(0.5, 0.1), Interval::around(2.0, 0.1));
+//! assert!(b.contains(-2.0));
+//! assert!(matches!(Poly2::from_terms([([9, 0], 1.0)]), Err(PolyError::DegreeTooHigh { .. })));
+//! # Ok::<(), PolyError>(())
+//! ```
+//!
 //! This module never allocates and never panics on bad input: constructors return
 //! [`PolyError`], and a polynomial that came from deserialisation is checked by
 //! [`Poly2::check`] (the funnel loaders call it) before it is trusted.

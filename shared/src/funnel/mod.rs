@@ -18,6 +18,33 @@
 //! interval bounds ([`crate::interval`]): inside only if the upper bound of V is ≤ level and
 //! the lower bound of every barrier is ≥ 0 over the whole box.
 //!
+//! ```
+//! use perch_shared::funnel::{Funnel, MAX_ENCODED_LEN, example};
+//! use perch_shared::model::RAD_PER_DEG;
+//!
+//! // The host builds a funnel (here a hand-built example) and writes the binary artifact.
+//! let funnel = example::ellipse_with_nose_barrier()?;
+//! let mut buf = [0u8; MAX_ENCODED_LEN];
+//! let n = funnel.encode(&mut buf)?;
+//!
+//! // The firmware loads it from a byte slice, validated, without allocation.
+//! let loaded = Funnel::decode(&buf[..n])?;
+//! assert_eq!(loaded, funnel);
+//!
+//! // Membership of an SI state (97°, 0°/s), its V and margins, and of a ±δ box.
+//! let x = [97.0 * RAD_PER_DEG, 0.0];
+//! assert!(loaded.inside(x));
+//! let e = loaded.evaluate(x);
+//! assert!(e.v <= e.level && e.margins().iter().all(|m| *m >= 0.0));
+//! assert!(loaded.inside_box(x, [1.0 * RAD_PER_DEG, 3.0 * RAD_PER_DEG]));
+//!
+//! // A flipped byte is refused with the problem named.
+//! buf[n / 2] ^= 1;
+//! let err = Funnel::decode(&buf[..n]).unwrap_err();
+//! assert!(err.to_string().contains("CRC"));
+//! # Ok::<(), perch_shared::funnel::FunnelError>(())
+//! ```
+//!
 //! This module never allocates, never panics, and never reports "inside" for a NaN state or a
 //! box it could not bound.
 
