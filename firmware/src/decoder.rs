@@ -7,6 +7,12 @@
 //! retried from its second byte, so a real frame hidden behind garbage or a corrupted frame is
 //! never lost. Everything it drops is counted ([`DecoderCounters`]).
 //!
+//! Why not the crate's `MavlinkReader`: it pulls from a blocking `Read`, and its frame
+//! decoder (private to the crate) drops bad-CRC and unknown candidates without counting them.
+//! The `mavlink` crate is still what defines the frames here: CRC-16 (`calculate_crc`),
+//! CRC_EXTRA per message id (`MavMessage::extra_crc`), payload parsing (`MessageData::deser`,
+//! [`RawFrame::parse`]) and, in tests, the writer that produced the frames.
+//!
 //! It never allocates, never panics and never blocks: with an incomplete frame it keeps the
 //! bytes and returns. MAVLink v1 (`0xFE`) frames are not part of the telemetry contract and
 //! are skipped as garbage.
@@ -258,6 +264,30 @@ mod tests {
         // Re-encode with the crate's writer: byte-identical.
         let re = frame_bytes(0, &MavMessage::HEARTBEAT(hb));
         assert_eq!(re.as_slice(), golden);
+    }
+
+    #[test]
+    fn golden_telemetry_frames_decode_and_reencode() {
+        use mavlink::dialects::common::*;
+        let mut d = FrameDecoder::new();
+        let mut msgs = Vec::new();
+        let mut stream = GOLDEN_ATTITUDE.to_vec();
+        stream.extend_from_slice(GOLDEN_LOCAL_POSITION);
+        stream.extend_from_slice(GOLDEN_ON_GROUND);
+        d.push(&stream, |f| msgs.push((f.sequence, f.parse().unwrap())));
+        assert_eq!(msgs.len(), 3);
+        let (seq, MavMessage::ATTITUDE_QUATERNION(a)) = &msgs[0] else { panic!("{:?}", msgs[0]) };
+        assert_eq!(*seq, 7);
+        assert_eq!((a.time_boot_ms, a.q1, a.q2, a.q3, a.q4), (123_456, 0.75, 0.0, 0.625, -0.25));
+        assert_eq!((a.rollspeed, a.pitchspeed, a.yawspeed), (0.125, -1.5, 0.5));
+        let (_, MavMessage::LOCAL_POSITION_NED(p)) = &msgs[1] else { panic!() };
+        assert_eq!((p.x, p.y, p.z, p.vx, p.vy, p.vz), (1.5, -2.0, -10.0, 5.0, 0.25, 0.0));
+        let (_, MavMessage::EXTENDED_SYS_STATE(e)) = &msgs[2] else { panic!() };
+        assert_eq!(e.landed_state, MavLandedState::MAV_LANDED_STATE_ON_GROUND);
+        // Re-encoded with the crate's writer: byte-identical (including v2 zero truncation).
+        assert_eq!(frame_bytes(7, &msgs[0].1), GOLDEN_ATTITUDE);
+        assert_eq!(frame_bytes(8, &msgs[1].1), GOLDEN_LOCAL_POSITION);
+        assert_eq!(frame_bytes(9, &msgs[2].1), GOLDEN_ON_GROUND);
     }
 
     #[test]
