@@ -317,6 +317,9 @@ pub struct ReplayArgs {
 /// `perch-sitl test-funnel`.
 #[derive(Debug, Clone, Args)]
 pub struct TestFunnelArgs {
+    /// Common options (accepted for uniformity; nothing is published).
+    #[command(flatten)]
+    pub common: Common,
     /// Where to write it (`.bin`/`.pfnl`: binary, else JSON).
     #[arg(long)]
     pub out: PathBuf,
@@ -772,9 +775,7 @@ impl ChildGuard {
             self.child = None;
             return Some(status);
         }
-        let pid = i32::try_from(child.id()).unwrap_or(0);
-        let _ = iceoryx2_bb_posix::process::Process::from_pid(iceoryx2_bb_posix::process::ProcessId::new(pid))
-            .send_signal(iceoryx2_bb_posix::signal::Signal::Terminate);
+        transport::send_terminate(child.id());
         let start = Instant::now();
         while start.elapsed() < CHILD_GRACE {
             if let Ok(Some(status)) = child.try_wait() {

@@ -343,6 +343,16 @@ pub fn receive_decision(
     Ok(subscriber.receive().map_err(iox("decision receive"))?.map(|s| *s))
 }
 
+/// Sends SIGTERM to a process (a child we started); false if it does not exist or the signal
+/// could not be sent.
+pub fn send_terminate(pid: u32) -> bool {
+    use iceoryx2_bb_posix::process::{Process, ProcessId};
+    let Ok(pid) = i32::try_from(pid) else { return false };
+    Process::from_pid(ProcessId::new(pid))
+        .send_signal(iceoryx2_bb_posix::signal::Signal::Terminate)
+        .is_ok()
+}
+
 /// A unique isolation prefix for tests and campaigns: process id, time and a counter.
 pub fn generated_prefix(tag: &str) -> String {
     use std::sync::atomic::AtomicU32;

@@ -1,0 +1,459 @@
+//! End-to-end tests of `perch-sitl` over real iceoryx2 between separate processes.
+//!
+//! Every test uses its own generated service prefix (service names and shared-memory file
+//! prefix), so parallel runs never see each other; every child process is terminated when its
+//! guard drops, also when an assertion fails. Time bounds are stated at each wait.
+//!
+//! The binary is built once per test run with the same profile as this test (`cargo build -p
+//! perch-hil --bin perch-sitl`), or taken from `$PERCH_SITL_BIN`.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::OnceLock;
+use std::time::{Duration, Instant};
+
+use perch_hil::transport::{self, Transport, generated_prefix};
+use perch_hil::wire::{DecisionSource, Verdict};
+use serde_json::Value;
+
+/// The `perch-sitl` binary.
+fn bin() -> &'static Path {
+    static BIN: OnceLock<PathBuf> = OnceLock::new();
+    BIN.get_or_init(|| {
+        if let Ok(p) = std::env::var("PERCH_SITL_BIN") {
+            return PathBuf::from(p);
+        }
+        let exe = std::env::current_exe().expect("test executable path");
+        // target/<profile>/deps/<test> -> target/<profile>
+        let profile_dir = exe.parent().and_then(Path::parent).expect("target profile dir").to_path_buf();
+        let profile = profile_dir.file_name().and_then(|n| n.to_str()).unwrap_or("debug").to_owned();
+        let target_dir = profile_dir.parent().expect("target dir").to_path_buf();
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+        let mut cmd = Command::new(cargo);
+        cmd.args(["build", "--quiet", "-p", "perch-hil", "--bin", "perch-sitl"]);
+        match profile.as_str() {
+            "debug" => {}
+            "release" => {
+                cmd.arg("--release");
+            }
+            other => {
+                cmd.args(["--profile", other]);
+            }
+        }
+        cmd.env("CARGO_TARGET_DIR", &target_dir);
+        let status = cmd.status().expect("run cargo build for perch-sitl");
+        assert!(status.success(), "building perch-sitl failed");
+        profile_dir.join("perch-sitl")
+    })
+}
+
+/// A child process killed (SIGTERM, then SIGKILL after 5 s) when dropped.
+struct Proc {
+    name: &'static str,
+    child: Option<Child>,
+}
+
+impl Proc {
+    fn spawn(name: &'static str, args: &[&str], prefix: &str) -> Proc {
+        let child = Command::new(bin())
+            .args(args)
+            .args(["--service-prefix", prefix])
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap_or_else(|e| panic!("start {name}: {e}"));
+        Proc { name, child: Some(child) }
+    }
+
+    fn pid(&self) -> u32 {
+        self.child.as_ref().map_or(0, Child::id)
+    }
+
+    /// Waits for the process to end by itself within `limit`; its output.
+    fn finish(mut self, limit: Duration) -> std::process::Output {
+        let mut child = self.child.take().expect("child");
+        let start = Instant::now();
+        loop {
+            if child.try_wait().expect("try_wait").is_some() {
+                return child.wait_with_output().expect("output");
+            }
+            if start.elapsed() > limit {
+                let _ = child.kill();
+                let out = child.wait_with_output().expect("output");
+                panic!(
+                    "{} did not finish within {limit:?}; stderr:\n{}",
+                    self.name,
+                    String::from_utf8_lossy(&out.stderr)
+                );
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    /// SIGTERM and wait (5 s bound); the output.
+    fn stop(mut self) -> std::process::Output {
+        let mut child = self.child.take().expect("child");
+        transport::send_terminate(child.id());
+        let start = Instant::now();
+        while child.try_wait().expect("try_wait").is_none() {
+            if start.elapsed() > Duration::from_secs(5) {
+                let _ = child.kill();
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        child.wait_with_output().expect("output")
+    }
+
+    /// SIGKILL (a crash: no cleanup).
+    fn crash(mut self) {
+        if let Some(mut c) = self.child.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.child.take() {
+            transport::send_terminate(c.id());
+            let start = Instant::now();
+            while matches!(c.try_wait(), Ok(None)) && start.elapsed() < Duration::from_secs(5) {
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// Runs `perch-sitl args` to completion within `limit`; asserts success; its stdout+stderr.
+fn run_ok(args: &[&str], prefix: &str, limit: Duration) -> String {
+    let out = Proc::spawn("perch-sitl", args, prefix).finish(limit);
+    let text = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert!(out.status.success(), "perch-sitl {args:?} failed ({}):\n{text}", out.status);
+    text
+}
+
+/// The conservative test funnel, built once per test run.
+fn funnel() -> &'static Path {
+    static F: OnceLock<(tempfile::TempDir, PathBuf)> = OnceLock::new();
+    &F.get_or_init(|| {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let path = dir.path().join("sitl-test-funnel.json");
+        let p = path.to_str().expect("utf-8 path").to_owned();
+        run_ok(&["test-funnel", "--out", &p], &generated_prefix("tf"), Duration::from_secs(300));
+        (dir, path)
+    })
+    .1
+}
+
+fn read_json(path: &Path) -> Value {
+    serde_json::from_slice(&std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display())))
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+fn read_lines(path: &Path) -> Vec<Value> {
+    std::fs::read_to_string(path)
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("JSON line"))
+        .collect()
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().expect("utf-8 path")
+}
+
+#[test]
+fn campaign_of_200_touchdowns_over_iceoryx2_has_no_go_and_failed() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("campaign");
+    let prefix = generated_prefix("camp");
+    let text = run_ok(
+        &["campaign", "--funnel", s(funnel()), "--n", "200", "--seed", "11", "--out", s(&out), "--quiet"],
+        &prefix,
+        Duration::from_secs(900),
+    );
+    let c = read_json(&out.join("campaign.json"));
+    let m = &c["confusion"];
+    let count = |k: &str| m[k].as_u64().unwrap_or_else(|| panic!("{k} missing: {c}"));
+    // The soundness assertion: no GO on a touchdown that truly fails.
+    assert_eq!(count("go_failed"), 0, "GO & failed flights: {}", c["soundness_violations"]);
+    assert_eq!(
+        count("go_perched") + count("go_failed") + count("no_go_perched") + count("no_go_failed"),
+        200
+    );
+    // ...and the check is not vacuous: the funnel was used and failures were flown.
+    assert!(count("go_perched") > 0, "no GO at all: {c}");
+    assert!(count("no_go_failed") > 0, "no failing touchdowns were flown: {c}");
+    assert!(c["by_stratum"]["safe-outside"]["no_go_perched"].as_u64().unwrap_or(0) > 0, "no truly safe state outside the funnel: {c}");
+    assert!(c["coverage_of_truly_safe"].as_f64().is_some_and(|v| (0.0..=1.0).contains(&v)));
+    // every published frame was answered and measured; the default noise drops and corrupts
+    let frames = c["frames"].as_u64().unwrap();
+    let dropped = c["dropped_frames"].as_u64().unwrap();
+    assert!(c["corrupted_frames"].as_u64().unwrap() > 0 && dropped > 0, "{c}");
+    assert_eq!(c["latency"]["samples"].as_u64().unwrap(), frames - dropped);
+    assert!(c["latency"]["p50_us"].as_f64().unwrap() > 0.0);
+    assert!(c["frames_per_second"].as_f64().unwrap() > 0.0);
+    assert_eq!(c["transport_lost_frames"].as_u64(), Some(0));
+    assert!(c["crc_rejected_by_supervisor"].as_u64().unwrap() > 0);
+    let png = std::fs::read(out.join("campaign.png")).unwrap();
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    assert!(text.contains("GO&failed 0"), "{text}");
+}
+
+#[test]
+fn record_then_replay_is_deterministic_and_identical_to_the_live_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("live");
+    let tlog = dir.path().join("live.tlog");
+    let prefix = generated_prefix("rec");
+    run_ok(
+        &["campaign", "--funnel", s(funnel()), "--n", "12", "--seed", "5", "--out", s(&out), "--record", s(&tlog), "--quiet", "--no-plot"],
+        &prefix,
+        Duration::from_secs(300),
+    );
+    let live = read_lines(&out.join("decisions.jsonl"));
+    assert!(live.len() >= 12, "expected at least one decision per flight, got {}", live.len());
+    assert!(live.iter().any(|d| d["verdict"] == "GO"), "no GO in the live run");
+    let replay = |name: &str, mode: &[&str]| {
+        let path = dir.path().join(name);
+        let mut args = vec!["replay", s(&tlog), "--funnel", s(funnel()), "--decisions", s(&path)];
+        args.extend_from_slice(mode);
+        run_ok(&args, &generated_prefix("rep"), Duration::from_secs(300));
+        read_lines(&path)
+    };
+    let a = replay("a.jsonl", &["--fast"]);
+    let b = replay("b.jsonl", &["--fast"]);
+    assert_eq!(a, b, "two replays differ");
+    assert_eq!(a, live, "the replay differs from the live run");
+    // paced replay (50× real time) through the same path gives the same decisions
+    let paced = replay("paced.jsonl", &["--speed", "50"]);
+    assert_eq!(paced, live, "paced replay differs from the live run");
+}
+
+// --- a .tlog written the way pymavlink writes it (`struct.pack('>Q', usec) + msg.get_msgbuf()`)
+
+mod foreign {
+    use mavlink::dialects::common::*;
+    use mavlink::{MAVLinkV1MessageRaw, MAVLinkV2MessageRaw, MavHeader};
+
+    pub const T0_US: u64 = 1_700_000_000_000_000;
+
+    fn v2(sys: u8, comp: u8, seq: u8, msg: &MavMessage) -> Vec<u8> {
+        let mut raw = MAVLinkV2MessageRaw::new();
+        raw.serialize_message(MavHeader { system_id: u32::from(sys), component_id: comp, sequence: seq }, msg);
+        raw.raw_bytes().to_vec()
+    }
+
+    fn v1(sys: u8, comp: u8, seq: u8, msg: &MavMessage) -> Vec<u8> {
+        let mut raw = MAVLinkV1MessageRaw::new();
+        raw.serialize_message(MavHeader { system_id: u32::from(sys), component_id: comp, sequence: seq }, msg);
+        raw.raw_bytes().to_vec()
+    }
+
+    fn heartbeat(mavtype: MavType) -> MavMessage {
+        MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            custom_mode: 0,
+            mavtype,
+            autopilot: MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
+            base_mode: MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED,
+            system_status: MavState::MAV_STATE_ACTIVE,
+            mavlink_version: 3,
+        })
+    }
+
+    fn landed(s: MavLandedState) -> MavMessage {
+        MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA {
+            vtol_state: MavVtolState::MAV_VTOL_STATE_UNDEFINED,
+            landed_state: s,
+        })
+    }
+
+    fn attitude(t_ms: u32, pitch_deg: f64, rate_deg_s: f64) -> MavMessage {
+        let h = 0.5 * pitch_deg.to_radians();
+        MavMessage::ATTITUDE_QUATERNION(ATTITUDE_QUATERNION_DATA {
+            time_boot_ms: t_ms,
+            q1: h.cos() as f32,
+            q2: 0.0,
+            q3: h.sin() as f32,
+            q4: 0.0,
+            rollspeed: 0.0,
+            pitchspeed: rate_deg_s.to_radians() as f32,
+            yawspeed: 0.0,
+        })
+    }
+
+    /// One approach: 1.5 s of attitude at 100 Hz gliding into (q_td, q̇_td) at contact, a
+    /// ground station's v1 heartbeat and unrelated messages mixed in, then ON_GROUND.
+    pub fn flight(out: &mut Vec<u8>, start_us: u64, q_td: f64, qd_td: f64) {
+        let mut seq = 0u8;
+        let rec = |out: &mut Vec<u8>, t_us: u64, frame: Vec<u8>| {
+            out.extend_from_slice(&t_us.to_be_bytes());
+            out.extend_from_slice(&frame);
+        };
+        let mut next = || {
+            seq = seq.wrapping_add(1);
+            seq
+        };
+        rec(out, start_us, v2(1, 1, next(), &heartbeat(MavType::MAV_TYPE_FIXED_WING)));
+        rec(out, start_us + 100, v1(255, 190, 0, &heartbeat(MavType::MAV_TYPE_GCS)));
+        rec(out, start_us + 200, v2(1, 1, next(), &landed(MavLandedState::MAV_LANDED_STATE_LANDING)));
+        let contact_us = start_us + 1_500_000;
+        for k in 0..=150u64 {
+            let t_us = start_us + 1_000 + k * 10_000;
+            let dt = (t_us as f64 - contact_us as f64) * 1e-6;
+            let frame = v2(1, 1, next(), &attitude((t_us / 1000) as u32, q_td + qd_td * dt, qd_td));
+            rec(out, t_us, frame);
+            if k % 10 == 0 {
+                let status = MavMessage::SYS_STATUS(SYS_STATUS_DATA::default());
+                rec(out, t_us + 50, v2(1, 1, next(), &status));
+            }
+            if k % 100 == 0 && k > 0 {
+                rec(out, t_us + 80, v2(1, 1, next(), &heartbeat(MavType::MAV_TYPE_FIXED_WING)));
+            }
+        }
+        // contact, right after the attitude sample at 1.491 s... the last one is at 1.501 s
+        rec(out, start_us + 1_502_000, v2(1, 1, next(), &landed(MavLandedState::MAV_LANDED_STATE_ON_GROUND)));
+        for k in 0..10u64 {
+            let t_us = start_us + 1_511_000 + k * 10_000;
+            rec(out, t_us, v2(1, 1, next(), &attitude((t_us / 1000) as u32, q_td, 0.0)));
+        }
+    }
+}
+
+#[test]
+fn a_foreign_pymavlink_style_tlog_replays_and_bad_records_are_reported_not_fatal() {
+    let dir = tempfile::tempdir().unwrap();
+    // Flight 0 at the funnel's centre region, flight 1 far outside, 10 s apart.
+    let mut bytes = Vec::new();
+    foreign::flight(&mut bytes, foreign::T0_US, 95.4, -20.0);
+    let first_len = bytes.len();
+    foreign::flight(&mut bytes, foreign::T0_US + 10_000_000, 110.0, -70.0);
+    let clean = dir.path().join("foreign.tlog");
+    std::fs::write(&clean, &bytes).unwrap();
+
+    let replay = |tlog: &Path, name: &str| {
+        let path = dir.path().join(name);
+        let text = run_ok(
+            &["replay", s(tlog), "--funnel", s(funnel()), "--fast", "--decisions", s(&path)],
+            &generated_prefix("frn"),
+            Duration::from_secs(300),
+        );
+        (read_lines(&path), text)
+    };
+    let (d, _) = replay(&clean, "clean.jsonl");
+    let verdicts: Vec<(u64, &str, &str)> = d
+        .iter()
+        .map(|x| (x["flight"].as_u64().unwrap(), x["event"].as_str().unwrap(), x["verdict"].as_str().unwrap()))
+        .collect();
+    assert_eq!(verdicts, vec![(0, "contact-verdict", "GO"), (1, "contact-verdict", "NO-GO")], "{d:?}");
+    let q = d[0]["q_a_deg"].as_f64().unwrap();
+    assert!((q - 95.4).abs() < 0.2, "judged q_A {q}");
+
+    // The same log with garbage between the flights and a truncated last record: the good
+    // records still replay to the same decisions, and both problems are named.
+    let mut damaged = bytes[..first_len].to_vec();
+    damaged.extend_from_slice(b"\x00\x01garbage from a broken link\xfd\x09\xff");
+    damaged.extend_from_slice(&bytes[first_len..bytes.len() - 5]);
+    let bad = dir.path().join("damaged.tlog");
+    std::fs::write(&bad, &damaged).unwrap();
+    let (d2, text) = replay(&bad, "damaged.jsonl");
+    assert_eq!(d2, d, "damaged log decided differently");
+    assert!(text.contains("garbage at bytes"), "{text}");
+    assert!(text.contains("truncated record at byte"), "{text}");
+
+    // Pure garbage is a clear error, not a panic.
+    let junk = dir.path().join("junk.tlog");
+    std::fs::File::create(&junk).unwrap().write_all(b"not a telemetry log\n").unwrap();
+    let out = Proc::spawn("replay", &["replay", s(&junk), "--funnel", s(funnel()), "--fast"], &generated_prefix("jnk"))
+        .finish(Duration::from_secs(60));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(err.contains("no valid tlog record"), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+}
+
+/// Waits up to `limit` for a decision record matching `pred`.
+fn wait_for(
+    sub: &perch_hil::transport::DecisionSubscriber,
+    limit: Duration,
+    mut pred: impl FnMut(&perch_hil::wire::DecisionRecord) -> bool,
+    seen: &mut Vec<perch_hil::wire::DecisionRecord>,
+) -> Option<perch_hil::wire::DecisionRecord> {
+    let start = Instant::now();
+    while start.elapsed() < limit {
+        while let Some(r) = transport::receive_decision(sub).expect("receive") {
+            seen.push(r);
+            if pred(&r) {
+                return Some(r);
+            }
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    None
+}
+
+#[test]
+fn killed_aircraft_is_no_go_stale_and_restarts_are_served() {
+    let dir = tempfile::tempdir().unwrap();
+    let prefix = generated_prefix("kill");
+    let stats = dir.path().join("supervisor.json");
+    let supervisor = Proc::spawn("supervisor", &["supervisor", "--funnel", s(funnel()), "--stats", s(&stats)], &prefix);
+    let observer = Transport::open("sitl_test_observer", Some(&prefix)).unwrap();
+    let sub = observer.decision_subscriber().unwrap();
+    let mut seen = Vec::new();
+
+    // A real-time approach (contact at 2 s), killed 0.5 s in: mid-approach.
+    let aircraft = Proc::spawn("aircraft", &["aircraft", "--command", "95.4,-20", "--speed", "1"], &prefix);
+    let first = wait_for(&sub, Duration::from_secs(20), |r| r.source() == DecisionSource::Frame, &mut seen);
+    assert!(first.is_some(), "the supervisor never answered the aircraft");
+    std::thread::sleep(Duration::from_millis(500));
+    let pid = aircraft.pid();
+    aircraft.crash();
+    let killed_at = Instant::now();
+    let stale = wait_for(&sub, Duration::from_secs(3), |r| r.source() == DecisionSource::Watchdog && r.reason == 200, &mut seen)
+        .unwrap_or_else(|| panic!("no stale NO-GO within 3 s of killing pid {pid}"));
+    assert_eq!(stale.verdict(), Verdict::NoGo);
+    // stale bound 100 ms; 3 s allows for a loaded machine
+    assert!(killed_at.elapsed() < Duration::from_secs(3));
+    let dead = wait_for(&sub, Duration::from_secs(5), |r| r.reason == 201, &mut seen);
+    assert!(dead.is_some_and(|r| r.verdict() == Verdict::NoGo), "the dead publisher was not noticed");
+    let before_restart = seen.len();
+    assert!(seen.iter().all(|r| r.verdict() == Verdict::NoGo), "a GO before any contact");
+
+    // A restarted aircraft is served.
+    let decisions = dir.path().join("restart.jsonl");
+    run_ok(
+        &["aircraft", "--command", "95.4,-20", "--flight-offset", "1", "--decisions", s(&decisions)],
+        &prefix,
+        Duration::from_secs(120),
+    );
+    let d = read_lines(&decisions);
+    assert!(
+        d.iter().any(|x| x["flight"] == 1 && x["event"] == "contact-verdict" && x["verdict"] == "GO"),
+        "restarted aircraft not served: {d:?}"
+    );
+    let _ = wait_for(&sub, Duration::from_millis(200), |_| false, &mut seen);
+    assert!(seen.len() > before_restart);
+
+    // Crash the supervisor too: its stale shared memory must not block the next one.
+    supervisor.crash();
+    let supervisor2 = Proc::spawn("supervisor", &["supervisor", "--funnel", s(funnel()), "--stats", s(&stats)], &prefix);
+    let decisions2 = dir.path().join("after-crash.jsonl");
+    run_ok(
+        &["aircraft", "--command", "95.4,-20", "--flight-offset", "2", "--decisions", s(&decisions2)],
+        &prefix,
+        Duration::from_secs(120),
+    );
+    let d2 = read_lines(&decisions2);
+    assert!(d2.iter().any(|x| x["flight"] == 2 && x["event"] == "contact-verdict"), "not served after a supervisor crash: {d2:?}");
+    let out = supervisor2.stop();
+    assert!(out.status.success(), "supervisor did not end cleanly on SIGTERM: {}", String::from_utf8_lossy(&out.stderr));
+    let st = read_json(&stats);
+    assert!(st["frames"].as_u64().unwrap() > 0, "{st}");
+}
