@@ -5,6 +5,7 @@
 
 use clap::{Parser, Subcommand};
 
+pub mod funnel;
 pub mod roa;
 pub mod truth;
 
@@ -20,6 +21,10 @@ pub struct Cli {
 /// The subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// The certified touchdown funnel of an airframe (the main job).
+    Funnel(funnel::FunnelArgs),
+    /// Membership of points in a funnel artifact (CSV to stdout).
+    Eval(funnel::EvalArgs),
     /// The true region of attraction of an airframe, by simulation.
     Truth(truth::TruthArgs),
     /// Region of attraction of any polynomial system given as JSON.
@@ -50,6 +55,8 @@ impl CliError {
 /// Runs one parsed command line.
 pub fn run(cli: Cli) -> Result<(), CliError> {
     match cli.command {
+        Command::Funnel(args) => funnel::run(&args),
+        Command::Eval(args) => funnel::run_eval(&args),
         Command::Truth(args) => truth::run(&args),
         Command::Roa(args) => roa::run(&args),
     }

@@ -592,12 +592,23 @@ pub fn initial_quadratic(
     }
 }
 
-/// Runs Algorithms 1 and 2. `area` measures {V ≤ 1} ∩ S of an iterate (deg²/s); the best
-/// validated iterate by area is reported last in `iterates` order of discovery, and chosen
-/// by the caller.
+/// Runs Algorithms 1 and 2 with the paper's stopping rule (ellipse radius growth).
 pub fn run(
     problem: &PolyProblem,
     s: &AlgorithmSettings,
+) -> Result<AlgorithmResult, AlgorithmError> {
+    run_measured(problem, s, None)
+}
+
+/// Runs Algorithms 1 and 2. With `measure` (e.g. the area of {V ≤ 1} ∩ S), the alternation
+/// stops when neither the ellipse radius nor the measure grew by `min_growth` in one
+/// iteration: SOS-NOTES found that the area keeps growing after the ellipse has stalled
+/// (the shifted ellipse stops, V keeps reshaping). Every validated iterate is returned; the
+/// caller picks the best.
+pub fn run_measured(
+    problem: &PolyProblem,
+    s: &AlgorithmSettings,
+    measure: Option<&dyn Fn(&Poly) -> f64>,
 ) -> Result<AlgorithmResult, AlgorithmError> {
     if ![2, 4, 6].contains(&s.v_degree) {
         return Err(AlgorithmError::Input(format!(
@@ -643,14 +654,26 @@ pub fn run(
         };
         let growth = (next.radius_sq.max(0.0).sqrt() - current.radius_sq.max(0.0).sqrt())
             / current.radius_sq.max(f64::MIN_POSITIVE).sqrt();
+        let measure_growth = measure.map(|m| {
+            let (before, after) = (m(&current.v), m(&next.v));
+            (after - before) / before.max(f64::MIN_POSITIVE)
+        });
         iterates.push(next.clone());
         current = next;
-        if growth < s.min_growth {
-            stop_reason = format!(
-                "ellipse radius grew {:.2} % in iteration {k} (< {:.2} %)",
-                100.0 * growth,
-                100.0 * s.min_growth
-            );
+        if growth < s.min_growth && measure_growth.is_none_or(|g| g < s.min_growth) {
+            stop_reason = match measure_growth {
+                Some(g) => format!(
+                    "ellipse radius grew {:.2} % and the area {:.2} % in iteration {k} (< {:.2} %)",
+                    100.0 * growth,
+                    100.0 * g,
+                    100.0 * s.min_growth
+                ),
+                None => format!(
+                    "ellipse radius grew {:.2} % in iteration {k} (< {:.2} %)",
+                    100.0 * growth,
+                    100.0 * s.min_growth
+                ),
+            };
             break;
         }
     }

@@ -3,4 +3,6 @@
 
 pub mod algorithm;
 pub mod barrier;
+pub mod pipeline;
+pub mod plot;
 pub mod taylor;

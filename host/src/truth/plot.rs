@@ -127,7 +127,7 @@ pub fn constraint_contour(
 }
 
 /// Vertical runs of successful cells at the finest resolution, as rectangles (deg, deg/s).
-fn success_runs(truth: &Truth) -> Vec<[(f64, f64); 2]> {
+pub(crate) fn success_runs(truth: &Truth) -> Vec<[(f64, f64); 2]> {
     let p = Painted::new(&truth.cells, truth.grid.base_cells, truth.grid.levels);
     let (dq, dr) = truth.grid.finest_cell;
     let (q0, r0) = (truth.grid.q_a_deg.0, truth.grid.q_a_dot_deg_s.0);

@@ -1,0 +1,232 @@
+//! `perch funnel`: the certified touchdown funnel of an airframe (the main job), and
+//! `perch eval`: membership of points in a funnel artifact.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use perch_shared::funnel::{Funnel, MAX_ENCODED_LEN};
+use perch_shared::model::RAD_PER_DEG;
+
+use super::CliError;
+use super::truth::{AirframeArgs, progress_bar};
+use crate::funnel::pipeline::{self, FunnelSettings};
+use crate::io::write_atomic;
+
+/// Arguments of `perch funnel`.
+#[derive(Debug, clap::Args)]
+pub struct FunnelArgs {
+    /// The airframe.
+    #[command(flatten)]
+    pub airframe: AirframeArgs,
+    /// Degree of the Lyapunov function V (2, 4 or 6).
+    #[arg(long, default_value_t = 4)]
+    pub v_degree: u32,
+    /// Taylor order of the polynomial dynamics (1 to 6).
+    #[arg(long, default_value_t = 3)]
+    pub taylor_order: u32,
+    /// Most alternations of Algorithm 2.
+    #[arg(long, default_value_t = 40)]
+    pub max_iterations: usize,
+    /// Output directory.
+    #[arg(long, default_value = "out/funnel")]
+    pub out: PathBuf,
+}
+
+/// Serialises a funnel to its binary artifact.
+pub fn encode_binary(funnel: &Funnel) -> Result<Vec<u8>, CliError> {
+    let mut buf = vec![0u8; MAX_ENCODED_LEN];
+    let n = funnel
+        .encode(&mut buf)
+        .map_err(|e| CliError::Failed(format!("encoding funnel.bin: {e}")))?;
+    buf.truncate(n);
+    Ok(buf)
+}
+
+/// Runs `perch funnel`.
+pub fn run(args: &FunnelArgs) -> Result<(), CliError> {
+    let af = args.airframe.resolve()?;
+    if ![2, 4, 6].contains(&args.v_degree) {
+        return Err(CliError::Input(format!(
+            "--v-degree must be 2, 4 or 6, got {}",
+            args.v_degree
+        )));
+    }
+    if !(1..=6).contains(&args.taylor_order) {
+        return Err(CliError::Input(format!(
+            "--taylor-order must be 1 to 6, got {}",
+            args.taylor_order
+        )));
+    }
+    let mut settings = FunnelSettings {
+        taylor_order: args.taylor_order,
+        ..FunnelSettings::default()
+    };
+    settings.algorithm.v_degree = args.v_degree;
+    settings.algorithm.max_iterations = args.max_iterations;
+    let bar = progress_bar();
+    let on_progress = |done: usize, total: usize, level: u32| {
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+        bar.set_message(format!("truth {level}"));
+    };
+    let started = std::time::Instant::now();
+    let result = pipeline::generate(&af, &settings, &on_progress);
+    bar.finish_and_clear();
+    let o = result.map_err(|e| CliError::Failed(format!("no funnel written: {e}")))?;
+    let total_s = started.elapsed().as_secs_f64();
+
+    // Everything is encoded before anything is written.
+    let json = serde_json::to_string_pretty(&o.funnel)
+        .map_err(|e| CliError::Failed(format!("funnel.json: {e}")))?;
+    let bin = encode_binary(&o.funnel)?;
+    std::fs::create_dir_all(&args.out)
+        .map_err(|e| CliError::Failed(format!("cannot create {}: {e}", args.out.display())))?;
+    crate::funnel::plot::write_pictures(
+        &o,
+        &args.out.join("funnel.png"),
+        &args.out.join("funnel.svg"),
+    )
+    .map_err(|e| CliError::Failed(e.to_string()))?;
+    write_atomic(&args.out.join("funnel.bin"), &bin)
+        .map_err(|e| CliError::Failed(format!("funnel.bin: {e}")))?;
+    write_atomic(&args.out.join("funnel.json"), json.as_bytes())
+        .map_err(|e| CliError::Failed(format!("funnel.json: {e}")))?;
+
+    let s = o.funnel.data().summary;
+    let sdp = o.algorithm.steps.len();
+    println!(
+        "certified funnel (m_A = {} kg, V degree {}, Taylor order {})",
+        af.mass_kg, args.v_degree, args.taylor_order
+    );
+    println!("  certified area   {:.1} deg²/s", s.certified_area_deg2_s);
+    println!("  true area        {:.1} deg²/s", o.truth.area_deg2_per_s);
+    println!(
+        "  coverage         {:.1} %",
+        100.0 * s.coverage.unwrap_or(0.0)
+    );
+    println!(
+        "  unsound states   {} (of {} truth cells inside the funnel)",
+        o.validation.unsound_cells, o.validation.truth_cells_inside
+    );
+    println!(
+        "  level            {:.4} after validation on the true dynamics (at level 1: {} decrease, {} barrier, {} truth, {} domain failures)",
+        o.validation.level,
+        o.validation.decrease_failures,
+        o.validation.barrier_failures,
+        o.validation.truth_failures,
+        o.validation.domain_failures
+    );
+    let barriers: Vec<String> = o
+        .barriers
+        .iter()
+        .map(|b| match &b.report {
+            Some(r) => format!(
+                "{} (gives up {:.1} deg²/s)",
+                b.constraint.label(),
+                r.lost_area_deg2_per_s
+            ),
+            None => format!("{} (exact)", b.constraint.label()),
+        })
+        .collect();
+    println!("  barriers         {}", barriers.join(", "));
+    println!(
+        "  iterations       {} of Algorithm 2, iterate {} chosen; {}",
+        o.algorithm.iterates.len() - 1,
+        o.chosen,
+        o.algorithm.stop_reason
+    );
+    println!("  SDP solves       {sdp}");
+    let t = &o.times;
+    println!(
+        "  time             {total_s:.2} s: truth {:.2}, barriers {:.2}, taylor {:.3}, SOS {:.2}, validation {:.2}",
+        t.truth_s, t.barriers_s, t.taylor_s, t.sos_s, t.validation_s
+    );
+    println!(
+        "  wrote            {}/{{funnel.json,funnel.bin,funnel.png,funnel.svg}}",
+        args.out.display()
+    );
+    Ok(())
+}
+
+/// Arguments of `perch eval`.
+#[derive(Debug, clap::Args)]
+pub struct EvalArgs {
+    /// The funnel artifact, `.json` or `.bin`.
+    pub funnel: PathBuf,
+    /// CSV of points: header line, then `q_a_deg,q_a_dot_deg_s` rows.
+    #[arg(long)]
+    pub points: PathBuf,
+}
+
+/// Loads a funnel artifact, JSON or binary by extension; the loaders validate everything.
+pub fn load_funnel(path: &Path) -> Result<Funnel, CliError> {
+    let bytes = std::fs::read(path)
+        .map_err(|e| CliError::Input(format!("cannot read {}: {e}", path.display())))?;
+    let is_json = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("json"));
+    if is_json {
+        let text = std::str::from_utf8(&bytes)
+            .map_err(|_| CliError::Input(format!("{}: not UTF-8 JSON", path.display())))?;
+        serde_json::from_str::<Funnel>(text)
+            .map_err(|e| CliError::Input(format!("{}: refused: {e}", path.display())))
+    } else {
+        Funnel::decode(&bytes)
+            .map_err(|e| CliError::Input(format!("{}: refused: {e}", path.display())))
+    }
+}
+
+/// Runs `perch eval`.
+pub fn run_eval(args: &EvalArgs) -> Result<(), CliError> {
+    let funnel = load_funnel(&args.funnel)?;
+    let text = std::fs::read_to_string(&args.points)
+        .map_err(|e| CliError::Input(format!("cannot read {}: {e}", args.points.display())))?;
+    let out = eval_csv(&funnel, &text).map_err(CliError::Input)?;
+    print!("{out}");
+    Ok(())
+}
+
+/// The `perch eval` CSV for a points file's text.
+pub fn eval_csv(funnel: &Funnel, text: &str) -> Result<String, String> {
+    let mut lines = text.lines().enumerate();
+    let Some((_, header)) = lines.next() else {
+        return Err("points file is empty: expected the header q_a_deg,q_a_dot_deg_s".into());
+    };
+    let cols: Vec<&str> = header.split(',').map(str::trim).collect();
+    if cols != ["q_a_deg", "q_a_dot_deg_s"] {
+        return Err(format!(
+            "line 1: expected the header q_a_deg,q_a_dot_deg_s, found `{header}`"
+        ));
+    }
+    let mut out = String::from("q_a_deg,q_a_dot_deg_s,inside,v");
+    for i in 0..funnel.n_barriers() {
+        if let Some(b) = funnel.barrier(i) {
+            let _ = write!(out, ",b_{}", b.name);
+        }
+    }
+    out.push('\n');
+    for (n, line) in lines {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+        let parse = |s: &str| s.parse::<f64>().ok().filter(|v| v.is_finite());
+        let (Some(q), Some(r), 2) = (
+            fields.first().and_then(|s| parse(s)),
+            fields.get(1).and_then(|s| parse(s)),
+            fields.len(),
+        ) else {
+            return Err(format!(
+                "line {}: expected two finite numbers, found `{line}`",
+                n + 1
+            ));
+        };
+        let e = funnel.evaluate([q * RAD_PER_DEG, r * RAD_PER_DEG]);
+        let _ = write!(out, "{q},{r},{},{:e}", e.inside(), e.v);
+        for m in e.margins() {
+            let _ = write!(out, ",{m:e}");
+        }
+        out.push('\n');
+    }
+    Ok(out)
+}

@@ -1,0 +1,612 @@
+//! `perch funnel` end to end: truth → scaling and region → barriers → Taylor model →
+//! Algorithms 1 and 2 → validation on the true dynamics → the artifact.
+//!
+//! The truth is computed first because it is the referee: it fixes the region of interest
+//! and the normalisation, decides which constraints bound the region, and every candidate
+//! funnel is checked against it. A candidate whose checks fail has its level shrunk until
+//! they pass; nothing unvalidated reaches the artifact, and a failed step writes nothing.
+
+use std::time::Instant;
+
+use perch_shared::funnel::{
+    self as artifact, Certificate, Funnel, FunnelData, Header, PostHocCheck, SolverStep, Summary,
+};
+use perch_shared::model::{self, Airframe, Constraint, RAD_PER_DEG};
+use perch_shared::poly::Poly2;
+use rayon::prelude::*;
+use serde::Serialize;
+
+use super::algorithm::{
+    self, AlgorithmResult, AlgorithmSettings, Iterate, PolyProblem, StepRecord,
+};
+use super::barrier::{self, Barrier, BarrierSettings, Region};
+use super::taylor::{self, Scaling};
+use crate::poly::Poly;
+use crate::poly::dense::to_dense;
+use crate::truth::{self, CellLabel, Truth, TruthSettings};
+
+/// Settings of the whole pipeline.
+#[derive(Debug, Clone)]
+pub struct FunnelSettings {
+    /// Taylor order of the polynomial dynamics (default 3).
+    pub taylor_order: u32,
+    /// Barrier fitting.
+    pub barriers: BarrierSettings,
+    /// Algorithms 1 and 2.
+    pub algorithm: AlgorithmSettings,
+    /// The truth.
+    pub truth: TruthSettings,
+    /// Points per axis of the validation and area grid (default 300).
+    pub validation_grid: usize,
+    /// Padding of the region of interest around the true ROA, as a fraction of its extent
+    /// (default 0.15).
+    pub region_padding: f64,
+}
+
+impl Default for FunnelSettings {
+    fn default() -> Self {
+        Self {
+            taylor_order: 3,
+            barriers: BarrierSettings::default(),
+            algorithm: AlgorithmSettings {
+                multiplier_extra_degree: 0,
+                max_iterations: 40,
+                ..AlgorithmSettings::default()
+            },
+            truth: TruthSettings::default(),
+            validation_grid: 300,
+            region_padding: 0.15,
+        }
+    }
+}
+
+/// Why no funnel was produced.
+#[derive(Debug, thiserror::Error)]
+pub enum PipelineError {
+    /// The truth failed.
+    #[error("truth: {0}")]
+    Truth(#[from] truth::TruthError),
+    /// A barrier fit failed.
+    #[error("barriers: {0}")]
+    Barrier(#[from] barrier::BarrierError),
+    /// The Taylor expansion failed.
+    #[error("taylor: {0}")]
+    Taylor(#[from] taylor::TaylorError),
+    /// An SOS step failed.
+    #[error("{0}")]
+    Algorithm(#[from] algorithm::AlgorithmError),
+    /// No iterate survived validation.
+    #[error("no certified iterate survived validation on the true dynamics")]
+    NoValidIterate,
+    /// The artifact could not be built.
+    #[error("artifact: {0}")]
+    Artifact(String),
+}
+
+/// The result of validating one candidate on the true dynamics.
+#[derive(Debug, Clone, Serialize)]
+pub struct Validation {
+    /// The level (≤ 1) at which every check passes.
+    pub level: f64,
+    /// Grid points inside the candidate at level 1.
+    pub points_checked: usize,
+    /// Points where the true V̇ was not negative (at level 1).
+    pub decrease_failures: usize,
+    /// Points near a barrier where the true flow left S (at level 1).
+    pub barrier_failures: usize,
+    /// Truth cells inside the candidate that fail in true simulation (at level 1).
+    pub truth_failures: usize,
+    /// Points outside the truth's domain (at level 1).
+    pub domain_failures: usize,
+    /// Truth cells inside the final funnel, and how many of them fail (must be 0).
+    pub truth_cells_inside: usize,
+    /// Failing truth cells inside the final funnel (0 by construction, re-counted).
+    pub unsound_cells: usize,
+    /// Certified area at the final level (deg²/s).
+    pub area_deg2_per_s: f64,
+}
+
+/// Wall-clock time per phase (s).
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct PhaseTimes {
+    /// The truth.
+    pub truth_s: f64,
+    /// Barrier fits.
+    pub barriers_s: f64,
+    /// Taylor expansion.
+    pub taylor_s: f64,
+    /// Algorithms 1 and 2.
+    pub sos_s: f64,
+    /// Validation on the true dynamics.
+    pub validation_s: f64,
+}
+
+/// Everything `perch funnel` produced.
+#[derive(Debug, Clone)]
+pub struct FunnelOutcome {
+    /// The artifact.
+    pub funnel: Funnel,
+    /// The truth it was judged against.
+    pub truth: Truth,
+    /// The barriers (nose first).
+    pub barriers: Vec<Barrier>,
+    /// Scaling and equilibrium.
+    pub scaling: Scaling,
+    /// Region of interest.
+    pub region: Region,
+    /// The polynomial dynamics (in z).
+    pub dynamics: [Poly; 2],
+    /// The algorithm's record.
+    pub algorithm: AlgorithmResult,
+    /// Index of the chosen iterate.
+    pub chosen: usize,
+    /// Validation of the chosen iterate.
+    pub validation: Validation,
+    /// Certified area per iterate after validation (deg²/s).
+    pub iterate_areas: Vec<f64>,
+    /// Time per phase.
+    pub times: PhaseTimes,
+}
+
+/// The constraints that bound the true ROA (and so get a barrier), besides the exact nose:
+/// those that label some stretch of the truth's boundary. A constraint that bounds no part
+/// of the ROA is satisfied on all of it, which `constraints_left_out_hold_on_the_roa` tests.
+pub fn bounding_constraints(t: &Truth) -> Vec<Constraint> {
+    Constraint::ALL
+        .into_iter()
+        .filter(|c| {
+            *c != Constraint::Nose
+                && t.boundary
+                    .iter()
+                    .any(|b| b.constraint == c.label() && b.share > 0.0)
+        })
+        .collect()
+}
+
+/// Region of interest and normalisation from the true ROA's extent.
+pub fn region_and_scaling(t: &Truth, padding: f64) -> (Region, Scaling) {
+    let (mut ql, mut qh, mut rl, mut rh) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for c in t.cells.iter().filter(|c| c.label == CellLabel::Success) {
+        let (q, r) = t.grid.centre(c.level, c.i, c.j);
+        ql = ql.min(q);
+        qh = qh.max(q);
+        rl = rl.min(r);
+        rh = rh.max(r);
+    }
+    let limit = t.airframe.kinematic_limit_rad() / RAD_PER_DEG;
+    let (pq, pr) = (padding * (qh - ql), padding * (rh - rl));
+    let region = Region {
+        q_a_deg: (t.grid.q_a_deg.0, (qh + pq).min(limit - 0.02)),
+        q_a_dot_deg_s: (rl - pr, rh + pr),
+    };
+    let scaling = Scaling {
+        x0: [t.equilibrium.q_a_rad, 0.0],
+        d: [0.5 * (qh - ql) * RAD_PER_DEG, 0.5 * (rh - rl) * RAD_PER_DEG],
+    };
+    (region, scaling)
+}
+
+/// The grid the validation and the areas use: the region of interest widened by half its
+/// extent in rate (a funnel reaching there fails the domain check), and pitch up to the limit.
+struct ValidationGrid {
+    q: Vec<f64>,
+    r: Vec<f64>,
+    cell: f64,
+    truth_rate: (f64, f64),
+    limit_deg: f64,
+}
+
+impl ValidationGrid {
+    fn new(t: &Truth, region: &Region, n: usize) -> Self {
+        let limit_deg = t.airframe.kinematic_limit_rad() / RAD_PER_DEG;
+        let span = region.q_a_dot_deg_s.1 - region.q_a_dot_deg_s.0;
+        let (r0, r1) = (
+            region.q_a_dot_deg_s.0 - 0.5 * span,
+            region.q_a_dot_deg_s.1 + 0.5 * span,
+        );
+        let (q0, q1) = (89.5, limit_deg + 0.5);
+        let dq = (q1 - q0) / n as f64;
+        let dr = (r1 - r0) / n as f64;
+        Self {
+            q: (0..n).map(|i| q0 + (i as f64 + 0.5) * dq).collect(),
+            r: (0..n).map(|j| r0 + (j as f64 + 0.5) * dr).collect(),
+            cell: dq * dr,
+            truth_rate: t.grid.q_a_dot_deg_s,
+            limit_deg,
+        }
+    }
+}
+
+/// Points per axis of the grid that measures the area of each iterate for the stopping rule.
+const AREA_GRID: usize = 120;
+
+/// Below this V the true decrease is not asked for: at the equilibrium V̇ = 0 exactly and
+/// rounding decides its sign.
+const DECREASE_FLOOR: f64 = 1e-9;
+
+fn inside(v: &Poly, barriers: &[Barrier], z: &[f64; 2], level: f64) -> bool {
+    v.eval(z) <= level && barriers.iter().all(|b| b.poly.eval(z) >= 0.0)
+}
+
+/// Validates a candidate {V ≤ 1} ∩ S on the true dynamics and returns the level at which
+/// every check passes (see the module docs of `perch funnel` in `docs/funnel.md`).
+fn validate(
+    af: &Airframe,
+    t: &Truth,
+    scaling: &Scaling,
+    barriers: &[Barrier],
+    v: &Poly,
+    grid: &ValidationGrid,
+) -> Validation {
+    let grad_v = v.gradient();
+    let grads_b: Vec<Vec<Poly>> = barriers.iter().map(|b| b.poly.gradient()).collect();
+    let dz = [
+        (grid.q[1] - grid.q[0]) * RAD_PER_DEG / scaling.d[0],
+        (grid.r[1] - grid.r[0]) * RAD_PER_DEG / scaling.d[1],
+    ];
+    // Per column of the grid: points checked, failures of each kind, and the lowest V of a
+    // failing point (the level must be cut below it).
+    #[derive(Default)]
+    struct Column {
+        checked: usize,
+        decrease: usize,
+        barrier: usize,
+        domain: usize,
+        cut: f64,
+    }
+    let columns: Vec<Column> = grid
+        .q
+        .par_iter()
+        .map(|&q| {
+            let mut col = Column {
+                cut: 1.0,
+                ..Column::default()
+            };
+            for &r in &grid.r {
+                let x = [q * RAD_PER_DEG, r * RAD_PER_DEG];
+                let z = scaling.to_z(&x);
+                if !inside(v, barriers, &z, 1.0) {
+                    continue;
+                }
+                col.checked += 1;
+                let vv = v.eval(&z);
+                let domain_ok = q >= 90.0
+                    && q < grid.limit_deg
+                    && r > grid.truth_rate.0
+                    && r < grid.truth_rate.1;
+                let (decrease_ok, barrier_ok) = match model::vector_field(af, &x) {
+                    Ok(f) => {
+                        let fz = [f[0] / scaling.d[0], f[1] / scaling.d[1]];
+                        let vdot = grad_v[0].eval(&z) * fz[0] + grad_v[1].eval(&z) * fz[1];
+                        // Near a barrier (within one grid cell of its zero set) the true
+                        // flow must not leave S.
+                        let inflow = barriers.iter().zip(&grads_b).all(|(b, g)| {
+                            let (g0, g1) = (g[0].eval(&z), g[1].eval(&z));
+                            let band = g0.abs() * dz[0] + g1.abs() * dz[1];
+                            b.poly.eval(&z) > band || g0 * fz[0] + g1 * fz[1] >= 0.0
+                        });
+                        (vv < DECREASE_FLOOR || vdot < 0.0, inflow)
+                    }
+                    Err(_) => (false, false),
+                };
+                col.decrease += usize::from(!decrease_ok);
+                col.barrier += usize::from(!barrier_ok);
+                col.domain += usize::from(!domain_ok);
+                if !(decrease_ok && barrier_ok && domain_ok) {
+                    col.cut = col.cut.min(vv);
+                }
+            }
+            col
+        })
+        .collect();
+    let mut level = columns.iter().map(|c| c.cut).fold(1.0, f64::min);
+    let sum = |f: fn(&Column) -> usize| columns.iter().map(f).sum::<usize>();
+    let (checked, n_dec, n_bar, n_dom) = (
+        sum(|c| c.checked),
+        sum(|c| c.decrease),
+        sum(|c| c.barrier),
+        sum(|c| c.domain),
+    );
+    let mut n_truth = 0;
+    for c in &t.cells {
+        let (q, r) = t.grid.centre(c.level, c.i, c.j);
+        let z = scaling.to_z(&[q * RAD_PER_DEG, r * RAD_PER_DEG]);
+        if c.label != CellLabel::Success && inside(v, barriers, &z, 1.0) {
+            n_truth += 1;
+            level = level.min(v.eval(&z));
+        }
+    }
+    // Strictly below every failing point.
+    if level < 1.0 {
+        level *= 1.0 - 1e-6;
+    }
+    let mut area = 0.0;
+    for &q in &grid.q {
+        for &r in &grid.r {
+            let z = scaling.to_z(&[q * RAD_PER_DEG, r * RAD_PER_DEG]);
+            if inside(v, barriers, &z, level) {
+                area += grid.cell;
+            }
+        }
+    }
+    let (mut cells_inside, mut unsound) = (0, 0);
+    for c in &t.cells {
+        let (q, r) = t.grid.centre(c.level, c.i, c.j);
+        let z = scaling.to_z(&[q * RAD_PER_DEG, r * RAD_PER_DEG]);
+        if inside(v, barriers, &z, level) {
+            cells_inside += 1;
+            if c.label != CellLabel::Success {
+                unsound += 1;
+            }
+        }
+    }
+    Validation {
+        level,
+        points_checked: checked,
+        decrease_failures: n_dec,
+        barrier_failures: n_bar,
+        truth_failures: n_truth,
+        domain_failures: n_dom,
+        truth_cells_inside: cells_inside,
+        unsound_cells: unsound,
+        area_deg2_per_s: area,
+    }
+}
+
+/// The artifact's constraint for a model constraint.
+fn artifact_constraint(c: Constraint) -> artifact::Constraint {
+    match c {
+        Constraint::Nose => artifact::Constraint::NoseHitting,
+        Constraint::Tail => artifact::Constraint::TailForce,
+        Constraint::Adhesion => artifact::Constraint::SpineAdhesion,
+        Constraint::Sliding => artifact::Constraint::UpwardSliding,
+        Constraint::MaxForce => artifact::Constraint::MaxForce,
+    }
+}
+
+fn artifact_status(s: &str) -> artifact::SolverStatus {
+    use artifact::SolverStatus as S;
+    match s {
+        "Solved" => S::Solved,
+        "AlmostSolved" => S::AlmostSolved,
+        "PrimalInfeasible" => S::PrimalInfeasible,
+        "DualInfeasible" => S::DualInfeasible,
+        "AlmostPrimalInfeasible" => S::AlmostPrimalInfeasible,
+        "AlmostDualInfeasible" => S::AlmostDualInfeasible,
+        "MaxIterations" => S::MaxIterations,
+        "MaxTime" => S::MaxTime,
+        "NumericalError" => S::NumericalError,
+        "InsufficientProgress" => S::InsufficientProgress,
+        _ => S::Other,
+    }
+}
+
+fn short_label(step: &str) -> String {
+    let s = step
+        .replace("algorithm 1 (level of the quadratic)", "alg1")
+        .replace("multipliers ", "mult-")
+        .replace("V-step ", "V-")
+        .replace(" (Gram margin ", "/t")
+        .replace(')', "");
+    s.chars().take(artifact::STEP_LABEL_LEN).collect()
+}
+
+/// The model identifier written into the artifact.
+pub fn model_id(order: u32) -> String {
+    format!("perch-1dof-v1/taylor{order}")
+}
+
+#[allow(clippy::too_many_arguments)]
+fn build_artifact(
+    af: &Airframe,
+    scaling: &Scaling,
+    v: &Poly,
+    barriers: &[Barrier],
+    steps: &[StepRecord],
+    chosen_steps: usize,
+    alternations: usize,
+    validation: &Validation,
+    true_area: f64,
+    order: u32,
+) -> Result<Funnel, PipelineError> {
+    let err = |e: String| PipelineError::Artifact(e);
+    let dense =
+        |p: &Poly| -> Result<Poly2, PipelineError> { to_dense(p).map_err(|e| err(e.to_string())) };
+    let mut out_barriers = heapless::Vec::new();
+    for b in barriers {
+        let name = heapless::String::try_from(b.constraint.label())
+            .map_err(|_| err("barrier name".into()))?;
+        out_barriers
+            .push(artifact::Barrier {
+                name,
+                constraint: artifact_constraint(b.constraint),
+                exact: b.exact,
+                poly: dense(&b.poly)?,
+            })
+            .map_err(|_| err("too many barriers".into()))?;
+    }
+    // The steps that built the chosen iterate; the artifact keeps the last that fit.
+    let used = &steps[..chosen_steps.min(steps.len())];
+    let mut out_steps = heapless::Vec::new();
+    let skip = used.len().saturating_sub(artifact::MAX_SOLVER_STEPS);
+    for s in used.iter().skip(skip) {
+        let label = heapless::String::try_from(short_label(&s.step).as_str())
+            .map_err(|_| err("step label".into()))?;
+        out_steps
+            .push(SolverStep {
+                label,
+                status: artifact_status(&s.status),
+            })
+            .map_err(|_| err("too many steps".into()))?;
+    }
+    let worst_residual = used
+        .iter()
+        .map(|s| s.worst_residual)
+        .filter(|r| r.is_finite())
+        .fold(0.0, f64::max);
+    let min_eig = used
+        .iter()
+        .map(|s| s.min_gram_eigenvalue)
+        .filter(|r| r.is_finite())
+        .fold(f64::INFINITY, f64::min);
+    let mut checks = heapless::Vec::new();
+    let check = |name: &str, worst: Option<f64>| -> Result<PostHocCheck, PipelineError> {
+        Ok(PostHocCheck {
+            name: heapless::String::try_from(name).map_err(|_| err("check name".into()))?,
+            passed: true,
+            worst_value: worst,
+        })
+    };
+    for c in [
+        check("sos-certificates-validated", Some(worst_residual))?,
+        check(
+            "true-decrease-on-grid",
+            Some(validation.decrease_failures as f64),
+        )?,
+        check(
+            "true-barrier-inflow-on-grid",
+            Some(validation.barrier_failures as f64),
+        )?,
+        check(
+            "truth-cells-inside-succeed",
+            Some(validation.unsound_cells as f64),
+        )?,
+        check(
+            "inside-truth-domain",
+            Some(validation.domain_failures as f64),
+        )?,
+        check("level-after-validation", Some(validation.level))?,
+    ] {
+        checks.push(c).map_err(|_| err("too many checks".into()))?;
+    }
+    let data = FunnelData {
+        header: Header::new(&model_id(order), *af).map_err(|e| err(e.to_string()))?,
+        scaling: scaling.d,
+        equilibrium: scaling.x0,
+        v: dense(&v.scale(1.0 / validation.level))?,
+        level: 1.0,
+        barriers: out_barriers,
+        certificate: Certificate {
+            steps: out_steps,
+            worst_coefficient_residual: worst_residual,
+            min_gram_eigenvalue: if min_eig.is_finite() { min_eig } else { 0.0 },
+            alternation_steps: u16::try_from(alternations).unwrap_or(u16::MAX),
+            checks,
+        },
+        summary: Summary {
+            certified_area_deg2_s: validation.area_deg2_per_s,
+            true_area_deg2_s: Some(true_area),
+            coverage: Some(validation.area_deg2_per_s / true_area),
+        },
+    };
+    Funnel::new(data).map_err(|e| err(e.to_string()))
+}
+
+/// Runs the whole pipeline for one airframe.
+pub fn generate(
+    af: &Airframe,
+    settings: &FunnelSettings,
+    progress: truth::Progress<'_>,
+) -> Result<FunnelOutcome, PipelineError> {
+    let mut times = PhaseTimes::default();
+    let t0 = Instant::now();
+    let t = truth::compute(af, &settings.truth, progress)?;
+    times.truth_s = t0.elapsed().as_secs_f64();
+
+    let t1 = Instant::now();
+    let (region, scaling) = region_and_scaling(&t, settings.region_padding);
+    let fitted: Result<Vec<Barrier>, _> = bounding_constraints(&t)
+        .par_iter()
+        .map(|&c| barrier::fit_barrier(af, c, &scaling, &region, &settings.barriers))
+        .collect();
+    let mut barriers = vec![barrier::nose_barrier(&scaling)];
+    barriers.extend(fitted?);
+    times.barriers_s = t1.elapsed().as_secs_f64();
+
+    let t2 = Instant::now();
+    let dynamics = taylor::polynomial_dynamics(af, &scaling, settings.taylor_order)?;
+    times.taylor_s = t2.elapsed().as_secs_f64();
+
+    let t3 = Instant::now();
+    let problem = PolyProblem {
+        dynamics: dynamics.clone(),
+        barriers: barriers.iter().map(|b| b.poly.clone()).collect(),
+    };
+    let area_grid = ValidationGrid::new(&t, &region, AREA_GRID);
+    let area = |v: &Poly| -> f64 {
+        let mut n = 0usize;
+        for &q in &area_grid.q {
+            for &r in &area_grid.r {
+                if inside(
+                    v,
+                    &barriers,
+                    &scaling.to_z(&[q * RAD_PER_DEG, r * RAD_PER_DEG]),
+                    1.0,
+                ) {
+                    n += 1;
+                }
+            }
+        }
+        n as f64 * area_grid.cell
+    };
+    let result = algorithm::run_measured(&problem, &settings.algorithm, Some(&area))?;
+    times.sos_s = t3.elapsed().as_secs_f64();
+
+    let t4 = Instant::now();
+    let grid = ValidationGrid::new(&t, &region, settings.validation_grid);
+    let validations: Vec<Validation> = result
+        .iterates
+        .iter()
+        .map(|it: &Iterate| validate(af, &t, &scaling, &barriers, &it.v, &grid))
+        .collect();
+    let iterate_areas: Vec<f64> = validations.iter().map(|v| v.area_deg2_per_s).collect();
+    let chosen = validations
+        .iter()
+        .enumerate()
+        .filter(|(_, v)| v.unsound_cells == 0 && v.level > 0.0)
+        .max_by(|a, b| a.1.area_deg2_per_s.total_cmp(&b.1.area_deg2_per_s))
+        .map(|(i, _)| i)
+        .ok_or(PipelineError::NoValidIterate)?;
+    times.validation_s = t4.elapsed().as_secs_f64();
+    let validation = validations[chosen].clone();
+    // Steps up to and including the V-step that produced the chosen iterate.
+    let chosen_steps = if chosen == 0 {
+        1
+    } else {
+        result
+            .steps
+            .iter()
+            .position(|s| s.step.starts_with(&format!("V-step {chosen}")) && s.valid)
+            .map_or(result.steps.len(), |p| p + 1)
+    };
+    let funnel = build_artifact(
+        af,
+        &scaling,
+        &result.iterates[chosen].v,
+        &barriers,
+        &result.steps,
+        chosen_steps,
+        chosen,
+        &validation,
+        t.area_deg2_per_s,
+        settings.taylor_order,
+    )?;
+    Ok(FunnelOutcome {
+        funnel,
+        truth: t,
+        barriers,
+        scaling,
+        region,
+        dynamics,
+        algorithm: result,
+        chosen,
+        validation,
+        iterate_areas,
+        times,
+    })
+}

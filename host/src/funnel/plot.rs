@@ -1,0 +1,228 @@
+//! `funnel.png` / `funnel.svg` in the style of the paper's Fig. 5 (right): the polynomial
+//! dynamics, the approximated constraints, the certified region, the true ROA's outline and
+//! the fixed-centre ellipse of the naive method (Algorithm 1's level set) for comparison.
+//!
+//! Rendering only; files are written atomically.
+
+use std::path::Path;
+
+use perch_shared::model::RAD_PER_DEG;
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+use super::pipeline::FunnelOutcome;
+use crate::io::write_atomic;
+use crate::truth::plot::{
+    PlotError, SIZE, constraint_colour, register_font, success_runs, view_box, zero_contour,
+};
+
+fn draw<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    o: &FunnelOutcome,
+) -> Result<(), PlotError> {
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| PlotError::new("funnel picture", e);
+    root.fill(&WHITE).map_err(err)?;
+    let (x, y) = view_box(&o.truth);
+    let s = &o.scaling;
+    let to_z = |q: f64, r: f64| s.to_z(&[q * RAD_PER_DEG, r * RAD_PER_DEG]);
+    let summary = o.funnel.data().summary;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            format!(
+                "Certified funnel, m_A = {:.3} kg: {:.0} of {:.0} deg²/s ({:.0} %)",
+                o.truth.airframe.mass_kg,
+                summary.certified_area_deg2_s,
+                o.truth.area_deg2_per_s,
+                100.0 * summary.coverage.unwrap_or(0.0)
+            ),
+            ("sans-serif", 22),
+        )
+        .margin(12)
+        .x_label_area_size(45)
+        .y_label_area_size(65)
+        .build_cartesian_2d(x.0..x.1, y.0..y.1)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .light_line_style(WHITE)
+        .x_desc("q_A (deg)")
+        .y_desc("dq_A/dt (deg/s)")
+        .label_style(("sans-serif", 15))
+        .draw()
+        .map_err(err)?;
+    // The true ROA, lightly, and its outline.
+    let light = RGBColor(60, 170, 80).mix(0.15);
+    chart
+        .draw_series(
+            success_runs(&o.truth)
+                .into_iter()
+                .map(|r| Rectangle::new(r, light.filled())),
+        )
+        .map_err(err)?
+        .label(format!("true ROA: {:.0} deg²/s", o.truth.area_deg2_per_s))
+        .legend(move |(a, b)| Rectangle::new([(a, b - 6), (a + 18, b + 6)], light.filled()));
+    // The polynomial vector field.
+    let grey = RGBColor(160, 160, 160);
+    let (nx, ny) = (26, 20);
+    let (sx, sy) = ((x.1 - x.0) / nx as f64, (y.1 - y.0) / ny as f64);
+    let mut arrows = Vec::new();
+    for i in 0..nx {
+        for j in 0..ny {
+            let (q, r) = (x.0 + (i as f64 + 0.5) * sx, y.0 + (j as f64 + 0.5) * sy);
+            let z = to_z(q, r);
+            let (u, v) = (
+                o.dynamics[0].eval(&z) * s.d[0] / RAD_PER_DEG / sx,
+                o.dynamics[1].eval(&z) * s.d[1] / RAD_PER_DEG / sy,
+            );
+            let n = (u * u + v * v).sqrt();
+            if !(n.is_finite() && n > 0.0) {
+                continue;
+            }
+            let (u, v) = (0.4 * u / n, 0.4 * v / n);
+            let tip = (q + u * sx, r + v * sy);
+            arrows.push(PathElement::new(vec![(q, r), tip], grey));
+            arrows.push(PathElement::new(
+                vec![
+                    (
+                        tip.0 - 0.3 * (u - 0.5 * v) * sx,
+                        tip.1 - 0.3 * (v + 0.5 * u) * sy,
+                    ),
+                    tip,
+                ],
+                grey,
+            ));
+        }
+    }
+    chart.draw_series(arrows).map_err(err)?;
+    // The certified region: {V ≤ 1} ∩ S on a fine grid, as vertical runs.
+    let (n, m) = (360usize, 360usize);
+    let (dq, dr) = ((x.1 - x.0) / n as f64, (y.1 - y.0) / m as f64);
+    let mut runs = Vec::new();
+    for i in 0..n {
+        let q = x.0 + (i as f64 + 0.5) * dq;
+        let mut start: Option<usize> = None;
+        for j in 0..=m {
+            let inside = j < m
+                && o.funnel
+                    .inside([q * RAD_PER_DEG, (y.0 + (j as f64 + 0.5) * dr) * RAD_PER_DEG]);
+            match (inside, start) {
+                (true, None) => start = Some(j),
+                (false, Some(j0)) => {
+                    runs.push([
+                        (q - 0.5 * dq, y.0 + j0 as f64 * dr),
+                        (q + 0.5 * dq, y.0 + j as f64 * dr),
+                    ]);
+                    start = None;
+                }
+                _ => {}
+            }
+        }
+    }
+    let green = RGBColor(40, 150, 60).mix(0.55);
+    chart
+        .draw_series(runs.into_iter().map(|r| Rectangle::new(r, green.filled())))
+        .map_err(err)?
+        .label(format!(
+            "certified funnel: {:.0} deg²/s",
+            summary.certified_area_deg2_s
+        ))
+        .legend(move |(a, b)| Rectangle::new([(a, b - 6), (a + 18, b + 6)], green.filled()));
+    // The funnel's V = 1 level (green line), and the approximated barriers.
+    let v = o.funnel.data().v.clone();
+    let level_fn = |q: f64, r: f64| {
+        let z = to_z(q, r);
+        Some(v.eval(z[0], z[1]) - 1.0)
+    };
+    let dark = RGBColor(20, 110, 40);
+    chart
+        .draw_series(
+            zero_contour(&level_fn, x, y, 240)
+                .into_iter()
+                .map(move |sg| PathElement::new(sg.to_vec(), dark.stroke_width(2))),
+        )
+        .map_err(err)?
+        .label("V = 1")
+        .legend(move |(a, b)| PathElement::new(vec![(a, b), (a + 18, b)], dark.stroke_width(2)));
+    for b in &o.barriers {
+        let f = |q: f64, r: f64| Some(b.poly.eval(&to_z(q, r)));
+        let colour = constraint_colour(b.constraint);
+        let segments = zero_contour(&f, x, y, 240);
+        if segments.is_empty() {
+            continue;
+        }
+        let at = segments[segments.len() / 2][0];
+        chart
+            .draw_series(
+                segments
+                    .into_iter()
+                    .map(move |sg| PathElement::new(sg.to_vec(), colour.stroke_width(2))),
+            )
+            .map_err(err)?
+            .label(format!(
+                "B_{} = 0{}",
+                b.constraint.label(),
+                if b.exact { " (exact)" } else { "" }
+            ))
+            .legend(move |(a, bb)| {
+                PathElement::new(vec![(a, bb), (a + 18, bb)], colour.stroke_width(2))
+            });
+        chart
+            .draw_series(std::iter::once(Text::new(
+                b.constraint.label().to_string(),
+                at,
+                ("sans-serif", 15).into_font().color(&colour),
+            )))
+            .map_err(err)?;
+    }
+    // The naive method: Algorithm 1's ellipse, limited by the barriers.
+    let v0 = o.algorithm.initial.v.clone();
+    let naive = |q: f64, r: f64| Some(v0.eval(&to_z(q, r)) - 1.0);
+    let blue = RGBColor(0, 0, 0);
+    chart
+        .draw_series(
+            zero_contour(&naive, x, y, 240)
+                .into_iter()
+                .map(move |sg| PathElement::new(sg.to_vec(), blue.stroke_width(2))),
+        )
+        .map_err(err)?
+        .label("fixed-centre ellipse (Algorithm 1)")
+        .legend(move |(a, b)| PathElement::new(vec![(a, b), (a + 18, b)], blue.stroke_width(2)));
+    let eq = (o.scaling.x0[0] / RAD_PER_DEG, 0.0);
+    chart
+        .draw_series(std::iter::once(Circle::new(eq, 5, RED.filled())))
+        .map_err(err)?;
+    chart
+        .configure_series_labels()
+        .label_font(("sans-serif", 14))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::LowerRight)
+        .draw()
+        .map_err(err)?;
+    root.present().map_err(err)?;
+    Ok(())
+}
+
+/// Writes `funnel.png` and `funnel.svg`.
+pub fn write_pictures(o: &FunnelOutcome, png: &Path, svg: &Path) -> Result<(), PlotError> {
+    register_font();
+    let dir = png.parent().unwrap_or_else(|| Path::new("."));
+    let tmp = dir.join(format!(".funnel.tmp-{}.png", std::process::id()));
+    {
+        let root = BitMapBackend::new(&tmp, SIZE).into_drawing_area();
+        if let Err(e) = draw(root, o) {
+            let _ = std::fs::remove_file(&tmp);
+            return Err(e);
+        }
+    }
+    std::fs::rename(&tmp, png).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        PlotError::new("funnel.png", e)
+    })?;
+    let mut text = String::new();
+    {
+        let root = SVGBackend::with_string(&mut text, SIZE).into_drawing_area();
+        draw(root, o)?;
+    }
+    write_atomic(svg, text.as_bytes()).map_err(|e| PlotError::new("funnel.svg", e))
+}
