@@ -312,6 +312,32 @@ pub struct ReplayArgs {
     /// Firmware options.
     #[command(flatten)]
     pub firmware: FirmwareArgs,
+    /// Write a summary (records, sessions, decisions, frame-to-decision latency) here (JSON).
+    #[arg(long)]
+    pub summary: Option<PathBuf>,
+    /// Replay the log this many times in a row (latency measurements; decisions are written
+    /// once, from the first pass).
+    #[arg(long, default_value_t = 1)]
+    pub repeat: u32,
+}
+
+/// What a replay did (its `--summary`).
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ReplaySummary {
+    /// Good records replayed per pass.
+    pub records: u64,
+    /// Bad stretches skipped.
+    pub bad_stretches: u64,
+    /// Sessions (flights).
+    pub sessions: u64,
+    /// Decisions (early go-arounds and contact verdicts) of the first pass.
+    pub decisions: u64,
+    /// GO decisions.
+    pub go: u64,
+    /// Frame published → last record of its answer received, over all passes.
+    pub latency: LatencySummary,
+    /// Frames per second of wall time (paced replays are limited by the pace).
+    pub frames_per_second: f64,
 }
 
 /// `perch-sitl test-funnel`.
@@ -1137,11 +1163,37 @@ fn run_replay(r: &ReplayArgs) -> Result<(), CliError> {
     let t = Transport::open(&node, Some(&prefix))?;
     let mut records: Vec<DecisionRecord> = Vec::new();
     let answered = Duration::from_millis(DEFAULT_ANSWER_TIMEOUT_MS);
+    let mut latencies: Vec<u64> = Vec::new();
+    let mut measure = |recs: &[DecisionRecord]| {
+        if let Some(last) = recs.iter().find(|r| r.frame_last == 1 && r.frame_published_mono_ns > 0) {
+            latencies.push(transport::monotonic_ns_or_zero().saturating_sub(last.frame_published_mono_ns));
+        }
+    };
+    if r.repeat == 0 {
+        return Err(CliError::Input("--repeat must be at least 1".into()));
+    }
+    let started = Instant::now();
+    let mut published = 0u64;
     match (r.fast, r.speed) {
         (true, _) => {
             let mut link = LockstepLink::connect(&t, 1, Duration::from_secs(10), answered)?;
-            for f in &frames {
-                records.extend(link.send(*f)?);
+            // Later passes are shifted in time and flight id, so each is a fresh session.
+            let span_us = frames.iter().map(|f| f.receive_time_us).max().unwrap_or(0)
+                - frames.iter().map(|f| f.receive_time_us).min().unwrap_or(0);
+            let pass_shift_us = span_us + 2 * SESSION_GAP_US;
+            let pass_flights = frames.last().map_or(1, |l| l.flight_id + 1);
+            for pass in 0..r.repeat {
+                for f in &frames {
+                    let mut f = *f;
+                    f.receive_time_us += u64::from(pass) * pass_shift_us;
+                    f.flight_id += pass * pass_flights;
+                    let answer = link.send(f)?;
+                    measure(&answer);
+                    published += 1;
+                    if pass == 0 {
+                        records.extend(answer);
+                    }
+                }
             }
         }
         (false, speed) => {
@@ -1149,15 +1201,22 @@ fn run_replay(r: &ReplayArgs) -> Result<(), CliError> {
             if !(speed.is_finite() && speed > 0.0) {
                 return Err(CliError::Input(format!("--speed must be positive, got {speed}")));
             }
+            if r.repeat != 1 {
+                return Err(CliError::Input("--repeat needs --fast".into()));
+            }
             // Make sure the supervisor is listening before pacing starts.
             LockstepLink::connect(&t, 1, Duration::from_secs(10), answered)?;
             let mut link = PacedLink::new(&t, speed)?;
             for f in &frames {
-                records.extend(link.send(*f)?);
+                let answer = link.send(*f)?;
+                measure(&answer);
+                published += 1;
+                records.extend(answer);
             }
             records.extend(link.linger(Duration::from_millis(500))?);
         }
     }
+    let wall = started.elapsed().as_secs_f64();
     supervisor.terminate();
     let lines: Vec<DecisionLine> = records.iter().filter(|d| is_decision(d)).map(DecisionLine::from_record).collect();
     let bytes = jsonl(lines.iter())?;
@@ -1166,13 +1225,30 @@ fn run_replay(r: &ReplayArgs) -> Result<(), CliError> {
         None => std::io::stdout().write_all(&bytes).map_err(io_err(Path::new("<stdout>")))?,
     }
     let go = lines.iter().filter(|l| l.verdict == Verdict::Go).count();
+    let summary = ReplaySummary {
+        records: frames.len() as u64,
+        bad_stretches: contents.errors.len() as u64,
+        sessions: frames.last().map_or(0, |f| u64::from(f.flight_id) + 1),
+        decisions: lines.len() as u64,
+        go: go as u64,
+        latency: campaign::latency_summary(&mut latencies),
+        frames_per_second: if wall > 0.0 { published as f64 / wall } else { 0.0 },
+    };
+    if let Some(p) = &r.summary {
+        write_atomic(p, &serde_json::to_vec_pretty(&summary).map_err(|e| CliError::Input(e.to_string()))?)?;
+    }
     eprintln!(
-        "replay: {} records ({} bad stretches skipped), {} sessions, {} decisions ({} GO)",
-        frames.len(),
-        contents.errors.len(),
-        frames.last().map_or(0, |f| f.flight_id + 1),
-        lines.len(),
-        go
+        "replay: {} records ({} bad stretches skipped), {} sessions, {} decisions ({} GO); frame-to-decision latency p50 {:.1} us p99 {:.1} us max {:.1} us over {} frames; {:.0} frames/s",
+        summary.records,
+        summary.bad_stretches,
+        summary.sessions,
+        summary.decisions,
+        summary.go,
+        summary.latency.p50_us,
+        summary.latency.p99_us,
+        summary.latency.max_us,
+        summary.latency.samples,
+        summary.frames_per_second
     );
     Ok(())
 }
