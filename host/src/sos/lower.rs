@@ -78,6 +78,26 @@ impl From<ClarabelStatus> for SolverStatus {
     }
 }
 
+impl From<SolverStatus> for perch_shared::funnel::SolverStatus {
+    /// The status as the funnel artifact's certificate record stores it.
+    fn from(s: SolverStatus) -> Self {
+        use perch_shared::funnel::SolverStatus as S;
+        match s {
+            SolverStatus::Solved => S::Solved,
+            SolverStatus::AlmostSolved => S::AlmostSolved,
+            SolverStatus::PrimalInfeasible => S::PrimalInfeasible,
+            SolverStatus::DualInfeasible => S::DualInfeasible,
+            SolverStatus::AlmostPrimalInfeasible => S::AlmostPrimalInfeasible,
+            SolverStatus::AlmostDualInfeasible => S::AlmostDualInfeasible,
+            SolverStatus::MaxIterations => S::MaxIterations,
+            SolverStatus::MaxTime => S::MaxTime,
+            SolverStatus::NumericalError => S::NumericalError,
+            SolverStatus::InsufficientProgress => S::InsufficientProgress,
+            SolverStatus::Unsolved | SolverStatus::CallbackTerminated => S::Other,
+        }
+    }
+}
+
 /// Solver settings. Defaults: clarabel's tolerances (1e-8), 200 iterations, no time limit,
 /// quiet.
 #[derive(Debug, Clone, PartialEq)]
