@@ -127,6 +127,11 @@ fn check(d: &Decision, funnel: &Funnel) {
         ];
         assert!(funnel.inside(x), "GO but {x:?} of the judged box is outside: {d:?}");
     }
+    // `PERCH_FUZZ_REPORT_GO=1 cargo fuzz run supervisor corpus/supervisor -- -runs=0` lists the
+    // GO decisions the corpus reaches (evidence that the GO path is fuzzed at all).
+    if std::env::var_os("PERCH_FUZZ_REPORT_GO").is_some() {
+        eprintln!("PERCH_FUZZ_GO q_A={:.2}deg q_A_dot={:.2}deg/s", s.q_a_rad.to_degrees(), s.q_a_dot_rad_s.to_degrees());
+    }
 }
 
 fuzz_target!(|data: &[u8]| {
