@@ -545,3 +545,17 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn memory_footprint_is_bounded() {
+    // Everything is inline and fixed: the whole supervisor (funnel, decoder buffer, state)
+    // must fit a small MCU's RAM budget. Stated bound: 9 KiB for the supervisor, 8 KiB for
+    // a funnel (about 2.6 KiB of polynomials, 2.8 KiB of the packed evaluation table, the
+    // certificate record and names), 256 B for a decision. Measured on x86_64: 8680, 7880,
+    // 168 bytes.
+    let sup = std::mem::size_of::<Supervisor>();
+    let funnel = std::mem::size_of::<Funnel>();
+    let decision = std::mem::size_of::<perch_firmware::Decision>();
+    eprintln!("size_of Supervisor = {sup} B, Funnel = {funnel} B, Decision = {decision} B");
+    assert!(sup <= 9216 && funnel <= 8192 && decision <= 256, "{sup} {funnel} {decision}");
+}
