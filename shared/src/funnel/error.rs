@@ -77,6 +77,11 @@ pub enum FunnelError {
     BodyEncode(postcard::Error),
     /// The model identifier is empty.
     EmptyModelId,
+    /// The model identifier is longer than its capacity (construction only).
+    ModelIdTooLong {
+        /// The capacity in bytes.
+        capacity: usize,
+    },
     /// An airframe parameter is NaN or infinite.
     NonFiniteAirframe {
         /// The field name (as in `perch_shared::model::Airframe`).
@@ -188,6 +193,7 @@ impl fmt::Display for FunnelError {
             }
             Self::BodyEncode(e) => write!(f, "funnel artifact body does not encode: {e}"),
             Self::EmptyModelId => f.write_str("funnel model identifier is empty"),
+            Self::ModelIdTooLong { capacity } => write!(f, "funnel model identifier longer than {capacity} bytes"),
             Self::NonFiniteAirframe { field } => write!(f, "airframe parameter {field} is not finite"),
             Self::AirframeHashMismatch { stored, computed } => write!(
                 f,

@@ -120,7 +120,8 @@ pub struct Header {
 impl Header {
     /// A header for `model_id` (at most 32 bytes) and `airframe`, hash computed.
     pub fn new(model_id: &str, airframe: Airframe) -> Result<Self, FunnelError> {
-        let model_id = String::try_from(model_id).map_err(|_| FunnelError::BadCertificateValue { field: "model_id (too long)" })?;
+        let model_id =
+            String::try_from(model_id).map_err(|_| FunnelError::ModelIdTooLong { capacity: MODEL_ID_LEN })?;
         let mut magic = String::new();
         magic.push_str(MAGIC_STRING).map_err(|_| FunnelError::BadMagicString)?;
         Ok(Self {
@@ -726,5 +727,9 @@ mod tests {
         d.header.magic = String::try_from("perch-fennel").unwrap();
         assert_eq!(Funnel::new(d).unwrap_err(), FunnelError::BadMagicString);
         assert!(Funnel::new(good).is_ok());
+        assert_eq!(
+            Header::new(&"m".repeat(MODEL_ID_LEN + 1), Airframe::nominal()).unwrap_err(),
+            FunnelError::ModelIdTooLong { capacity: MODEL_ID_LEN }
+        );
     }
 }
