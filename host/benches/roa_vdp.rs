@@ -1,6 +1,8 @@
 //! Van der Pol level computation, end to end: Lyapunov equation, normalisation, the level
-//! optimisation, the certification program and its validation (`maximize_level`), plus the
-//! two programs' pieces on their own. Target: under 5 ms end to end.
+//! optimisation, the certification program and its validation (`maximize_level`), and the
+//! same with the coefficient rows left to the solver (no elimination), for comparison.
+//! Target: under 5 ms end to end. OpenBLAS threads are set to 1 by the solver settings;
+//! `OPENBLAS_NUM_THREADS=1` in the environment also keeps OpenBLAS from starting its pool.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::DMatrix;
@@ -39,21 +41,25 @@ fn bench(c: &mut Criterion) {
         ),
         LevelOutcome::NotCertified { reason, .. } => panic!("not certified: {reason}"),
     }
-    c.bench_function("vdp_level_end_to_end", |b| {
-        b.iter(|| {
-            let (_, v) = quadratic_lyapunov(
-                &problem.dynamics,
-                &problem.equilibrium,
-                &DMatrix::identity(2, 2),
-            )
-            .expect("stable");
-            let p = LevelProblem {
-                v,
-                ..problem.clone()
-            };
-            maximize_level(&p, &opts).expect("well-posed")
-        })
+    let run = |opts: &LevelOptions| {
+        let (_, v) = quadratic_lyapunov(
+            &problem.dynamics,
+            &problem.equilibrium,
+            &DMatrix::identity(2, 2),
+        )
+        .expect("stable");
+        let p = LevelProblem {
+            v,
+            ..problem.clone()
+        };
+        maximize_level(&p, opts).expect("well-posed")
+    };
+    let mut no_elimination = LevelOptions::default();
+    no_elimination.settings.eliminate_equalities = false;
+    c.bench_function("vdp_level_end_to_end_no_elimination", |b| {
+        b.iter(|| run(&no_elimination))
     });
+    c.bench_function("vdp_level_end_to_end", |b| b.iter(|| run(&opts)));
 }
 
 criterion_group!(benches, bench);

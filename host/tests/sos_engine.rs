@@ -189,7 +189,10 @@ fn corrupted_gram_solution_fails_validation() {
         let rec = prog.validate(&bad, &v);
         let c = &rec.sos[0];
         assert!(c.max_residual >= 2.0 * delta, "{c:?}");
-        assert_eq!(rec.valid, c.min_eigenvalue - c.eigenvalue_allowance >= c.residual_norm);
+        assert_eq!(
+            rec.valid,
+            c.min_eigenvalue - c.eigenvalue_allowance >= c.residual_norm
+        );
         if delta == 10.0 {
             assert!(!rec.valid, "a residual of 20 cannot be absorbed: {c:?}");
         }
@@ -293,4 +296,44 @@ fn settings_builder_checks_values() {
     let mut prog = Program::new(1);
     let bad = PolyExpr::from_poly(&Poly::constant(1, f64::INFINITY));
     assert!(prog.add_sos("inf", bad).is_err());
+}
+
+#[test]
+fn elimination_does_not_change_the_answer() {
+    // Same program lowered with and without solving the coefficient rows for Gram entries:
+    // same optimum (1e-7, twice the solver tolerance on an O(1) value), both recovered
+    // vectors validate against the full program.
+    let p = parse_poly("(x^2 + y - 1)^2 + (x - y)^2 + 3", &xy()).unwrap();
+    let mut prog = Program::new(2);
+    let gamma = prog.new_var();
+    let target = &PolyExpr::from_poly(&p) - &PolyExpr::from_lin(2, &LinExpr::var(gamma));
+    prog.add_sos("p - gamma", target).unwrap();
+    prog.maximize(LinExpr::var(gamma));
+    prog.require_gram_margin(1e-6).unwrap();
+    let mut values = Vec::new();
+    for eliminate in [true, false] {
+        let lowered = perch_host::sos::lower_with(&prog, eliminate);
+        if eliminate {
+            assert!(lowered.kept.len() < prog.n_decision());
+            assert_eq!(
+                lowered.kept.len() + lowered.eliminated.len(),
+                prog.n_decision()
+            );
+        } else {
+            assert_eq!(lowered.kept.len(), prog.n_decision());
+        }
+        let s = SolverSettings::builder()
+            .eliminate_equalities(eliminate)
+            .build()
+            .unwrap();
+        let out = prog.solve(&s).unwrap();
+        let sol = out.certified().expect("certified with the fixed margin");
+        assert!(
+            prog.validate(sol.values(), &ValidationSettings::default())
+                .valid
+        );
+        values.push(sol.value(gamma));
+    }
+    assert!((values[0] - values[1]).abs() < 1e-7, "{values:?}");
+    assert!((values[0] - 3.0).abs() < 1e-4, "{values:?}");
 }

@@ -1,7 +1,8 @@
 //! Lowering of a [`Program`] to clarabel, and the solve. The only module that touches
 //! clarabel.
 //!
-//! Standard form: minimise q'x subject to s = b − A x ∈ K, with K (in this order):
+//! Standard form: minimise q'x subject to s = b − A x ∈ K, with K (in this order) — before
+//! the optional elimination of coefficient rows described at [`lower_with`]:
 //! - `ZeroConeT`: one row per monomial of every SOS identity p − m'Qm (coefficient matching),
 //!   of every polynomial equality, and every linear equality;
 //! - `NonnegativeConeT`: linear inequalities, and the cap of a Gram margin (t ≤ cap);
@@ -116,6 +117,9 @@ pub struct SolverSettings {
     pub verbose: bool,
     /// How solutions are checked before they count (see [`ValidationSettings`]).
     pub validation: ValidationSettings,
+    /// Solve each SOS coefficient row for one of its Gram entries before the solve (default
+    /// on): fewer variables and rows for the solver, same validation (see [`lower_with`]).
+    pub eliminate_equalities: bool,
     /// Iterative refinement of the KKT solves (default on). Off is about 30% faster on small
     /// programs; validation still decides what counts, but more solutions may be rejected.
     pub iterative_refinement: bool,
@@ -135,6 +139,7 @@ impl Default for SolverSettings {
             time_limit_s: f64::INFINITY,
             verbose: false,
             validation: ValidationSettings::default(),
+            eliminate_equalities: true,
             iterative_refinement: true,
             blas_threads: 1,
         }
@@ -185,6 +190,11 @@ impl SolverSettingsBuilder {
     /// Solver printout.
     pub fn verbose(mut self, v: bool) -> Self {
         self.s.verbose = v;
+        self
+    }
+    /// Elimination of coefficient rows before the solve.
+    pub fn eliminate_equalities(mut self, v: bool) -> Self {
+        self.s.eliminate_equalities = v;
         self
     }
     /// Iterative refinement of the KKT solves.
@@ -250,9 +260,12 @@ pub struct SolveInfo {
     pub solver_time_s: f64,
     /// Assembly + solver set-up + solve + validation, seconds.
     pub total_time_s: f64,
-    /// Number of decision variables.
+    /// Number of decision variables of the program.
     pub n_variables: usize,
-    /// Number of equality rows (coefficient matching and linear equalities).
+    /// Number of variables the solver saw (fewer after elimination).
+    pub n_solver_variables: usize,
+    /// Number of equality rows the solver saw (coefficient matching and linear equalities
+    /// left after elimination).
     pub n_equality_rows: usize,
     /// Sizes of the PSD blocks.
     pub gram_sizes: Vec<usize>,
@@ -355,7 +368,7 @@ impl SolveOutcome {
 /// The assembled standard form (exposed for tests and diagnostics).
 #[derive(Debug, Clone)]
 pub struct Lowered {
-    /// Constraint matrix A (m × n).
+    /// Constraint matrix A (m × n), over the solver's variables.
     pub a: CscMatrix<f64>,
     /// Right-hand side b.
     pub b: Vec<f64>,
@@ -365,32 +378,70 @@ pub struct Lowered {
     pub cones: Vec<SupportedConeT<f64>>,
     /// Number of zero-cone rows.
     pub n_equality_rows: usize,
+    /// Program variable of each solver variable.
+    pub kept: Vec<usize>,
+    /// Eliminated program variables v = −(rest)/c, with `rest` over program variables that
+    /// are all kept.
+    pub eliminated: Vec<(usize, LinExpr, f64)>,
+    /// Number of program decision variables.
+    pub n_program: usize,
 }
 
-/// Triplet accumulator for A, and b.
-struct Rows {
+impl Lowered {
+    /// The program's decision vector from the solver's.
+    pub fn recover(&self, solver_x: &[f64]) -> Vec<f64> {
+        let mut x = vec![0.0; self.n_program];
+        for (k, &v) in self.kept.iter().enumerate() {
+            x[v] = solver_x.get(k).copied().unwrap_or(f64::NAN);
+        }
+        for (v, rest, c) in &self.eliminated {
+            x[*v] = -rest.eval(&x) / c;
+        }
+        x
+    }
+}
+
+/// Triplet accumulator for A, and b, over solver variables.
+struct Rows<'a> {
     i: Vec<usize>,
     j: Vec<usize>,
     v: Vec<f64>,
     b: Vec<f64>,
+    /// solver index of each program variable (None: eliminated)
+    map: &'a [Option<usize>],
 }
 
-impl Rows {
+impl Rows<'_> {
+    /// Appends a row with A = sign·a, b = `b`, for the affine expression's terms a.
+    fn push_row(&mut self, e: &LinExpr, sign: f64, b: f64) {
+        let row = self.b.len();
+        for &(var, c) in e.terms() {
+            if let Some(Some(col)) = self.map.get(var.index()) {
+                self.i.push(row);
+                self.j.push(*col);
+                self.v.push(sign * c);
+            }
+        }
+        self.b.push(b);
+    }
+
     /// Appends the row for `e == 0` (A row = a, b = −c) or, with `negate`, for `e ≥ 0`
     /// (s = c + a'x ≥ 0: A row = −a, b = c).
     fn push(&mut self, e: &LinExpr, negate: bool) {
-        let row = self.b.len();
-        let sign = if negate { -1.0 } else { 1.0 };
-        for &(var, c) in e.terms() {
-            self.i.push(row);
-            self.j.push(var.index());
-            self.v.push(sign * c);
-        }
-        self.b.push(if negate {
-            e.constant_part()
+        if negate {
+            self.push_row(e, -1.0, e.constant_part());
         } else {
-            -e.constant_part()
-        });
+            self.push_row(e, 1.0, -e.constant_part());
+        }
+    }
+
+    /// Adds a·x_var to the last row.
+    fn add_to_last(&mut self, var: usize, a: f64) {
+        if let (Some(Some(col)), Some(row)) = (self.map.get(var), self.b.len().checked_sub(1)) {
+            self.i.push(row);
+            self.j.push(*col);
+            self.v.push(a);
+        }
     }
 }
 
@@ -419,18 +470,83 @@ pub(crate) fn identity_rows(prog: &Program, sos_index: usize) -> Vec<(Monomial, 
 }
 
 /// Assembles the standard form of `prog`.
-pub fn lower(prog: &Program) -> Lowered {
+///
+/// With `eliminate`, each coefficient-matching row of an SOS identity solves for one of its
+/// own Gram entries (one that occurs nowhere else), which then leaves both the variables
+/// and the zero cone: its PSD row carries the row's other terms instead. The solver sees a
+/// smaller KKT system; [`Lowered::recover`] rebuilds the full decision vector, and
+/// validation runs on that, exactly as without elimination.
+pub fn lower_with(prog: &Program, eliminate: bool) -> Lowered {
     let n = prog.n_decision();
+    let identities: Vec<Vec<(Monomial, LinExpr)>> = (0..prog.sos.len())
+        .map(|k| identity_rows(prog, k))
+        .collect();
+    // occurrences of every variable outside the PSD rows
+    let mut count = vec![0u32; n];
+    let mut note = |e: &LinExpr| {
+        for &(v, _) in e.terms() {
+            if let Some(c) = count.get_mut(v.index()) {
+                *c += 1;
+            }
+        }
+    };
+    for rows in &identities {
+        rows.iter().for_each(|(_, e)| note(e));
+    }
+    prog.poly_eqs
+        .iter()
+        .for_each(|eq| eq.difference.terms().for_each(|(_, e)| note(e)));
+    prog.lin_eqs.iter().for_each(|c| note(&c.expr));
+    prog.lin_ges.iter().for_each(|c| note(&c.expr));
+    note(&prog.objective);
+    if let Some(GramMargin::Variable { var, .. }) = prog.margin {
+        note(&LinExpr::var(var));
+    }
+    // pivots: (sos index, row index) → (variable, coefficient)
+    let mut pivot: HashMap<(usize, usize), (usize, f64)> = HashMap::new();
+    if eliminate {
+        for (k, rows) in identities.iter().enumerate() {
+            let g = &prog.grams[prog.sos[k].gram.0];
+            let own = g.first..g.first + svec::len(g.size());
+            for (r, (_, e)) in rows.iter().enumerate() {
+                let choice = e
+                    .terms()
+                    .iter()
+                    .filter(|(v, c)| own.contains(&v.index()) && count[v.index()] == 1 && *c != 0.0)
+                    .max_by(|a, b| a.1.abs().total_cmp(&b.1.abs()));
+                if let Some(&(v, c)) = choice {
+                    pivot.insert((k, r), (v.index(), c));
+                }
+            }
+        }
+    }
+    let mut map: Vec<Option<usize>> = vec![None; n];
+    let mut eliminated_rest: HashMap<usize, (LinExpr, f64)> = HashMap::new();
+    for (&(k, r), &(v, c)) in &pivot {
+        let mut rest = identities[k][r].1.clone();
+        rest.add_scaled(&LinExpr::term(DecisionVar(v), c), -1.0);
+        eliminated_rest.insert(v, (rest, c));
+    }
+    let mut kept = Vec::with_capacity(n - eliminated_rest.len());
+    for (v, slot) in map.iter_mut().enumerate() {
+        if !eliminated_rest.contains_key(&v) {
+            *slot = Some(kept.len());
+            kept.push(v);
+        }
+    }
     let mut rows = Rows {
         i: Vec::new(),
         j: Vec::new(),
         v: Vec::new(),
         b: Vec::new(),
+        map: &map,
     };
-    // Zero cone: SOS identities, polynomial equalities, linear equalities.
-    for k in 0..prog.sos.len() {
-        for (_, e) in identity_rows(prog, k) {
-            rows.push(&e, false);
+    // Zero cone: SOS identities (rows without a pivot), polynomial and linear equalities.
+    for (k, id_rows) in identities.iter().enumerate() {
+        for (r, (_, e)) in id_rows.iter().enumerate() {
+            if !pivot.contains_key(&(k, r)) {
+                rows.push(e, false);
+            }
         }
     }
     for eq in &prog.poly_eqs {
@@ -451,36 +567,40 @@ pub fn lower(prog: &Program) -> Lowered {
         rows.push(&e, true);
     }
     let n_nonneg = rows.b.len() - n_eq;
-    // PSD cones: s = svec(Q − t I) = b − A x with b = 0.
+    // PSD cones: s = svec(Q − t I) = b − A x.
+    let fixed_margin = match prog.margin {
+        Some(GramMargin::Fixed(t)) => t,
+        _ => 0.0,
+    };
     for g in &prog.grams {
         let k = g.size();
-        let base = rows.b.len();
         for j in 0..k {
             for i in 0..=j {
-                let row = base + svec::index(i, j);
-                rows.i.push(row);
-                rows.j.push(g.entry(i, j).index());
-                rows.v.push(-svec::scale(i, j));
-                if let (true, Some(GramMargin::Variable { var, .. })) = (i == j, prog.margin) {
-                    rows.i.push(row);
-                    rows.j.push(var.index());
-                    rows.v.push(1.0);
+                let var = g.entry(i, j).index();
+                let sc = svec::scale(i, j);
+                // the diagonal of a fixed margin: s_ii = Q_ii − t
+                let shift = if i == j { -fixed_margin } else { 0.0 };
+                match eliminated_rest.get(&var) {
+                    // s = sc·Q = −(sc/c)·rest = b − A x: A = (sc/c)·rest, b = −(sc/c)·rest₀
+                    Some((rest, c)) => {
+                        rows.push_row(rest, sc / c, -(sc / c) * rest.constant_part() + shift)
+                    }
+                    None => rows.push_row(&LinExpr::var(DecisionVar(var)), -sc, shift),
                 }
-            }
-        }
-        rows.b.resize(base + svec::len(k), 0.0);
-        if let Some(GramMargin::Fixed(t)) = prog.margin {
-            // s_ii = Q_ii − t = b_ii − (−1)·Q_ii
-            for i in 0..k {
-                rows.b[base + svec::index(i, i)] = -t;
+                if let (true, Some(GramMargin::Variable { var: t, .. })) = (i == j, prog.margin) {
+                    rows.add_to_last(t.index(), 1.0);
+                }
             }
         }
     }
     let m = rows.b.len();
-    let a = CscMatrix::new_from_triplets(m, n, rows.i, rows.j, rows.v);
-    let mut q = vec![0.0; n];
+    let nk = kept.len();
+    let a = CscMatrix::new_from_triplets(m, nk, rows.i, rows.j, rows.v);
+    let mut q = vec![0.0; nk];
     for &(var, c) in prog.objective.terms() {
-        q[var.index()] += c;
+        if let Some(Some(col)) = map.get(var.index()) {
+            q[*col] += c;
+        }
     }
     let mut cones = Vec::new();
     if n_eq > 0 {
@@ -494,20 +614,34 @@ pub fn lower(prog: &Program) -> Lowered {
             cones.push(PSDTriangleConeT(g.size()));
         }
     }
+    let mut eliminated: Vec<(usize, LinExpr, f64)> = eliminated_rest
+        .into_iter()
+        .map(|(v, (r, c))| (v, r, c))
+        .collect();
+    eliminated.sort_by_key(|e| e.0);
     Lowered {
         a,
         b: rows.b,
         q,
         cones,
         n_equality_rows: n_eq,
+        kept,
+        eliminated,
+        n_program: n,
     }
+}
+
+/// Assembles the standard form of `prog` without elimination (every Gram entry a solver
+/// variable, every coefficient row in the zero cone).
+pub fn lower(prog: &Program) -> Lowered {
+    lower_with(prog, false)
 }
 
 /// Lowers, solves and validates `prog`.
 pub fn solve(prog: &Program, settings: &SolverSettings) -> Result<SolveOutcome, SosError> {
     let start = Instant::now();
-    let lowered = lower(prog);
-    let n = prog.n_decision();
+    let lowered = lower_with(prog, settings.eliminate_equalities);
+    let n = lowered.kept.len();
     let clarabel_settings = DefaultSettingsBuilder::default()
         .verbose(settings.verbose)
         .tol_gap_abs(settings.tol_gap_abs)
@@ -542,13 +676,14 @@ pub fn solve(prog: &Program, settings: &SolverSettings) -> Result<SolveOutcome, 
         objective: if prog.maximize { -min_obj } else { min_obj },
         solver_time_s: sol.solve_time,
         total_time_s: 0.0,
-        n_variables: n,
+        n_variables: prog.n_decision(),
+        n_solver_variables: n,
         n_equality_rows: lowered.n_equality_rows,
         gram_sizes: prog.grams.iter().map(|g| g.size()).collect(),
     };
     let outcome = match status {
         SolverStatus::Solved => {
-            let x = sol.x.clone();
+            let x = lowered.recover(&sol.x);
             let record = validate(prog, &x, status, &settings.validation);
             info.total_time_s = start.elapsed().as_secs_f64();
             let solution = Solution {

@@ -52,7 +52,7 @@ pub mod validate;
 pub use expr::{DecisionVar, LinExpr, PolyExpr};
 pub use lower::{
     Lowered, Solution, SolveInfo, SolveOutcome, SolverSettings, SolverSettingsBuilder,
-    SolverStatus, lower,
+    SolverStatus, lower, lower_with,
 };
 pub use program::{GramBlock, GramId, GramMargin, Program, SosId, newton_basis};
 pub use sprocedure::{MultiplierDegree, SProcedure, s_procedure};
