@@ -6,7 +6,7 @@
 //!   `p is SOS` (Newton-polytope basis), `p == q`, linear constraints, objective;
 //! - [`sprocedure`]: p ≥ 0 on {g ≥ 0, h = 0} via multipliers;
 //! - [`svec`]: the single definition of clarabel's PSD-triangle vectorisation;
-//! - [`lower`]: assembly of the cones and the solve; solver outcomes as data;
+//! - [`mod@lower`]: assembly of the cones and the solve; solver outcomes as data;
 //! - [`validate`]: the f64 check that decides whether a solution is a certificate.
 //!
 //! This module must never call a certificate valid because the solver said "solved": only a

@@ -2,7 +2,7 @@
 //!
 //! A [`Program`] owns its decision variables (free scalars, coefficients of free
 //! polynomials, Gram entries), its constraints (`p is SOS`, `p == q`, linear equalities and
-//! inequalities) and a linear objective. It knows nothing of clarabel: [`crate::sos::lower`]
+//! inequalities) and a linear objective. It knows nothing of clarabel: [`mod@crate::sos::lower`]
 //! turns it into cones, [`crate::sos::validate`] checks a solution against it. Build a fresh
 //! program for every step of an alternation; programs are cheap.
 
