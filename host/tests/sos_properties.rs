@@ -89,6 +89,23 @@ proptest! {
     }
 
     #[test]
+    fn parser_never_panics(text in "[x1-3y+*^()., e0-9-]{0,40}") {
+        let names: Vec<String> = vec!["x1".into(), "x2".into(), "y".into()];
+        // Ok or a positioned error, never a panic; errors point inside or just past the text
+        if let Err(e) = parse_poly(&text, &names) {
+            prop_assert!(e.column >= 1 && e.column <= text.chars().count() + 1, "{e:?}");
+        }
+    }
+
+    #[test]
+    fn system_reader_never_panics(expr in "[x1-2+*^() .0-9-]{0,24}", eq in -3.0f64..3.0) {
+        let text = format!(
+            "{{\"variables\": [\"x1\", \"x2\"], \"dynamics\": [\"-x2\", \"{expr}\"], \"equilibrium\": [{eq}, 0]}}"
+        );
+        let _ = perch_host::roa::PolySystem::from_json(&text);
+    }
+
+    #[test]
     fn monomial_order_is_graded_lex(e1 in prop::collection::vec(0u8..5, N), e2 in prop::collection::vec(0u8..5, N)) {
         let (a, b) = (Monomial::new(&e1).unwrap(), Monomial::new(&e2).unwrap());
         let expected = a.degree().cmp(&b.degree()).then_with(|| e2.cmp(&e1));
