@@ -112,3 +112,37 @@ fn bad_input_exits_2_with_position() {
     let out = perch(&["roa", dir.path().join("missing.json").to_str().unwrap()]);
     assert_eq!(out.status.code(), Some(2));
 }
+
+#[test]
+fn example_systems_give_the_documented_levels() {
+    // host/examples/systems/README.md lists these levels; relative 1e-3 as in the known
+    // answers
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/systems");
+    let out_dir = tempfile::tempdir().unwrap();
+    for (file, expected) in [
+        ("van_der_pol.json", 2.3045),
+        ("van_der_pol_barrier.json", 2.3045),
+        ("shifted_cubic.json", 0.5),
+        ("parrilo.json", 4.0247),
+    ] {
+        let out = out_dir.path().join(format!("{file}.out.json"));
+        let run = perch(&[
+            "roa",
+            dir.join(file).to_str().unwrap(),
+            "--json",
+            out.to_str().unwrap(),
+        ]);
+        assert!(
+            run.status.success(),
+            "{file}: {}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+        let report: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+        let rho = report["rho"].as_f64().unwrap();
+        assert!(
+            (rho - expected).abs() / expected < 1e-3,
+            "{file}: rho = {rho}"
+        );
+    }
+}
