@@ -163,6 +163,10 @@ pub fn bounding_constraints(t: &Truth) -> Vec<Constraint> {
         .collect()
 }
 
+/// The region of interest stops this far short of the straight-leg limit (deg): there the
+/// forces vary like 1/sin φ and no fixed grid can vouch for a fitted barrier.
+pub const LIMIT_CLEARANCE_DEG: f64 = 0.25;
+
 /// Region of interest and normalisation from the true ROA's extent.
 pub fn region_and_scaling(t: &Truth, padding: f64) -> (Region, Scaling) {
     let (mut ql, mut qh, mut rl, mut rh) = (
@@ -181,7 +185,7 @@ pub fn region_and_scaling(t: &Truth, padding: f64) -> (Region, Scaling) {
     let limit = t.airframe.kinematic_limit_rad() / RAD_PER_DEG;
     let (pq, pr) = (padding * (qh - ql), padding * (rh - rl));
     let region = Region {
-        q_a_deg: (t.grid.q_a_deg.0, (qh + pq).min(limit - 0.02)),
+        q_a_deg: (t.grid.q_a_deg.0, (qh + pq).min(limit - LIMIT_CLEARANCE_DEG)),
         q_a_dot_deg_s: (rl - pr, rh + pr),
     };
     let scaling = Scaling {
@@ -192,13 +196,13 @@ pub fn region_and_scaling(t: &Truth, padding: f64) -> (Region, Scaling) {
 }
 
 /// The grid the validation and the areas use: the region of interest widened by half its
-/// extent in rate (a funnel reaching there fails the domain check), and pitch up to the limit.
+/// extent in rate and past the straight-leg limit in pitch. A funnel point outside the region
+/// of interest (where the barriers are vouched for) fails the domain check.
 struct ValidationGrid {
     q: Vec<f64>,
     r: Vec<f64>,
     cell: f64,
-    truth_rate: (f64, f64),
-    limit_deg: f64,
+    domain: Region,
 }
 
 impl ValidationGrid {
@@ -216,8 +220,7 @@ impl ValidationGrid {
             q: (0..n).map(|i| q0 + (i as f64 + 0.5) * dq).collect(),
             r: (0..n).map(|j| r0 + (j as f64 + 0.5) * dr).collect(),
             cell: dq * dr,
-            truth_rate: t.grid.q_a_dot_deg_s,
-            limit_deg,
+            domain: *region,
         }
     }
 }
@@ -275,10 +278,11 @@ fn validate(
                 }
                 col.checked += 1;
                 let vv = v.eval(&z);
-                let domain_ok = q >= 90.0
-                    && q < grid.limit_deg
-                    && r > grid.truth_rate.0
-                    && r < grid.truth_rate.1;
+                let d = &grid.domain;
+                let domain_ok = q >= d.q_a_deg.0
+                    && q <= d.q_a_deg.1
+                    && r >= d.q_a_dot_deg_s.0
+                    && r <= d.q_a_dot_deg_s.1;
                 let (decrease_ok, barrier_ok) = match model::vector_field(af, &x) {
                     Ok(f) => {
                         let fz = [f[0] / scaling.d[0], f[1] / scaling.d[1]];

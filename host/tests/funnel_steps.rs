@@ -1,0 +1,175 @@
+//! The funnel's building blocks: barrier conservatism and selection, and each algorithm step.
+
+use perch_host::funnel::algorithm::{self, AlgorithmSettings, PolyProblem};
+use perch_host::funnel::barrier::{self, BarrierSettings};
+use perch_host::funnel::pipeline::{bounding_constraints, region_and_scaling};
+use perch_host::poly::Poly;
+use perch_host::truth::{self, CellLabel, TruthSettings};
+use perch_shared::model::{Airframe, Constraint, Margins, RAD_PER_DEG};
+
+fn truth_of(mass_kg: f64) -> truth::Truth {
+    let af = Airframe {
+        mass_kg,
+        ..Airframe::nominal()
+    };
+    truth::compute(&af, &TruthSettings::default(), &|_, _, _| {}).unwrap()
+}
+
+/// The constraints that get no barrier (upward sliding, max force) hold at every state of
+/// the true ROA, for both airframes of the paper, so leaving them out loses nothing; the
+/// ones that bound it are exactly the paper's (tail force, spine adhesion; the nose is exact).
+#[test]
+fn constraints_left_out_hold_on_the_roa() {
+    for mass in [0.4, 0.2] {
+        let t = truth_of(mass);
+        let chosen = bounding_constraints(&t);
+        assert_eq!(
+            chosen,
+            vec![Constraint::Tail, Constraint::Adhesion],
+            "m = {mass}"
+        );
+        for c in t.cells.iter().filter(|c| c.label == CellLabel::Success) {
+            let (q, r) = t.grid.centre(c.level, c.i, c.j);
+            let m = Margins::at(&t.airframe, q * RAD_PER_DEG, r * RAD_PER_DEG).unwrap();
+            for left_out in Constraint::ALL
+                .iter()
+                .filter(|k| !chosen.contains(k) && **k != Constraint::Nose)
+            {
+                assert!(
+                    m.get(*left_out) >= 0.0,
+                    "m = {mass}: {left_out:?} violated at ({q}, {r})"
+                );
+            }
+        }
+    }
+}
+
+/// B̂ ≥ 0 implies the true margin ≥ 0 on a grid 4× finer than the fit (what the fit
+/// guarantees), and on 20 000 pseudo-random points of the region besides, which the fit
+/// never saw. Each barrier gives up less than 5 % of the truly safe area of the region.
+#[test]
+fn fitted_barriers_are_conservative() {
+    let t = truth_of(0.4);
+    let (region, scaling) = region_and_scaling(&t, 0.15);
+    let settings = BarrierSettings::default();
+    let mut seed: u64 = 12345;
+    let mut next = move || {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (seed >> 11) as f64 / (1u64 << 53) as f64
+    };
+    for c in [Constraint::Tail, Constraint::Adhesion] {
+        let b = barrier::fit_barrier(&t.airframe, c, &scaling, &region, &settings).unwrap();
+        let report = b.report.clone().unwrap();
+        assert!(
+            report.verify_points >= 16 * report.fit_samples - 1000,
+            "{report:?}"
+        );
+        assert!(
+            report.lost_area_deg2_per_s < 0.05 * report.safe_area_deg2_per_s,
+            "{c:?}: {report:?}"
+        );
+        for _ in 0..20_000 {
+            let q = region.q_a_deg.0 + next() * (region.q_a_deg.1 - region.q_a_deg.0);
+            let r =
+                region.q_a_dot_deg_s.0 + next() * (region.q_a_dot_deg_s.1 - region.q_a_dot_deg_s.0);
+            let x = [q * RAD_PER_DEG, r * RAD_PER_DEG];
+            let Ok(m) = Margins::at(&t.airframe, x[0], x[1]) else {
+                continue;
+            };
+            if b.poly.eval(&scaling.to_z(&x)) >= 0.0 {
+                assert!(
+                    m.get(c) >= 0.0,
+                    "{c:?}: B̂ ≥ 0 but margin {} at ({q}, {r})",
+                    m.get(c)
+                );
+            }
+        }
+    }
+}
+
+/// The exact nose barrier is zero exactly at 90°.
+#[test]
+fn nose_barrier_is_exact() {
+    let t = truth_of(0.4);
+    let (_, scaling) = region_and_scaling(&t, 0.15);
+    let b = barrier::nose_barrier(&scaling);
+    let z = scaling.to_z(&[90.0 * RAD_PER_DEG, 0.3]);
+    assert!(b.poly.eval(&z).abs() < 1e-12);
+    assert!(b.exact);
+}
+
+fn van_der_pol() -> [Poly; 2] {
+    // Time-reversed Van der Pol: ẋ1 = −x2, ẋ2 = x1 + (x1² − 1) x2.
+    let x1 = Poly::var(2, 0);
+    let x2 = Poly::var(2, 1);
+    let f2 = &(&x1 + &(&(&x1 * &x1) * &x2)) - &x2;
+    [-x2.clone(), f2]
+}
+
+/// Algorithm 1 alone, then Algorithm 2 on the time-reversed Van der Pol oscillator with a
+/// barrier x1 ≥ −1.5: every step validates, the quartic's region contains the quadratic's
+/// and is larger, and every iterate stays inside the barrier's safe side where it must.
+#[test]
+fn algorithm_steps_validate_and_grow_the_region() {
+    let barrier = &Poly::var(2, 0) + &Poly::constant(2, 1.5);
+    let problem = PolyProblem {
+        dynamics: van_der_pol(),
+        barriers: vec![barrier],
+    };
+    let settings = AlgorithmSettings {
+        max_iterations: 6,
+        ..AlgorithmSettings::default()
+    };
+    let r = algorithm::run(&problem, &settings).unwrap();
+    assert!(
+        r.steps.iter().all(|s| s.valid && s.status == "Solved"),
+        "{:#?}",
+        r.steps
+    );
+    assert!(r.steps[0].step.starts_with("algorithm 1"));
+    assert!(r.iterates.len() >= 2);
+    let area = |v: &Poly| {
+        let n = 200;
+        let mut k = 0;
+        for i in 0..n {
+            for j in 0..n {
+                let z = [
+                    -3.0 + 6.0 * (i as f64 + 0.5) / n as f64,
+                    -3.0 + 6.0 * (j as f64 + 0.5) / n as f64,
+                ];
+                if v.eval(&z) <= 1.0 && z[0] >= -1.5 {
+                    k += 1;
+                }
+            }
+        }
+        k
+    };
+    let first = area(&r.iterates[0].v);
+    let last = area(&r.iterates.last().unwrap().v);
+    assert!(last > first, "quartic {last} vs quadratic {first}");
+    // The quadratic of Algorithm 1 never crosses the barrier.
+    for i in 0..=200 {
+        let z = [-1.5, -3.0 + 6.0 * i as f64 / 200.0];
+        assert!(r.iterates[0].v.eval(&z) > 1.0);
+    }
+}
+
+/// An unstable equilibrium stops Algorithm 1 with an error that names the step.
+#[test]
+fn failed_step_is_named() {
+    let x1 = Poly::var(2, 0);
+    let x2 = Poly::var(2, 1);
+    let problem = PolyProblem {
+        dynamics: [x2.clone(), &x1 + &x2],
+        barriers: vec![],
+    };
+    let err = algorithm::run(&problem, &AlgorithmSettings::default())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("algorithm 1") || err.to_lowercase().contains("stable"),
+        "{err}"
+    );
+}

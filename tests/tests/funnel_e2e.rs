@@ -1,0 +1,89 @@
+//! End to end: a funnel generated for each airframe of the paper, judged against the truth
+//! by fresh true simulations, and carried through both encodings to the firmware's membership
+//! code.
+
+use perch_host::funnel::pipeline::{self, FunnelSettings};
+use perch_shared::funnel::{Funnel, MAX_ENCODED_LEN};
+use perch_shared::model::{Airframe, RAD_PER_DEG};
+use perch_shared::sim::{self, SimSettings};
+
+fn generate(mass_kg: f64) -> pipeline::FunnelOutcome {
+    let af = Airframe {
+        mass_kg,
+        ..Airframe::nominal()
+    };
+    pipeline::generate(&af, &FunnelSettings::default(), &|_, _, _| {}).expect("funnel")
+}
+
+/// Every state of a dense grid inside the funnel perches under the true dynamics: the
+/// soundness the aircraft relies on, checked by simulations the pipeline did not run.
+fn assert_sound(o: &pipeline::FunnelOutcome) {
+    let af = &o.truth.airframe;
+    let eq = &o.truth.equilibrium;
+    let (q, r) = (o.region.q_a_deg, o.region.q_a_dot_deg_s);
+    let n = 90;
+    let mut inside = 0;
+    for i in 0..n {
+        for j in 0..n {
+            // Offset by a third of a cell from the pipeline's own grids.
+            let qd = q.0 + (q.1 - q.0) * (i as f64 + 0.33) / n as f64;
+            let rd = r.0 + (r.1 - r.0) * (j as f64 + 0.33) / n as f64;
+            let x = [qd * RAD_PER_DEG, rd * RAD_PER_DEG];
+            if !o.funnel.inside(x) {
+                continue;
+            }
+            inside += 1;
+            let out = sim::simulate(af, eq, x, &SimSettings::default(), |_, _| {});
+            assert!(
+                out.is_perched(),
+                "m = {}: ({qd:.3}, {rd:.2}) is inside the funnel but {out:?}",
+                af.mass_kg
+            );
+        }
+    }
+    assert!(inside > 500, "only {inside} grid states inside");
+}
+
+#[test]
+fn funnels_are_sound_cover_the_roa_and_keep_the_paper_ordering() {
+    let heavy = generate(0.4);
+    let light = generate(0.2);
+    for o in [&heavy, &light] {
+        assert_eq!(o.validation.unsound_cells, 0);
+        assert_sound(o);
+    }
+    let coverage = |o: &pipeline::FunnelOutcome| o.funnel.data().summary.coverage.unwrap();
+    // The paper certifies 78 % of the nominal ROA; we must do at least as well there.
+    assert!(
+        coverage(&heavy) >= 0.78,
+        "nominal coverage {}",
+        coverage(&heavy)
+    );
+    // The lighter airframe has the larger funnel (the paper's design conclusion).
+    let area = |o: &pipeline::FunnelOutcome| o.funnel.data().summary.certified_area_deg2_s;
+    assert!(
+        area(&light) > area(&heavy),
+        "{} vs {}",
+        area(&light),
+        area(&heavy)
+    );
+
+    // JSON and binary round-trip bit-exactly and evaluate identically.
+    let json = serde_json::to_string(&heavy.funnel).unwrap();
+    let from_json: Funnel = serde_json::from_str(&json).unwrap();
+    let mut buf = vec![0u8; MAX_ENCODED_LEN];
+    let n = heavy.funnel.encode(&mut buf).unwrap();
+    let from_bin = Funnel::decode(&buf[..n]).unwrap();
+    assert_eq!(from_json, heavy.funnel);
+    assert_eq!(from_bin, heavy.funnel);
+    assert_eq!(serde_json::to_string(&from_bin).unwrap(), json);
+    for k in 0..1000 {
+        let x = [
+            (90.0 + 0.015 * k as f64) * RAD_PER_DEG,
+            (-100.0 + 0.15 * k as f64) * RAD_PER_DEG,
+        ];
+        let (a, b) = (from_json.evaluate(x), from_bin.evaluate(x));
+        assert_eq!(a.v.to_bits(), b.v.to_bits());
+        assert_eq!(a.inside(), b.inside());
+    }
+}
