@@ -35,7 +35,12 @@ fn setup() -> (Vec<u8>, Vec<TelemetryFrame>, perch_shared::funnel::Funnel) {
     let engine = FirmwareEngine::new(sitl_firmware_config(), &artifact).expect("engine");
     let mut direct = DirectLink { core: SupervisorCore::new(engine) };
     let mut tap = Tap(&mut direct, Vec::new());
-    let plan = FlightPlan::new(0, TouchdownState { q_a_deg: 95.4, q_a_dot_deg_s: -20.0 }, ApproachConfig::default(), 1);
+    let spec = TestFunnelSpec::default();
+    let centre = TouchdownState {
+        q_a_deg: truth.equilibrium().q_a_rad.to_degrees() + spec.centre_offset_deg,
+        q_a_dot_deg_s: spec.centre_rate_deg_s,
+    };
+    let plan = FlightPlan::new(0, centre, ApproachConfig::default(), 1);
     fly(&plan, TelemetryConfig::default(), Faults::default(), 2, &truth, &mut tap).expect("flight");
     let frames = tap.1;
     (artifact, frames, funnel)

@@ -105,17 +105,20 @@ pub fn save(path: &Path, funnel: &Funnel) -> Result<(), FunnelIoError> {
 /// Model identifier of the test funnel.
 pub const TEST_FUNNEL_MODEL_ID: &str = "sitl-test-uncertified";
 
-/// Shape and safety margins of the test funnel. Defaults are documented per field.
+/// Shape and safety margins of the test funnel. Defaults are documented per field; the shape
+/// defaults were chosen by a search over centre, radii and ρ (4 × 4 × 4 × 4 candidates) for the
+/// largest share of truly safe states whose firmware prediction box (±1.6°, ±11°/s) fits
+/// inside, against the nominal airframe's truth: about 54 % of the true region is inside.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct TestFunnelSpec {
-    /// Centre offset from the perched equilibrium angle (deg). Default +2.
+    /// Centre offset from the perched equilibrium angle (deg). Default +3.
     pub centre_offset_deg: f64,
-    /// Centre rate (deg/s). Default −25: the true region reaches much further into negative
+    /// Centre rate (deg/s). Default −35: the true region reaches much further into negative
     /// rates (the nose barrier only bites while q̇_A ≤ 0) than into positive ones.
     pub centre_rate_deg_s: f64,
     /// Initial half-axis scale in q_A (deg). Default 6.
     pub radius_deg: f64,
-    /// Initial half-axis scale in q̇_A (deg/s). Default 45.
+    /// Initial half-axis scale in q̇_A (deg/s). Default 70.
     pub radius_deg_s: f64,
     /// Correlation ρ of the ellipse in normalised coordinates (|ρ| < 1). Default 0.5: the
     /// true region is slanted (higher pitch needs lower rate).
@@ -137,10 +140,10 @@ pub struct TestFunnelSpec {
 impl Default for TestFunnelSpec {
     fn default() -> Self {
         Self {
-            centre_offset_deg: 2.0,
-            centre_rate_deg_s: -25.0,
+            centre_offset_deg: 3.0,
+            centre_rate_deg_s: -35.0,
             radius_deg: 6.0,
-            radius_deg_s: 45.0,
+            radius_deg_s: 70.0,
             rho: 0.5,
             margin_deg: 0.5,
             margin_deg_s: 5.0,

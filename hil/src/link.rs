@@ -196,7 +196,7 @@ mod tests {
     fn fly_one(q: f64, qd: f64, config: perch_firmware::SupervisorConfig) -> crate::aircraft::FlightReport {
         let af = Airframe::nominal();
         let truth = SharedSimTruth::new(af).unwrap();
-        let funnel = test_funnel_at_scale(&af, truth.equilibrium().q_a_rad, &TestFunnelSpec::default(), 0.5).unwrap();
+        let funnel = test_funnel_at_scale(&af, truth.equilibrium().q_a_rad, &TestFunnelSpec::default(), 0.6).unwrap();
         let engine = FirmwareEngine::new(config, &encode_binary(&funnel).unwrap()).unwrap();
         let mut link = DirectLink { core: SupervisorCore::new(engine) };
         let plan = FlightPlan::new(0, TouchdownState { q_a_deg: q, q_a_dot_deg_s: qd }, ApproachConfig::default(), 5);
@@ -206,7 +206,10 @@ mod tests {
     #[test]
     fn firmware_in_the_loop_says_go_at_the_centre_and_no_go_far_outside() {
         let cfg = crate::supervisor::sitl_firmware_config();
-        let centre = fly_one(95.4, -25.0, cfg);
+        // the test funnel's centre
+        let spec = TestFunnelSpec::default();
+        let eq_deg = SharedSimTruth::new(Airframe::nominal()).unwrap().equilibrium().q_a_rad.to_degrees();
+        let centre = fly_one(eq_deg + spec.centre_offset_deg, spec.centre_rate_deg_s, cfg);
         assert!(centre.outcome.perched, "{:?}", centre.outcome);
         assert_eq!((centre.verdict, centre.decided_by), (Verdict::Go, DecisionEvent::ContactVerdict), "{}", centre.reason);
         let judged = centre.judged.unwrap();

@@ -151,6 +151,18 @@ fn funnel() -> &'static Path {
     .1
 }
 
+/// The centre of the test funnel (deg, deg/s): a state it surely contains.
+fn centre() -> (f64, f64) {
+    let spec = perch_hil::funnel_io::TestFunnelSpec::default();
+    let truth = perch_hil::aircraft::SharedSimTruth::new(perch_shared::model::Airframe::nominal()).expect("equilibrium");
+    (truth.equilibrium().q_a_rad.to_degrees() + spec.centre_offset_deg, spec.centre_rate_deg_s)
+}
+
+fn centre_arg() -> String {
+    let (q, qd) = centre();
+    format!("{q},{qd}")
+}
+
 fn read_json(path: &Path) -> Value {
     serde_json::from_slice(&std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display())))
         .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
@@ -331,7 +343,8 @@ fn a_foreign_pymavlink_style_tlog_replays_and_bad_records_are_reported_not_fatal
     let dir = tempfile::tempdir().unwrap();
     // Flight 0 at the funnel's centre region, flight 1 far outside, 10 s apart.
     let mut bytes = Vec::new();
-    foreign::flight(&mut bytes, foreign::T0_US, 95.4, -20.0);
+    let (cq, cqd) = centre();
+    foreign::flight(&mut bytes, foreign::T0_US, cq, cqd);
     let first_len = bytes.len();
     foreign::flight(&mut bytes, foreign::T0_US + 10_000_000, 110.0, -70.0);
     let clean = dir.path().join("foreign.tlog");
@@ -353,7 +366,7 @@ fn a_foreign_pymavlink_style_tlog_replays_and_bad_records_are_reported_not_fatal
         .collect();
     assert_eq!(verdicts, vec![(0, "contact-verdict", "GO"), (1, "contact-verdict", "NO-GO")], "{d:?}");
     let q = d[0]["q_a_deg"].as_f64().unwrap();
-    assert!((q - 95.4).abs() < 0.2, "judged q_A {q}");
+    assert!((q - cq).abs() < 0.2, "judged q_A {q}, flown {cq}");
 
     // The same log with garbage between the flights and a truncated last record: the good
     // records still replay to the same decisions, and both problems are named.
@@ -409,7 +422,8 @@ fn killed_aircraft_is_no_go_stale_and_restarts_are_served() {
     let mut seen = Vec::new();
 
     // A real-time approach (contact at 2 s), killed 0.5 s in: mid-approach.
-    let aircraft = Proc::spawn("aircraft", &["aircraft", "--command", "95.4,-20", "--speed", "1"], &prefix);
+    let c = centre_arg();
+    let aircraft = Proc::spawn("aircraft", &["aircraft", "--command", &c, "--speed", "1"], &prefix);
     let first = wait_for(&sub, Duration::from_secs(20), |r| r.source() == DecisionSource::Frame, &mut seen);
     assert!(first.is_some(), "the supervisor never answered the aircraft");
     std::thread::sleep(Duration::from_millis(500));
@@ -429,7 +443,7 @@ fn killed_aircraft_is_no_go_stale_and_restarts_are_served() {
     // A restarted aircraft is served.
     let decisions = dir.path().join("restart.jsonl");
     run_ok(
-        &["aircraft", "--command", "95.4,-20", "--flight-offset", "1", "--decisions", s(&decisions)],
+        &["aircraft", "--command", &c, "--flight-offset", "1", "--decisions", s(&decisions)],
         &prefix,
         Duration::from_secs(120),
     );
@@ -446,7 +460,7 @@ fn killed_aircraft_is_no_go_stale_and_restarts_are_served() {
     let supervisor2 = Proc::spawn("supervisor", &["supervisor", "--funnel", s(funnel()), "--stats", s(&stats)], &prefix);
     let decisions2 = dir.path().join("after-crash.jsonl");
     run_ok(
-        &["aircraft", "--command", "95.4,-20", "--flight-offset", "2", "--decisions", s(&decisions2)],
+        &["aircraft", "--command", &c, "--flight-offset", "2", "--decisions", s(&decisions2)],
         &prefix,
         Duration::from_secs(120),
     );
