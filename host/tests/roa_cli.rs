@@ -111,6 +111,15 @@ fn bad_input_exits_2_with_position() {
     }
     let out = perch(&["roa", dir.path().join("missing.json").to_str().unwrap()]);
     assert_eq!(out.status.code(), Some(2));
+    // well-formed but beyond the engine: refused before any allocation, exit 1
+    let path = write(
+        dir.path(),
+        "too_large.json",
+        r#"{"variables": ["a","b","c","d","e","f","g","h"], "dynamics": ["-a", "-b", "-c", "-d", "-e", "-f", "-g", "-h"], "equilibrium": [0,0,0,0,0,0,0,0], "barriers": ["1 - a^12"]}"#,
+    );
+    let out = perch(&["roa", &path]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("program too large"));
 }
 
 #[test]

@@ -68,7 +68,7 @@ pub struct LevelOptions {
     /// normalised program, where coefficients are O(1) and residuals about 1e-13; 0 skips
     /// the attempt).
     pub gram_margin: f64,
-    /// Largest Gram basis the decrease condition may need (default 120: a 120×120 block
+    /// Largest Gram basis a condition may need (default 120: a 120×120 block
     /// already takes clarabel about a minute; the Van der Pol program needs 14).
     pub max_gram_size: usize,
     /// Largest number of bisection probes when the optimisation is inconclusive (default 30).
@@ -499,16 +499,27 @@ fn build_program(
     }
     let d = (lambda_deg + deg_vdot).saturating_sub(deg_v) / 2;
     // refuse programs this engine cannot solve in reasonable time or memory, before building
-    let half = (2 * d + deg_v).max(lambda_deg + deg_vdot) / 2;
-    let basis_bound = (0..=half)
-        .map(|k| Monomial::count_of_degree(n, k))
-        .sum::<usize>();
-    if basis_bound > opts.max_gram_size {
-        return Err(RoaError::TooLarge(format!(
-            "the decrease condition needs a Gram basis of up to {basis_bound} monomials \
-             (degree {half} in {n} variables), above the limit of {}",
-            opts.max_gram_size
-        )));
+    let check_size = |what: &str, degree: u32| -> Result<(), RoaError> {
+        let half = degree / 2;
+        let bound = (0..=half)
+            .map(|k| Monomial::count_of_degree(n, k))
+            .sum::<usize>();
+        if bound > opts.max_gram_size {
+            return Err(RoaError::TooLarge(format!(
+                "the {what} needs a Gram basis of up to {bound} monomials (degree {half} in \
+                 {n} variables), above the limit of {}",
+                opts.max_gram_size
+            )));
+        }
+        Ok(())
+    };
+    check_size(
+        "decrease condition",
+        (2 * d + deg_v).max(lambda_deg + deg_vdot),
+    )?;
+    for b in &norm.barriers {
+        let e = b.degree().saturating_sub(deg_v).div_ceil(2) + opts.barrier_extra_degree;
+        check_size("barrier condition", (deg_v + 2 * e).max(b.degree()))?;
     }
     let ww: Poly = (0..n)
         .map(|i| Poly::var(n, i).pow(2))
