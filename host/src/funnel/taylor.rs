@@ -189,10 +189,10 @@ pub fn polynomial_dynamics(
         if n > 0 {
             z2_dot.add_term(mono(n, 0), t.a[n as usize] * scale);
         }
-        if n + 1 <= order {
+        if n < order {
             z2_dot.add_term(mono(n, 1), t.b[n as usize] * scale * d2);
         }
-        if n + 2 <= order {
+        if n + 1 < order {
             z2_dot.add_term(mono(n, 2), t.c[n as usize] * scale * d2 * d2);
         }
     }

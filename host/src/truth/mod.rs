@@ -287,7 +287,7 @@ fn evaluate(
         .map(|&(level, i, j)| {
             let label = simulate_cell(af, eq, s, grid.centre(level, i, j));
             let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-            if n % 256 == 0 || n == total {
+            if n.is_multiple_of(256) || n == total {
                 progress(n, total, level);
             }
             Cell { level, i, j, label }
@@ -495,7 +495,9 @@ fn on_boundary(p: &Painted, c: &Cell, level: u32) -> bool {
 fn boundary_stretches(p: &Painted, grid: &GridSpec) -> Vec<BoundaryStretch> {
     use std::collections::BTreeMap;
     let (dq, dr) = grid.finest_cell;
-    let mut by: BTreeMap<&'static str, (usize, (f64, f64), (f64, f64))> = BTreeMap::new();
+    // Per constraint: edges, pitch extent, rate extent.
+    type Stretch = (usize, (f64, f64), (f64, f64));
+    let mut by: BTreeMap<&'static str, Stretch> = BTreeMap::new();
     let mut total = 0usize;
     for i in 0..p.n as i64 {
         for j in 0..p.n as i64 {
