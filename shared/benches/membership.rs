@@ -29,7 +29,10 @@ unsafe extern "C" {
 const CLOCK_THREAD_CPUTIME_ID: i32 = 3;
 
 fn thread_cpu_ns() -> u64 {
-    let mut ts = Timespec { tv_sec: 0, tv_nsec: 0 };
+    let mut ts = Timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
     // SAFETY: `ts` is a valid, writable timespec; the clock id is a Linux constant.
     let rc = unsafe { clock_gettime(CLOCK_THREAD_CPUTIME_ID, &mut ts) };
     assert_eq!(rc, 0, "clock_gettime(CLOCK_THREAD_CPUTIME_ID) failed");
@@ -44,7 +47,12 @@ impl ValueFormatter for NsFormatter {
     fn scale_values(&self, _typical: f64, _values: &mut [f64]) -> &'static str {
         "ns (cpu)"
     }
-    fn scale_throughputs(&self, _typical: f64, _t: &Throughput, _values: &mut [f64]) -> &'static str {
+    fn scale_throughputs(
+        &self,
+        _typical: f64,
+        _t: &Throughput,
+        _values: &mut [f64],
+    ) -> &'static str {
         "ns (cpu)"
     }
     fn scale_for_machines(&self, _values: &mut [f64]) -> &'static str {
@@ -84,7 +92,12 @@ fn quartic_funnel() -> Funnel {
             .iter()
             .take(n_monomials(4))
             .enumerate()
-            .map(|(k, [i, j])| ([u32::from(*i), u32::from(*j)], if k == 0 { c0 } else { s / (k as f64 + 1.0) }));
+            .map(|(k, [i, j])| {
+                (
+                    [u32::from(*i), u32::from(*j)],
+                    if k == 0 { c0 } else { s / (k as f64 + 1.0) },
+                )
+            });
         Poly2::from_terms(terms).expect("quartic")
     };
     data.v = quartic(0.0, 0.05);
@@ -101,19 +114,28 @@ fn bench<M: Measurement + 'static>(c: &mut Criterion<M>, tag: &str) {
     let ex = example::ellipse_with_nose_barrier().expect("example funnel");
     let q = quartic_funnel();
     let x = [95.0 * RAD_PER_DEG, 10.0 * RAD_PER_DEG];
-    assert!(ex.inside(x) && q.inside(x), "the benchmark state must be inside (worst case: no early exit)");
+    assert!(
+        ex.inside(x) && q.inside(x),
+        "the benchmark state must be inside (worst case: no early exit)"
+    );
     let r = [0.5 * RAD_PER_DEG, 2.0 * RAD_PER_DEG];
-    c.bench_function(&format!("{tag}/inside/example (quadratic V, 2 barriers)"), |b| {
-        b.iter(|| black_box(&ex).inside(black_box(x)))
-    });
-    c.bench_function(&format!("{tag}/inside/quartic (quartic V, 6 quartic barriers)"), |b| {
-        b.iter(|| black_box(&q).inside(black_box(x)))
-    });
+    c.bench_function(
+        &format!("{tag}/inside/example (quadratic V, 2 barriers)"),
+        |b| b.iter(|| black_box(&ex).inside(black_box(x))),
+    );
+    c.bench_function(
+        &format!("{tag}/inside/quartic (quartic V, 6 quartic barriers)"),
+        |b| b.iter(|| black_box(&q).inside(black_box(x))),
+    );
     c.bench_function(&format!("{tag}/evaluate/quartic (V + all margins)"), |b| {
         b.iter(|| black_box(&q).evaluate(black_box(x)))
     });
-    c.bench_function(&format!("{tag}/inside_box/example"), |b| b.iter(|| black_box(&ex).inside_box(black_box(x), black_box(r))));
-    c.bench_function(&format!("{tag}/inside_box/quartic"), |b| b.iter(|| black_box(&q).inside_box(black_box(x), black_box(r))));
+    c.bench_function(&format!("{tag}/inside_box/example"), |b| {
+        b.iter(|| black_box(&ex).inside_box(black_box(x), black_box(r)))
+    });
+    c.bench_function(&format!("{tag}/inside_box/quartic"), |b| {
+        b.iter(|| black_box(&q).inside_box(black_box(x), black_box(r)))
+    });
 }
 
 fn wall(c: &mut Criterion) {

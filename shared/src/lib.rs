@@ -12,7 +12,7 @@ pub mod poly;
 pub mod scalar;
 pub mod sim;
 
-pub use scalar::Scalar;
 pub use funnel::{Funnel, FunnelError};
 pub use interval::Interval;
 pub use poly::Poly2;
+pub use scalar::Scalar;

@@ -115,9 +115,16 @@ impl fmt::Display for PolyError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Self::DegreeTooHigh { degree } => {
-                write!(f, "polynomial term of degree {degree} exceeds the maximum degree {MAX_DEGREE}")
+                write!(
+                    f,
+                    "polynomial term of degree {degree} exceeds the maximum degree {MAX_DEGREE}"
+                )
             }
-            Self::WrongTermCount { degree, expected, found } => write!(
+            Self::WrongTermCount {
+                degree,
+                expected,
+                found,
+            } => write!(
                 f,
                 "polynomial of degree {degree} needs {expected} coefficients in grlex order, found {found}"
             ),
@@ -125,7 +132,11 @@ impl fmt::Display for PolyError {
                 write!(f, "polynomial coefficient {index} is not finite")
             }
             Self::DuplicateTerm { exponents } => {
-                write!(f, "monomial x^{} y^{} given twice", exponents[0], exponents[1])
+                write!(
+                    f,
+                    "monomial x^{} y^{} given twice",
+                    exponents[0], exponents[1]
+                )
             }
         }
     }
@@ -148,28 +159,46 @@ impl Poly2 {
     /// The zero polynomial stored at `degree` (all coefficients 0).
     pub fn zero(degree: u8) -> Result<Self, PolyError> {
         if degree > MAX_DEGREE {
-            return Err(PolyError::DegreeTooHigh { degree: u32::from(degree) });
+            return Err(PolyError::DegreeTooHigh {
+                degree: u32::from(degree),
+            });
         }
         let mut coefficients = Vec::new();
         for _ in 0..n_monomials(degree) {
             // Cannot overflow: n_monomials(degree) ≤ MAX_TERMS.
             let _ = coefficients.push(0.0);
         }
-        Ok(Self { degree, coefficients })
+        Ok(Self {
+            degree,
+            coefficients,
+        })
     }
 
     /// From the dense coefficient list of a polynomial of `degree`, in grlex order.
     pub fn from_coefficients(degree: u8, coefficients: &[f64]) -> Result<Self, PolyError> {
         if degree > MAX_DEGREE {
-            return Err(PolyError::DegreeTooHigh { degree: u32::from(degree) });
+            return Err(PolyError::DegreeTooHigh {
+                degree: u32::from(degree),
+            });
         }
         let expected = n_monomials(degree);
         if coefficients.len() != expected {
-            return Err(PolyError::WrongTermCount { degree, expected, found: coefficients.len() });
+            return Err(PolyError::WrongTermCount {
+                degree,
+                expected,
+                found: coefficients.len(),
+            });
         }
         let coefficients =
-            Vec::from_slice(coefficients).map_err(|_| PolyError::WrongTermCount { degree, expected, found: coefficients.len() })?;
-        let p = Self { degree, coefficients };
+            Vec::from_slice(coefficients).map_err(|_| PolyError::WrongTermCount {
+                degree,
+                expected,
+                found: coefficients.len(),
+            })?;
+        let p = Self {
+            degree,
+            coefficients,
+        };
         p.check()?;
         Ok(p)
     }
@@ -201,7 +230,9 @@ impl Poly2 {
             match (seen.get_mut(k), dense.get_mut(k)) {
                 (Some(s), Some(slot)) => {
                     if *s {
-                        return Err(PolyError::DuplicateTerm { exponents: [i8_, j8_] });
+                        return Err(PolyError::DuplicateTerm {
+                            exponents: [i8_, j8_],
+                        });
                     }
                     *s = true;
                     *slot = c;
@@ -220,7 +251,9 @@ impl Poly2 {
     /// this on every deserialised polynomial.
     pub fn check(&self) -> Result<(), PolyError> {
         if self.degree > MAX_DEGREE {
-            return Err(PolyError::DegreeTooHigh { degree: u32::from(self.degree) });
+            return Err(PolyError::DegreeTooHigh {
+                degree: u32::from(self.degree),
+            });
         }
         let expected = n_monomials(self.degree);
         if self.coefficients.len() != expected {
@@ -248,12 +281,17 @@ impl Poly2 {
 
     /// The coefficient of `x^i y^j` (0 for monomials beyond the stored degree).
     pub fn coefficient(&self, i: u8, j: u8) -> f64 {
-        monomial_index(i, j).and_then(|k| self.coefficients.get(k).copied()).unwrap_or(0.0)
+        monomial_index(i, j)
+            .and_then(|k| self.coefficients.get(k).copied())
+            .unwrap_or(0.0)
     }
 
     /// Every stored term as `([i, j], c)`, zero coefficients included, in grlex order.
     pub fn terms(&self) -> impl Iterator<Item = ([u8; 2], f64)> + '_ {
-        EXPONENTS.iter().copied().zip(self.coefficients.iter().copied())
+        EXPONENTS
+            .iter()
+            .copied()
+            .zip(self.coefficients.iter().copied())
     }
 
     /// `p(x, y)`.
@@ -368,11 +406,18 @@ impl Monomials {
     /// multiplication per monomial).
     #[inline]
     pub fn new(x: f64, y: f64, degree: u8) -> Self {
-        let degree = if degree > MAX_DEGREE { MAX_DEGREE } else { degree };
+        let degree = if degree > MAX_DEGREE {
+            MAX_DEGREE
+        } else {
+            degree
+        };
         let mut values = [0.0f64; MAX_TERMS];
         values[0] = 1.0;
         build_rows(&mut values, degree, |p| p * x, |p| p * y);
-        Self { values, len: n_monomials(degree) }
+        Self {
+            values,
+            len: n_monomials(degree),
+        }
     }
 
     /// The monomial values, grlex order.
@@ -384,7 +429,12 @@ impl Monomials {
 /// Fill grlex rows 1..=degree of `values` from row 0: row d = (row d−1)·x, then
 /// (last of row d−1)·y. Never indexes out of bounds (all access through `split_at_mut`/`zip`).
 #[inline(always)]
-fn build_rows<T: Copy>(values: &mut [T; MAX_TERMS], degree: u8, times_x: impl Fn(T) -> T, times_y: impl Fn(T) -> T) {
+fn build_rows<T: Copy>(
+    values: &mut [T; MAX_TERMS],
+    degree: u8,
+    times_x: impl Fn(T) -> T,
+    times_y: impl Fn(T) -> T,
+) {
     let mut prev_start = 0usize;
     for d in 1..=usize::from(degree) {
         let start = prev_start + d;
@@ -413,17 +463,29 @@ impl IntervalMonomials {
     /// powers are non-negative by construction ([`Interval::powi`]). Pure powers `x^d`, `y^d`
     /// use the tight [`Interval::powi`]; mixed ones are products of those.
     pub fn new(x: Interval, y: Interval, degree: u8) -> Self {
-        let degree = if degree > MAX_DEGREE { MAX_DEGREE } else { degree };
+        let degree = if degree > MAX_DEGREE {
+            MAX_DEGREE
+        } else {
+            degree
+        };
         let mut xp = [Interval::point(1.0); MAX_DEGREE as usize + 1];
         let mut yp = [Interval::point(1.0); MAX_DEGREE as usize + 1];
-        for (k, (a, b)) in xp.iter_mut().zip(yp.iter_mut()).enumerate().skip(1).take(usize::from(degree)) {
+        for (k, (a, b)) in xp
+            .iter_mut()
+            .zip(yp.iter_mut())
+            .enumerate()
+            .skip(1)
+            .take(usize::from(degree))
+        {
             *a = x.powi(k as u32);
             *b = y.powi(k as u32);
         }
         let mut values = [Interval::ENTIRE; MAX_TERMS];
         let len = n_monomials(degree);
         for (v, [i, j]) in values.iter_mut().zip(EXPONENTS.iter()).take(len) {
-            let (Some(a), Some(b)) = (xp.get(usize::from(*i)), yp.get(usize::from(*j))) else { continue };
+            let (Some(a), Some(b)) = (xp.get(usize::from(*i)), yp.get(usize::from(*j))) else {
+                continue;
+            };
             *v = if *j == 0 {
                 *a
             } else if *i == 0 {
@@ -444,8 +506,18 @@ mod tests {
 
     #[test]
     fn grlex_order_is_the_documented_one() {
-        let first: [[u8; 2]; 10] =
-            [[0, 0], [1, 0], [0, 1], [2, 0], [1, 1], [0, 2], [3, 0], [2, 1], [1, 2], [0, 3]];
+        let first: [[u8; 2]; 10] = [
+            [0, 0],
+            [1, 0],
+            [0, 1],
+            [2, 0],
+            [1, 1],
+            [0, 2],
+            [3, 0],
+            [2, 1],
+            [1, 2],
+            [0, 3],
+        ];
         assert_eq!(&EXPONENTS[..10], &first);
         assert_eq!(EXPONENTS[44], [0, 8]);
         assert_eq!(EXPONENTS[36], [8, 0]);
@@ -459,8 +531,14 @@ mod tests {
     #[test]
     fn from_terms_places_coefficients_and_evaluates() {
         // p = 1 + 2x - 3y + 0.5 x^2 y + y^4
-        let p = Poly2::from_terms([([0, 0], 1.0), ([1, 0], 2.0), ([0, 1], -3.0), ([2, 1], 0.5), ([0, 4], 1.0)])
-            .unwrap();
+        let p = Poly2::from_terms([
+            ([0, 0], 1.0),
+            ([1, 0], 2.0),
+            ([0, 1], -3.0),
+            ([2, 1], 0.5),
+            ([0, 4], 1.0),
+        ])
+        .unwrap();
         assert_eq!(p.degree(), 4);
         assert_eq!(p.coefficients().len(), 15);
         assert_eq!(p.coefficient(2, 1), 0.5);
@@ -469,12 +547,24 @@ mod tests {
         let exact = 1.0 + 2.0 * x - 3.0 * y + 0.5 * x * x * y + y * y * y * y;
         assert!((p.eval(x, y) - exact).abs() <= 1e-14 * exact.abs().max(1.0));
         let back: std::vec::Vec<_> = p.terms().filter(|(_, c)| *c != 0.0).collect();
-        assert_eq!(back, [([0, 0], 1.0), ([1, 0], 2.0), ([0, 1], -3.0), ([2, 1], 0.5), ([0, 4], 1.0)]);
+        assert_eq!(
+            back,
+            [
+                ([0, 0], 1.0),
+                ([1, 0], 2.0),
+                ([0, 1], -3.0),
+                ([2, 1], 0.5),
+                ([0, 4], 1.0)
+            ]
+        );
     }
 
     #[test]
     fn refuses_bad_input() {
-        assert_eq!(Poly2::from_terms([([9, 0], 1.0)]), Err(PolyError::DegreeTooHigh { degree: 9 }));
+        assert_eq!(
+            Poly2::from_terms([([9, 0], 1.0)]),
+            Err(PolyError::DegreeTooHigh { degree: 9 })
+        );
         assert_eq!(
             Poly2::from_terms([([u32::MAX, 1], 1.0)]),
             Err(PolyError::DegreeTooHigh { degree: u32::MAX })
@@ -489,9 +579,16 @@ mod tests {
         );
         assert_eq!(
             Poly2::from_coefficients(1, &[1.0, 2.0]),
-            Err(PolyError::WrongTermCount { degree: 1, expected: 3, found: 2 })
+            Err(PolyError::WrongTermCount {
+                degree: 1,
+                expected: 3,
+                found: 2
+            })
         );
-        assert_eq!(Poly2::from_coefficients(9, &[]), Err(PolyError::DegreeTooHigh { degree: 9 }));
+        assert_eq!(
+            Poly2::from_coefficients(9, &[]),
+            Err(PolyError::DegreeTooHigh { degree: 9 })
+        );
         assert_eq!(
             Poly2::from_coefficients(0, &[f64::INFINITY]),
             Err(PolyError::NonFiniteCoefficient { index: 0 })
@@ -507,7 +604,9 @@ mod tests {
 
     /// Reference evaluation straight from the definition, independent of `Monomials`.
     fn eval_reference(p: &Poly2, x: f64, y: f64) -> f64 {
-        p.terms().map(|([i, j], c)| c * x.powi(i32::from(i)) * y.powi(i32::from(j))).sum()
+        p.terms()
+            .map(|([i, j], c)| c * x.powi(i32::from(i)) * y.powi(i32::from(j)))
+            .sum()
     }
 
     proptest! {

@@ -1,8 +1,8 @@
 //! The funnel artifact across its two encodings: JSON and binary round-trip bit-exactly and
 //! evaluate identically; corrupted artifacts are refused with the problem named.
 use perch_shared::funnel::{
-    Barrier, Constraint, Funnel, FunnelData, FunnelError, MAX_BARRIERS, MAX_ENCODED_LEN, PolyRole, PostHocCheck,
-    SolverStatus, SolverStep, example,
+    Barrier, Constraint, Funnel, FunnelData, FunnelError, MAX_BARRIERS, MAX_ENCODED_LEN, PolyRole,
+    PostHocCheck, SolverStatus, SolverStep, example,
 };
 use perch_shared::interval::Interval;
 use perch_shared::model::RAD_PER_DEG;
@@ -29,7 +29,8 @@ fn arb_coefficient() -> impl Strategy<Value = f64> {
 
 fn arb_poly() -> impl Strategy<Value = Poly2> {
     (0u8..=MAX_DEGREE).prop_flat_map(|d| {
-        proptest::collection::vec(arb_coefficient(), n_monomials(d)).prop_map(move |c| Poly2::from_coefficients(d, &c).unwrap())
+        proptest::collection::vec(arb_coefficient(), n_monomials(d))
+            .prop_map(move |c| Poly2::from_coefficients(d, &c).unwrap())
     })
 }
 
@@ -46,9 +47,17 @@ fn arb_constraint() -> impl Strategy<Value = Constraint> {
 fn arb_funnel() -> impl Strategy<Value = Funnel> {
     (
         arb_poly(),
-        proptest::collection::vec((arb_poly(), arb_constraint(), any::<bool>()), 0..=MAX_BARRIERS),
+        proptest::collection::vec(
+            (arb_poly(), arb_constraint(), any::<bool>()),
+            0..=MAX_BARRIERS,
+        ),
         (1e-3f64..10.0, 1e-3f64..10.0, -3.0f64..3.0, -3.0f64..3.0),
-        (0.0f64..1e-3, -1.0f64..1.0, 0u16..50, proptest::option::of(0.0f64..=1.0)),
+        (
+            0.0f64..1e-3,
+            -1.0f64..1.0,
+            0u16..50,
+            proptest::option::of(0.0f64..=1.0),
+        ),
     )
         .prop_map(|(v, barriers, (d0, d1, e0, e1), (res, eig, steps, cov))| {
             let mut data = example::ellipse_with_nose_barrier().unwrap().data().clone();
@@ -58,18 +67,32 @@ fn arb_funnel() -> impl Strategy<Value = Funnel> {
             data.barriers.clear();
             for (k, (p, c, exact)) in barriers.into_iter().enumerate() {
                 let name = heapless::String::try_from(format!("b{k}").as_str()).unwrap();
-                data.barriers.push(Barrier { name, constraint: c, exact, poly: p }).unwrap();
+                data.barriers
+                    .push(Barrier {
+                        name,
+                        constraint: c,
+                        exact,
+                        poly: p,
+                    })
+                    .unwrap();
             }
             data.certificate.worst_coefficient_residual = res;
             data.certificate.min_gram_eigenvalue = eig;
             data.certificate.alternation_steps = steps;
             data.certificate
                 .steps
-                .push(SolverStep { label: heapless::String::try_from("V-1").unwrap(), status: SolverStatus::AlmostSolved })
+                .push(SolverStep {
+                    label: heapless::String::try_from("V-1").unwrap(),
+                    status: SolverStatus::AlmostSolved,
+                })
                 .unwrap();
             data.certificate
                 .checks
-                .push(PostHocCheck { name: heapless::String::try_from("gram-psd").unwrap(), passed: true, worst_value: Some(eig) })
+                .push(PostHocCheck {
+                    name: heapless::String::try_from("gram-psd").unwrap(),
+                    passed: true,
+                    worst_value: Some(eig),
+                })
                 .unwrap();
             data.summary.coverage = cov;
             Funnel::new(data).unwrap()
@@ -199,7 +222,13 @@ proptest! {
 fn json_is_readable_and_names_the_schema() {
     let f = example::ellipse_with_nose_barrier().unwrap();
     let json = serde_json::to_string_pretty(&f).unwrap();
-    for key in ["\"magic\": \"perch-funnel\"", "\"format_version\": 1", "\"monomial_order\": \"GrlexX1GtX2\"", "\"NoseHitting\"", "\"certified_area_deg2_s\""] {
+    for key in [
+        "\"magic\": \"perch-funnel\"",
+        "\"format_version\": 1",
+        "\"monomial_order\": \"GrlexX1GtX2\"",
+        "\"NoseHitting\"",
+        "\"certified_area_deg2_s\"",
+    ] {
         assert!(json.contains(key), "{key} missing in\n{json}");
     }
 }
@@ -225,7 +254,10 @@ fn json_loader_refuses_with_the_problem_named() {
     let mut v = json_value();
     v["v"]["coefficients"].as_array_mut().unwrap().pop();
     let e = load(v).unwrap_err();
-    assert!(e.contains("V: needs 6 coefficients") && e.contains("dimension"), "{e}");
+    assert!(
+        e.contains("V: needs 6 coefficients") && e.contains("dimension"),
+        "{e}"
+    );
 
     let mut v = json_value();
     v["barriers"][1]["poly"]["coefficients"][0] = serde_json::Value::Null; // serde_json's NaN
@@ -254,7 +286,10 @@ fn json_loader_refuses_with_the_problem_named() {
 
 #[test]
 fn binary_non_finite_error_names_the_polynomial() {
-    let e = FunnelError::NonFiniteCoefficient { polynomial: PolyRole::Barrier(2), index: 4 };
+    let e = FunnelError::NonFiniteCoefficient {
+        polynomial: PolyRole::Barrier(2),
+        index: 4,
+    };
     assert_eq!(e.to_string(), "barrier 2: coefficient 4 is not finite");
 }
 
@@ -266,20 +301,34 @@ fn full_capacity_funnel_fits_the_maximum_encoded_length() {
     data.barriers.clear();
     let name = heapless::String::try_from("x".repeat(24).as_str()).unwrap();
     for _ in 0..MAX_BARRIERS {
-        data.barriers.push(Barrier { name: name.clone(), constraint: Constraint::MaxForce, exact: false, poly: full() }).unwrap();
+        data.barriers
+            .push(Barrier {
+                name: name.clone(),
+                constraint: Constraint::MaxForce,
+                exact: false,
+                poly: full(),
+            })
+            .unwrap();
     }
     data.certificate.steps.clear();
     while data
         .certificate
         .steps
-        .push(SolverStep { label: heapless::String::try_from("y".repeat(24).as_str()).unwrap(), status: SolverStatus::Other })
+        .push(SolverStep {
+            label: heapless::String::try_from("y".repeat(24).as_str()).unwrap(),
+            status: SolverStatus::Other,
+        })
         .is_ok()
     {}
     data.certificate.checks.clear();
     while data
         .certificate
         .checks
-        .push(PostHocCheck { name: heapless::String::try_from("z".repeat(32).as_str()).unwrap(), passed: true, worst_value: Some(f64::MAX) })
+        .push(PostHocCheck {
+            name: heapless::String::try_from("z".repeat(32).as_str()).unwrap(),
+            passed: true,
+            worst_value: Some(f64::MAX),
+        })
         .is_ok()
     {}
     data.header.model_id = heapless::String::try_from("m".repeat(32).as_str()).unwrap();

@@ -17,7 +17,7 @@
 //! bytes, then [`super::FunnelData::validate`]. It reads only from the given slice, never
 //! allocates and never panics.
 
-use super::{Funnel, FunnelData, FunnelError, FORMAT_VERSION};
+use super::{FORMAT_VERSION, Funnel, FunnelData, FunnelError};
 
 /// Binary magic.
 pub const MAGIC: [u8; 4] = *b"PFNL";
@@ -59,17 +59,25 @@ impl Funnel {
     pub fn encode(&self, buf: &mut [u8]) -> Result<usize, FunnelError> {
         let available = buf.len();
         let Some((header, body_buf)) = buf.split_at_mut_checked(HEADER_LEN) else {
-            return Err(FunnelError::BufferTooSmall { needed: HEADER_LEN, available });
+            return Err(FunnelError::BufferTooSmall {
+                needed: HEADER_LEN,
+                available,
+            });
         };
         let body_len = match postcard::to_slice(self.data(), body_buf) {
             Ok(body) => body.len(),
             Err(postcard::Error::SerializeBufferFull) => {
-                let needed = postcard::experimental::serialized_size(self.data()).map_err(FunnelError::BodyEncode)?;
-                return Err(FunnelError::BufferTooSmall { needed: HEADER_LEN + needed, available });
+                let needed = postcard::experimental::serialized_size(self.data())
+                    .map_err(FunnelError::BodyEncode)?;
+                return Err(FunnelError::BufferTooSmall {
+                    needed: HEADER_LEN + needed,
+                    available,
+                });
             }
             Err(e) => return Err(FunnelError::BodyEncode(e)),
         };
-        let len32 = u32::try_from(body_len).map_err(|_| FunnelError::BodyEncode(postcard::Error::SerializeBufferFull))?;
+        let len32 = u32::try_from(body_len)
+            .map_err(|_| FunnelError::BodyEncode(postcard::Error::SerializeBufferFull))?;
         let mut h = [0u8; HEADER_LEN];
         h[0..4].copy_from_slice(&MAGIC);
         h[4..6].copy_from_slice(&FORMAT_VERSION.to_le_bytes());
@@ -85,7 +93,10 @@ impl Funnel {
     /// Load and validate a binary artifact from `bytes` (exactly one artifact, nothing after).
     pub fn decode(bytes: &[u8]) -> Result<Self, FunnelError> {
         if bytes.len() < HEADER_LEN {
-            return Err(FunnelError::Truncated { needed: HEADER_LEN, found: bytes.len() });
+            return Err(FunnelError::Truncated {
+                needed: HEADER_LEN,
+                found: bytes.len(),
+            });
         }
         let (header, rest) = bytes.split_at(HEADER_LEN);
         let magic = match header.get(0..4) {
@@ -97,24 +108,33 @@ impl Funnel {
         }
         let version = read_u16(header, 4);
         if version != FORMAT_VERSION {
-            return Err(FunnelError::UnsupportedVersion { found: version, supported: FORMAT_VERSION });
+            return Err(FunnelError::UnsupportedVersion {
+                found: version,
+                supported: FORMAT_VERSION,
+            });
         }
         if read_u16(header, 6) != 0 {
             return Err(FunnelError::ReservedNotZero);
         }
         let body_len = read_u32(header, 8) as usize;
         if rest.len() < body_len {
-            return Err(FunnelError::Truncated { needed: HEADER_LEN.saturating_add(body_len), found: bytes.len() });
+            return Err(FunnelError::Truncated {
+                needed: HEADER_LEN.saturating_add(body_len),
+                found: bytes.len(),
+            });
         }
         if rest.len() > body_len {
-            return Err(FunnelError::TrailingBytes { extra: rest.len() - body_len });
+            return Err(FunnelError::TrailingBytes {
+                extra: rest.len() - body_len,
+            });
         }
         let stored = read_u32(header, 12);
         let computed = artifact_crc(header.get(0..12).unwrap_or(&[]), rest);
         if stored != computed {
             return Err(FunnelError::BadCrc { stored, computed });
         }
-        let (data, tail) = postcard::take_from_bytes::<FunnelData>(rest).map_err(FunnelError::BodyDecode)?;
+        let (data, tail) =
+            postcard::take_from_bytes::<FunnelData>(rest).map_err(FunnelError::BodyDecode)?;
         if !tail.is_empty() {
             return Err(FunnelError::TrailingBytes { extra: tail.len() });
         }
@@ -157,7 +177,10 @@ mod tests {
         let (buf, n) = encoded();
         assert_eq!(&buf[0..4], b"PFNL");
         assert_eq!(u16::from_le_bytes([buf[4], buf[5]]), FORMAT_VERSION);
-        assert_eq!(u32::from_le_bytes([buf[8], buf[9], buf[10], buf[11]]) as usize, n - HEADER_LEN);
+        assert_eq!(
+            u32::from_le_bytes([buf[8], buf[9], buf[10], buf[11]]) as usize,
+            n - HEADER_LEN
+        );
     }
 
     #[test]
@@ -167,7 +190,10 @@ mod tests {
             for bit in [0x01u8, 0x80] {
                 let mut a = buf;
                 a[i] ^= bit;
-                assert!(Funnel::decode(&a[..n]).is_err(), "flip {bit:#x} at byte {i} accepted");
+                assert!(
+                    Funnel::decode(&a[..n]).is_err(),
+                    "flip {bit:#x} at byte {i} accepted"
+                );
             }
         }
     }
@@ -177,7 +203,10 @@ mod tests {
         let (buf, n) = encoded();
         for len in 0..n {
             let e = Funnel::decode(&buf[..len]).unwrap_err();
-            assert!(matches!(e, FunnelError::Truncated { .. }), "len {len}: {e:?}");
+            assert!(
+                matches!(e, FunnelError::Truncated { .. }),
+                "len {len}: {e:?}"
+            );
         }
         let e = Funnel::decode(&buf[..n + 1]).unwrap_err();
         assert_eq!(e, FunnelError::TrailingBytes { extra: 1 });
@@ -188,21 +217,33 @@ mod tests {
         let (buf, n) = encoded();
         let mut a = buf;
         a[0] = b'X';
-        assert_eq!(Funnel::decode(&a[..n]).unwrap_err(), FunnelError::BadMagic { found: *b"XFNL" });
+        assert_eq!(
+            Funnel::decode(&a[..n]).unwrap_err(),
+            FunnelError::BadMagic { found: *b"XFNL" }
+        );
         let mut a = buf;
         a[4..6].copy_from_slice(&2u16.to_le_bytes());
         reseal(&mut a[..n]);
         assert_eq!(
             Funnel::decode(&a[..n]).unwrap_err(),
-            FunnelError::UnsupportedVersion { found: 2, supported: FORMAT_VERSION }
+            FunnelError::UnsupportedVersion {
+                found: 2,
+                supported: FORMAT_VERSION
+            }
         );
         let mut a = buf;
         a[n - 1] ^= 0xff;
-        assert!(matches!(Funnel::decode(&a[..n]).unwrap_err(), FunnelError::BadCrc { .. }));
+        assert!(matches!(
+            Funnel::decode(&a[..n]).unwrap_err(),
+            FunnelError::BadCrc { .. }
+        ));
         let mut a = buf;
         a[6] = 1;
         reseal(&mut a[..n]);
-        assert_eq!(Funnel::decode(&a[..n]).unwrap_err(), FunnelError::ReservedNotZero);
+        assert_eq!(
+            Funnel::decode(&a[..n]).unwrap_err(),
+            FunnelError::ReservedNotZero
+        );
     }
 
     #[test]
@@ -218,7 +259,13 @@ mod tests {
             reseal(&mut a[..n]);
             let e = Funnel::decode(&a[..n]).unwrap_err();
             assert!(
-                matches!(e, FunnelError::NonFiniteCoefficient { polynomial: crate::funnel::PolyRole::Lyapunov, .. }),
+                matches!(
+                    e,
+                    FunnelError::NonFiniteCoefficient {
+                        polynomial: crate::funnel::PolyRole::Lyapunov,
+                        ..
+                    }
+                ),
                 "{e:?}"
             );
         }
@@ -229,7 +276,19 @@ mod tests {
         let f = example::ellipse_with_nose_barrier().unwrap();
         let mut small = [0u8; 40];
         let (_, n) = encoded();
-        assert_eq!(f.encode(&mut small).unwrap_err(), FunnelError::BufferTooSmall { needed: n, available: 40 });
-        assert_eq!(f.encode(&mut small[..3]).unwrap_err(), FunnelError::BufferTooSmall { needed: HEADER_LEN, available: 3 });
+        assert_eq!(
+            f.encode(&mut small).unwrap_err(),
+            FunnelError::BufferTooSmall {
+                needed: n,
+                available: 40
+            }
+        );
+        assert_eq!(
+            f.encode(&mut small[..3]).unwrap_err(),
+            FunnelError::BufferTooSmall {
+                needed: HEADER_LEN,
+                available: 3
+            }
+        );
     }
 }

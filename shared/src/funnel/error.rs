@@ -162,10 +162,16 @@ impl FunnelError {
     pub(crate) fn from_poly(polynomial: PolyRole, e: PolyError) -> Self {
         match e {
             PolyError::DegreeTooHigh { degree } => Self::PolyDegreeTooHigh { polynomial, degree },
-            PolyError::WrongTermCount { expected, found, .. } => {
-                Self::PolyWrongTermCount { polynomial, expected, found }
+            PolyError::WrongTermCount {
+                expected, found, ..
+            } => Self::PolyWrongTermCount {
+                polynomial,
+                expected,
+                found,
+            },
+            PolyError::NonFiniteCoefficient { index } => {
+                Self::NonFiniteCoefficient { polynomial, index }
             }
-            PolyError::NonFiniteCoefficient { index } => Self::NonFiniteCoefficient { polynomial, index },
             PolyError::DuplicateTerm { .. } => Self::PolyDuplicateTerm { polynomial },
         }
     }
@@ -175,49 +181,96 @@ impl fmt::Display for FunnelError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Self::Truncated { needed, found } => {
-                write!(f, "funnel artifact truncated: needs {needed} bytes, has {found}")
+                write!(
+                    f,
+                    "funnel artifact truncated: needs {needed} bytes, has {found}"
+                )
             }
-            Self::TrailingBytes { extra } => write!(f, "funnel artifact has {extra} unexpected trailing bytes"),
-            Self::BadMagic { found } => write!(f, "not a funnel artifact: magic {found:02x?}, expected \"PFNL\""),
-            Self::BadMagicString => f.write_str("not a funnel artifact: magic string is not \"perch-funnel\""),
+            Self::TrailingBytes { extra } => {
+                write!(f, "funnel artifact has {extra} unexpected trailing bytes")
+            }
+            Self::BadMagic { found } => write!(
+                f,
+                "not a funnel artifact: magic {found:02x?}, expected \"PFNL\""
+            ),
+            Self::BadMagicString => {
+                f.write_str("not a funnel artifact: magic string is not \"perch-funnel\"")
+            }
             Self::UnsupportedVersion { found, supported } => {
-                write!(f, "funnel format version {found} is not supported (this build reads version {supported})")
+                write!(
+                    f,
+                    "funnel format version {found} is not supported (this build reads version {supported})"
+                )
             }
-            Self::ReservedNotZero => f.write_str("funnel artifact header: reserved field is not zero"),
+            Self::ReservedNotZero => {
+                f.write_str("funnel artifact header: reserved field is not zero")
+            }
             Self::BadCrc { stored, computed } => {
-                write!(f, "funnel artifact CRC mismatch: stored {stored:#010x}, computed {computed:#010x}")
+                write!(
+                    f,
+                    "funnel artifact CRC mismatch: stored {stored:#010x}, computed {computed:#010x}"
+                )
             }
             Self::BodyDecode(e) => write!(f, "funnel artifact body does not decode: {e}"),
             Self::BufferTooSmall { needed, available } => {
-                write!(f, "buffer too small for the funnel artifact: needs {needed} bytes, has {available}")
+                write!(
+                    f,
+                    "buffer too small for the funnel artifact: needs {needed} bytes, has {available}"
+                )
             }
             Self::BodyEncode(e) => write!(f, "funnel artifact body does not encode: {e}"),
             Self::EmptyModelId => f.write_str("funnel model identifier is empty"),
-            Self::ModelIdTooLong { capacity } => write!(f, "funnel model identifier longer than {capacity} bytes"),
-            Self::NonFiniteAirframe { field } => write!(f, "airframe parameter {field} is not finite"),
+            Self::ModelIdTooLong { capacity } => {
+                write!(f, "funnel model identifier longer than {capacity} bytes")
+            }
+            Self::NonFiniteAirframe { field } => {
+                write!(f, "airframe parameter {field} is not finite")
+            }
             Self::AirframeHashMismatch { stored, computed } => write!(
                 f,
                 "airframe hash mismatch: stored {stored:#018x}, parameters hash to {computed:#018x}"
             ),
             Self::BadScaling { axis } => write!(f, "scaling D[{axis}] is not finite and positive"),
-            Self::NonFiniteEquilibrium { axis } => write!(f, "equilibrium x0[{axis}] is not finite"),
+            Self::NonFiniteEquilibrium { axis } => {
+                write!(f, "equilibrium x0[{axis}] is not finite")
+            }
             Self::BadLevel => f.write_str("certified level is not finite and positive"),
             Self::PolyDegreeTooHigh { polynomial, degree } => {
-                write!(f, "{polynomial}: degree {degree} exceeds the maximum {}", crate::poly::MAX_DEGREE)
+                write!(
+                    f,
+                    "{polynomial}: degree {degree} exceeds the maximum {}",
+                    crate::poly::MAX_DEGREE
+                )
             }
-            Self::PolyWrongTermCount { polynomial, expected, found } => {
-                write!(f, "{polynomial}: needs {expected} coefficients for its degree, has {found} (dimension mismatch)")
+            Self::PolyWrongTermCount {
+                polynomial,
+                expected,
+                found,
+            } => {
+                write!(
+                    f,
+                    "{polynomial}: needs {expected} coefficients for its degree, has {found} (dimension mismatch)"
+                )
             }
             Self::NonFiniteCoefficient { polynomial, index } => {
                 write!(f, "{polynomial}: coefficient {index} is not finite")
             }
-            Self::PolyDuplicateTerm { polynomial } => write!(f, "{polynomial}: a monomial is given twice"),
-            Self::EmptyBarrierName { index } => write!(f, "barrier {index} has an empty name"),
-            Self::BadCertificateValue { field } => write!(f, "certificate {field} is not finite or out of range"),
-            Self::FailedCheck { index } => {
-                write!(f, "certificate post-hoc check {index} did not pass: the funnel is not certified")
+            Self::PolyDuplicateTerm { polynomial } => {
+                write!(f, "{polynomial}: a monomial is given twice")
             }
-            Self::BadSummary { field } => write!(f, "summary {field} is not finite or out of range"),
+            Self::EmptyBarrierName { index } => write!(f, "barrier {index} has an empty name"),
+            Self::BadCertificateValue { field } => {
+                write!(f, "certificate {field} is not finite or out of range")
+            }
+            Self::FailedCheck { index } => {
+                write!(
+                    f,
+                    "certificate post-hoc check {index} did not pass: the funnel is not certified"
+                )
+            }
+            Self::BadSummary { field } => {
+                write!(f, "summary {field} is not finite or out of range")
+            }
             Self::TooManyBarriers => {
                 write!(f, "more than {} barriers", super::MAX_BARRIERS)
             }

@@ -6,7 +6,10 @@
 
 use heapless::{String, Vec};
 
-use super::{Barrier, Certificate, Constraint, Funnel, FunnelData, FunnelError, Header, PolyRole, PostHocCheck, Summary};
+use super::{
+    Barrier, Certificate, Constraint, Funnel, FunnelData, FunnelError, Header, PolyRole,
+    PostHocCheck, Summary,
+};
 use crate::model::{Airframe, RAD_PER_DEG};
 use crate::poly::Poly2;
 
@@ -30,24 +33,53 @@ pub const EXAMPLE_SCALING_DEG: [f64; 2] = [7.0, 60.0];
 /// Returns `Result` only because construction goes through the ordinary validating
 /// constructors; with these constants it always succeeds (tested).
 pub fn ellipse_with_nose_barrier() -> Result<Funnel, FunnelError> {
-    let v = poly(Poly2::from_terms([([2, 0], 0.5), ([0, 2], 0.5)]), PolyRole::Lyapunov)?;
-    let nose = poly(Poly2::from_terms([([0, 0], 1.0), ([1, 0], 1.0)]), PolyRole::Barrier(0))?;
-    let tail = poly(Poly2::from_terms([([0, 0], 1.2), ([0, 1], -1.0), ([2, 0], -0.1)]), PolyRole::Barrier(1))?;
+    let v = poly(
+        Poly2::from_terms([([2, 0], 0.5), ([0, 2], 0.5)]),
+        PolyRole::Lyapunov,
+    )?;
+    let nose = poly(
+        Poly2::from_terms([([0, 0], 1.0), ([1, 0], 1.0)]),
+        PolyRole::Barrier(0),
+    )?;
+    let tail = poly(
+        Poly2::from_terms([([0, 0], 1.2), ([0, 1], -1.0), ([2, 0], -0.1)]),
+        PolyRole::Barrier(1),
+    )?;
     let mut barriers = Vec::new();
     barriers
-        .push(Barrier { name: s("nose q_A >= 90deg"), constraint: Constraint::NoseHitting, exact: true, poly: nose })
+        .push(Barrier {
+            name: s("nose q_A >= 90deg"),
+            constraint: Constraint::NoseHitting,
+            exact: true,
+            poly: nose,
+        })
         .map_err(|_| FunnelError::TooManyBarriers)?;
     barriers
-        .push(Barrier { name: s("tail (example)"), constraint: Constraint::TailForce, exact: false, poly: tail })
+        .push(Barrier {
+            name: s("tail (example)"),
+            constraint: Constraint::TailForce,
+            exact: false,
+            poly: tail,
+        })
         .map_err(|_| FunnelError::TooManyBarriers)?;
     let mut checks = Vec::new();
     checks
-        .push(PostHocCheck { name: s("hand-built"), passed: true, worst_value: None })
+        .push(PostHocCheck {
+            name: s("hand-built"),
+            passed: true,
+            worst_value: None,
+        })
         .map_err(|_| FunnelError::BadCertificateValue { field: "checks" })?;
     let data = FunnelData {
         header: Header::new(EXAMPLE_MODEL_ID, Airframe::nominal())?,
-        scaling: [EXAMPLE_SCALING_DEG[0] * RAD_PER_DEG, EXAMPLE_SCALING_DEG[1] * RAD_PER_DEG],
-        equilibrium: [EXAMPLE_EQUILIBRIUM_DEG[0] * RAD_PER_DEG, EXAMPLE_EQUILIBRIUM_DEG[1] * RAD_PER_DEG],
+        scaling: [
+            EXAMPLE_SCALING_DEG[0] * RAD_PER_DEG,
+            EXAMPLE_SCALING_DEG[1] * RAD_PER_DEG,
+        ],
+        equilibrium: [
+            EXAMPLE_EQUILIBRIUM_DEG[0] * RAD_PER_DEG,
+            EXAMPLE_EQUILIBRIUM_DEG[1] * RAD_PER_DEG,
+        ],
         v,
         level: 1.0,
         barriers,
@@ -58,7 +90,11 @@ pub fn ellipse_with_nose_barrier() -> Result<Funnel, FunnelError> {
             alternation_steps: 0,
             checks,
         },
-        summary: Summary { certified_area_deg2_s: 0.0, true_area_deg2_s: None, coverage: None },
+        summary: Summary {
+            certified_area_deg2_s: 0.0,
+            true_area_deg2_s: None,
+            coverage: None,
+        },
     };
     Funnel::new(data)
 }

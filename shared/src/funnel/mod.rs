@@ -120,10 +120,13 @@ pub struct Header {
 impl Header {
     /// A header for `model_id` (at most 32 bytes) and `airframe`, hash computed.
     pub fn new(model_id: &str, airframe: Airframe) -> Result<Self, FunnelError> {
-        let model_id =
-            String::try_from(model_id).map_err(|_| FunnelError::ModelIdTooLong { capacity: MODEL_ID_LEN })?;
+        let model_id = String::try_from(model_id).map_err(|_| FunnelError::ModelIdTooLong {
+            capacity: MODEL_ID_LEN,
+        })?;
         let mut magic = String::new();
-        magic.push_str(MAGIC_STRING).map_err(|_| FunnelError::BadMagicString)?;
+        magic
+            .push_str(MAGIC_STRING)
+            .map_err(|_| FunnelError::BadMagicString)?;
         Ok(Self {
             magic,
             format_version: FORMAT_VERSION,
@@ -294,7 +297,10 @@ impl FunnelData {
             return Err(FunnelError::BadMagicString);
         }
         if h.format_version != FORMAT_VERSION {
-            return Err(FunnelError::UnsupportedVersion { found: h.format_version, supported: FORMAT_VERSION });
+            return Err(FunnelError::UnsupportedVersion {
+                found: h.format_version,
+                supported: FORMAT_VERSION,
+            });
         }
         if h.model_id.is_empty() {
             return Err(FunnelError::EmptyModelId);
@@ -306,7 +312,10 @@ impl FunnelData {
         }
         let computed = airframe_hash(&h.airframe);
         if computed != h.airframe_hash {
-            return Err(FunnelError::AirframeHashMismatch { stored: h.airframe_hash, computed });
+            return Err(FunnelError::AirframeHashMismatch {
+                stored: h.airframe_hash,
+                computed,
+            });
         }
         for (axis, d) in (0u8..).zip(self.scaling) {
             if !(d.is_finite() && d > 0.0) {
@@ -321,26 +330,36 @@ impl FunnelData {
         if !(self.level.is_finite() && self.level > 0.0) {
             return Err(FunnelError::BadLevel);
         }
-        self.v.check().map_err(|e| FunnelError::from_poly(PolyRole::Lyapunov, e))?;
+        self.v
+            .check()
+            .map_err(|e| FunnelError::from_poly(PolyRole::Lyapunov, e))?;
         if self.barriers.len() > MAX_BARRIERS {
             return Err(FunnelError::TooManyBarriers);
         }
         for (i, b) in (0u8..).zip(self.barriers.iter()) {
-            b.poly.check().map_err(|e| FunnelError::from_poly(PolyRole::Barrier(i), e))?;
+            b.poly
+                .check()
+                .map_err(|e| FunnelError::from_poly(PolyRole::Barrier(i), e))?;
             if b.name.is_empty() {
                 return Err(FunnelError::EmptyBarrierName { index: i });
             }
         }
         let c = &self.certificate;
         if !finite_nonneg(c.worst_coefficient_residual) {
-            return Err(FunnelError::BadCertificateValue { field: "worst_coefficient_residual" });
+            return Err(FunnelError::BadCertificateValue {
+                field: "worst_coefficient_residual",
+            });
         }
         if !c.min_gram_eigenvalue.is_finite() {
-            return Err(FunnelError::BadCertificateValue { field: "min_gram_eigenvalue" });
+            return Err(FunnelError::BadCertificateValue {
+                field: "min_gram_eigenvalue",
+            });
         }
         for (i, check) in (0u8..).zip(c.checks.iter()) {
             if check.worst_value.is_some_and(|v| !v.is_finite()) {
-                return Err(FunnelError::BadCertificateValue { field: "checks.worst_value" });
+                return Err(FunnelError::BadCertificateValue {
+                    field: "checks.worst_value",
+                });
             }
             if !check.passed {
                 return Err(FunnelError::FailedCheck { index: i });
@@ -348,12 +367,18 @@ impl FunnelData {
         }
         let s = &self.summary;
         if !finite_nonneg(s.certified_area_deg2_s) {
-            return Err(FunnelError::BadSummary { field: "certified_area_deg2_s" });
+            return Err(FunnelError::BadSummary {
+                field: "certified_area_deg2_s",
+            });
         }
         if s.true_area_deg2_s.is_some_and(|v| !finite_nonneg(v)) {
-            return Err(FunnelError::BadSummary { field: "true_area_deg2_s" });
+            return Err(FunnelError::BadSummary {
+                field: "true_area_deg2_s",
+            });
         }
-        if s.coverage.is_some_and(|v| !(v.is_finite() && (0.0..=1.0).contains(&v))) {
+        if s.coverage
+            .is_some_and(|v| !(v.is_finite() && (0.0..=1.0).contains(&v)))
+        {
             return Err(FunnelError::BadSummary { field: "coverage" });
         }
         Ok(())
@@ -482,7 +507,9 @@ pub struct Evaluation {
 impl Evaluation {
     /// The valid barrier margins.
     pub fn margins(&self) -> &[f64] {
-        self.margins.get(..usize::from(self.n_barriers)).unwrap_or(&self.margins)
+        self.margins
+            .get(..usize::from(self.n_barriers))
+            .unwrap_or(&self.margins)
     }
 
     /// Classify (first failing condition).
@@ -495,7 +522,10 @@ impl Evaluation {
         }
         for ((i, m), c) in (0u8..).zip(self.margins()).zip(self.constraints) {
             if !(*m >= 0.0) {
-                return Membership::Barrier { index: i, constraint: c };
+                return Membership::Barrier {
+                    index: i,
+                    constraint: c,
+                };
             }
         }
         Membership::Inside
@@ -525,7 +555,9 @@ pub struct BoxEvaluation {
 impl BoxEvaluation {
     /// The valid barrier enclosures.
     pub fn margins(&self) -> &[Interval] {
-        self.margins.get(..usize::from(self.n_barriers)).unwrap_or(&self.margins)
+        self.margins
+            .get(..usize::from(self.n_barriers))
+            .unwrap_or(&self.margins)
     }
 
     /// Classify: inside only if `sup V ≤ level` and `inf B_i ≥ 0` for every barrier.
@@ -538,7 +570,10 @@ impl BoxEvaluation {
         }
         for ((i, m), c) in (0u8..).zip(self.margins()).zip(self.constraints) {
             if !(m.lo() >= 0.0) {
-                return Membership::Barrier { index: i, constraint: c };
+                return Membership::Barrier {
+                    index: i,
+                    constraint: c,
+                };
             }
         }
         Membership::Inside
@@ -554,10 +589,19 @@ impl Funnel {
     /// Validate `data` into a funnel.
     pub fn new(data: FunnelData) -> Result<Self, FunnelError> {
         data.validate()?;
-        let max_degree = data.barriers.iter().map(|b| b.poly.degree()).fold(data.v.degree(), u8::max);
+        let max_degree = data
+            .barriers
+            .iter()
+            .map(|b| b.poly.degree())
+            .fold(data.v.degree(), u8::max);
         let inv_scaling = [1.0 / data.scaling[0], 1.0 / data.scaling[1]];
         let packed = Packed::new(&data);
-        Ok(Self { data, max_degree, inv_scaling, packed })
+        Ok(Self {
+            data,
+            max_degree,
+            inv_scaling,
+            packed,
+        })
     }
 
     /// The schema contents.
@@ -615,7 +659,11 @@ impl Funnel {
     pub fn inside(&self, x: [f64; 2]) -> bool {
         let [z0, z1] = self.normalise(x);
         let [v, rest @ ..] = self.packed.eval(z0, z1, self.max_degree);
-        v <= self.data.level && rest.iter().take(self.data.barriers.len()).all(|b| *b >= 0.0)
+        v <= self.data.level
+            && rest
+                .iter()
+                .take(self.data.barriers.len())
+                .all(|b| *b >= 0.0)
     }
 
     /// Interval bounds of V and every barrier over the box `q_A ∈ x[0]`, `q̇_A ∈ x[1]` (SI).
@@ -642,7 +690,10 @@ impl Funnel {
 
     /// Box bounds for a state known to `centre ± radius` (SI, radius ≥ 0 per axis).
     pub fn evaluate_around(&self, centre: [f64; 2], radius: [f64; 2]) -> BoxEvaluation {
-        self.evaluate_box([Interval::around(centre[0], radius[0]), Interval::around(centre[1], radius[1])])
+        self.evaluate_box([
+            Interval::around(centre[0], radius[0]),
+            Interval::around(centre[1], radius[1]),
+        ])
     }
 
     /// Robust membership: the whole box `centre ± radius` is inside.
@@ -670,15 +721,30 @@ mod tests {
         // 89° is outside the nose barrier but inside the ellipse.
         let e = f.evaluate(deg(89.0, 0.0));
         assert!(e.v <= 1.0);
-        assert_eq!(e.membership(), Membership::Barrier { index: 0, constraint: Constraint::NoseHitting });
+        assert_eq!(
+            e.membership(),
+            Membership::Barrier {
+                index: 0,
+                constraint: Constraint::NoseHitting
+            }
+        );
         // Far away: outside the level.
-        assert_eq!(f.evaluate(deg(120.0, 0.0)).membership(), Membership::OutsideLevel);
+        assert_eq!(
+            f.evaluate(deg(120.0, 0.0)).membership(),
+            Membership::OutsideLevel
+        );
         // High rate: the second barrier.
         assert_eq!(
             f.evaluate(deg(97.0, 75.0)).membership(),
-            Membership::Barrier { index: 1, constraint: Constraint::TailForce }
+            Membership::Barrier {
+                index: 1,
+                constraint: Constraint::TailForce
+            }
         );
-        assert_eq!(f.evaluate([f64::NAN, 0.0]).membership(), Membership::NotFinite);
+        assert_eq!(
+            f.evaluate([f64::NAN, 0.0]).membership(),
+            Membership::NotFinite
+        );
         assert!(!f.inside([f64::NAN, 0.0]));
     }
 
@@ -689,8 +755,12 @@ mod tests {
         assert!(f.inside_box(deg(91.0, 0.0), deg(0.5, 1.0)));
         assert!(f.inside(deg(91.0, 0.0)));
         assert_eq!(
-            f.evaluate_around(deg(91.0, 0.0), deg(2.0, 1.0)).membership(),
-            Membership::Barrier { index: 0, constraint: Constraint::NoseHitting }
+            f.evaluate_around(deg(91.0, 0.0), deg(2.0, 1.0))
+                .membership(),
+            Membership::Barrier {
+                index: 0,
+                constraint: Constraint::NoseHitting
+            }
         );
         assert!(!f.inside_box(deg(97.0, 0.0), [f64::NAN, 0.0]));
         assert!(!f.inside_box(deg(97.0, 0.0), [f64::INFINITY, 0.0]));
@@ -701,35 +771,68 @@ mod tests {
         let good = example::ellipse_with_nose_barrier().unwrap().data().clone();
         let mut d = good.clone();
         d.scaling[1] = 0.0;
-        assert_eq!(Funnel::new(d).unwrap_err(), FunnelError::BadScaling { axis: 1 });
+        assert_eq!(
+            Funnel::new(d).unwrap_err(),
+            FunnelError::BadScaling { axis: 1 }
+        );
         let mut d = good.clone();
         d.equilibrium[0] = f64::NAN;
-        assert_eq!(Funnel::new(d).unwrap_err(), FunnelError::NonFiniteEquilibrium { axis: 0 });
+        assert_eq!(
+            Funnel::new(d).unwrap_err(),
+            FunnelError::NonFiniteEquilibrium { axis: 0 }
+        );
         let mut d = good.clone();
         d.level = f64::INFINITY;
         assert_eq!(Funnel::new(d).unwrap_err(), FunnelError::BadLevel);
         let mut d = good.clone();
         d.header.airframe.mass_kg = 0.5;
-        assert!(matches!(Funnel::new(d).unwrap_err(), FunnelError::AirframeHashMismatch { .. }));
+        assert!(matches!(
+            Funnel::new(d).unwrap_err(),
+            FunnelError::AirframeHashMismatch { .. }
+        ));
         let mut d = good.clone();
         d.header.airframe.mass_kg = f64::NAN;
-        assert_eq!(Funnel::new(d).unwrap_err(), FunnelError::NonFiniteAirframe { field: "mass_kg" });
+        assert_eq!(
+            Funnel::new(d).unwrap_err(),
+            FunnelError::NonFiniteAirframe { field: "mass_kg" }
+        );
         let mut d = good.clone();
         d.header.format_version = 2;
-        assert_eq!(Funnel::new(d).unwrap_err(), FunnelError::UnsupportedVersion { found: 2, supported: 1 });
+        assert_eq!(
+            Funnel::new(d).unwrap_err(),
+            FunnelError::UnsupportedVersion {
+                found: 2,
+                supported: 1
+            }
+        );
         let mut d = good.clone();
-        d.certificate.checks.push(PostHocCheck { name: String::try_from("x").unwrap(), passed: false, worst_value: None }).unwrap();
-        assert_eq!(Funnel::new(d).unwrap_err(), FunnelError::FailedCheck { index: 1 });
+        d.certificate
+            .checks
+            .push(PostHocCheck {
+                name: String::try_from("x").unwrap(),
+                passed: false,
+                worst_value: None,
+            })
+            .unwrap();
+        assert_eq!(
+            Funnel::new(d).unwrap_err(),
+            FunnelError::FailedCheck { index: 1 }
+        );
         let mut d = good.clone();
         d.summary.coverage = Some(1.5);
-        assert_eq!(Funnel::new(d).unwrap_err(), FunnelError::BadSummary { field: "coverage" });
+        assert_eq!(
+            Funnel::new(d).unwrap_err(),
+            FunnelError::BadSummary { field: "coverage" }
+        );
         let mut d = good.clone();
         d.header.magic = String::try_from("perch-fennel").unwrap();
         assert_eq!(Funnel::new(d).unwrap_err(), FunnelError::BadMagicString);
         assert!(Funnel::new(good).is_ok());
         assert_eq!(
             Header::new(&"m".repeat(MODEL_ID_LEN + 1), Airframe::nominal()).unwrap_err(),
-            FunnelError::ModelIdTooLong { capacity: MODEL_ID_LEN }
+            FunnelError::ModelIdTooLong {
+                capacity: MODEL_ID_LEN
+            }
         );
     }
 }
