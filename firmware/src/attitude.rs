@@ -75,25 +75,49 @@ pub fn touchdown_state(
 ) -> Result<TouchdownState, AttitudeError> {
     let [w, x, y, z] = quaternion;
     let [_p, q, r] = body_rates_rad_s;
-    if !(quaternion.iter().chain(body_rates_rad_s.iter()).all(|v| v.is_finite()) && wall_heading_rad.is_finite()) {
+    if !(quaternion
+        .iter()
+        .chain(body_rates_rad_s.iter())
+        .all(|v| v.is_finite())
+        && wall_heading_rad.is_finite())
+    {
         return Err(AttitudeError::NonFinite);
     }
     let norm = libm::sqrt(w * w + x * x + y * y + z * z);
     if !((norm - 1.0).abs() <= limits.quaternion_norm_tolerance) || norm == 0.0 {
         return Err(AttitudeError::NotUnit);
     }
-    if body_rates_rad_s.iter().any(|v| !(v.abs() <= limits.max_body_rate_rad_s)) {
+    if body_rates_rad_s
+        .iter()
+        .any(|v| !(v.abs() <= limits.max_body_rate_rad_s))
+    {
         return Err(AttitudeError::RateImplausible);
     }
     let (w, x, y, z) = (w / norm, x / norm, y / norm, z / norm);
     // Columns of the rotation matrix R(q), body → NED.
-    let c1 = [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y + w * z), 2.0 * (x * z - w * y)];
-    let c2 = [2.0 * (x * y - w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z + w * x)];
-    let c3 = [2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y)];
+    let c1 = [
+        1.0 - 2.0 * (y * y + z * z),
+        2.0 * (x * y + w * z),
+        2.0 * (x * z - w * y),
+    ];
+    let c2 = [
+        2.0 * (x * y - w * z),
+        1.0 - 2.0 * (x * x + z * z),
+        2.0 * (y * z + w * x),
+    ];
+    let c3 = [
+        2.0 * (x * z + w * y),
+        2.0 * (y * z - w * x),
+        1.0 - 2.0 * (x * x + y * y),
+    ];
     let (sin_w, cos_w) = (libm::sin(wall_heading_rad), libm::cos(wall_heading_rad));
     // Nose n = c1; its rate ṅ = r c2 − q c3.
     let n = c1;
-    let nd = [r * c2[0] - q * c3[0], r * c2[1] - q * c3[1], r * c2[2] - q * c3[2]];
+    let nd = [
+        r * c2[0] - q * c3[0],
+        r * c2[1] - q * c3[1],
+        r * c2[2] - q * c3[2],
+    ];
     let a = n[0] * cos_w + n[1] * sin_w;
     let b = -n[2];
     let a_dot = nd[0] * cos_w + nd[1] * sin_w;
@@ -109,7 +133,11 @@ pub fn touchdown_state(
     if !(q_a.is_finite() && q_a_dot.is_finite()) {
         return Err(AttitudeError::NonFinite);
     }
-    Ok(TouchdownState { q_a_rad: q_a, q_a_dot_rad_s: q_a_dot, out_of_plane_rad: out_of_plane })
+    Ok(TouchdownState {
+        q_a_rad: q_a,
+        q_a_dot_rad_s: q_a_dot,
+        out_of_plane_rad: out_of_plane,
+    })
 }
 
 #[cfg(test)]
@@ -121,7 +149,11 @@ mod tests {
     const DEG: f64 = PI / 180.0;
 
     fn limits() -> AttitudeLimits {
-        AttitudeLimits { quaternion_norm_tolerance: 1e-3, max_body_rate_rad_s: 35.0, max_out_of_plane_rad: 60.0 * DEG }
+        AttitudeLimits {
+            quaternion_norm_tolerance: 1e-3,
+            max_body_rate_rad_s: 35.0,
+            max_out_of_plane_rad: 60.0 * DEG,
+        }
     }
 
     // --- An independent model: Hamilton quaternion products and q v q*, no rotation matrix.
@@ -165,10 +197,18 @@ mod tests {
                     // for any roll, so q_A must equal the applied pitch exactly (to 1e-9 rad).
                     let q = ypr(wall, f64::from(pitch_deg) * DEG, roll_deg * DEG);
                     let s = touchdown_state(q, [0.0; 3], wall, &limits()).unwrap();
-                    assert!((s.q_a_rad - f64::from(pitch_deg) * DEG).abs() < 1e-9, "wall {wall_deg} pitch {pitch_deg} roll {roll_deg}: {}", s.q_a_rad / DEG);
+                    assert!(
+                        (s.q_a_rad - f64::from(pitch_deg) * DEG).abs() < 1e-9,
+                        "wall {wall_deg} pitch {pitch_deg} roll {roll_deg}: {}",
+                        s.q_a_rad / DEG
+                    );
                     // With a yaw offset of 15° the nose leaves the plane; compare with the
                     // independent projection.
-                    let q2 = ypr(wall + 15.0 * DEG, f64::from(pitch_deg) * DEG, roll_deg * DEG);
+                    let q2 = ypr(
+                        wall + 15.0 * DEG,
+                        f64::from(pitch_deg) * DEG,
+                        roll_deg * DEG,
+                    );
                     let s2 = touchdown_state(q2, [0.0; 3], wall, &limits()).unwrap();
                     assert!((s2.q_a_rad - q_a_reference(q2, wall)).abs() < 1e-9);
                     count += 1;
@@ -191,7 +231,12 @@ mod tests {
 
     #[test]
     fn rate_matches_finite_difference_of_the_independent_model() {
-        for (pitch, roll, yaw_off) in [(70.0, 0.0, 0.0), (95.0, 15.0, 0.0), (110.0, -20.0, 10.0), (88.0, 5.0, -12.0)] {
+        for (pitch, roll, yaw_off) in [
+            (70.0, 0.0, 0.0),
+            (95.0, 15.0, 0.0),
+            (110.0, -20.0, 10.0),
+            (88.0, 5.0, -12.0),
+        ] {
             let wall = 40.0 * DEG;
             let q0 = ypr(wall + yaw_off * DEG, pitch * DEG, roll * DEG);
             let rates: [f64; 3] = [0.3, -1.7, 0.4];
@@ -199,12 +244,21 @@ mod tests {
             let h = 1e-6;
             let wn = (rates[0] * rates[0] + rates[1] * rates[1] + rates[2] * rates[2]).sqrt();
             let half = wn * h / 2.0;
-            let dq = [half.cos(), half.sin() * rates[0] / wn, half.sin() * rates[1] / wn, half.sin() * rates[2] / wn];
+            let dq = [
+                half.cos(),
+                half.sin() * rates[0] / wn,
+                half.sin() * rates[1] / wn,
+                half.sin() * rates[2] / wn,
+            ];
             let q1 = mul(q0, dq);
             let fd = (q_a_reference(q1, wall) - q_a_reference(q0, wall)) / h;
             let s = touchdown_state(q0, rates, wall, &limits()).unwrap();
             // Finite difference error O(h·q̈) ≈ 1e-6 rad/s; tolerance 1e-4 rad/s.
-            assert!((s.q_a_dot_rad_s - fd).abs() < 1e-4, "pitch {pitch}: {} vs {fd}", s.q_a_dot_rad_s);
+            assert!(
+                (s.q_a_dot_rad_s - fd).abs() < 1e-4,
+                "pitch {pitch}: {} vs {fd}",
+                s.q_a_dot_rad_s
+            );
         }
         // Pure pitch rate at level flight into the wall: q̇_A = q.
         let s = touchdown_state([1.0, 0.0, 0.0, 0.0], [0.0, 2.0, 0.0], 0.0, &limits()).unwrap();
@@ -214,13 +268,31 @@ mod tests {
     #[test]
     fn refuses_untrustworthy_samples() {
         let l = limits();
-        assert_eq!(touchdown_state([f64::NAN, 0.0, 0.0, 0.0], [0.0; 3], 0.0, &l), Err(AttitudeError::NonFinite));
-        assert_eq!(touchdown_state([1.0, 0.0, 0.0, 0.0], [0.0, f64::INFINITY, 0.0], 0.0, &l), Err(AttitudeError::NonFinite));
-        assert_eq!(touchdown_state([0.0; 4], [0.0; 3], 0.0, &l), Err(AttitudeError::NotUnit));
-        assert_eq!(touchdown_state([1.1, 0.0, 0.0, 0.0], [0.0; 3], 0.0, &l), Err(AttitudeError::NotUnit));
-        assert_eq!(touchdown_state([1.0, 0.0, 0.0, 0.0], [0.0, 40.0, 0.0], 0.0, &l), Err(AttitudeError::RateImplausible));
+        assert_eq!(
+            touchdown_state([f64::NAN, 0.0, 0.0, 0.0], [0.0; 3], 0.0, &l),
+            Err(AttitudeError::NonFinite)
+        );
+        assert_eq!(
+            touchdown_state([1.0, 0.0, 0.0, 0.0], [0.0, f64::INFINITY, 0.0], 0.0, &l),
+            Err(AttitudeError::NonFinite)
+        );
+        assert_eq!(
+            touchdown_state([0.0; 4], [0.0; 3], 0.0, &l),
+            Err(AttitudeError::NotUnit)
+        );
+        assert_eq!(
+            touchdown_state([1.1, 0.0, 0.0, 0.0], [0.0; 3], 0.0, &l),
+            Err(AttitudeError::NotUnit)
+        );
+        assert_eq!(
+            touchdown_state([1.0, 0.0, 0.0, 0.0], [0.0, 40.0, 0.0], 0.0, &l),
+            Err(AttitudeError::RateImplausible)
+        );
         // Nose pointing east along a north-facing wall: out of plane.
         let q = ypr(90.0 * DEG, 0.0, 0.0);
-        assert_eq!(touchdown_state(q, [0.0; 3], 0.0, &l), Err(AttitudeError::OutOfPlane));
+        assert_eq!(
+            touchdown_state(q, [0.0; 3], 0.0, &l),
+            Err(AttitudeError::OutOfPlane)
+        );
     }
 }

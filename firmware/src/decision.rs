@@ -17,7 +17,9 @@
 
 use core::fmt;
 
-use mavlink::dialects::common::{COMMAND_LONG_DATA, MavCmd, MavMessage, NAMED_VALUE_FLOAT_DATA, NAMED_VALUE_INT_DATA};
+use mavlink::dialects::common::{
+    COMMAND_LONG_DATA, MavCmd, MavMessage, NAMED_VALUE_FLOAT_DATA, NAMED_VALUE_INT_DATA,
+};
 use mavlink::{MAVLinkV2MessageRaw, MavHeader, MessageData};
 use perch_shared::funnel::{Constraint, MAX_BARRIERS};
 
@@ -113,10 +115,15 @@ impl fmt::Display for Reason {
         match self {
             Self::InsideFunnel => f.write_str("inside the certified funnel"),
             Self::OutsideLevel => f.write_str("outside the V level"),
-            Self::Barrier { index, constraint } => write!(f, "barrier {index} ({constraint:?}) violated"),
+            Self::Barrier { index, constraint } => {
+                write!(f, "barrier {index} ({constraint:?}) violated")
+            }
             Self::PredictedOutsideLevel => f.write_str("predicted touchdown outside the V level"),
             Self::PredictedBarrier { index, constraint } => {
-                write!(f, "predicted touchdown violates barrier {index} ({constraint:?})")
+                write!(
+                    f,
+                    "predicted touchdown violates barrier {index} ({constraint:?})"
+                )
             }
             Self::StaleAttitude => f.write_str("stale telemetry: no attitude within the bound"),
             Self::StaleHeartbeat => f.write_str("stale telemetry: no heartbeat within the bound"),
@@ -144,8 +151,12 @@ pub struct StateBox {
 
 impl StateBox {
     /// A box of NaN: no state was available.
-    pub const UNKNOWN: Self =
-        Self { q_a_rad: f64::NAN, q_a_dot_rad_s: f64::NAN, q_a_radius_rad: f64::NAN, q_a_dot_radius_rad_s: f64::NAN };
+    pub const UNKNOWN: Self = Self {
+        q_a_rad: f64::NAN,
+        q_a_dot_rad_s: f64::NAN,
+        q_a_radius_rad: f64::NAN,
+        q_a_dot_radius_rad_s: f64::NAN,
+    };
 }
 
 /// One supervisor decision (see module docs).
@@ -223,20 +234,35 @@ impl Decision {
     }
 
     fn verdict_message(&self, time_boot_ms: u32) -> NAMED_VALUE_INT_DATA {
-        NAMED_VALUE_INT_DATA { time_boot_ms, value: self.verdict_value(), name: name(VERDICT_NAME) }
+        NAMED_VALUE_INT_DATA {
+            time_boot_ms,
+            value: self.verdict_value(),
+            name: name(VERDICT_NAME),
+        }
     }
 
     fn v_message(&self, time_boot_ms: u32) -> NAMED_VALUE_FLOAT_DATA {
-        NAMED_VALUE_FLOAT_DATA { time_boot_ms, value: self.v_upper as f32, name: name(V_NAME) }
+        NAMED_VALUE_FLOAT_DATA {
+            time_boot_ms,
+            value: self.v_upper as f32,
+            name: name(V_NAME),
+        }
     }
 
     /// The MAVLink messages of this decision, in sending order (see module docs).
-    pub fn to_mavlink(&self, time_boot_ms: u32, target_system: u8, target_component: u8) -> heapless::Vec<MavMessage, MAX_DECISION_FRAMES> {
+    pub fn to_mavlink(
+        &self,
+        time_boot_ms: u32,
+        target_system: u8,
+        target_component: u8,
+    ) -> heapless::Vec<MavMessage, MAX_DECISION_FRAMES> {
         let mut out = heapless::Vec::new();
         if let Some(c) = self.go_around(target_system, target_component) {
             let _ = out.push(MavMessage::COMMAND_LONG(c));
         }
-        let _ = out.push(MavMessage::NAMED_VALUE_INT(self.verdict_message(time_boot_ms)));
+        let _ = out.push(MavMessage::NAMED_VALUE_INT(
+            self.verdict_message(time_boot_ms),
+        ));
         let _ = out.push(MavMessage::NAMED_VALUE_FLOAT(self.v_message(time_boot_ms)));
         out
     }
@@ -268,7 +294,12 @@ impl Decision {
 }
 
 /// Serialise one message at `at` in `buf`, advance the sequence number; returns the new end.
-fn put<D: MessageData>(buf: &mut [u8], at: usize, h: &mut MavHeader, msg: &D) -> Result<usize, EncodeError> {
+fn put<D: MessageData>(
+    buf: &mut [u8],
+    at: usize,
+    h: &mut MavHeader,
+    msg: &D,
+) -> Result<usize, EncodeError> {
     let mut raw = MAVLinkV2MessageRaw::new();
     raw.serialize_message_data(*h, msg);
     let bytes = raw.raw_bytes();

@@ -100,13 +100,17 @@ impl Default for FrameDecoder {
 impl FrameDecoder {
     /// An empty decoder.
     pub const fn new() -> Self {
-        Self { buf: [0; BUFFER_LEN], len: 0, counters: DecoderCounters {
-            frames_ok: 0,
-            bad_crc: 0,
-            unknown_id: 0,
-            unsupported_flags: 0,
-            garbage_bytes: 0,
-        } }
+        Self {
+            buf: [0; BUFFER_LEN],
+            len: 0,
+            counters: DecoderCounters {
+                frames_ok: 0,
+                bad_crc: 0,
+                unknown_id: 0,
+                unsupported_flags: 0,
+                garbage_bytes: 0,
+            },
+        }
     }
 
     /// Counters since construction.
@@ -125,7 +129,10 @@ impl FrameDecoder {
             // Fill the buffer as far as it goes.
             let space = BUFFER_LEN.saturating_sub(self.len);
             let take = space.min(bytes.len());
-            if let (Some(dst), Some(src)) = (self.buf.get_mut(self.len..self.len + take), bytes.get(..take)) {
+            if let (Some(dst), Some(src)) = (
+                self.buf.get_mut(self.len..self.len + take),
+                bytes.get(..take),
+            ) {
                 dst.copy_from_slice(src);
                 self.len += take;
             }
@@ -144,7 +151,8 @@ impl FrameDecoder {
             let data = self.buf.get(..self.len).unwrap_or(&[]);
             let skip = data.iter().position(|b| *b == STX_V2).unwrap_or(data.len());
             if skip > 0 {
-                self.counters.garbage_bytes = self.counters.garbage_bytes.saturating_add(skip as u32);
+                self.counters.garbage_bytes =
+                    self.counters.garbage_bytes.saturating_add(skip as u32);
                 self.consume(skip);
             }
             if self.len == 0 {
@@ -183,7 +191,11 @@ impl FrameDecoder {
             self.counters.unsupported_flags = self.counters.unsupported_flags.saturating_add(1);
             return Scan::Reject;
         }
-        let signature = if flags & IFLAG_SIGNED != 0 { SIGNATURE_LEN } else { 0 };
+        let signature = if flags & IFLAG_SIGNED != 0 {
+            SIGNATURE_LEN
+        } else {
+            0
+        };
         let crc_at = HEADER_LEN + payload_len;
         let frame_len = crc_at + CHECKSUM_LEN + signature;
         if self.len < frame_len {
@@ -257,9 +269,17 @@ mod tests {
         assert_eq!(frames[0].0, 0);
         let mut got = None;
         d.push(golden, |f| got = Some(f.parse()));
-        let Some(Ok(MavMessage::HEARTBEAT(hb))) = got else { panic!("{got:?}") };
-        assert_eq!(hb.mavtype, mavlink::dialects::common::MavType::MAV_TYPE_FIXED_WING);
-        assert_eq!(hb.system_status, mavlink::dialects::common::MavState::MAV_STATE_ACTIVE);
+        let Some(Ok(MavMessage::HEARTBEAT(hb))) = got else {
+            panic!("{got:?}")
+        };
+        assert_eq!(
+            hb.mavtype,
+            mavlink::dialects::common::MavType::MAV_TYPE_FIXED_WING
+        );
+        assert_eq!(
+            hb.system_status,
+            mavlink::dialects::common::MavState::MAV_STATE_ACTIVE
+        );
         assert_eq!(hb.mavlink_version, 3);
         // Re-encode with the crate's writer: byte-identical.
         let re = frame_bytes(0, &MavMessage::HEARTBEAT(hb));
@@ -276,13 +296,25 @@ mod tests {
         stream.extend_from_slice(GOLDEN_ON_GROUND);
         d.push(&stream, |f| msgs.push((f.sequence, f.parse().unwrap())));
         assert_eq!(msgs.len(), 3);
-        let (seq, MavMessage::ATTITUDE_QUATERNION(a)) = &msgs[0] else { panic!("{:?}", msgs[0]) };
+        let (seq, MavMessage::ATTITUDE_QUATERNION(a)) = &msgs[0] else {
+            panic!("{:?}", msgs[0])
+        };
         assert_eq!(*seq, 7);
-        assert_eq!((a.time_boot_ms, a.q1, a.q2, a.q3, a.q4), (123_456, 0.75, 0.0, 0.625, -0.25));
+        assert_eq!(
+            (a.time_boot_ms, a.q1, a.q2, a.q3, a.q4),
+            (123_456, 0.75, 0.0, 0.625, -0.25)
+        );
         assert_eq!((a.rollspeed, a.pitchspeed, a.yawspeed), (0.125, -1.5, 0.5));
-        let (_, MavMessage::LOCAL_POSITION_NED(p)) = &msgs[1] else { panic!() };
-        assert_eq!((p.x, p.y, p.z, p.vx, p.vy, p.vz), (1.5, -2.0, -10.0, 5.0, 0.25, 0.0));
-        let (_, MavMessage::EXTENDED_SYS_STATE(e)) = &msgs[2] else { panic!() };
+        let (_, MavMessage::LOCAL_POSITION_NED(p)) = &msgs[1] else {
+            panic!()
+        };
+        assert_eq!(
+            (p.x, p.y, p.z, p.vx, p.vy, p.vz),
+            (1.5, -2.0, -10.0, 5.0, 0.25, 0.0)
+        );
+        let (_, MavMessage::EXTENDED_SYS_STATE(e)) = &msgs[2] else {
+            panic!()
+        };
         assert_eq!(e.landed_state, MavLandedState::MAV_LANDED_STATE_ON_GROUND);
         // Re-encoded with the crate's writer: byte-identical (including v2 zero truncation).
         assert_eq!(frame_bytes(7, &msgs[0].1), GOLDEN_ATTITUDE);
@@ -376,7 +408,9 @@ mod tests {
     #[test]
     fn long_garbage_never_overflows() {
         let mut d = FrameDecoder::new();
-        let garbage: Vec<u8> = (0..5000u32).map(|i| (i.wrapping_mul(2654435761) >> 13) as u8).collect();
+        let garbage: Vec<u8> = (0..5000u32)
+            .map(|i| (i.wrapping_mul(2654435761) >> 13) as u8)
+            .collect();
         let _ = decode_all(&mut d, &garbage);
         assert!(d.buffered() <= BUFFER_LEN);
         let good = frame_bytes(9, &attitude_msg(0.0, 1.0));

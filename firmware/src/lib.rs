@@ -51,7 +51,12 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 #![cfg_attr(
     not(test),
-    deny(clippy::unwrap_used, clippy::expect_used, clippy::panic, clippy::indexing_slicing)
+    deny(
+        clippy::unwrap_used,
+        clippy::expect_used,
+        clippy::panic,
+        clippy::indexing_slicing
+    )
 )]
 
 pub mod attitude;
@@ -63,9 +68,9 @@ mod test_frames;
 
 pub use decision::{Decision, DecisionKind, Reason, StateBox, Verdict};
 pub use decoder::{DecoderCounters, FrameDecoder};
-pub use supervisor::{Counters, Input, LandedState, Phase, Supervisor, SupervisorConfig};
 /// The mavlink crate as this firmware builds it (embedded + dialect-common), for hosts that
 /// build frames.
 pub use mavlink;
 /// The shared crate (funnel artifact types), re-exported for hosts.
 pub use perch_shared;
+pub use supervisor::{Counters, Input, LandedState, Phase, Supervisor, SupervisorConfig};

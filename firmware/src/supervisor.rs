@@ -52,8 +52,8 @@
 use core::fmt;
 
 use mavlink::dialects::common::{
-    ATTITUDE_QUATERNION_DATA, DISTANCE_SENSOR_DATA, EXTENDED_SYS_STATE_DATA, HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA,
-    MavLandedState, MavMessage, MavSensorOrientation,
+    ATTITUDE_QUATERNION_DATA, DISTANCE_SENSOR_DATA, EXTENDED_SYS_STATE_DATA, HEARTBEAT_DATA,
+    LOCAL_POSITION_NED_DATA, MavLandedState, MavMessage, MavSensorOrientation,
 };
 use mavlink::error::ParserError;
 use mavlink::{MavlinkVersion, MessageData};
@@ -137,7 +137,11 @@ pub struct ConfigError {
 
 impl fmt::Display for ConfigError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "supervisor configuration field {} is out of range", self.field)
+        write!(
+            f,
+            "supervisor configuration field {} is out of range",
+            self.field
+        )
     }
 }
 
@@ -154,12 +158,24 @@ impl SupervisorConfig {
             ("heartbeat_stale_us", self.heartbeat_stale_us > 0),
             ("prediction_stale_us", self.prediction_stale_us > 0),
             ("q_a_uncertainty_rad", nonneg(self.q_a_uncertainty_rad)),
-            ("q_a_dot_uncertainty_rad_s", nonneg(self.q_a_dot_uncertainty_rad_s)),
-            ("pitch_accel_bound_rad_s2", nonneg(self.pitch_accel_bound_rad_s2)),
+            (
+                "q_a_dot_uncertainty_rad_s",
+                nonneg(self.q_a_dot_uncertainty_rad_s),
+            ),
+            (
+                "pitch_accel_bound_rad_s2",
+                nonneg(self.pitch_accel_bound_rad_s2),
+            ),
             ("prediction_horizon_s", nonneg(self.prediction_horizon_s)),
             ("range_uncertainty_m", nonneg(self.range_uncertainty_m)),
-            ("closing_speed_uncertainty_mps", nonneg(self.closing_speed_uncertainty_mps)),
-            ("min_closing_speed_mps", self.min_closing_speed_mps.is_finite() && self.min_closing_speed_mps > 0.0),
+            (
+                "closing_speed_uncertainty_mps",
+                nonneg(self.closing_speed_uncertainty_mps),
+            ),
+            (
+                "min_closing_speed_mps",
+                self.min_closing_speed_mps.is_finite() && self.min_closing_speed_mps > 0.0,
+            ),
             (
                 "max_out_of_plane_rad",
                 self.max_out_of_plane_rad.is_finite()
@@ -172,7 +188,10 @@ impl SupervisorConfig {
                     && self.quaternion_norm_tolerance >= 0.0
                     && self.quaternion_norm_tolerance < 0.5,
             ),
-            ("max_body_rate_rad_s", self.max_body_rate_rad_s.is_finite() && self.max_body_rate_rad_s > 0.0),
+            (
+                "max_body_rate_rad_s",
+                self.max_body_rate_rad_s.is_finite() && self.max_body_rate_rad_s > 0.0,
+            ),
         ];
         match checks.iter().find(|(_, ok)| !ok) {
             Some((field, _)) => Err(ConfigError { field }),
@@ -457,14 +476,22 @@ impl Supervisor {
         let mut contact = false;
         let mut new_attitude = false;
         match input {
-            Input::Attitude { quaternion, body_rates_rad_s } => {
+            Input::Attitude {
+                quaternion,
+                body_rates_rad_s,
+            } => {
                 let q = quaternion.map(f64::from);
                 let w = body_rates_rad_s.map(f64::from);
-                let state = touchdown_state(q, w, self.config.wall_heading_rad, &self.config.limits());
+                let state =
+                    touchdown_state(q, w, self.config.wall_heading_rad, &self.config.limits());
                 if state.is_err() {
-                    self.counters.attitude_rejected = self.counters.attitude_rejected.saturating_add(1);
+                    self.counters.attitude_rejected =
+                        self.counters.attitude_rejected.saturating_add(1);
                 }
-                self.attitude = Some(AttitudeSample { time_us: now_us, state });
+                self.attitude = Some(AttitudeSample {
+                    time_us: now_us,
+                    state,
+                });
                 if self.phase == Phase::NoData {
                     self.phase = Phase::Approach;
                 }
@@ -484,20 +511,36 @@ impl Supervisor {
                 if s.airborne() {
                     if self.phase == Phase::Contact {
                         // Airborne again: a new approach, new verdict at the next contact.
-                        self.phase = if self.attitude.is_some() { Phase::Approach } else { Phase::NoData };
+                        self.phase = if self.attitude.is_some() {
+                            Phase::Approach
+                        } else {
+                            Phase::NoData
+                        };
                         self.latched = None;
                         self.early_issued = false;
                     }
                     self.airborne_seen = true;
-                } else if s == LandedState::OnGround && self.airborne_seen && self.phase != Phase::Contact {
+                } else if s == LandedState::OnGround
+                    && self.airborne_seen
+                    && self.phase != Phase::Contact
+                {
                     contact = true;
                 }
             }
-            Input::Range { current_cm, min_cm, max_cm } => {
-                let valid = current_cm > 0 && current_cm >= min_cm && (max_cm == 0 || current_cm <= max_cm);
+            Input::Range {
+                current_cm,
+                min_cm,
+                max_cm,
+            } => {
+                let valid =
+                    current_cm > 0 && current_cm >= min_cm && (max_cm == 0 || current_cm <= max_cm);
                 self.range = valid.then_some((now_us, f64::from(current_cm) / 100.0));
             }
-            Input::Velocity { north_mps, east_mps, down_mps } => {
+            Input::Velocity {
+                north_mps,
+                east_mps,
+                down_mps,
+            } => {
                 let (n, e) = (f64::from(north_mps), f64::from(east_mps));
                 let valid = n.is_finite() && e.is_finite() && down_mps.is_finite();
                 let heading = self.config.wall_heading_rad;
@@ -512,7 +555,10 @@ impl Supervisor {
             self.phase = Phase::Contact;
             self.latched = Some(d);
             Some(d)
-        } else if self.phase != Phase::Contact && self.landed == Some(LandedState::Landing) && !self.early_issued {
+        } else if self.phase != Phase::Contact
+            && self.landed == Some(LandedState::Landing)
+            && !self.early_issued
+        {
             let d = self.early_check(now_us, new_attitude);
             if d.is_some() {
                 self.early_issued = true;
@@ -533,11 +579,17 @@ impl Supervisor {
 
     /// The reason a precondition fails (funnel, config, timing, heartbeat, attitude), or the
     /// trusted sample. `grace_from` is when waiting started (start of LANDING), if any.
-    fn preconditions(&self, now_us: u64, grace_from: Option<u64>) -> Result<(&Funnel, AttitudeSample, TouchdownState), Reason> {
+    fn preconditions(
+        &self,
+        now_us: u64,
+        grace_from: Option<u64>,
+    ) -> Result<(&Funnel, AttitudeSample, TouchdownState), Reason> {
         if self.config_error.is_some() {
             return Err(Reason::InvalidConfig);
         }
-        let Ok(funnel) = &self.funnel else { return Err(Reason::NoValidFunnel) };
+        let Ok(funnel) = &self.funnel else {
+            return Err(Reason::NoValidFunnel);
+        };
         if self.timing_fault {
             return Err(Reason::InvalidTiming);
         }
@@ -585,14 +637,25 @@ impl Supervisor {
             Membership::Barrier { index, constraint } => Reason::Barrier { index, constraint },
             Membership::NotFinite => Reason::InvalidData,
         };
-        self.judged(DecisionKind::ContactVerdict, reason, now_us, funnel, bx, &eval)
+        self.judged(
+            DecisionKind::ContactVerdict,
+            reason,
+            now_us,
+            funnel,
+            bx,
+            &eval,
+        )
     }
 
     fn early_check(&self, now_us: u64, new_attitude: bool) -> Option<Decision> {
         let grace = self.landing_since_us;
         let (funnel, sample, state) = match self.preconditions(now_us, grace) {
             Ok(v) => v,
-            Err(Reason::StaleAttitude) if self.attitude.is_none() && !self.grace_expired(now_us) => return None,
+            Err(Reason::StaleAttitude)
+                if self.attitude.is_none() && !self.grace_expired(now_us) =>
+            {
+                return None;
+            }
             Err(reason) => return Some(self.bare(DecisionKind::EarlyGoAround, reason, now_us)),
         };
         if !new_attitude || self.config.prediction_horizon_s <= 0.0 {
@@ -608,10 +671,19 @@ impl Supervisor {
         let reason = match eval.membership() {
             Membership::Inside => return None,
             Membership::OutsideLevel => Reason::PredictedOutsideLevel,
-            Membership::Barrier { index, constraint } => Reason::PredictedBarrier { index, constraint },
+            Membership::Barrier { index, constraint } => {
+                Reason::PredictedBarrier { index, constraint }
+            }
             Membership::NotFinite => Reason::InvalidData,
         };
-        Some(self.judged(DecisionKind::EarlyGoAround, reason, now_us, funnel, bx, &eval))
+        Some(self.judged(
+            DecisionKind::EarlyGoAround,
+            reason,
+            now_us,
+            funnel,
+            bx,
+            &eval,
+        ))
     }
 
     fn grace_expired(&self, now_us: u64) -> bool {
@@ -628,7 +700,9 @@ impl Supervisor {
         let (t_r, r) = self.range?;
         let (t_v, v) = self.closing_speed?;
         let c = &self.config;
-        if self.age_us(t_r, now_us) > c.prediction_stale_us || self.age_us(t_v, now_us) > c.prediction_stale_us {
+        if self.age_us(t_r, now_us) > c.prediction_stale_us
+            || self.age_us(t_v, now_us) > c.prediction_stale_us
+        {
             return None;
         }
         if !(v >= c.min_closing_speed_mps) {
@@ -639,8 +713,13 @@ impl Supervisor {
             return None;
         }
         let range_age_s = self.age_us(t_r, now_us) as f64 * 1e-6;
-        let range_now = Interval::around(r, c.range_uncertainty_m) - speed * Interval::point(range_age_s);
-        let lo = if range_now.lo() > 0.0 { (range_now.lo() / speed.hi()).next_down().max(0.0) } else { 0.0 };
+        let range_now =
+            Interval::around(r, c.range_uncertainty_m) - speed * Interval::point(range_age_s);
+        let lo = if range_now.lo() > 0.0 {
+            (range_now.lo() / speed.hi()).next_down().max(0.0)
+        } else {
+            0.0
+        };
         let hi = (range_now.hi().max(0.0) / speed.lo()).next_up();
         Interval::new(lo, hi)
     }
@@ -726,10 +805,16 @@ pub fn input_from_frame(frame: &RawFrame<'_>) -> Result<Option<Input>, ParserErr
     let v = MavlinkVersion::V2;
     let p = frame.payload;
     let msg = match frame.message_id {
-        ATTITUDE_QUATERNION_DATA::ID => MavMessage::ATTITUDE_QUATERNION(ATTITUDE_QUATERNION_DATA::deser(v, p)?),
-        EXTENDED_SYS_STATE_DATA::ID => MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA::deser(v, p)?),
+        ATTITUDE_QUATERNION_DATA::ID => {
+            MavMessage::ATTITUDE_QUATERNION(ATTITUDE_QUATERNION_DATA::deser(v, p)?)
+        }
+        EXTENDED_SYS_STATE_DATA::ID => {
+            MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA::deser(v, p)?)
+        }
         DISTANCE_SENSOR_DATA::ID => MavMessage::DISTANCE_SENSOR(DISTANCE_SENSOR_DATA::deser(v, p)?),
-        LOCAL_POSITION_NED_DATA::ID => MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA::deser(v, p)?),
+        LOCAL_POSITION_NED_DATA::ID => {
+            MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA::deser(v, p)?)
+        }
         HEARTBEAT_DATA::ID => MavMessage::HEARTBEAT(HEARTBEAT_DATA::deser(v, p)?),
         _ => return Ok(None),
     };
@@ -744,10 +829,20 @@ pub fn input_from_message(msg: &MavMessage) -> Option<Input> {
             body_rates_rad_s: [a.rollspeed, a.pitchspeed, a.yawspeed],
         }),
         MavMessage::EXTENDED_SYS_STATE(s) => Some(Input::Landed(s.landed_state.into())),
-        MavMessage::DISTANCE_SENSOR(d) if d.orientation == MavSensorOrientation::MAV_SENSOR_ROTATION_NONE => {
-            Some(Input::Range { current_cm: d.current_distance, min_cm: d.min_distance, max_cm: d.max_distance })
+        MavMessage::DISTANCE_SENSOR(d)
+            if d.orientation == MavSensorOrientation::MAV_SENSOR_ROTATION_NONE =>
+        {
+            Some(Input::Range {
+                current_cm: d.current_distance,
+                min_cm: d.min_distance,
+                max_cm: d.max_distance,
+            })
         }
-        MavMessage::LOCAL_POSITION_NED(p) => Some(Input::Velocity { north_mps: p.vx, east_mps: p.vy, down_mps: p.vz }),
+        MavMessage::LOCAL_POSITION_NED(p) => Some(Input::Velocity {
+            north_mps: p.vx,
+            east_mps: p.vy,
+            down_mps: p.vz,
+        }),
         MavMessage::HEARTBEAT(_) => Some(Input::Heartbeat),
         _ => None,
     }

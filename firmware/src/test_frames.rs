@@ -11,33 +11,43 @@ use mavlink::{MAVLinkV2MessageRaw, MavHeader};
 /// HEARTBEAT, sys 1 comp 1 seq 0, FIXED_WING / PX4 / base_mode 0x81 / ACTIVE / version 3;
 /// CRC computed by hand (CRC-16/MCRF4XX over bytes 1.. plus CRC_EXTRA 50) in Python.
 pub const GOLDEN_HEARTBEAT: &[u8] = &[
-    0xFD, 0x09, 0x00, 0x00, 0x00, 0x01, 0x01, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x01, 0x0C, 0x81, 0x04,
-    0x03, 0x1E, 0x80,
+    0xFD, 0x09, 0x00, 0x00, 0x00, 0x01, 0x01, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x01, 0x0C,
+    0x81, 0x04, 0x03, 0x1E, 0x80,
 ];
 
 /// ATTITUDE_QUATERNION (id 31, CRC_EXTRA 246), sys 1 comp 1 seq 7: time_boot_ms 123456,
 /// q = (0.75, 0, 0.625, −0.25), rates (0.125, −1.5, 0.5); packed with Python `struct` and
 /// CRC-16/MCRF4XX by hand.
 pub const GOLDEN_ATTITUDE: &[u8] = &[
-    0xFD, 0x20, 0x00, 0x00, 0x07, 0x01, 0x01, 0x1F, 0x00, 0x00, 0x40, 0xE2, 0x01, 0x00, 0x00, 0x00, 0x40, 0x3F,
-    0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x20, 0x3F, 0x00, 0x00, 0x80, 0xBE, 0x00, 0x00, 0x00, 0x3E, 0x00, 0x00,
-    0xC0, 0xBF, 0x00, 0x00, 0x00, 0x3F, 0x98, 0x94,
+    0xFD, 0x20, 0x00, 0x00, 0x07, 0x01, 0x01, 0x1F, 0x00, 0x00, 0x40, 0xE2, 0x01, 0x00, 0x00, 0x00,
+    0x40, 0x3F, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x20, 0x3F, 0x00, 0x00, 0x80, 0xBE, 0x00, 0x00,
+    0x00, 0x3E, 0x00, 0x00, 0xC0, 0xBF, 0x00, 0x00, 0x00, 0x3F, 0x98, 0x94,
 ];
 
 /// LOCAL_POSITION_NED (id 32, CRC_EXTRA 185), seq 8: time 1000, x 1.5, y −2, z −10, vx 5,
 /// vy 0.25, vz 0 — so the last four payload bytes are zero and MAVLink 2 truncates them
 /// (payload length 24, not 28).
 pub const GOLDEN_LOCAL_POSITION: &[u8] = &[
-    0xFD, 0x18, 0x00, 0x00, 0x08, 0x01, 0x01, 0x20, 0x00, 0x00, 0xE8, 0x03, 0x00, 0x00, 0x00, 0x00, 0xC0, 0x3F,
-    0x00, 0x00, 0x00, 0xC0, 0x00, 0x00, 0x20, 0xC1, 0x00, 0x00, 0xA0, 0x40, 0x00, 0x00, 0x80, 0x3E, 0x4C, 0x07,
+    0xFD, 0x18, 0x00, 0x00, 0x08, 0x01, 0x01, 0x20, 0x00, 0x00, 0xE8, 0x03, 0x00, 0x00, 0x00, 0x00,
+    0xC0, 0x3F, 0x00, 0x00, 0x00, 0xC0, 0x00, 0x00, 0x20, 0xC1, 0x00, 0x00, 0xA0, 0x40, 0x00, 0x00,
+    0x80, 0x3E, 0x4C, 0x07,
 ];
 
 /// EXTENDED_SYS_STATE (id 245, CRC_EXTRA 130), seq 9: VTOL undefined, landed ON_GROUND.
-pub const GOLDEN_ON_GROUND: &[u8] = &[0xFD, 0x02, 0x00, 0x00, 0x09, 0x01, 0x01, 0xF5, 0x00, 0x00, 0x00, 0x01, 0x21, 0xDB];
+pub const GOLDEN_ON_GROUND: &[u8] = &[
+    0xFD, 0x02, 0x00, 0x00, 0x09, 0x01, 0x01, 0xF5, 0x00, 0x00, 0x00, 0x01, 0x21, 0xDB,
+];
 
 pub fn frame_bytes_from(system_id: u8, seq: u8, msg: &MavMessage) -> Vec<u8> {
     let mut raw = MAVLinkV2MessageRaw::new();
-    raw.serialize_message(MavHeader { system_id: u32::from(system_id), component_id: 1, sequence: seq }, msg);
+    raw.serialize_message(
+        MavHeader {
+            system_id: u32::from(system_id),
+            component_id: 1,
+            sequence: seq,
+        },
+        msg,
+    );
     raw.raw_bytes().to_vec()
 }
 
@@ -50,7 +60,12 @@ pub fn yaw_pitch_quaternion(yaw_rad: f64, pitch_rad: f64) -> [f32; 4] {
     let (cy, sy) = ((yaw_rad / 2.0).cos(), (yaw_rad / 2.0).sin());
     let (cp, sp) = ((pitch_rad / 2.0).cos(), (pitch_rad / 2.0).sin());
     // q_yaw ⊗ q_pitch = (cy, 0, 0, sy) ⊗ (cp, 0, sp, 0)
-    [(cy * cp) as f32, (-sy * sp) as f32, (cy * sp) as f32, (sy * cp) as f32]
+    [
+        (cy * cp) as f32,
+        (-sy * sp) as f32,
+        (cy * sp) as f32,
+        (sy * cp) as f32,
+    ]
 }
 
 pub fn attitude_msg(pitch_rad: f64, pitch_rate_rad_s: f64) -> MavMessage {
@@ -79,7 +94,10 @@ pub fn heartbeat_msg() -> MavMessage {
 }
 
 pub fn landed_msg(s: MavLandedState) -> MavMessage {
-    MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA { vtol_state: MavVtolState::MAV_VTOL_STATE_UNDEFINED, landed_state: s })
+    MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA {
+        vtol_state: MavVtolState::MAV_VTOL_STATE_UNDEFINED,
+        landed_state: s,
+    })
 }
 
 pub fn range_msg(cm: u16) -> MavMessage {
@@ -96,7 +114,15 @@ pub fn range_msg(cm: u16) -> MavMessage {
 }
 
 pub fn velocity_msg(north: f32) -> MavMessage {
-    MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA { time_boot_ms: 0, x: 0.0, y: 0.0, z: 0.0, vx: north, vy: 0.0, vz: 0.0 })
+    MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
+        time_boot_ms: 0,
+        x: 0.0,
+        y: 0.0,
+        z: 0.0,
+        vx: north,
+        vy: 0.0,
+        vz: 0.0,
+    })
 }
 
 /// Six frames of different types with garbage in between.
@@ -105,7 +131,10 @@ pub fn sample_stream() -> Vec<u8> {
     s.extend_from_slice(GOLDEN_HEARTBEAT);
     s.extend_from_slice(&[0x11, 0x22]);
     s.extend(frame_bytes(1, &attitude_msg(1.2, 0.1)));
-    s.extend(frame_bytes(2, &landed_msg(MavLandedState::MAV_LANDED_STATE_LANDING)));
+    s.extend(frame_bytes(
+        2,
+        &landed_msg(MavLandedState::MAV_LANDED_STATE_LANDING),
+    ));
     s.push(0xFD); // a lone marker: a candidate that fails and is rescanned
     s.extend(frame_bytes(3, &range_msg(250)));
     s.extend(frame_bytes(4, &velocity_msg(5.0)));

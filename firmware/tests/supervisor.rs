@@ -8,8 +8,12 @@ mod test_frames;
 
 use mavlink::dialects::common::{MavCmd, MavLandedState, MavMessage};
 use perch_firmware::decoder::FrameDecoder;
-use perch_firmware::perch_shared::funnel::{Constraint, Funnel, FunnelError, MAX_ENCODED_LEN, example};
-use perch_firmware::{DecisionKind, Input, LandedState, Phase, Reason, Supervisor, SupervisorConfig, Verdict};
+use perch_firmware::perch_shared::funnel::{
+    Constraint, Funnel, FunnelError, MAX_ENCODED_LEN, example,
+};
+use perch_firmware::{
+    DecisionKind, Input, LandedState, Phase, Reason, Supervisor, SupervisorConfig, Verdict,
+};
 use proptest::prelude::*;
 use test_frames::*;
 
@@ -29,7 +33,10 @@ fn supervisor() -> Supervisor {
 
 fn attitude(pitch_deg: f64, rate_deg_s: f64) -> Input {
     let q = yaw_pitch_quaternion(0.0, pitch_deg * DEG);
-    Input::Attitude { quaternion: q, body_rates_rad_s: [0.0, (rate_deg_s * DEG) as f32, 0.0] }
+    Input::Attitude {
+        quaternion: q,
+        body_rates_rad_s: [0.0, (rate_deg_s * DEG) as f32, 0.0],
+    }
 }
 
 /// Heartbeat, LANDING, then 10 attitude samples at 100 Hz ending at t = 100 ms; no range, so
@@ -45,7 +52,8 @@ fn approach(s: &mut Supervisor, pitch_deg: f64, rate_deg_s: f64) -> Vec<perch_fi
 }
 
 fn contact(s: &mut Supervisor, now_us: u64) -> perch_firmware::Decision {
-    s.step(Input::Landed(LandedState::OnGround), now_us).expect("contact verdict")
+    s.step(Input::Landed(LandedState::OnGround), now_us)
+        .expect("contact verdict")
 }
 
 #[test]
@@ -54,7 +62,10 @@ fn go_inside_the_funnel_end_to_end_over_bytes() {
     assert!(s.funnel_error().is_none());
     let mut stream = Vec::new();
     stream.extend(frame_bytes(0, &heartbeat_msg()));
-    stream.extend(frame_bytes(1, &landed_msg(MavLandedState::MAV_LANDED_STATE_LANDING)));
+    stream.extend(frame_bytes(
+        1,
+        &landed_msg(MavLandedState::MAV_LANDED_STATE_LANDING),
+    ));
     for k in 0..10u8 {
         stream.extend(frame_bytes(2 + k, &attitude_msg(97.0 * DEG, 0.0)));
     }
@@ -68,8 +79,20 @@ fn go_inside_the_funnel_end_to_end_over_bytes() {
             s2.push_bytes_with(c, t, |d| decisions.push(d));
         }
         assert!(decisions.is_empty(), "{decisions:?}");
-        let d = s2.push_bytes(&frame_bytes(20, &landed_msg(MavLandedState::MAV_LANDED_STATE_ON_GROUND)), t + 5_000).unwrap();
-        assert_eq!((d.verdict, d.reason, d.kind), (Verdict::Go, Reason::InsideFunnel, DecisionKind::ContactVerdict));
+        let d = s2
+            .push_bytes(
+                &frame_bytes(20, &landed_msg(MavLandedState::MAV_LANDED_STATE_ON_GROUND)),
+                t + 5_000,
+            )
+            .unwrap();
+        assert_eq!(
+            (d.verdict, d.reason, d.kind),
+            (
+                Verdict::Go,
+                Reason::InsideFunnel,
+                DecisionKind::ContactVerdict
+            )
+        );
         assert!((d.state.q_a_rad - 97.0 * DEG).abs() < 1e-3);
         assert!(d.v_upper <= d.level && d.margins_lower[..2].iter().all(|m| *m >= 0.0));
         assert_eq!(s2.verdict(), Verdict::Go);
@@ -94,11 +117,23 @@ fn nose_barrier_and_tail_barrier() {
     let mut s = supervisor();
     approach(&mut s, 89.0, 0.0);
     let d = contact(&mut s, 105_000);
-    assert_eq!(d.reason, Reason::Barrier { index: 0, constraint: Constraint::NoseHitting });
+    assert_eq!(
+        d.reason,
+        Reason::Barrier {
+            index: 0,
+            constraint: Constraint::NoseHitting
+        }
+    );
     let mut s = supervisor();
     approach(&mut s, 97.0, 76.0);
     let d = contact(&mut s, 105_000);
-    assert_eq!(d.reason, Reason::Barrier { index: 1, constraint: Constraint::TailForce });
+    assert_eq!(
+        d.reason,
+        Reason::Barrier {
+            index: 1,
+            constraint: Constraint::TailForce
+        }
+    );
 }
 
 #[test]
@@ -109,7 +144,13 @@ fn box_not_point_decides() {
     let mut s = supervisor();
     approach(&mut s, 90.5, 0.0);
     let d = contact(&mut s, 105_000);
-    assert_eq!(d.reason, Reason::Barrier { index: 0, constraint: Constraint::NoseHitting });
+    assert_eq!(
+        d.reason,
+        Reason::Barrier {
+            index: 0,
+            constraint: Constraint::NoseHitting
+        }
+    );
     assert!(d.margins[0] > 0.0 && d.margins_lower[0] < 0.0);
 }
 
@@ -120,7 +161,10 @@ fn verdict_is_latched_until_airborne_again() {
     assert_eq!(contact(&mut s, 105_000).verdict, Verdict::Go);
     // More data after contact changes nothing.
     assert!(s.step(attitude(60.0, 0.0), 110_000).is_none());
-    assert!(s.step(Input::Landed(LandedState::OnGround), 120_000).is_none());
+    assert!(
+        s.step(Input::Landed(LandedState::OnGround), 120_000)
+            .is_none()
+    );
     assert_eq!(s.verdict(), Verdict::Go);
     // Airborne again: a new approach.
     assert!(s.step(Input::Landed(LandedState::InAir), 130_000).is_none());
@@ -137,11 +181,29 @@ fn no_verdict_without_having_been_airborne() {
     assert_eq!(s.verdict(), Verdict::NoGo);
 }
 
-fn prediction_inputs(s: &mut Supervisor, pitch_deg: f64, rate_deg_s: f64) -> Option<perch_firmware::Decision> {
+fn prediction_inputs(
+    s: &mut Supervisor,
+    pitch_deg: f64,
+    rate_deg_s: f64,
+) -> Option<perch_firmware::Decision> {
     s.step(Input::Heartbeat, 0);
     s.step(Input::Landed(LandedState::Landing), 0);
-    s.step(Input::Range { current_cm: 30, min_cm: 5, max_cm: 1000 }, 5_000);
-    s.step(Input::Velocity { north_mps: 5.0, east_mps: 0.0, down_mps: 0.0 }, 5_000);
+    s.step(
+        Input::Range {
+            current_cm: 30,
+            min_cm: 5,
+            max_cm: 1000,
+        },
+        5_000,
+    );
+    s.step(
+        Input::Velocity {
+            north_mps: 5.0,
+            east_mps: 0.0,
+            down_mps: 0.0,
+        },
+        5_000,
+    );
     s.step(attitude(pitch_deg, rate_deg_s), 5_000)
 }
 
@@ -153,15 +215,36 @@ fn early_no_go_from_prediction() {
     let mut s = supervisor();
     let d = prediction_inputs(&mut s, 91.5, 0.0).unwrap();
     assert_eq!(d.kind, DecisionKind::EarlyGoAround);
-    assert_eq!(d.reason, Reason::PredictedBarrier { index: 0, constraint: Constraint::NoseHitting }, "{d:?}");
+    assert_eq!(
+        d.reason,
+        Reason::PredictedBarrier {
+            index: 0,
+            constraint: Constraint::NoseHitting
+        },
+        "{d:?}"
+    );
     // Only once per approach.
     assert!(d.margins[0] > 0.0 && d.margins_lower[0] < 0.0);
     assert!(s.step(attitude(89.0, 0.0), 6_000).is_none());
     // After the go-around (IN_AIR), a new LANDING gets its own early decision.
     assert!(s.step(Input::Landed(LandedState::InAir), 7_000).is_none());
     assert!(s.step(Input::Landed(LandedState::Landing), 8_000).is_none());
-    s.step(Input::Range { current_cm: 30, min_cm: 5, max_cm: 1000 }, 9_000);
-    s.step(Input::Velocity { north_mps: 5.0, east_mps: 0.0, down_mps: 0.0 }, 9_000);
+    s.step(
+        Input::Range {
+            current_cm: 30,
+            min_cm: 5,
+            max_cm: 1000,
+        },
+        9_000,
+    );
+    s.step(
+        Input::Velocity {
+            north_mps: 5.0,
+            east_mps: 0.0,
+            down_mps: 0.0,
+        },
+        9_000,
+    );
     let again = s.step(attitude(91.5, 0.0), 9_000).unwrap();
     assert_eq!(again.kind, DecisionKind::EarlyGoAround);
     // Very fast pitch rate: outside the level of V first.
@@ -175,8 +258,22 @@ fn early_no_go_from_prediction() {
     let mut s = supervisor();
     s.step(Input::Heartbeat, 0);
     s.step(Input::Landed(LandedState::Landing), 0);
-    s.step(Input::Range { current_cm: 900, min_cm: 5, max_cm: 1000 }, 5_000);
-    s.step(Input::Velocity { north_mps: 5.0, east_mps: 0.0, down_mps: 0.0 }, 5_000);
+    s.step(
+        Input::Range {
+            current_cm: 900,
+            min_cm: 5,
+            max_cm: 1000,
+        },
+        5_000,
+    );
+    s.step(
+        Input::Velocity {
+            north_mps: 5.0,
+            east_mps: 0.0,
+            down_mps: 0.0,
+        },
+        5_000,
+    );
     assert!(s.step(attitude(60.0, 0.0), 5_000).is_none());
 }
 
@@ -185,16 +282,26 @@ fn early_go_around_is_encoded_as_command_long_and_named_value() {
     let mut s = supervisor();
     let d = prediction_inputs(&mut s, 80.0, 0.0).unwrap();
     let mut buf = [0u8; perch_firmware::decision::MAX_DECISION_BYTES];
-    let header = mavlink::MavHeader { system_id: 42, component_id: 191, sequence: 7 };
+    let header = mavlink::MavHeader {
+        system_id: 42,
+        component_id: 191,
+        sequence: 7,
+    };
     let n = d.write_mavlink(header, 1234, 1, 1, &mut buf).unwrap();
     let mut dec = FrameDecoder::new();
     let mut msgs = Vec::new();
-    dec.push(&buf[..n], |f| msgs.push((f.sequence, f.system_id, f.parse().unwrap())));
+    dec.push(&buf[..n], |f| {
+        msgs.push((f.sequence, f.system_id, f.parse().unwrap()))
+    });
     assert_eq!(msgs.len(), 3);
-    let MavMessage::COMMAND_LONG(c) = &msgs[0].2 else { panic!() };
+    let MavMessage::COMMAND_LONG(c) = &msgs[0].2 else {
+        panic!()
+    };
     assert_eq!(c.command, MavCmd::MAV_CMD_DO_GO_AROUND);
     assert_eq!((c.target_system, c.target_component), (1, 1));
-    let MavMessage::NAMED_VALUE_INT(v) = &msgs[1].2 else { panic!() };
+    let MavMessage::NAMED_VALUE_INT(v) = &msgs[1].2 else {
+        panic!()
+    };
     assert_eq!(v.value, -d.reason.code());
     assert_eq!(v.name.to_str().unwrap().trim_end_matches('\0'), "PERCH_VRD");
     assert_eq!((msgs[0].0, msgs[1].0, msgs[2].0), (7, 8, 9));
@@ -209,9 +316,15 @@ fn stale_attitude_early_and_at_contact() {
     // Last sample at 100 ms; 131 ms is beyond the 30 ms bound.
     assert!(s.step(Input::Tick, 129_000).is_none());
     let d = s.step(Input::Tick, 131_000).unwrap();
-    assert_eq!((d.kind, d.reason), (DecisionKind::EarlyGoAround, Reason::StaleAttitude));
+    assert_eq!(
+        (d.kind, d.reason),
+        (DecisionKind::EarlyGoAround, Reason::StaleAttitude)
+    );
     let d = contact(&mut s, 140_000);
-    assert_eq!((d.kind, d.reason), (DecisionKind::ContactVerdict, Reason::StaleAttitude));
+    assert_eq!(
+        (d.kind, d.reason),
+        (DecisionKind::ContactVerdict, Reason::StaleAttitude)
+    );
     // No attitude at all.
     let mut s = supervisor();
     s.step(Input::Heartbeat, 0);
@@ -240,20 +353,45 @@ fn invalid_data_and_out_of_plane() {
     approach(&mut s, 97.0, 0.0);
     // A NaN sample during LANDING is an early NO-GO; at contact the latest sample decides,
     // an older good one is not used.
-    let d = s.step(Input::Attitude { quaternion: [f32::NAN, 0.0, 0.0, 0.0], body_rates_rad_s: [0.0; 3] }, 105_000).unwrap();
-    assert_eq!((d.kind, d.reason), (DecisionKind::EarlyGoAround, Reason::InvalidData));
+    let d = s
+        .step(
+            Input::Attitude {
+                quaternion: [f32::NAN, 0.0, 0.0, 0.0],
+                body_rates_rad_s: [0.0; 3],
+            },
+            105_000,
+        )
+        .unwrap();
+    assert_eq!(
+        (d.kind, d.reason),
+        (DecisionKind::EarlyGoAround, Reason::InvalidData)
+    );
     assert_eq!(contact(&mut s, 106_000).reason, Reason::InvalidData);
 
     let mut s = supervisor();
     approach(&mut s, 97.0, 0.0);
-    s.step(Input::Attitude { quaternion: [0.5, 0.0, 0.0, 0.0], body_rates_rad_s: [0.0; 3] }, 105_000);
+    s.step(
+        Input::Attitude {
+            quaternion: [0.5, 0.0, 0.0, 0.0],
+            body_rates_rad_s: [0.0; 3],
+        },
+        105_000,
+    );
     assert_eq!(contact(&mut s, 106_000).reason, Reason::InvalidData);
 
     let mut s = supervisor();
     approach(&mut s, 97.0, 0.0);
     // Nose pointing east along a north-facing wall.
     let q = yaw_pitch_quaternion(90.0 * DEG, 10.0 * DEG);
-    let d = s.step(Input::Attitude { quaternion: q, body_rates_rad_s: [0.0; 3] }, 105_000).unwrap();
+    let d = s
+        .step(
+            Input::Attitude {
+                quaternion: q,
+                body_rates_rad_s: [0.0; 3],
+            },
+            105_000,
+        )
+        .unwrap();
     assert_eq!(d.reason, Reason::AttitudeOutOfPlane);
     assert_eq!(contact(&mut s, 106_000).reason, Reason::AttitudeOutOfPlane);
 }
@@ -276,15 +414,24 @@ fn refused_artifact_is_a_permanent_no_go() {
     assert!(matches!(s.funnel_error(), Some(FunnelError::BadCrc { .. })));
     let d = approach(&mut s, 97.0, 0.0);
     assert_eq!(d.len(), 1);
-    assert_eq!((d[0].kind, d[0].reason), (DecisionKind::EarlyGoAround, Reason::NoValidFunnel));
+    assert_eq!(
+        (d[0].kind, d[0].reason),
+        (DecisionKind::EarlyGoAround, Reason::NoValidFunnel)
+    );
     assert_eq!(contact(&mut s, 105_000).reason, Reason::NoValidFunnel);
     let s = Supervisor::new(SupervisorConfig::default(), &[]);
-    assert!(matches!(s.funnel_error(), Some(FunnelError::Truncated { .. })));
+    assert!(matches!(
+        s.funnel_error(),
+        Some(FunnelError::Truncated { .. })
+    ));
 }
 
 #[test]
 fn invalid_config() {
-    let cfg = SupervisorConfig { q_a_uncertainty_rad: f64::NAN, ..SupervisorConfig::default() };
+    let cfg = SupervisorConfig {
+        q_a_uncertainty_rad: f64::NAN,
+        ..SupervisorConfig::default()
+    };
     let mut s = Supervisor::new(cfg, &artifact());
     assert_eq!(s.config_error().unwrap().field, "q_a_uncertainty_rad");
     approach(&mut s, 97.0, 0.0);
@@ -296,7 +443,10 @@ fn corrupted_frames_are_counted_and_never_decide() {
     let mut s = supervisor();
     let mut stream = Vec::new();
     stream.extend(frame_bytes(0, &heartbeat_msg()));
-    stream.extend(frame_bytes(1, &landed_msg(MavLandedState::MAV_LANDED_STATE_LANDING)));
+    stream.extend(frame_bytes(
+        1,
+        &landed_msg(MavLandedState::MAV_LANDED_STATE_LANDING),
+    ));
     stream.extend(frame_bytes(2, &attitude_msg(97.0 * DEG, 0.0)));
     let mut onground = frame_bytes(3, &landed_msg(MavLandedState::MAV_LANDED_STATE_ON_GROUND));
     let last = onground.len() - 1;
@@ -309,7 +459,10 @@ fn corrupted_frames_are_counted_and_never_decide() {
 
 #[test]
 fn foreign_system_is_ignored() {
-    let cfg = SupervisorConfig { source_system: Some(1), ..SupervisorConfig::default() };
+    let cfg = SupervisorConfig {
+        source_system: Some(1),
+        ..SupervisorConfig::default()
+    };
     let mut s = Supervisor::new(cfg, &artifact());
     let _ = s.push_bytes(&frame_bytes_from(2, 0, &heartbeat_msg()), 0);
     assert_eq!(s.counters().foreign_system, 1);
@@ -319,7 +472,12 @@ fn foreign_system_is_ignored() {
 
 #[derive(Debug, Clone)]
 enum Ev {
-    Att { pitch_deg: f64, rate_deg_s: f64, roll_deg: f64, bad: u8 },
+    Att {
+        pitch_deg: f64,
+        rate_deg_s: f64,
+        roll_deg: f64,
+        bad: u8,
+    },
     Landed(u8),
     Heartbeat,
     Range(u16),
@@ -339,7 +497,13 @@ fn arb_ev() -> impl Strategy<Value = Ev> {
 }
 
 fn landed(k: u8) -> LandedState {
-    [LandedState::Undefined, LandedState::OnGround, LandedState::InAir, LandedState::Takeoff, LandedState::Landing][usize::from(k % 5)]
+    [
+        LandedState::Undefined,
+        LandedState::OnGround,
+        LandedState::InAir,
+        LandedState::Takeoff,
+        LandedState::Landing,
+    ][usize::from(k % 5)]
 }
 
 /// Quaternion of yaw 0, pitch θ, roll φ (pitch may exceed 90°).
@@ -347,12 +511,22 @@ fn quat(pitch: f64, roll: f64) -> [f32; 4] {
     let (cp, sp) = ((pitch / 2.0).cos(), (pitch / 2.0).sin());
     let (cr, sr) = ((roll / 2.0).cos(), (roll / 2.0).sin());
     // (cp, 0, sp, 0) ⊗ (cr, sr, 0, 0)
-    [(cp * cr) as f32, (cp * sr) as f32, (sp * cr) as f32, (-sp * sr) as f32]
+    [
+        (cp * cr) as f32,
+        (cp * sr) as f32,
+        (sp * cr) as f32,
+        (-sp * sr) as f32,
+    ]
 }
 
 fn input_of(ev: &Ev) -> Input {
     match *ev {
-        Ev::Att { pitch_deg, rate_deg_s, roll_deg, bad } => {
+        Ev::Att {
+            pitch_deg,
+            rate_deg_s,
+            roll_deg,
+            bad,
+        } => {
             let mut q = quat(pitch_deg * DEG, roll_deg * DEG);
             let mut w = [0.0f32, (rate_deg_s * DEG) as f32, 0.0];
             match bad {
@@ -361,12 +535,23 @@ fn input_of(ev: &Ev) -> Input {
                 2 => w[2] = f32::INFINITY,
                 _ => {}
             }
-            Input::Attitude { quaternion: q, body_rates_rad_s: w }
+            Input::Attitude {
+                quaternion: q,
+                body_rates_rad_s: w,
+            }
         }
         Ev::Landed(k) => Input::Landed(landed(k)),
         Ev::Heartbeat => Input::Heartbeat,
-        Ev::Range(cm) => Input::Range { current_cm: cm, min_cm: 5, max_cm: 1000 },
-        Ev::Vel(v) => Input::Velocity { north_mps: v, east_mps: 0.0, down_mps: 0.0 },
+        Ev::Range(cm) => Input::Range {
+            current_cm: cm,
+            min_cm: 5,
+            max_cm: 1000,
+        },
+        Ev::Vel(v) => Input::Velocity {
+            north_mps: v,
+            east_mps: 0.0,
+            down_mps: 0.0,
+        },
         Ev::Tick => Input::Tick,
     }
 }
@@ -381,11 +566,20 @@ struct Oracle {
     last_now: u64,
 }
 
-fn check_go(o: &Oracle, funnel: &Funnel, cfg: &SupervisorConfig, now: u64) -> Result<(), TestCaseError> {
+fn check_go(
+    o: &Oracle,
+    funnel: &Funnel,
+    cfg: &SupervisorConfig,
+    now: u64,
+) -> Result<(), TestCaseError> {
     prop_assert!(!o.went_backwards, "GO after time went backwards");
-    let hb = o.heartbeat.ok_or_else(|| TestCaseError::fail("GO without heartbeat"))?;
+    let hb = o
+        .heartbeat
+        .ok_or_else(|| TestCaseError::fail("GO without heartbeat"))?;
     prop_assert!(now - hb <= cfg.heartbeat_stale_us);
-    let (t, sample) = o.last_att.ok_or_else(|| TestCaseError::fail("GO without attitude"))?;
+    let (t, sample) = o
+        .last_att
+        .ok_or_else(|| TestCaseError::fail("GO without attitude"))?;
     prop_assert!(now - t <= cfg.attitude_stale_us, "GO on stale attitude");
     let (q, qd) = sample.ok_or_else(|| TestCaseError::fail("GO on an untrusted latest sample"))?;
     // Every point of the nominal measured box (±δ, no propagation) must be inside. The
@@ -397,7 +591,12 @@ fn check_go(o: &Oracle, funnel: &Funnel, cfg: &SupervisorConfig, now: u64) -> Re
                 q + cfg.q_a_uncertainty_rad * (f64::from(i) / 2.0 - 1.0) * 0.999,
                 qd + cfg.q_a_dot_uncertainty_rad_s * (f64::from(j) / 2.0 - 1.0) * 0.999,
             ];
-            prop_assert!(funnel.inside(x), "GO but {:?} (deg {:?}) is outside", x, [x[0] / DEG, x[1] / DEG]);
+            prop_assert!(
+                funnel.inside(x),
+                "GO but {:?} (deg {:?}) is outside",
+                x,
+                [x[0] / DEG, x[1] / DEG]
+            );
         }
     }
     Ok(())
@@ -408,18 +607,32 @@ fn run_sequence(evs: &[(Ev, u64, u8)]) -> Result<usize, TestCaseError> {
     let funnel = example::ellipse_with_nose_barrier().unwrap();
     let cfg = SupervisorConfig::default();
     let mut s = Supervisor::new(cfg, &artifact());
-    let mut o = Oracle { last_att: None, heartbeat: None, went_backwards: false, last_now: 0 };
+    let mut o = Oracle {
+        last_att: None,
+        heartbeat: None,
+        went_backwards: false,
+        last_now: 0,
+    };
     let mut now = 0u64;
     let mut gos = 0;
     for (ev, dt, back) in evs {
         // Occasionally step time backwards.
-        now = if *back == 0 { now.saturating_sub(*dt) } else { now + dt };
+        now = if *back == 0 {
+            now.saturating_sub(*dt)
+        } else {
+            now + dt
+        };
         if now < o.last_now {
             o.went_backwards = true;
         }
         o.last_now = o.last_now.max(now);
         match ev {
-            Ev::Att { pitch_deg, rate_deg_s, roll_deg, bad } => {
+            Ev::Att {
+                pitch_deg,
+                rate_deg_s,
+                roll_deg,
+                bad,
+            } => {
                 let ok = *bad > 2;
                 // Nose in the wall plane (yaw = wall heading), rolled by φ: a body pitch rate
                 // q moves the nose in the plane by q·cos φ (the q·sin φ part moves it out of
@@ -449,7 +662,10 @@ fn no_go_unless_last_trusted_box_inside() {
     use proptest::test_runner::{Config, TestRunner};
     use std::sync::atomic::{AtomicUsize, Ordering};
     let total = AtomicUsize::new(0);
-    let mut runner = TestRunner::new(Config { cases: 600, ..Config::default() });
+    let mut runner = TestRunner::new(Config {
+        cases: 600,
+        ..Config::default()
+    });
     let strategy = proptest::collection::vec((arb_ev(), 0u64..20_000, 0u8..50), 1..120);
     runner
         .run(&strategy, |evs| {
@@ -459,7 +675,10 @@ fn no_go_unless_last_trusted_box_inside() {
         .unwrap();
     // The property must have been exercised: some random sequences do reach a GO.
     let gos = total.load(Ordering::Relaxed);
-    assert!(gos >= 5, "only {gos} GO decisions in 600 random sequences: the property is not exercised");
+    assert!(
+        gos >= 5,
+        "only {gos} GO decisions in 600 random sequences: the property is not exercised"
+    );
 }
 
 proptest! {
@@ -557,5 +776,8 @@ fn memory_footprint_is_bounded() {
     let funnel = std::mem::size_of::<Funnel>();
     let decision = std::mem::size_of::<perch_firmware::Decision>();
     eprintln!("size_of Supervisor = {sup} B, Funnel = {funnel} B, Decision = {decision} B");
-    assert!(sup <= 9216 && funnel <= 8192 && decision <= 256, "{sup} {funnel} {decision}");
+    assert!(
+        sup <= 9216 && funnel <= 8192 && decision <= 256,
+        "{sup} {funnel} {decision}"
+    );
 }
