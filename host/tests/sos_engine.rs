@@ -296,6 +296,14 @@ fn settings_builder_checks_values() {
     let mut prog = Program::new(1);
     let bad = PolyExpr::from_poly(&Poly::constant(1, f64::INFINITY));
     assert!(prog.add_sos("inf", bad).is_err());
+    // a Gram block above the limit is refused before clarabel allocates for it
+    let mut prog = Program::new(2);
+    prog.new_sos_poly("big", &Monomial::all(2, 0, 3)); // 10 monomials
+    let small = SolverSettings::builder().max_gram_size(9).build().unwrap();
+    assert!(matches!(
+        prog.solve(&small),
+        Err(perch_host::sos::SosError::TooLarge(_))
+    ));
 }
 
 #[test]

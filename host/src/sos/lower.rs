@@ -123,6 +123,10 @@ pub struct SolverSettings {
     /// Iterative refinement of the KKT solves (default on). Off is about 30% faster on small
     /// programs; validation still decides what counts, but more solutions may be rejected.
     pub iterative_refinement: bool,
+    /// Largest Gram block the solve accepts (default 200). clarabel keeps a dense
+    /// svec(k)² block per PSD cone (k = 200: about 1.6 GB), so larger programs are refused
+    /// with [`SosError::TooLarge`] instead of exhausting memory.
+    pub max_gram_size: usize,
     /// Threads OpenBLAS may use in clarabel's dense PSD kernels (default 1: the Gram blocks
     /// here are small, and thread hand-offs cost more than they gain — about 2.5× on the
     /// Van der Pol benchmark). Process-wide; 0 leaves OpenBLAS's own setting alone.
@@ -140,6 +144,7 @@ impl Default for SolverSettings {
             verbose: false,
             validation: ValidationSettings::default(),
             eliminate_equalities: true,
+            max_gram_size: 200,
             iterative_refinement: true,
             blas_threads: 1,
         }
@@ -190,6 +195,11 @@ impl SolverSettingsBuilder {
     /// Solver printout.
     pub fn verbose(mut self, v: bool) -> Self {
         self.s.verbose = v;
+        self
+    }
+    /// Largest Gram block accepted.
+    pub fn max_gram_size(mut self, v: usize) -> Self {
+        self.s.max_gram_size = v;
         self
     }
     /// Elimination of coefficient rows before the solve.
@@ -640,6 +650,18 @@ pub fn lower(prog: &Program) -> Lowered {
 /// Lowers, solves and validates `prog`.
 pub fn solve(prog: &Program, settings: &SolverSettings) -> Result<SolveOutcome, SosError> {
     let start = Instant::now();
+    if let Some(g) = prog
+        .grams
+        .iter()
+        .find(|g| g.size() > settings.max_gram_size)
+    {
+        return Err(SosError::TooLarge(format!(
+            "Gram block '{}' has {} monomials, above the limit of {}",
+            g.name,
+            g.size(),
+            settings.max_gram_size
+        )));
+    }
     let lowered = lower_with(prog, settings.eliminate_equalities);
     let n = lowered.kept.len();
     let clarabel_settings = DefaultSettingsBuilder::default()

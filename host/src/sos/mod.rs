@@ -68,6 +68,9 @@ pub enum SosError {
     /// A solver setting is out of range.
     #[error("bad solver settings: {0}")]
     BadSettings(String),
+    /// The program is too large for the solver (see `SolverSettings::max_gram_size`).
+    #[error("program too large: {0}")]
+    TooLarge(String),
     /// clarabel refused the problem data.
     #[error("solver set-up failed: {0}")]
     Solver(String),
