@@ -396,8 +396,9 @@ pub struct FlightReport {
     pub actual: TouchdownState,
     /// The true outcome of the actual touchdown state (counterfactual after a go-around).
     pub outcome: TrueOutcome,
-    /// The verdict this flight is scored on: the contact verdict; NO-GO after an early
-    /// go-around; NO-GO when no contact verdict arrived (no decision means NO-GO).
+    /// The verdict this flight is scored on: NO-GO after an early go-around; the contact
+    /// verdict after any touchdown (also one despite an early NO-GO); NO-GO when no decision
+    /// arrived (no decision means NO-GO).
     pub verdict: Verdict,
     /// Which decision that was: `contact-verdict`, `early-go-around` or `status` (none came).
     pub decided_by: DecisionEvent,
@@ -604,10 +605,13 @@ pub fn fly(
             }
         }
     }
-    // Score: an early go-around is the NO-GO; else the contact verdict; else none (NO-GO).
+    // Score: after a go-around, the early NO-GO; after any touchdown, the contact verdict (the
+    // only decision that can be GO, so every GO is checked against the truth); an early NO-GO
+    // too late to go around counts when no contact verdict came; else none (NO-GO).
     let scored = match (report.action, early, contact) {
-        (Action::WentAround | Action::LandedDespiteNoGo, Some(d), _) => Some(d),
+        (Action::WentAround, Some(d), _) => Some(d),
         (_, _, Some(d)) => Some(d),
+        (_, Some(d), None) => Some(d),
         _ => None,
     };
     if let Some(d) = scored {

@@ -123,7 +123,10 @@ pub fn campaign_png(
                 }))
                 .map_err(|e| err(e.to_string()))?
                 .label(format!("{name}: {count}"))
-                .legend(move |(x, y)| Circle::new((x + 6, y), 4, colour.filled()));
+                .legend(move |(x, y)| {
+                    let style = if verdict == Verdict::Go { colour.filled() } else { colour.stroke_width(2) };
+                    if perched { Circle::new((x + 6, y), 4, style).into_dyn() } else { Cross::new((x + 6, y), 4, style).into_dyn() }
+                });
         }
         chart
             .configure_series_labels()
