@@ -21,7 +21,10 @@ use perch_shared::model::Airframe;
 /// Records every frame a flight sends (for replaying the same frames in the benchmark).
 struct Tap<'a, L: Link>(&'a mut L, Vec<TelemetryFrame>);
 impl<L: Link> Link for Tap<'_, L> {
-    fn send(&mut self, f: TelemetryFrame) -> Result<Vec<DecisionRecord>, perch_hil::aircraft::LinkError> {
+    fn send(
+        &mut self,
+        f: TelemetryFrame,
+    ) -> Result<Vec<DecisionRecord>, perch_hil::aircraft::LinkError> {
         self.1.push(f);
         self.0.send(f)
     }
@@ -30,10 +33,18 @@ impl<L: Link> Link for Tap<'_, L> {
 fn setup() -> (Vec<u8>, Vec<TelemetryFrame>, perch_shared::funnel::Funnel) {
     let af = Airframe::nominal();
     let truth = SharedSimTruth::new(af).expect("equilibrium");
-    let funnel = test_funnel_at_scale(&af, truth.equilibrium().q_a_rad, &TestFunnelSpec::default(), 0.6).expect("funnel");
+    let funnel = test_funnel_at_scale(
+        &af,
+        truth.equilibrium().q_a_rad,
+        &TestFunnelSpec::default(),
+        0.6,
+    )
+    .expect("funnel");
     let artifact = encode_binary(&funnel).expect("encode");
     let engine = FirmwareEngine::new(sitl_firmware_config(), &artifact).expect("engine");
-    let mut direct = DirectLink { core: SupervisorCore::new(engine) };
+    let mut direct = DirectLink {
+        core: SupervisorCore::new(engine),
+    };
     let mut tap = Tap(&mut direct, Vec::new());
     let spec = TestFunnelSpec::default();
     let centre = TouchdownState {
@@ -41,7 +52,15 @@ fn setup() -> (Vec<u8>, Vec<TelemetryFrame>, perch_shared::funnel::Funnel) {
         q_a_dot_deg_s: spec.centre_rate_deg_s,
     };
     let plan = FlightPlan::new(0, centre, ApproachConfig::default(), 1);
-    fly(&plan, TelemetryConfig::default(), Faults::default(), 2, &truth, &mut tap).expect("flight");
+    fly(
+        &plan,
+        TelemetryConfig::default(),
+        Faults::default(),
+        2,
+        &truth,
+        &mut tap,
+    )
+    .expect("flight");
     let frames = tap.1;
     (artifact, frames, funnel)
 }
@@ -50,7 +69,9 @@ fn bench(c: &mut Criterion) {
     let (artifact, frames, funnel) = setup();
 
     // The firmware's share: one frame through SupervisorCore<FirmwareEngine>, in-process.
-    let mut core = SupervisorCore::new(FirmwareEngine::new(sitl_firmware_config(), &artifact).expect("engine"));
+    let mut core = SupervisorCore::new(
+        FirmwareEngine::new(sitl_firmware_config(), &artifact).expect("engine"),
+    );
     let mut i = 0usize;
     let mut shift = 0u64;
     c.bench_function("firmware on_frame (in-process)", |b| {
@@ -83,22 +104,26 @@ fn bench(c: &mut Criterion) {
         .spawn()
         .expect("start the supervisor");
     let t = Transport::open("perch_bench", Some(&prefix)).expect("transport");
-    let mut link = LockstepLink::connect(&t, 1, Duration::from_secs(10), Duration::from_secs(2)).expect("supervisor up");
+    let mut link = LockstepLink::connect(&t, 1, Duration::from_secs(10), Duration::from_secs(2))
+        .expect("supervisor up");
     let mut i = 0usize;
     let mut shift = 0u64;
-    c.bench_function("frame published -> decision received (iceoryx2, two processes)", |b| {
-        b.iter(|| {
-            let mut f = frames[i];
-            f.receive_time_us += shift;
-            f.flight_id += u32::try_from(shift / 20_000_000).unwrap_or(0);
-            std::hint::black_box(link.send(f).expect("answer"));
-            i += 1;
-            if i == frames.len() {
-                i = 0;
-                shift += 20_000_000;
-            }
-        })
-    });
+    c.bench_function(
+        "frame published -> decision received (iceoryx2, two processes)",
+        |b| {
+            b.iter(|| {
+                let mut f = frames[i];
+                f.receive_time_us += shift;
+                f.flight_id += u32::try_from(shift / 20_000_000).unwrap_or(0);
+                std::hint::black_box(link.send(f).expect("answer"));
+                i += 1;
+                if i == frames.len() {
+                    i = 0;
+                    shift += 20_000_000;
+                }
+            })
+        },
+    );
     drop(link);
     transport::send_terminate(child.id());
     let _ = child.wait();

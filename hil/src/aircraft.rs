@@ -19,8 +19,7 @@ use perch_shared::model::{self, Airframe, Equilibrium};
 use perch_shared::sim::{self, Outcome, SimSettings};
 
 use crate::telemetry::{
-    DEG_PER_RAD, EncodedFrame, FlightPhase, FrameFate, TelemetryConfig, TelemetryEncoder,
-    TrueState,
+    DEG_PER_RAD, EncodedFrame, FlightPhase, FrameFate, TelemetryConfig, TelemetryEncoder, TrueState,
 };
 use crate::wire::{DecisionEvent, DecisionRecord, DecisionSource, TelemetryFrame, Verdict};
 
@@ -72,7 +71,11 @@ impl SharedSimTruth {
     pub fn new(airframe: Airframe) -> Result<Self, String> {
         let equilibrium =
             model::equilibrium(&airframe).map_err(|e| format!("no perched equilibrium: {e:?}"))?;
-        Ok(Self { airframe, equilibrium, settings: SimSettings::default() })
+        Ok(Self {
+            airframe,
+            equilibrium,
+            settings: SimSettings::default(),
+        })
     }
 
     /// The perched equilibrium.
@@ -88,16 +91,23 @@ impl SharedSimTruth {
 
 impl TouchdownTruth for SharedSimTruth {
     fn simulate(&self, x0: [f64; 2], observer: &mut dyn FnMut(f64, [f64; 2])) -> TrueOutcome {
-        let outcome =
-            sim::simulate(&self.airframe, &self.equilibrium, x0, &self.settings, |t, x| {
-                observer(t, *x)
-            });
+        let outcome = sim::simulate(
+            &self.airframe,
+            &self.equilibrium,
+            x0,
+            &self.settings,
+            |t, x| observer(t, *x),
+        );
         let time_s = match outcome {
             Outcome::Perched { time_s }
             | Outcome::Failed { time_s, .. }
             | Outcome::Undecided { time_s } => time_s,
         };
-        TrueOutcome { perched: outcome.is_perched(), label: outcome.label().to_owned(), time_s }
+        TrueOutcome {
+            perched: outcome.is_perched(),
+            label: outcome.label().to_owned(),
+            time_s,
+        }
     }
 }
 
@@ -161,7 +171,10 @@ impl ApproachConfig {
                 return Err(format!("{name} must be positive, got {v}"));
             }
         }
-        for (name, v) in [("speed gust", self.gust_speed_mps), ("pitch gust", self.gust_pitch_deg)] {
+        for (name, v) in [
+            ("speed gust", self.gust_speed_mps),
+            ("pitch gust", self.gust_pitch_deg),
+        ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(format!("{name} must be non-negative, got {v}"));
             }
@@ -204,12 +217,17 @@ struct Gust {
 impl Gust {
     fn new(rms: f64, rng: &mut ChaCha8Rng) -> Self {
         use rand::RngExt;
-        let mut g = Self { amp: [0.0; GUST_TERMS], omega: [0.0; GUST_TERMS], phase: [0.0; GUST_TERMS] };
+        let mut g = Self {
+            amp: [0.0; GUST_TERMS],
+            omega: [0.0; GUST_TERMS],
+            phase: [0.0; GUST_TERMS],
+        };
         // equal power per term: RMS of a sinusoid is amp/√2
         let amp = rms * (2.0 / GUST_TERMS as f64).sqrt();
         for i in 0..GUST_TERMS {
             g.amp[i] = amp * (0.5 + rng.random::<f64>());
-            g.omega[i] = 2.0 * core::f64::consts::PI * rng.random_range(GUST_BAND_HZ.0..GUST_BAND_HZ.1);
+            g.omega[i] =
+                2.0 * core::f64::consts::PI * rng.random_range(GUST_BAND_HZ.0..GUST_BAND_HZ.1);
             g.phase[i] = 2.0 * core::f64::consts::PI * rng.random::<f64>();
         }
         g
@@ -217,12 +235,18 @@ impl Gust {
 
     /// Value at `t`.
     fn at(&self, t: f64) -> f64 {
-        (0..GUST_TERMS).map(|i| self.amp[i] * ((self.omega[i] * t + self.phase[i]).sin() - self.phase[i].sin())).sum()
+        (0..GUST_TERMS)
+            .map(|i| {
+                self.amp[i] * ((self.omega[i] * t + self.phase[i]).sin() - self.phase[i].sin())
+            })
+            .sum()
     }
 
     /// Derivative at `t`.
     fn rate(&self, t: f64) -> f64 {
-        (0..GUST_TERMS).map(|i| self.amp[i] * self.omega[i] * (self.omega[i] * t + self.phase[i]).cos()).sum()
+        (0..GUST_TERMS)
+            .map(|i| self.amp[i] * self.omega[i] * (self.omega[i] * t + self.phase[i]).cos())
+            .sum()
     }
 
     /// Integral from 0 to `t`.
@@ -241,7 +265,11 @@ impl Gust {
 fn quintic(q1: f64, v1: f64, duration: f64, s: f64) -> (f64, f64) {
     let u = (s / duration).clamp(0.0, 1.0);
     let vt = v1 * duration;
-    let (b3, b4, b5) = (10.0 * q1 - 4.0 * vt, 7.0 * vt - 15.0 * q1, 6.0 * q1 - 3.0 * vt);
+    let (b3, b4, b5) = (
+        10.0 * q1 - 4.0 * vt,
+        7.0 * vt - 15.0 * q1,
+        6.0 * q1 - 3.0 * vt,
+    );
     let q = u * u * u * (b3 + u * (b4 + u * b5));
     let dq = u * u * (3.0 * b3 + u * (4.0 * b4 + u * 5.0 * b5)) / duration;
     (q, dq)
@@ -262,16 +290,29 @@ pub struct FlightPlan {
 
 impl FlightPlan {
     /// A plan; the disturbances are drawn from `seed`.
-    pub fn new(flight_id: u32, command: TouchdownState, approach: ApproachConfig, seed: u64) -> Self {
+    pub fn new(
+        flight_id: u32,
+        command: TouchdownState,
+        approach: ApproachConfig,
+        seed: u64,
+    ) -> Self {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let speed_gust = Gust::new(approach.gust_speed_mps, &mut rng);
         let pitch_gust = Gust::new(approach.gust_pitch_deg / DEG_PER_RAD, &mut rng);
-        Self { flight_id, command, approach, speed_gust, pitch_gust }
+        Self {
+            flight_id,
+            command,
+            approach,
+            speed_gust,
+            pitch_gust,
+        }
     }
 
     /// Range to the wall at `t` on the approach (m; negative past the wall).
     pub fn range_m(&self, t: f64) -> f64 {
-        self.approach.start_range_m - self.approach.closing_speed_mps * t - self.speed_gust.integral(t)
+        self.approach.start_range_m
+            - self.approach.closing_speed_mps * t
+            - self.speed_gust.integral(t)
     }
 
     /// Closing speed at `t` (m/s).
@@ -311,7 +352,11 @@ impl FlightPlan {
         // The speed never drops below 80 % of nominal (validated), so the root is bracketed.
         for _ in 0..64 {
             let mid = 0.5 * (lo + hi);
-            if self.range_m(mid) > 0.0 { lo = mid } else { hi = mid }
+            if self.range_m(mid) > 0.0 {
+                lo = mid
+            } else {
+                hi = mid
+            }
             if hi - lo < 1e-9 {
                 break;
             }
@@ -328,9 +373,11 @@ impl FlightPlan {
     /// The actual touchdown state in degrees.
     pub fn touchdown(&self) -> TouchdownState {
         let [q, v] = self.touchdown_si();
-        TouchdownState { q_a_deg: q * DEG_PER_RAD, q_a_dot_deg_s: v * DEG_PER_RAD }
+        TouchdownState {
+            q_a_deg: q * DEG_PER_RAD,
+            q_a_dot_deg_s: v * DEG_PER_RAD,
+        }
     }
-
 }
 
 /// Where telemetry frames go, and decisions come from.
@@ -439,7 +486,9 @@ pub fn receive_time_us(flight_id: u32, t: f64) -> u64 {
 
 /// Linear interpolation in a sampled trajectory (clamped at its ends).
 fn interpolate(samples: &[(f64, [f64; 2])], t: f64) -> [f64; 2] {
-    let Some(first) = samples.first() else { return [0.0, 0.0] };
+    let Some(first) = samples.first() else {
+        return [0.0, 0.0];
+    };
     if t <= first.0 {
         return first.1;
     }
@@ -447,7 +496,10 @@ fn interpolate(samples: &[(f64, [f64; 2])], t: f64) -> [f64; 2] {
     match (samples.get(i.wrapping_sub(1)), samples.get(i)) {
         (Some(a), Some(b)) if b.0 > a.0 => {
             let w = (t - a.0) / (b.0 - a.0);
-            [a.1[0] + w * (b.1[0] - a.1[0]), a.1[1] + w * (b.1[1] - a.1[1])]
+            [
+                a.1[0] + w * (b.1[0] - a.1[0]),
+                a.1[1] + w * (b.1[1] - a.1[1]),
+            ]
         }
         (Some(a), _) => a.1,
         _ => first.1,
@@ -581,7 +633,9 @@ pub fn fly(
                 if d.frame_last == 1 && d.frame_published_mono_ns > 0 && !answered {
                     answered = true;
                     let now = crate::transport::monotonic_ns_or_zero();
-                    report.latencies_ns.push(now.saturating_sub(d.frame_published_mono_ns));
+                    report
+                        .latencies_ns
+                        .push(now.saturating_sub(d.frame_published_mono_ns));
                 }
                 match d.event() {
                     DecisionEvent::EarlyGoAround if early.is_none() && contact.is_none() => {
@@ -594,7 +648,11 @@ pub fn fly(
             }
         }
         // Obey a go-around the moment it is commanded: from this tick's state on.
-        if go_around_at.is_none() && report.action == Action::Landed && t < t_contact && early.is_some() {
+        if go_around_at.is_none()
+            && report.action == Action::Landed
+            && t < t_contact
+            && early.is_some()
+        {
             let range = plan.range_m(t);
             let speed = plan.closing_speed_mps(t);
             if range > speed * plan.approach.go_around_tau_s {
@@ -624,13 +682,18 @@ pub fn fly(
 }
 
 /// Wraps an encoded frame for the wire.
-fn wire_frame(flight_id: u32, index: u32, frame: &EncodedFrame) -> Result<TelemetryFrame, LinkError> {
+fn wire_frame(
+    flight_id: u32,
+    index: u32,
+    frame: &EncodedFrame,
+) -> Result<TelemetryFrame, LinkError> {
     let t_us = receive_time_us(flight_id, frame.time_s - BOOT_LEAD_S);
-    TelemetryFrame::new(t_us, flight_id, index, &frame.bytes)
-        .map_err(|e| LinkError::Transport(crate::transport::TransportError::Iceoryx {
+    TelemetryFrame::new(t_us, flight_id, index, &frame.bytes).map_err(|e| {
+        LinkError::Transport(crate::transport::TransportError::Iceoryx {
             what: "frame packing",
             detail: e.to_string(),
-        }))
+        })
+    })
 }
 
 /// Deterministic per-flight seeds from a campaign seed (SplitMix64).
@@ -653,7 +716,15 @@ mod tests {
             a.gust_pitch_deg = 0.0;
             a.gust_speed_mps = 0.0;
         }
-        FlightPlan::new(3, TouchdownState { q_a_deg: q, q_a_dot_deg_s: qd }, a, 11)
+        FlightPlan::new(
+            3,
+            TouchdownState {
+                q_a_deg: q,
+                q_a_dot_deg_s: qd,
+            },
+            a,
+            11,
+        )
     }
 
     #[test]
@@ -670,11 +741,18 @@ mod tests {
         let end = start + a.manoeuvre_s;
         for t in [start, end] {
             let (l, r) = (p.pitch(t - 1e-9), p.pitch(t + 1e-9));
-            assert!((l.0 - r.0).abs() < 1e-6 && (l.1 - r.1).abs() < 1e-5, "jump at {t}");
+            assert!(
+                (l.0 - r.0).abs() < 1e-6 && (l.1 - r.1).abs() < 1e-5,
+                "jump at {t}"
+            );
         }
         // no pitch acceleration during the glide: a prediction can extrapolate linearly
         for t in [end + 0.01, 1.9, 1.99] {
-            assert!(p.pitch_acceleration(t).abs() < 1e-3, "t {t}: {}", p.pitch_acceleration(t));
+            assert!(
+                p.pitch_acceleration(t).abs() < 1e-3,
+                "t {t}: {}",
+                p.pitch_acceleration(t)
+            );
         }
     }
 
@@ -691,7 +769,11 @@ mod tests {
         for t in [1.6, 1.8, 1.95, 2.05] {
             let h = 1e-6;
             let num = (p.pitch(t + h).0 - p.pitch(t - h).0) / (2.0 * h);
-            assert!((num - p.pitch(t).1).abs() < 1e-4, "t {t}: {num} vs {}", p.pitch(t).1);
+            assert!(
+                (num - p.pitch(t).1).abs() < 1e-4,
+                "t {t}: {num} vs {}",
+                p.pitch(t).1
+            );
         }
         // the range's derivative is minus the closing speed
         let h = 1e-6;
@@ -720,9 +802,15 @@ mod tests {
     #[test]
     fn approach_config_is_validated() {
         assert!(ApproachConfig::default().validate().is_ok());
-        let bad = ApproachConfig { manoeuvre_s: 1.9, ..ApproachConfig::default() };
+        let bad = ApproachConfig {
+            manoeuvre_s: 1.9,
+            ..ApproachConfig::default()
+        };
         assert!(bad.validate().is_err());
-        let bad = ApproachConfig { closing_speed_mps: -1.0, ..ApproachConfig::default() };
+        let bad = ApproachConfig {
+            closing_speed_mps: -1.0,
+            ..ApproachConfig::default()
+        };
         assert!(bad.validate().is_err());
     }
 }

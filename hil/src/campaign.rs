@@ -22,7 +22,9 @@ use crate::funnel_io::bounding_box;
 use crate::wire::Verdict;
 
 /// Where a commanded state was drawn from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize, serde::Deserialize,
+)]
 #[serde(rename_all = "kebab-case")]
 pub enum Stratum {
     /// Inside the funnel.
@@ -92,9 +94,15 @@ pub fn default_window(funnel: &Funnel) -> Result<Window, CampaignError> {
     let b = funnel_box_deg(funnel)?;
     let widen = |r: [f64; 2]| {
         let (c, h) = (0.5 * (r[0] + r[1]), 0.5 * (r[1] - r[0]).max(1e-6));
-        [c - (1.0 + WINDOW_HALF_WIDTHS) * h, c + (1.0 + WINDOW_HALF_WIDTHS) * h]
+        [
+            c - (1.0 + WINDOW_HALF_WIDTHS) * h,
+            c + (1.0 + WINDOW_HALF_WIDTHS) * h,
+        ]
     };
-    Ok(Window { q_a_deg: widen(b.q_a_deg), q_a_dot_deg_s: widen(b.q_a_dot_deg_s) })
+    Ok(Window {
+        q_a_deg: widen(b.q_a_deg),
+        q_a_dot_deg_s: widen(b.q_a_dot_deg_s),
+    })
 }
 
 fn stratum_of(i: u32) -> Stratum {
@@ -120,8 +128,11 @@ pub fn commands(
     seed: u64,
     first_id: u32,
 ) -> Result<Vec<Command>, CampaignError> {
-    if !(window.q_a_deg[0] < window.q_a_deg[1] && window.q_a_dot_deg_s[0] < window.q_a_dot_deg_s[1]) {
-        return Err(CampaignError::Invalid(format!("empty sampling window {window:?}")));
+    if !(window.q_a_deg[0] < window.q_a_deg[1] && window.q_a_dot_deg_s[0] < window.q_a_dot_deg_s[1])
+    {
+        return Err(CampaignError::Invalid(format!(
+            "empty sampling window {window:?}"
+        )));
     }
     let bx = funnel_box_deg(funnel)?;
     let band = [
@@ -151,15 +162,32 @@ pub fn commands(
                 Stratum::Near => {
                     let s = draw(&near_box);
                     let x = si(&s);
-                    let near = [(-1.0, 0.0), (1.0, 0.0), (0.0, -1.0), (0.0, 1.0), (-1.0, -1.0), (1.0, 1.0), (-1.0, 1.0), (1.0, -1.0)]
-                        .iter()
-                        .any(|(a, b)| funnel.inside([x[0] + a * band[0] * RAD_PER_DEG, x[1] + b * band[1] * RAD_PER_DEG]));
+                    let near = [
+                        (-1.0, 0.0),
+                        (1.0, 0.0),
+                        (0.0, -1.0),
+                        (0.0, 1.0),
+                        (-1.0, -1.0),
+                        (1.0, 1.0),
+                        (-1.0, 1.0),
+                        (1.0, -1.0),
+                    ]
+                    .iter()
+                    .any(|(a, b)| {
+                        funnel.inside([
+                            x[0] + a * band[0] * RAD_PER_DEG,
+                            x[1] + b * band[1] * RAD_PER_DEG,
+                        ])
+                    });
                     (s, !funnel.inside(x) && near)
                 }
                 Stratum::SafeOutside => {
                     let s = draw(&window);
                     let x = si(&s);
-                    (s, !funnel.inside(x) && truth.simulate(x, &mut |_, _| {}).perched)
+                    (
+                        s,
+                        !funnel.inside(x) && truth.simulate(x, &mut |_, _| {}).perched,
+                    )
                 }
                 Stratum::Uniform => (draw(&window), true),
             };
@@ -169,7 +197,11 @@ pub fn commands(
             }
         }
         let (state, stratum) = chosen.unwrap_or_else(|| (draw(&window), Stratum::Uniform));
-        out.push(Command { flight_id: id, state, stratum });
+        out.push(Command {
+            flight_id: id,
+            state,
+            stratum,
+        });
     }
     Ok(out)
 }
@@ -264,7 +296,10 @@ pub struct Score {
 }
 
 fn kebab<T: serde::Serialize>(v: &T) -> String {
-    serde_json::to_value(v).ok().and_then(|v| v.as_str().map(str::to_owned)).unwrap_or_default()
+    serde_json::to_value(v)
+        .ok()
+        .and_then(|v| v.as_str().map(str::to_owned))
+        .unwrap_or_default()
 }
 
 /// Scores flights against their commands.
@@ -275,13 +310,20 @@ pub fn score(flights: &[FlightReport], commands: &[Command]) -> Score {
         let perched = f.outcome.perched;
         s.confusion.add(f.verdict, perched);
         if let Some(st) = by_id.get(&f.flight_id) {
-            s.by_stratum.entry(kebab(st)).or_default().add(f.verdict, perched);
+            s.by_stratum
+                .entry(kebab(st))
+                .or_default()
+                .add(f.verdict, perched);
         }
         if !perched {
-            *s.failures_by_constraint.entry(f.outcome.label.clone()).or_default() += 1;
+            *s.failures_by_constraint
+                .entry(f.outcome.label.clone())
+                .or_default() += 1;
         }
         *s.actions.entry(kebab(&f.action)).or_default() += 1;
-        *s.decided_by.entry(format!("{}:{}", kebab(&f.decided_by), f.reason)).or_default() += 1;
+        *s.decided_by
+            .entry(format!("{}:{}", kebab(&f.decided_by), f.reason))
+            .or_default() += 1;
         if f.verdict == Verdict::Go && !perched {
             s.soundness_violations.push(f.flight_id);
         }
@@ -303,12 +345,22 @@ mod tests {
         fn simulate(&self, x: [f64; 2], _: &mut dyn FnMut(f64, [f64; 2])) -> TrueOutcome {
             let q = x[0] / RAD_PER_DEG;
             let perched = (90.0..105.0).contains(&q) && x[1].abs() < 1.5;
-            TrueOutcome { perched, label: if perched { "success" } else { "nose" }.into(), time_s: 1.0 }
+            TrueOutcome {
+                perched,
+                label: if perched { "success" } else { "nose" }.into(),
+                time_s: 1.0,
+            }
         }
     }
 
     fn funnel() -> Funnel {
-        test_funnel_at_scale(&Airframe::nominal(), 93.4 * RAD_PER_DEG, &TestFunnelSpec::default(), 0.6).unwrap()
+        test_funnel_at_scale(
+            &Airframe::nominal(),
+            93.4 * RAD_PER_DEG,
+            &TestFunnelSpec::default(),
+            0.6,
+        )
+        .unwrap()
     }
 
     #[test]
@@ -343,7 +395,10 @@ mod tests {
     fn percentiles_use_nearest_rank() {
         let mut v: Vec<u64> = (1..=100).map(|k| k * 1000).collect();
         let s = latency_summary(&mut v);
-        assert_eq!((s.samples, s.p50_us, s.p99_us, s.max_us), (100, 50.0, 99.0, 100.0));
+        assert_eq!(
+            (s.samples, s.p50_us, s.p99_us, s.max_us),
+            (100, 50.0, 99.0, 100.0)
+        );
         assert_eq!(latency_summary(&mut []).samples, 0);
     }
 

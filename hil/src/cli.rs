@@ -204,13 +204,24 @@ pub struct AircraftArgs {
 }
 
 fn parse_state(s: &str) -> Result<TouchdownState, String> {
-    let (a, b) = s.split_once(',').ok_or_else(|| format!("{s:?}: expected Q_DEG,QDOT_DEG_S"))?;
-    let q: f64 = a.trim().parse().map_err(|_| format!("{a:?} is not a number"))?;
-    let qd: f64 = b.trim().parse().map_err(|_| format!("{b:?} is not a number"))?;
+    let (a, b) = s
+        .split_once(',')
+        .ok_or_else(|| format!("{s:?}: expected Q_DEG,QDOT_DEG_S"))?;
+    let q: f64 = a
+        .trim()
+        .parse()
+        .map_err(|_| format!("{a:?} is not a number"))?;
+    let qd: f64 = b
+        .trim()
+        .parse()
+        .map_err(|_| format!("{b:?} is not a number"))?;
     if !(q.is_finite() && qd.is_finite()) {
         return Err("state must be finite".into());
     }
-    Ok(TouchdownState { q_a_deg: q, q_a_dot_deg_s: qd })
+    Ok(TouchdownState {
+        q_a_deg: q,
+        q_a_dot_deg_s: qd,
+    })
 }
 
 /// `perch-sitl supervisor`.
@@ -398,7 +409,10 @@ pub enum CliError {
 }
 
 fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> CliError + '_ {
-    move |source| CliError::Io { path: path.display().to_string(), source }
+    move |source| CliError::Io {
+        path: path.display().to_string(),
+        source,
+    }
 }
 
 /// Writes `bytes` to `path` atomically.
@@ -513,7 +527,10 @@ impl DecisionLine {
 /// True for the records that go into a decisions file: the firmware's decisions on frames.
 pub fn is_decision(r: &DecisionRecord) -> bool {
     r.source() == DecisionSource::Frame
-        && matches!(r.event(), DecisionEvent::EarlyGoAround | DecisionEvent::ContactVerdict)
+        && matches!(
+            r.event(),
+            DecisionEvent::EarlyGoAround | DecisionEvent::ContactVerdict
+        )
 }
 
 fn jsonl<T: serde::Serialize>(items: impl IntoIterator<Item = T>) -> Result<Vec<u8>, CliError> {
@@ -561,7 +578,11 @@ fn aircraft_commands(a: &AircraftArgs) -> Result<Vec<FlightCommand>, CliError> {
         use rand::{RngExt, SeedableRng};
         (0..a.n)
             .map(|i| {
-                let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(flight_seed(a.seed, a.flight_offset + i, 7));
+                let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(flight_seed(
+                    a.seed,
+                    a.flight_offset + i,
+                    7,
+                ));
                 TouchdownState {
                     q_a_deg: rng.random_range(90.0..105.0),
                     q_a_dot_deg_s: rng.random_range(-90.0..30.0),
@@ -574,7 +595,11 @@ fn aircraft_commands(a: &AircraftArgs) -> Result<Vec<FlightCommand>, CliError> {
     Ok(states
         .into_iter()
         .zip(a.flight_offset..)
-        .map(|(state, flight_id)| FlightCommand { flight_id, state, stratum: campaign::Stratum::Uniform })
+        .map(|(state, flight_id)| FlightCommand {
+            flight_id,
+            state,
+            stratum: campaign::Stratum::Uniform,
+        })
         .collect())
 }
 
@@ -595,7 +620,8 @@ fn run_aircraft(a: &AircraftArgs) -> Result<(), CliError> {
     };
     approach.validate().map_err(CliError::Input)?;
     let commands = aircraft_commands(a)?;
-    let truth = SharedSimTruth::new(perch_shared::model::Airframe::nominal()).map_err(CliError::Input)?;
+    let truth =
+        SharedSimTruth::new(perch_shared::model::Airframe::nominal()).map_err(CliError::Input)?;
     let node = format!("perch_aircraft_{}", std::process::id());
     let t = Transport::open(&node, prefix.as_deref())?;
     let connect = Duration::from_secs_f64(a.connect_timeout_s.max(0.0));
@@ -612,7 +638,9 @@ fn run_aircraft(a: &AircraftArgs) -> Result<(), CliError> {
         )?),
         Some(speed) => {
             if !(speed.is_finite() && speed > 0.0) {
-                return Err(CliError::Input(format!("--speed must be positive, got {speed}")));
+                return Err(CliError::Input(format!(
+                    "--speed must be positive, got {speed}"
+                )));
             }
             // wait for subscribers, then pace
             let start = Instant::now();
@@ -639,11 +667,30 @@ fn run_aircraft(a: &AircraftArgs) -> Result<(), CliError> {
     let total = commands.len();
     let mut interrupted = false;
     for (done, c) in commands.iter().enumerate() {
-        let plan = FlightPlan::new(c.flight_id, c.state, approach, flight_seed(a.seed, c.flight_id, 1));
+        let plan = FlightPlan::new(
+            c.flight_id,
+            c.state,
+            approach,
+            flight_seed(a.seed, c.flight_id, 1),
+        );
         let noise_seed = flight_seed(a.seed, c.flight_id, 2);
         let result = match &mut link {
-            AnyLink::Lockstep(l) => fly(&plan, telemetry, faults, noise_seed, &truth, l as &mut dyn Link),
-            AnyLink::Paced(l) => fly(&plan, telemetry, faults, noise_seed, &truth, l as &mut dyn Link),
+            AnyLink::Lockstep(l) => fly(
+                &plan,
+                telemetry,
+                faults,
+                noise_seed,
+                &truth,
+                l as &mut dyn Link,
+            ),
+            AnyLink::Paced(l) => fly(
+                &plan,
+                telemetry,
+                faults,
+                noise_seed,
+                &truth,
+                l as &mut dyn Link,
+            ),
         };
         let mut report = match result {
             Ok(r) => r,
@@ -654,7 +701,11 @@ fn run_aircraft(a: &AircraftArgs) -> Result<(), CliError> {
             Err(e) => return Err(e.into()),
         };
         if let AnyLink::Lockstep(l) = &mut link {
-            watchdog += l.stray.iter().filter(|r| r.source() == DecisionSource::Watchdog).count() as u64;
+            watchdog += l
+                .stray
+                .iter()
+                .filter(|r| r.source() == DecisionSource::Watchdog)
+                .count() as u64;
             l.stray.clear();
         }
         latencies.append(&mut report.latencies_ns);
@@ -670,7 +721,10 @@ fn run_aircraft(a: &AircraftArgs) -> Result<(), CliError> {
         // Paced: answers may still be in flight; collect them for a moment.
         let late = l.linger(Duration::from_millis(300))?;
         decisions.extend(late.iter().filter(|r| is_decision(r)).copied());
-        watchdog += late.iter().filter(|r| r.source() == DecisionSource::Watchdog).count() as u64;
+        watchdog += late
+            .iter()
+            .filter(|r| r.source() == DecisionSource::Watchdog)
+            .count() as u64;
     }
     let wall = started.elapsed().as_secs_f64();
     let mut summary = AircraftSummary {
@@ -685,7 +739,11 @@ fn run_aircraft(a: &AircraftArgs) -> Result<(), CliError> {
         summary.corrupted += r.corrupted;
     }
     summary.published = summary.frames - summary.dropped;
-    summary.frames_per_second = if wall > 0.0 { summary.published as f64 / wall } else { 0.0 };
+    summary.frames_per_second = if wall > 0.0 {
+        summary.published as f64 / wall
+    } else {
+        0.0
+    };
     summary.latency = campaign::latency_summary(&mut latencies);
     if let Some(p) = &a.report {
         write_atomic(p, &jsonl(reports.iter())?)?;
@@ -708,7 +766,11 @@ fn run_aircraft(a: &AircraftArgs) -> Result<(), CliError> {
         summary.latency.max_us,
         summary.frames_per_second
     );
-    if interrupted { Err(CliError::Interrupted) } else { Ok(()) }
+    if interrupted {
+        Err(CliError::Interrupted)
+    } else {
+        Ok(())
+    }
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -727,13 +789,20 @@ fn run_supervisor(s: &SupervisorArgs) -> Result<(), CliError> {
         tick_engine_on_silence: !s.no_watchdog_tick,
         ..SupervisorOptions::default()
     };
-    eprintln!("supervisor: serving {} (funnel {})", transport::service_name(prefix.as_deref(), transport::TELEMETRY_SERVICE), s.funnel.display());
+    eprintln!(
+        "supervisor: serving {} (funnel {})",
+        transport::service_name(prefix.as_deref(), transport::TELEMETRY_SERVICE),
+        s.funnel.display()
+    );
     let stats = supervisor::run(&t, &mut core, options)?;
     let text = serde_json::to_vec_pretty(&stats).map_err(|e| CliError::Input(e.to_string()))?;
     if let Some(p) = &s.stats {
         write_atomic(p, &text)?;
     }
-    eprintln!("supervisor: stopped: {}", String::from_utf8_lossy(&text).replace('\n', " "));
+    eprintln!(
+        "supervisor: stopped: {}",
+        String::from_utf8_lossy(&text).replace('\n', " ")
+    );
     Ok(())
 }
 
@@ -763,7 +832,10 @@ impl ChildGuard {
             .stderr(Stdio::inherit())
             .spawn()
             .map_err(|e| CliError::Child(format!("cannot start {name}: {e}")))?;
-        Ok(Self { name: name.to_owned(), child: Some(child) })
+        Ok(Self {
+            name: name.to_owned(),
+            child: Some(child),
+        })
     }
 
     /// The child's stdout, if piped.
@@ -773,7 +845,9 @@ impl ChildGuard {
 
     /// True while it runs.
     pub fn running(&mut self) -> bool {
-        self.child.as_mut().is_some_and(|c| matches!(c.try_wait(), Ok(None)))
+        self.child
+            .as_mut()
+            .is_some_and(|c| matches!(c.try_wait(), Ok(None)))
     }
 
     /// Waits for it to exit by itself (up to `timeout`); its exit status.
@@ -783,12 +857,18 @@ impl ChildGuard {
             return Err(CliError::Child(format!("{} already reaped", self.name)));
         };
         loop {
-            if let Some(status) = child.try_wait().map_err(|e| CliError::Child(e.to_string()))? {
+            if let Some(status) = child
+                .try_wait()
+                .map_err(|e| CliError::Child(e.to_string()))?
+            {
                 self.child = None;
                 return Ok(status);
             }
             if start.elapsed() > timeout {
-                return Err(CliError::Child(format!("{} did not finish within {:?}", self.name, timeout)));
+                return Err(CliError::Child(format!(
+                    "{} did not finish within {:?}",
+                    self.name, timeout
+                )));
             }
             std::thread::sleep(Duration::from_millis(10));
         }
@@ -883,8 +963,13 @@ fn parse_window(s: &str) -> Result<Window, CliError> {
         .collect::<Result<_, _>>()
         .map_err(|_| CliError::Input(format!("--window {s:?}: expected QLO,QHI,QDLO,QDHI")))?;
     match v.as_slice() {
-        [a, b, c, d] if a < b && c < d => Ok(Window { q_a_deg: [*a, *b], q_a_dot_deg_s: [*c, *d] }),
-        _ => Err(CliError::Input(format!("--window {s:?}: expected QLO<QHI,QDLO<QDHI"))),
+        [a, b, c, d] if a < b && c < d => Ok(Window {
+            q_a_deg: [*a, *b],
+            q_a_dot_deg_s: [*c, *d],
+        }),
+        _ => Err(CliError::Input(format!(
+            "--window {s:?}: expected QLO<QHI,QDLO<QDHI"
+        ))),
     }
 }
 
@@ -918,17 +1003,30 @@ fn run_campaign(c: &CampaignArgs) -> Result<(), CliError> {
     };
     let commands = campaign::commands(&funnel, &truth, window, c.n, c.seed, 0)?;
     let commands_path = c.out.join("commands.json");
-    write_atomic(&commands_path, &serde_json::to_vec_pretty(&commands).map_err(|e| CliError::Input(e.to_string()))?)?;
+    write_atomic(
+        &commands_path,
+        &serde_json::to_vec_pretty(&commands).map_err(|e| CliError::Input(e.to_string()))?,
+    )?;
 
     let sup_stats = c.out.join("supervisor.json");
     let _ = std::fs::remove_file(&sup_stats);
-    let mut sup_args = vec!["supervisor".into(), "--funnel".into(), path_arg(&c.funnel), "--stats".into(), path_arg(&sup_stats)];
+    let mut sup_args = vec![
+        "supervisor".into(),
+        "--funnel".into(),
+        path_arg(&c.funnel),
+        "--stats".into(),
+        path_arg(&sup_stats),
+    ];
     sup_args.extend(c.firmware.to_args());
-    let mut supervisor = ChildGuard::spawn("supervisor", &with_prefix(sup_args, &prefix), Stdio::null())?;
+    let mut supervisor =
+        ChildGuard::spawn("supervisor", &with_prefix(sup_args, &prefix), Stdio::null())?;
     let mut recorder = match &c.record {
         Some(tlog_path) => Some(ChildGuard::spawn(
             "recorder",
-            &with_prefix(vec!["record".into(), "--out".into(), path_arg(tlog_path)], &prefix),
+            &with_prefix(
+                vec!["record".into(), "--out".into(), path_arg(tlog_path)],
+                &prefix,
+            ),
             Stdio::null(),
         )?),
         None => None,
@@ -957,14 +1055,17 @@ fn run_campaign(c: &CampaignArgs) -> Result<(), CliError> {
         c.firmware.wall_heading_deg.to_string(),
         "--progress".into(),
     ];
-    let mut aircraft = ChildGuard::spawn("aircraft", &with_prefix(air_args, &prefix), Stdio::piped())?;
+    let mut aircraft =
+        ChildGuard::spawn("aircraft", &with_prefix(air_args, &prefix), Stdio::piped())?;
     let bar = if c.quiet {
         indicatif::ProgressBar::hidden()
     } else {
         let b = indicatif::ProgressBar::new(u64::from(c.n));
         b.set_style(
-            indicatif::ProgressStyle::with_template("{spinner} touchdowns {pos}/{len} [{bar:40}] {elapsed} eta {eta}")
-                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+            indicatif::ProgressStyle::with_template(
+                "{spinner} touchdowns {pos}/{len} [{bar:40}] {elapsed} eta {eta}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
         );
         b
     };
@@ -972,7 +1073,10 @@ fn run_campaign(c: &CampaignArgs) -> Result<(), CliError> {
         for line in BufReader::new(out).lines() {
             let Ok(line) = line else { break };
             if let Some(rest) = line.strip_prefix("progress ")
-                && let Some(done) = rest.split_whitespace().next().and_then(|d| d.parse::<u64>().ok())
+                && let Some(done) = rest
+                    .split_whitespace()
+                    .next()
+                    .and_then(|d| d.parse::<u64>().ok())
             {
                 bar.set_position(done);
             }
@@ -993,13 +1097,17 @@ fn run_campaign(c: &CampaignArgs) -> Result<(), CliError> {
     }
     supervisor.terminate();
     if !status.success() {
-        return Err(CliError::Child(format!("the aircraft process failed ({status})")));
+        return Err(CliError::Child(format!(
+            "the aircraft process failed ({status})"
+        )));
     }
     let flights: Vec<FlightReport> = read_jsonl(&flights_path)?;
-    let summary: AircraftSummary = serde_json::from_slice(&std::fs::read(&summary_path).map_err(io_err(&summary_path))?)
-        .map_err(|e| CliError::Input(format!("{}: {e}", summary_path.display())))?;
-    let sup: Option<supervisor::SupervisorStats> =
-        std::fs::read(&sup_stats).ok().and_then(|b| serde_json::from_slice(&b).ok());
+    let summary: AircraftSummary =
+        serde_json::from_slice(&std::fs::read(&summary_path).map_err(io_err(&summary_path))?)
+            .map_err(|e| CliError::Input(format!("{}: {e}", summary_path.display())))?;
+    let sup: Option<supervisor::SupervisorStats> = std::fs::read(&sup_stats)
+        .ok()
+        .and_then(|b| serde_json::from_slice(&b).ok());
     let score = campaign::score(&flights, &commands);
     let report = CampaignReport {
         seed: c.seed,
@@ -1019,7 +1127,10 @@ fn run_campaign(c: &CampaignArgs) -> Result<(), CliError> {
         transport_lost_frames: sup.map(|s| s.lost_frames),
         wall_time_s: summary.wall_time_s,
     };
-    write_atomic(&c.out.join("campaign.json"), &serde_json::to_vec_pretty(&report).map_err(|e| CliError::Input(e.to_string()))?)?;
+    write_atomic(
+        &c.out.join("campaign.json"),
+        &serde_json::to_vec_pretty(&report).map_err(|e| CliError::Input(e.to_string()))?,
+    )?;
     if !c.no_plot {
         let title = format!(
             "perch SITL: {} touchdowns, seed {}, funnel {}",
@@ -1027,7 +1138,15 @@ fn run_campaign(c: &CampaignArgs) -> Result<(), CliError> {
             c.seed,
             funnel.data().header.model_id.as_str()
         );
-        crate::plot::campaign_png(&c.out.join("campaign.png"), &funnel, &truth, window, &flights, &score.confusion, &title)?;
+        crate::plot::campaign_png(
+            &c.out.join("campaign.png"),
+            &funnel,
+            &truth,
+            window,
+            &flights,
+            &score.confusion,
+            &title,
+        )?;
     }
     let m = score.confusion;
     println!(
@@ -1036,7 +1155,9 @@ fn run_campaign(c: &CampaignArgs) -> Result<(), CliError> {
         m.go_failed,
         m.no_go_perched,
         m.no_go_failed,
-        score.coverage_of_truly_safe.map_or("n/a".into(), |c| format!("{:.1} %", 100.0 * c)),
+        score
+            .coverage_of_truly_safe
+            .map_or("n/a".into(), |c| format!("{:.1} %", 100.0 * c)),
         summary.latency.p50_us,
         summary.latency.p99_us,
         summary.latency.max_us,
@@ -1112,9 +1233,14 @@ fn run_record(r: &RecordArgs) -> Result<(), CliError> {
         }
     }
     let n = w.finish()?;
-    eprintln!("record: wrote {n} records to {} ({lost} frames lost in transport)", r.out.display());
+    eprintln!(
+        "record: wrote {n} records to {} ({lost} frames lost in transport)",
+        r.out.display()
+    );
     if lost > 0 {
-        return Err(CliError::Child(format!("{lost} frames were lost in transport; the log is incomplete")));
+        return Err(CliError::Child(format!(
+            "{lost} frames were lost in transport; the log is incomplete"
+        )));
     }
     Ok(())
 }
@@ -1156,17 +1282,28 @@ fn run_replay(r: &ReplayArgs) -> Result<(), CliError> {
     };
     // Validate the funnel before starting anything.
     funnel_io::load(&r.funnel)?;
-    let mut sup_args = vec!["supervisor".into(), "--funnel".into(), path_arg(&r.funnel), "--no-watchdog-tick".into()];
+    let mut sup_args = vec![
+        "supervisor".into(),
+        "--funnel".into(),
+        path_arg(&r.funnel),
+        "--no-watchdog-tick".into(),
+    ];
     sup_args.extend(r.firmware.to_args());
-    let mut supervisor = ChildGuard::spawn("supervisor", &with_prefix(sup_args, &prefix), Stdio::null())?;
+    let mut supervisor =
+        ChildGuard::spawn("supervisor", &with_prefix(sup_args, &prefix), Stdio::null())?;
     let node = format!("perch_replay_{}", std::process::id());
     let t = Transport::open(&node, Some(&prefix))?;
     let mut records: Vec<DecisionRecord> = Vec::new();
     let answered = Duration::from_millis(DEFAULT_ANSWER_TIMEOUT_MS);
     let mut latencies: Vec<u64> = Vec::new();
     let mut measure = |recs: &[DecisionRecord]| {
-        if let Some(last) = recs.iter().find(|r| r.frame_last == 1 && r.frame_published_mono_ns > 0) {
-            latencies.push(transport::monotonic_ns_or_zero().saturating_sub(last.frame_published_mono_ns));
+        if let Some(last) = recs
+            .iter()
+            .find(|r| r.frame_last == 1 && r.frame_published_mono_ns > 0)
+        {
+            latencies.push(
+                transport::monotonic_ns_or_zero().saturating_sub(last.frame_published_mono_ns),
+            );
         }
     };
     if r.repeat == 0 {
@@ -1199,7 +1336,9 @@ fn run_replay(r: &ReplayArgs) -> Result<(), CliError> {
         (false, speed) => {
             let speed = speed.unwrap_or(1.0);
             if !(speed.is_finite() && speed > 0.0) {
-                return Err(CliError::Input(format!("--speed must be positive, got {speed}")));
+                return Err(CliError::Input(format!(
+                    "--speed must be positive, got {speed}"
+                )));
             }
             if r.repeat != 1 {
                 return Err(CliError::Input("--repeat needs --fast".into()));
@@ -1218,11 +1357,17 @@ fn run_replay(r: &ReplayArgs) -> Result<(), CliError> {
     }
     let wall = started.elapsed().as_secs_f64();
     supervisor.terminate();
-    let lines: Vec<DecisionLine> = records.iter().filter(|d| is_decision(d)).map(DecisionLine::from_record).collect();
+    let lines: Vec<DecisionLine> = records
+        .iter()
+        .filter(|d| is_decision(d))
+        .map(DecisionLine::from_record)
+        .collect();
     let bytes = jsonl(lines.iter())?;
     match &r.decisions {
         Some(p) => write_atomic(p, &bytes)?,
-        None => std::io::stdout().write_all(&bytes).map_err(io_err(Path::new("<stdout>")))?,
+        None => std::io::stdout()
+            .write_all(&bytes)
+            .map_err(io_err(Path::new("<stdout>")))?,
     }
     let go = lines.iter().filter(|l| l.verdict == Verdict::Go).count();
     let summary = ReplaySummary {
@@ -1232,10 +1377,17 @@ fn run_replay(r: &ReplayArgs) -> Result<(), CliError> {
         decisions: lines.len() as u64,
         go: go as u64,
         latency: campaign::latency_summary(&mut latencies),
-        frames_per_second: if wall > 0.0 { published as f64 / wall } else { 0.0 },
+        frames_per_second: if wall > 0.0 {
+            published as f64 / wall
+        } else {
+            0.0
+        },
     };
     if let Some(p) = &r.summary {
-        write_atomic(p, &serde_json::to_vec_pretty(&summary).map_err(|e| CliError::Input(e.to_string()))?)?;
+        write_atomic(
+            p,
+            &serde_json::to_vec_pretty(&summary).map_err(|e| CliError::Input(e.to_string()))?,
+        )?;
     }
     eprintln!(
         "replay: {} records ({} bad stretches skipped), {} sessions, {} decisions ({} GO); frame-to-decision latency p50 {:.1} us p99 {:.1} us max {:.1} us over {} frames; {:.0} frames/s",
@@ -1264,7 +1416,12 @@ fn run_test_funnel(a: &TestFunnelArgs) -> Result<(), CliError> {
         margin_deg_s: a.margin_deg_s,
         ..funnel_io::TestFunnelSpec::default()
     };
-    let (funnel, report) = funnel_io::build_test_funnel(&af, truth.equilibrium().q_a_rad, &truth as &dyn TouchdownTruth, &spec)?;
+    let (funnel, report) = funnel_io::build_test_funnel(
+        &af,
+        truth.equilibrium().q_a_rad,
+        &truth as &dyn TouchdownTruth,
+        &spec,
+    )?;
     if let Some(dir) = a.out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(io_err(dir))?;
     }
@@ -1299,7 +1456,13 @@ mod tests {
 
     #[test]
     fn states_and_windows_parse() {
-        assert_eq!(parse_state("97,-30").unwrap(), TouchdownState { q_a_deg: 97.0, q_a_dot_deg_s: -30.0 });
+        assert_eq!(
+            parse_state("97,-30").unwrap(),
+            TouchdownState {
+                q_a_deg: 97.0,
+                q_a_dot_deg_s: -30.0
+            }
+        );
         assert!(parse_state("97").is_err());
         assert!(parse_state("a,b").is_err());
         assert!(parse_window("85,110,-120,40").is_ok());
@@ -1309,9 +1472,23 @@ mod tests {
 
     #[test]
     fn replay_sessions_follow_the_supervisor_rule() {
-        let rec = |t: u64| tlog::TlogRecord { timestamp_us: t, frame: vec![0xFD], offset: 0 };
-        let frames = replay_frames(&[rec(0), rec(5), rec(5 + SESSION_GAP_US + 1), rec(10 + SESSION_GAP_US), rec(1)]).unwrap();
-        let ids: Vec<(u32, u32)> = frames.iter().map(|f| (f.flight_id, f.frame_index)).collect();
+        let rec = |t: u64| tlog::TlogRecord {
+            timestamp_us: t,
+            frame: vec![0xFD],
+            offset: 0,
+        };
+        let frames = replay_frames(&[
+            rec(0),
+            rec(5),
+            rec(5 + SESSION_GAP_US + 1),
+            rec(10 + SESSION_GAP_US),
+            rec(1),
+        ])
+        .unwrap();
+        let ids: Vec<(u32, u32)> = frames
+            .iter()
+            .map(|f| (f.flight_id, f.frame_index))
+            .collect();
         assert_eq!(ids, vec![(0, 0), (0, 1), (1, 0), (1, 1), (2, 0)]);
     }
 }

@@ -55,8 +55,10 @@ pub enum FunnelIoError {
 /// Loads a funnel from a binary or JSON file.
 pub fn load(path: &Path) -> Result<(Funnel, Vec<u8>), FunnelIoError> {
     let shown = path.display().to_string();
-    let bytes =
-        std::fs::read(path).map_err(|source| FunnelIoError::Io { path: shown.clone(), source })?;
+    let bytes = std::fs::read(path).map_err(|source| FunnelIoError::Io {
+        path: shown.clone(),
+        source,
+    })?;
     let funnel = parse(&bytes, &shown)?;
     Ok((funnel, bytes))
 }
@@ -64,18 +66,24 @@ pub fn load(path: &Path) -> Result<(Funnel, Vec<u8>), FunnelIoError> {
 /// Parses a funnel from bytes (binary if they start with the magic, JSON otherwise).
 pub fn parse(bytes: &[u8], shown: &str) -> Result<Funnel, FunnelIoError> {
     if bytes.starts_with(&funnel::MAGIC) {
-        Funnel::decode(bytes)
-            .map_err(|e| FunnelIoError::Binary { path: shown.to_owned(), detail: format!("{e:?}") })
+        Funnel::decode(bytes).map_err(|e| FunnelIoError::Binary {
+            path: shown.to_owned(),
+            detail: format!("{e:?}"),
+        })
     } else {
-        serde_json::from_slice::<Funnel>(bytes)
-            .map_err(|e| FunnelIoError::Json { path: shown.to_owned(), detail: e.to_string() })
+        serde_json::from_slice::<Funnel>(bytes).map_err(|e| FunnelIoError::Json {
+            path: shown.to_owned(),
+            detail: e.to_string(),
+        })
     }
 }
 
 /// The binary encoding of a funnel.
 pub fn encode_binary(funnel: &Funnel) -> Result<Vec<u8>, FunnelIoError> {
     let mut buf = vec![0u8; funnel::MAX_ENCODED_LEN];
-    let n = funnel.encode(&mut buf).map_err(|e| FunnelIoError::Build(format!("{e:?}")))?;
+    let n = funnel
+        .encode(&mut buf)
+        .map_err(|e| FunnelIoError::Build(format!("{e:?}")))?;
     buf.truncate(n);
     Ok(buf)
 }
@@ -88,7 +96,10 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), FunnelIoError> {
     let tmp = std::path::PathBuf::from(tmp);
     std::fs::write(&tmp, bytes)
         .and_then(|()| std::fs::rename(&tmp, path))
-        .map_err(|source| FunnelIoError::Io { path: shown, source })
+        .map_err(|source| FunnelIoError::Io {
+            path: shown,
+            source,
+        })
 }
 
 /// Writes a funnel: binary when the path ends in `.bin` or `.pfnl`, JSON otherwise.
@@ -186,8 +197,15 @@ pub fn test_funnel_at_scale(
         equilibrium_q_rad + spec.centre_offset_deg * RAD_PER_DEG,
         spec.centre_rate_deg_s * RAD_PER_DEG,
     ];
-    let d = [spec.radius_deg * scale * RAD_PER_DEG, spec.radius_deg_s * scale * RAD_PER_DEG];
-    let v = poly(Poly2::from_terms([([2, 0], 1.0), ([1, 1], 2.0 * spec.rho), ([0, 2], 1.0)]))?;
+    let d = [
+        spec.radius_deg * scale * RAD_PER_DEG,
+        spec.radius_deg_s * scale * RAD_PER_DEG,
+    ];
+    let v = poly(Poly2::from_terms([
+        ([2, 0], 1.0),
+        ([1, 1], 2.0 * spec.rho),
+        ([0, 2], 1.0),
+    ]))?;
     // q_A − 90° ≥ 0  ⇔  z₁ + (q_c − 90°)/D₁ ≥ 0, exact (linear).
     let offset = (centre[0] - 90.0 * RAD_PER_DEG) / d[0];
     let nose = poly(Poly2::from_terms([([0, 0], offset), ([1, 0], 1.0)]))?;
@@ -222,7 +240,11 @@ pub fn test_funnel_at_scale(
             alternation_steps: 0,
             checks,
         },
-        summary: Summary { certified_area_deg2_s: 0.0, true_area_deg2_s: None, coverage: None },
+        summary: Summary {
+            certified_area_deg2_s: 0.0,
+            true_area_deg2_s: None,
+            coverage: None,
+        },
     };
     Funnel::new(data).map_err(build)
 }
@@ -258,9 +280,14 @@ pub fn build_test_funnel(
 ) -> Result<(Funnel, TestFunnelReport), FunnelIoError> {
     let valid = spec.rho.abs() < 1.0 && spec.shrink > 0.0 && spec.shrink < 1.0 && spec.grid >= 5;
     if !valid {
-        return Err(FunnelIoError::Build("need |rho| < 1, 0 < shrink < 1, grid >= 5".into()));
+        return Err(FunnelIoError::Build(
+            "need |rho| < 1, 0 < shrink < 1, grid >= 5".into(),
+        ));
     }
-    let margin = [spec.margin_deg * RAD_PER_DEG, spec.margin_deg_s * RAD_PER_DEG];
+    let margin = [
+        spec.margin_deg * RAD_PER_DEG,
+        spec.margin_deg_s * RAD_PER_DEG,
+    ];
     let mut scale = 1.0;
     for shrinks in 0..=spec.max_shrinks {
         let funnel = test_funnel_at_scale(airframe, equilibrium_q_rad, spec, scale)?;
@@ -268,8 +295,14 @@ pub fn build_test_funnel(
         let data = funnel.data();
         let reach = 1.0 / (1.0 - spec.rho * spec.rho).sqrt();
         let window = [
-            [data.equilibrium[0] - reach * data.scaling[0], data.equilibrium[0] + reach * data.scaling[0]],
-            [data.equilibrium[1] - reach * data.scaling[1], data.equilibrium[1] + reach * data.scaling[1]],
+            [
+                data.equilibrium[0] - reach * data.scaling[0],
+                data.equilibrium[0] + reach * data.scaling[0],
+            ],
+            [
+                data.equilibrium[1] - reach * data.scaling[1],
+                data.equilibrium[1] + reach * data.scaling[1],
+            ],
         ];
         let mut states = 0u32;
         let mut sims = 0u32;
@@ -285,7 +318,13 @@ pub fn build_test_funnel(
                     continue;
                 }
                 states += 1;
-                for (sq, sd) in [(0.0, 0.0), (-1.0, -1.0), (-1.0, 1.0), (1.0, -1.0), (1.0, 1.0)] {
+                for (sq, sd) in [
+                    (0.0, 0.0),
+                    (-1.0, -1.0),
+                    (-1.0, 1.0),
+                    (1.0, -1.0),
+                    (1.0, 1.0),
+                ] {
                     let probe = [x[0] + sq * margin[0], x[1] + sd * margin[1]];
                     sims += 1;
                     if !truth.simulate(probe, &mut |_, _| {}).perched {
@@ -296,7 +335,15 @@ pub fn build_test_funnel(
             }
         }
         if sound && states > 0 {
-            return Ok((funnel, TestFunnelReport { scale, shrinks, states_checked: states, simulations: sims }));
+            return Ok((
+                funnel,
+                TestFunnelReport {
+                    scale,
+                    shrinks,
+                    states_checked: states,
+                    simulations: sims,
+                },
+            ));
         }
         scale *= spec.shrink;
     }
@@ -318,18 +365,30 @@ mod tests {
             let dq = x[0] / RAD_PER_DEG - 95.0;
             let dv = (x[1] / RAD_PER_DEG + 20.0) / 10.0;
             let perched = dq * dq + dv * dv <= 64.0;
-            TrueOutcome { perched, label: if perched { "success" } else { "tail" }.into(), time_s: 1.0 }
+            TrueOutcome {
+                perched,
+                label: if perched { "success" } else { "tail" }.into(),
+                time_s: 1.0,
+            }
         }
     }
 
     #[test]
     fn test_funnel_shrinks_until_sound_against_the_given_truth() {
         let af = Airframe::nominal();
-        let spec = TestFunnelSpec { grid: 21, ..TestFunnelSpec::default() };
+        let spec = TestFunnelSpec {
+            grid: 21,
+            ..TestFunnelSpec::default()
+        };
         let (f, report) = build_test_funnel(&af, 93.0 * RAD_PER_DEG, &Disc, &spec).unwrap();
         assert!(report.states_checked > 10);
         // independent check on a finer grid, with the margins
-        let bb = bounding_box(&f, [[80.0 * RAD_PER_DEG, 110.0 * RAD_PER_DEG], [-3.0, 3.0]], 101).unwrap();
+        let bb = bounding_box(
+            &f,
+            [[80.0 * RAD_PER_DEG, 110.0 * RAD_PER_DEG], [-3.0, 3.0]],
+            101,
+        )
+        .unwrap();
         for i in 0..=60 {
             for j in 0..=60 {
                 let x = [
@@ -347,7 +406,8 @@ mod tests {
     #[test]
     fn funnels_round_trip_through_both_encodings() {
         let af = Airframe::nominal();
-        let f = test_funnel_at_scale(&af, 93.4 * RAD_PER_DEG, &TestFunnelSpec::default(), 0.5).unwrap();
+        let f =
+            test_funnel_at_scale(&af, 93.4 * RAD_PER_DEG, &TestFunnelSpec::default(), 0.5).unwrap();
         let dir = tempfile::tempdir().unwrap();
         for name in ["f.json", "f.bin"] {
             let p = dir.path().join(name);
@@ -356,13 +416,22 @@ mod tests {
             assert_eq!(f, g, "{name}");
         }
         std::fs::write(dir.path().join("bad.json"), b"{").unwrap();
-        assert!(matches!(load(&dir.path().join("bad.json")), Err(FunnelIoError::Json { .. })));
+        assert!(matches!(
+            load(&dir.path().join("bad.json")),
+            Err(FunnelIoError::Json { .. })
+        ));
         let mut bin = encode_binary(&f).unwrap();
         let last = bin.len() - 1;
         bin[last] ^= 1;
         std::fs::write(dir.path().join("bad.bin"), &bin).unwrap();
-        assert!(matches!(load(&dir.path().join("bad.bin")), Err(FunnelIoError::Binary { .. })));
-        assert!(matches!(load(&dir.path().join("missing")), Err(FunnelIoError::Io { .. })));
+        assert!(matches!(
+            load(&dir.path().join("bad.bin")),
+            Err(FunnelIoError::Binary { .. })
+        ));
+        assert!(matches!(
+            load(&dir.path().join("missing")),
+            Err(FunnelIoError::Io { .. })
+        ));
     }
 
     #[test]

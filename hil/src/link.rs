@@ -55,7 +55,8 @@ impl LockstepLink {
         let publisher = transport.telemetry_publisher()?;
         let subscriber = transport.decision_subscriber()?;
         let start = Instant::now();
-        while transport.telemetry_subscribers() < subscribers || transport.decision_publishers() < 1 {
+        while transport.telemetry_subscribers() < subscribers || transport.decision_publishers() < 1
+        {
             if start.elapsed() > connect_timeout {
                 return Err(LinkError::NoPeer {
                     waited_ms: u64::try_from(connect_timeout.as_millis()).unwrap_or(u64::MAX),
@@ -67,7 +68,12 @@ impl LockstepLink {
                 return Err(LinkError::Interrupted);
             }
         }
-        Ok(Self { publisher, subscriber, timeout: answer_timeout, stray: Vec::new() })
+        Ok(Self {
+            publisher,
+            subscriber,
+            timeout: answer_timeout,
+            stray: Vec::new(),
+        })
     }
 }
 
@@ -79,7 +85,10 @@ impl Link for LockstepLink {
         let mut spins: u32 = 0;
         loop {
             while let Some(rec) = transport::receive_decision(&self.subscriber)? {
-                if rec.source == 0 && rec.flight_id == frame.flight_id && rec.frame_index == frame.frame_index {
+                if rec.source == 0
+                    && rec.flight_id == frame.flight_id
+                    && rec.frame_index == frame.frame_index
+                {
                     let last = rec.frame_last == 1;
                     out.push(rec);
                     if last {
@@ -130,7 +139,11 @@ impl<'t> PacedLink<'t> {
             transport,
             publisher: transport.telemetry_publisher()?,
             subscriber: transport.decision_subscriber()?,
-            speed: if speed.is_finite() && speed > 0.0 { speed } else { 1.0 },
+            speed: if speed.is_finite() && speed > 0.0 {
+                speed
+            } else {
+                1.0
+            },
             origin: None,
         })
     }
@@ -160,7 +173,9 @@ impl<'t> PacedLink<'t> {
 
 impl Link for PacedLink<'_> {
     fn send(&mut self, frame: TelemetryFrame) -> Result<Vec<DecisionRecord>, LinkError> {
-        let (t0, us0) = *self.origin.get_or_insert((Instant::now(), frame.receive_time_us));
+        let (t0, us0) = *self
+            .origin
+            .get_or_insert((Instant::now(), frame.receive_time_us));
         let offset_us = frame.receive_time_us.saturating_sub(us0) as f64 / self.speed;
         let due = t0 + Duration::from_micros(offset_us as u64);
         loop {
@@ -193,14 +208,42 @@ mod tests {
     use crate::wire::{DecisionEvent, Verdict};
     use perch_shared::model::Airframe;
 
-    fn fly_one(q: f64, qd: f64, config: perch_firmware::SupervisorConfig) -> crate::aircraft::FlightReport {
+    fn fly_one(
+        q: f64,
+        qd: f64,
+        config: perch_firmware::SupervisorConfig,
+    ) -> crate::aircraft::FlightReport {
         let af = Airframe::nominal();
         let truth = SharedSimTruth::new(af).unwrap();
-        let funnel = test_funnel_at_scale(&af, truth.equilibrium().q_a_rad, &TestFunnelSpec::default(), 0.6).unwrap();
+        let funnel = test_funnel_at_scale(
+            &af,
+            truth.equilibrium().q_a_rad,
+            &TestFunnelSpec::default(),
+            0.6,
+        )
+        .unwrap();
         let engine = FirmwareEngine::new(config, &encode_binary(&funnel).unwrap()).unwrap();
-        let mut link = DirectLink { core: SupervisorCore::new(engine) };
-        let plan = FlightPlan::new(0, TouchdownState { q_a_deg: q, q_a_dot_deg_s: qd }, ApproachConfig::default(), 5);
-        fly(&plan, TelemetryConfig::default(), Faults::default(), 6, &truth, &mut link).unwrap()
+        let mut link = DirectLink {
+            core: SupervisorCore::new(engine),
+        };
+        let plan = FlightPlan::new(
+            0,
+            TouchdownState {
+                q_a_deg: q,
+                q_a_dot_deg_s: qd,
+            },
+            ApproachConfig::default(),
+            5,
+        );
+        fly(
+            &plan,
+            TelemetryConfig::default(),
+            Faults::default(),
+            6,
+            &truth,
+            &mut link,
+        )
+        .unwrap()
     }
 
     #[test]
@@ -208,16 +251,34 @@ mod tests {
         let cfg = crate::supervisor::sitl_firmware_config();
         // the test funnel's centre
         let spec = TestFunnelSpec::default();
-        let eq_deg = SharedSimTruth::new(Airframe::nominal()).unwrap().equilibrium().q_a_rad.to_degrees();
+        let eq_deg = SharedSimTruth::new(Airframe::nominal())
+            .unwrap()
+            .equilibrium()
+            .q_a_rad
+            .to_degrees();
         let centre = fly_one(eq_deg + spec.centre_offset_deg, spec.centre_rate_deg_s, cfg);
         assert!(centre.outcome.perched, "{:?}", centre.outcome);
-        assert_eq!((centre.verdict, centre.decided_by), (Verdict::Go, DecisionEvent::ContactVerdict), "{}", centre.reason);
+        assert_eq!(
+            (centre.verdict, centre.decided_by),
+            (Verdict::Go, DecisionEvent::ContactVerdict),
+            "{}",
+            centre.reason
+        );
         let judged = centre.judged.unwrap();
-        assert!((judged.q_a_deg - centre.actual.q_a_deg).abs() < 0.5, "{judged:?} vs {:?}", centre.actual);
+        assert!(
+            (judged.q_a_deg - centre.actual.q_a_deg).abs() < 0.5,
+            "{judged:?} vs {:?}",
+            centre.actual
+        );
         let far = fly_one(112.0, -60.0, cfg);
         assert!(!far.outcome.perched, "{:?}", far.outcome);
         assert_eq!(far.verdict, Verdict::NoGo);
-        assert_eq!(far.decided_by, DecisionEvent::EarlyGoAround, "{}", far.reason);
+        assert_eq!(
+            far.decided_by,
+            DecisionEvent::EarlyGoAround,
+            "{}",
+            far.reason
+        );
         assert_eq!(far.action, crate::aircraft::Action::WentAround);
     }
 }

@@ -50,7 +50,10 @@ pub fn campaign_png(
     title: &str,
 ) -> Result<(), PlotError> {
     register_font();
-    let err = |m: String| PlotError { path: path.display().to_string(), message: m };
+    let err = |m: String| PlotError {
+        path: path.display().to_string(),
+        message: m,
+    };
     let mut tmp = path.as_os_str().to_owned();
     tmp.push(".partial.png");
     let tmp = std::path::PathBuf::from(tmp);
@@ -95,37 +98,98 @@ pub fn campaign_png(
         }
         chart.draw_series(cells).map_err(|e| err(e.to_string()))?;
         chart
-            .draw_series(std::iter::once(Rectangle::new([(x0, y0), (x0, y0)], RGBColor(205, 235, 200).filled())))
+            .draw_series(std::iter::once(Rectangle::new(
+                [(x0, y0), (x0, y0)],
+                RGBColor(205, 235, 200).filled(),
+            )))
             .map_err(|e| err(e.to_string()))?
             .label("truly safe (true ROA)")
-            .legend(|(x, y)| Rectangle::new([(x, y - 5), (x + 12, y + 5)], RGBColor(205, 235, 200).filled()));
+            .legend(|(x, y)| {
+                Rectangle::new(
+                    [(x, y - 5), (x + 12, y + 5)],
+                    RGBColor(205, 235, 200).filled(),
+                )
+            });
         chart
-            .draw_series(std::iter::once(Rectangle::new([(x0, y0), (x0, y0)], RGBColor(150, 185, 235).filled())))
+            .draw_series(std::iter::once(Rectangle::new(
+                [(x0, y0), (x0, y0)],
+                RGBColor(150, 185, 235).filled(),
+            )))
             .map_err(|e| err(e.to_string()))?
             .label("funnel")
-            .legend(|(x, y)| Rectangle::new([(x, y - 5), (x + 12, y + 5)], RGBColor(150, 185, 235).filled()));
+            .legend(|(x, y)| {
+                Rectangle::new(
+                    [(x, y - 5), (x + 12, y + 5)],
+                    RGBColor(150, 185, 235).filled(),
+                )
+            });
         let classes: [(&str, Verdict, bool, RGBColor, u64); 4] = [
-            ("GO & perched", Verdict::Go, true, RGBColor(20, 140, 40), confusion.go_perched),
-            ("GO & failed", Verdict::Go, false, RGBColor(220, 0, 0), confusion.go_failed),
-            ("NO-GO & perched", Verdict::NoGo, true, RGBColor(230, 140, 0), confusion.no_go_perched),
-            ("NO-GO & failed", Verdict::NoGo, false, RGBColor(90, 90, 90), confusion.no_go_failed),
+            (
+                "GO & perched",
+                Verdict::Go,
+                true,
+                RGBColor(20, 140, 40),
+                confusion.go_perched,
+            ),
+            (
+                "GO & failed",
+                Verdict::Go,
+                false,
+                RGBColor(220, 0, 0),
+                confusion.go_failed,
+            ),
+            (
+                "NO-GO & perched",
+                Verdict::NoGo,
+                true,
+                RGBColor(230, 140, 0),
+                confusion.no_go_perched,
+            ),
+            (
+                "NO-GO & failed",
+                Verdict::NoGo,
+                false,
+                RGBColor(90, 90, 90),
+                confusion.no_go_failed,
+            ),
         ];
         for (name, verdict, perched, colour, count) in classes {
             let pts: Vec<(f64, f64)> = flights
                 .iter()
                 .filter(|f| f.verdict == verdict && f.outcome.perched == perched)
-                .map(|f| (f.actual.q_a_deg.clamp(x0, x1), f.actual.q_a_dot_deg_s.clamp(y0, y1)))
+                .map(|f| {
+                    (
+                        f.actual.q_a_deg.clamp(x0, x1),
+                        f.actual.q_a_dot_deg_s.clamp(y0, y1),
+                    )
+                })
                 .collect();
-            let style = if verdict == Verdict::Go { colour.filled() } else { colour.stroke_width(2) };
+            let style = if verdict == Verdict::Go {
+                colour.filled()
+            } else {
+                colour.stroke_width(2)
+            };
             chart
                 .draw_series(pts.iter().map(|&(x, y)| {
-                    if perched { Circle::new((x, y), 4, style).into_dyn() } else { Cross::new((x, y), 4, style).into_dyn() }
+                    if perched {
+                        Circle::new((x, y), 4, style).into_dyn()
+                    } else {
+                        Cross::new((x, y), 4, style).into_dyn()
+                    }
                 }))
                 .map_err(|e| err(e.to_string()))?
                 .label(format!("{name}: {count}"))
                 .legend(move |(x, y)| {
-                    let style = if verdict == Verdict::Go { colour.filled() } else { colour.stroke_width(2) };
-                    if perched { Circle::new((x + 6, y), 4, style).into_dyn() } else { Cross::new((x + 6, y), 4, style).into_dyn() }
+                    let style = if verdict == Verdict::Go {
+                        colour.filled()
+                    } else {
+                        colour.stroke_width(2)
+                    };
+                    if perched {
+                        Circle::new((x + 6, y), 4, style).into_dyn()
+                    } else {
+                        Cross::new((x + 6, y), 4, style).into_dyn()
+                    }
                 });
         }
         chart

@@ -14,9 +14,7 @@
 use core::time::Duration;
 use std::time::Instant;
 
-use crate::transport::{
-    self, DecisionPublisher, TelemetrySubscriber, Transport, TransportError,
-};
+use crate::transport::{self, DecisionPublisher, TelemetrySubscriber, Transport, TransportError};
 use crate::wire::{DecisionEvent, DecisionRecord, TelemetryFrame, Verdict, event_code};
 
 /// Reason codes on the wire: the firmware's stable `Reason::code()` (0..=29), plus the codes
@@ -125,30 +123,53 @@ impl FirmwareEngine {
         if let Some(e) = sup.config_error() {
             return Err(format!("the firmware refused its configuration: {e}"));
         }
-        Ok(Self { pristine: sup.clone(), live: sup, carried: EngineCounters::default() })
+        Ok(Self {
+            pristine: sup.clone(),
+            live: sup,
+            carried: EngineCounters::default(),
+        })
     }
 
     fn convert(d: &perch_firmware::Decision) -> EngineDecision {
         let code = d.reason.code();
-        let reason = u8::try_from(code).ok().filter(|c| *c < REASON_WATCHDOG_BASE).unwrap_or(reason::UNKNOWN);
+        let reason = u8::try_from(code)
+            .ok()
+            .filter(|c| *c < REASON_WATCHDOG_BASE)
+            .unwrap_or(reason::UNKNOWN);
         let s = d.state;
         let state_known = [s.q_a_rad, s.q_a_dot_rad_s].iter().all(|v| v.is_finite());
         let n = usize::from(d.n_barriers).min(d.margins_lower.len());
-        let margin = d.margins_lower.get(..n).unwrap_or(&[]).iter().copied().fold(f64::INFINITY, f64::min);
-        let margin = if n == 0 || !d.v_upper.is_finite() { f64::NAN } else { margin };
+        let margin = d
+            .margins_lower
+            .get(..n)
+            .unwrap_or(&[])
+            .iter()
+            .copied()
+            .fold(f64::INFINITY, f64::min);
+        let margin = if n == 0 || !d.v_upper.is_finite() {
+            f64::NAN
+        } else {
+            margin
+        };
         EngineDecision {
             event: match d.kind {
                 perch_firmware::DecisionKind::EarlyGoAround => DecisionEvent::EarlyGoAround,
                 perch_firmware::DecisionKind::ContactVerdict => DecisionEvent::ContactVerdict,
             },
             // GO only when the firmware says GO for the one GO reason.
-            verdict: if d.verdict == perch_firmware::Verdict::Go && reason == reason::INSIDE_FUNNEL {
+            verdict: if d.verdict == perch_firmware::Verdict::Go && reason == reason::INSIDE_FUNNEL
+            {
                 Verdict::Go
             } else {
                 Verdict::NoGo
             },
             reason,
-            state: state_known.then_some([s.q_a_rad, s.q_a_dot_rad_s, s.q_a_radius_rad, s.q_a_dot_radius_rad_s]),
+            state: state_known.then_some([
+                s.q_a_rad,
+                s.q_a_dot_rad_s,
+                s.q_a_radius_rad,
+                s.q_a_dot_radius_rad_s,
+            ]),
             funnel_values: [d.v, d.v_upper, d.level, margin],
         }
     }
@@ -175,7 +196,8 @@ impl DecisionEngine for FirmwareEngine {
     }
 
     fn process(&mut self, frame: &[u8], now_us: u64, out: &mut Vec<EngineDecision>) {
-        self.live.push_bytes_with(frame, now_us, |d| out.push(Self::convert(&d)));
+        self.live
+            .push_bytes_with(frame, now_us, |d| out.push(Self::convert(&d)));
     }
 
     fn tick(&mut self, now_us: u64, out: &mut Vec<EngineDecision>) {
@@ -311,7 +333,11 @@ impl<E: DecisionEngine> SupervisorCore<E> {
         self.last_receive_us = Some(frame.receive_time_us);
         self.frames += 1;
         self.scratch.clear();
-        self.engine.process(frame.frame_bytes(), frame.receive_time_us, &mut self.scratch);
+        self.engine.process(
+            frame.frame_bytes(),
+            frame.receive_time_us,
+            &mut self.scratch,
+        );
         let mut base = DecisionRecord::empty();
         base.time_us = frame.receive_time_us;
         base.frame_published_mono_ns = frame.published_mono_ns;
@@ -341,7 +367,12 @@ impl<E: DecisionEngine> SupervisorCore<E> {
     /// Watchdog: `silent_us` of silence since the last frame. Ticks the engine at the
     /// extrapolated time (its own staleness rules apply) and returns its decisions followed by
     /// a watchdog NO-GO naming `reason_code`. All records are marked as watchdog records.
-    pub fn on_silence(&mut self, reason_code: u8, silent_us: u64, tick_engine: bool) -> Vec<DecisionRecord> {
+    pub fn on_silence(
+        &mut self,
+        reason_code: u8,
+        silent_us: u64,
+        tick_engine: bool,
+    ) -> Vec<DecisionRecord> {
         let now_us = self.last_receive_us.unwrap_or(0).saturating_add(silent_us);
         let mut out = Vec::new();
         self.scratch.clear();
@@ -492,7 +523,11 @@ pub fn run_with<E: DecisionEngine>(
         {
             stale_reported = true;
             stats.stale_events += 1;
-            for rec in core.on_silence(reason::WATCHDOG_STALE, micros(idle), options.tick_engine_on_silence) {
+            for rec in core.on_silence(
+                reason::WATCHDOG_STALE,
+                micros(idle),
+                options.tick_engine_on_silence,
+            ) {
                 transport::publish_decision(publisher, rec)?;
                 stats.records += 1;
             }
@@ -510,7 +545,11 @@ pub fn run_with<E: DecisionEngine>(
                 if cleaned > 0 {
                     stats.dead_nodes_cleaned += cleaned;
                     let silent = idle_for.map_or(0, micros);
-                    for rec in core.on_silence(reason::WATCHDOG_PUBLISHER_DEAD, silent, options.tick_engine_on_silence) {
+                    for rec in core.on_silence(
+                        reason::WATCHDOG_PUBLISHER_DEAD,
+                        silent,
+                        options.tick_engine_on_silence,
+                    ) {
                         transport::publish_decision(publisher, rec)?;
                         stats.records += 1;
                     }
@@ -594,7 +633,10 @@ pub(crate) mod tests {
         TelemetryFrame::new(t, flight, index, bytes).unwrap()
     }
 
-    fn records<E: DecisionEngine>(core: &mut SupervisorCore<E>, f: &TelemetryFrame) -> Vec<DecisionRecord> {
+    fn records<E: DecisionEngine>(
+        core: &mut SupervisorCore<E>,
+        f: &TelemetryFrame,
+    ) -> Vec<DecisionRecord> {
         let mut v = Vec::new();
         core.on_frame(f, |r| v.push(r));
         v
@@ -611,9 +653,15 @@ pub(crate) mod tests {
         assert_eq!(core.sessions(), 2);
         records(&mut core, &frame(1, 1, t0 + 5_000, &[0])); // time went backwards: restart
         assert_eq!(core.sessions(), 3);
-        records(&mut core, &frame(1, 2, t0 + 5_000 + SESSION_GAP_US + 1, &[0])); // long gap
+        records(
+            &mut core,
+            &frame(1, 2, t0 + 5_000 + SESSION_GAP_US + 1, &[0]),
+        ); // long gap
         assert_eq!(core.sessions(), 4);
-        records(&mut core, &frame(1, 3, t0 + 5_000 + 2 * SESSION_GAP_US, &[0])); // within
+        records(
+            &mut core,
+            &frame(1, 3, t0 + 5_000 + 2 * SESSION_GAP_US, &[0]),
+        ); // within
         assert_eq!(core.sessions(), 4);
         assert_eq!(core.engine().resets, 4);
     }
@@ -626,20 +674,43 @@ pub(crate) mod tests {
         let r = records(&mut core, &f);
         assert_eq!(r.len(), 1);
         let status = r[0];
-        assert_eq!((status.verdict(), status.event(), status.frame_last), (Verdict::NoGo, DecisionEvent::Status, 1));
+        assert_eq!(
+            (status.verdict(), status.event(), status.frame_last),
+            (Verdict::NoGo, DecisionEvent::Status, 1)
+        );
         assert_eq!(reason_name(status.reason), "no-decision");
-        assert_eq!((status.time_us, status.frame_published_mono_ns, status.flight_id, status.frame_index), (77, 123, 4, 9));
+        assert_eq!(
+            (
+                status.time_us,
+                status.frame_published_mono_ns,
+                status.flight_id,
+                status.frame_index
+            ),
+            (77, 123, 4, 9)
+        );
 
         let r = records(&mut core, &frame(4, 10, 78, &[2]));
         assert_eq!(r.len(), 1);
-        assert_eq!((r[0].event(), r[0].verdict(), r[0].frame_last, r[0].reason), (DecisionEvent::EarlyGoAround, Verdict::NoGo, 1, 2));
-        assert_eq!((r[0].state_valid, r[0].q_a_rad, r[0].v_upper), (1, 1.0, 0.6));
+        assert_eq!(
+            (r[0].event(), r[0].verdict(), r[0].frame_last, r[0].reason),
+            (DecisionEvent::EarlyGoAround, Verdict::NoGo, 1, 2)
+        );
+        assert_eq!(
+            (r[0].state_valid, r[0].q_a_rad, r[0].v_upper),
+            (1, 1.0, 0.6)
+        );
 
         let r = records(&mut core, &frame(4, 11, 79, &[1]));
-        assert_eq!((r[0].event(), r[0].verdict()), (DecisionEvent::ContactVerdict, Verdict::Go));
+        assert_eq!(
+            (r[0].event(), r[0].verdict()),
+            (DecisionEvent::ContactVerdict, Verdict::Go)
+        );
         // the latched GO shows in later status records
         let r = records(&mut core, &frame(4, 12, 80, &[0]));
-        assert_eq!((r[0].event(), r[0].verdict(), reason_name(r[0].reason)), (DecisionEvent::Status, Verdict::Go, "inside-funnel"));
+        assert_eq!(
+            (r[0].event(), r[0].verdict(), reason_name(r[0].reason)),
+            (DecisionEvent::Status, Verdict::Go, "inside-funnel")
+        );
         assert_eq!(core.engine().seen, vec![(2, 77), (1, 78), (1, 79), (1, 80)]);
     }
 
@@ -650,9 +721,15 @@ pub(crate) mod tests {
         assert_eq!(core.on_silence(reason::WATCHDOG_STALE, 100, false).len(), 1);
         let w = core.on_silence(reason::WATCHDOG_STALE, 400, true);
         assert_eq!(w.len(), 2);
-        assert!(w.iter().all(|r| r.source == 1 && r.verdict() == Verdict::NoGo && r.time_us == 1_400));
+        assert!(
+            w.iter()
+                .all(|r| r.source == 1 && r.verdict() == Verdict::NoGo && r.time_us == 1_400)
+        );
         assert_eq!(w[0].event(), DecisionEvent::EarlyGoAround);
-        assert_eq!((w[1].event(), reason_name(w[1].reason)), (DecisionEvent::Watchdog, "stale"));
+        assert_eq!(
+            (w[1].event(), reason_name(w[1].reason)),
+            (DecisionEvent::Watchdog, "stale")
+        );
         // a resumed stream with an earlier time starts a new session
         records(&mut core, &frame(4, 1, 1_200, &[0]));
         assert_eq!(core.sessions(), 2);
@@ -660,7 +737,19 @@ pub(crate) mod tests {
 
     #[test]
     fn reason_names_cover_the_firmware_codes() {
-        for (code, name) in [(0, "inside-funnel"), (1, "outside-level"), (2, "predicted-outside-level"), (3, "stale-attitude"), (7, "invalid-timing"), (12, "barrier"), (21, "predicted-barrier"), (200, "stale"), (201, "publisher-dead"), (254, "no-decision"), (99, "unknown")] {
+        for (code, name) in [
+            (0, "inside-funnel"),
+            (1, "outside-level"),
+            (2, "predicted-outside-level"),
+            (3, "stale-attitude"),
+            (7, "invalid-timing"),
+            (12, "barrier"),
+            (21, "predicted-barrier"),
+            (200, "stale"),
+            (201, "publisher-dead"),
+            (254, "no-decision"),
+            (99, "unknown"),
+        ] {
             assert_eq!(reason_name(code), name);
         }
     }

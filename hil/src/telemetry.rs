@@ -118,7 +118,10 @@ impl TelemetryConfig {
         if self.position_divider == 0 || self.sys_state_divider == 0 {
             return Err("telemetry dividers must be at least 1".into());
         }
-        if !self.wall_heading_deg.is_finite() || self.range_max_m.is_nan() || self.range_max_m <= 0.0 {
+        if !self.wall_heading_deg.is_finite()
+            || self.range_max_m.is_nan()
+            || self.range_max_m <= 0.0
+        {
             return Err("wall heading must be finite and range maximum positive".into());
         }
         Ok(())
@@ -167,8 +170,12 @@ impl Faults {
         if sigmas.iter().any(|s| !(s.is_finite() && *s >= 0.0)) {
             return Err("noise levels must be finite and non-negative".into());
         }
-        let biases =
-            [self.pitch_bias_deg, self.rate_bias_deg_s, self.range_bias_m, self.velocity_bias_mps];
+        let biases = [
+            self.pitch_bias_deg,
+            self.rate_bias_deg_s,
+            self.range_bias_m,
+            self.velocity_bias_mps,
+        ];
         if biases.iter().any(|b| !b.is_finite()) {
             return Err("biases must be finite".into());
         }
@@ -306,7 +313,10 @@ impl TelemetryEncoder {
         let f = &self.faults;
         let heading = self.config.wall_heading_deg / DEG_PER_RAD;
 
-        if self.last_heartbeat_s.is_none_or(|t| s.time_s - t >= 1.0 - 1e-9) {
+        if self
+            .last_heartbeat_s
+            .is_none_or(|t| s.time_s - t >= 1.0 - 1e-9)
+        {
             self.last_heartbeat_s = Some(s.time_s);
             msgs.push(MavMessage::HEARTBEAT(HEARTBEAT_DATA {
                 custom_mode: 0,
@@ -318,9 +328,10 @@ impl TelemetryEncoder {
                 mavlink_version: 3,
             }));
         }
-        let pitch = s.q_a_rad + (f.pitch_bias_deg + f.pitch_noise_deg * gaussian(rng)) / DEG_PER_RAD;
-        let rate =
-            s.q_a_dot_rad_s + (f.rate_bias_deg_s + f.rate_noise_deg_s * gaussian(rng)) / DEG_PER_RAD;
+        let pitch =
+            s.q_a_rad + (f.pitch_bias_deg + f.pitch_noise_deg * gaussian(rng)) / DEG_PER_RAD;
+        let rate = s.q_a_dot_rad_s
+            + (f.rate_bias_deg_s + f.rate_noise_deg_s * gaussian(rng)) / DEG_PER_RAD;
         let q = attitude_quaternion(pitch, heading);
         msgs.push(MavMessage::ATTITUDE_QUATERNION(ATTITUDE_QUATERNION_DATA {
             time_boot_ms: Self::time_boot_ms(s.time_s),
@@ -342,10 +353,16 @@ impl TelemetryEncoder {
         } else if self.phase_repeats > 0 {
             self.phase_repeats -= 1;
             msgs.push(sys_state(s.phase));
-        } else if self.tick.is_multiple_of(u64::from(self.config.sys_state_divider)) {
+        } else if self
+            .tick
+            .is_multiple_of(u64::from(self.config.sys_state_divider))
+        {
             msgs.push(sys_state(s.phase));
         }
-        if self.tick.is_multiple_of(u64::from(self.config.position_divider)) {
+        if self
+            .tick
+            .is_multiple_of(u64::from(self.config.position_divider))
+        {
             let range = (s.range_m + f.range_bias_m + f.range_noise_m * gaussian(rng))
                 .clamp(0.0, self.config.range_max_m);
             msgs.push(MavMessage::DISTANCE_SENSOR(DISTANCE_SENSOR_DATA {
@@ -358,7 +375,8 @@ impl TelemetryEncoder {
                 orientation: MavSensorOrientation::MAV_SENSOR_ROTATION_NONE,
                 covariance: u8::MAX,
             }));
-            let v = s.closing_speed_mps + f.velocity_bias_mps + f.velocity_noise_mps * gaussian(rng);
+            let v =
+                s.closing_speed_mps + f.velocity_bias_mps + f.velocity_noise_mps * gaussian(rng);
             let travelled = -s.range_m; // origin at the wall, normal pointing into it
             msgs.push(MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
                 time_boot_ms: Self::time_boot_ms(s.time_s),
@@ -449,7 +467,10 @@ mod tests {
                 let norm: f64 = q.iter().map(|c| c * c).sum();
                 assert!((norm - 1.0).abs() < 1e-12);
                 let back = q_a_from_quaternion(q, h) * DEG_PER_RAD;
-                assert!((back - q_deg).abs() < 1e-9, "heading {heading_deg}: {q_deg} -> {back}");
+                assert!(
+                    (back - q_deg).abs() < 1e-9,
+                    "heading {heading_deg}: {q_deg} -> {back}"
+                );
             }
         }
     }
@@ -492,9 +513,15 @@ mod tests {
         // the phase change is repeated twice, then attitude only
         let ids = |f: &[EncodedFrame]| f.iter().map(|f| f.message_id).collect::<Vec<_>>();
         for _ in 0..PHASE_CHANGE_REPEATS {
-            assert_eq!(ids(&enc.tick(&state(105.0, FlightPhase::Approach), &mut rng)), vec![31, 245]);
+            assert_eq!(
+                ids(&enc.tick(&state(105.0, FlightPhase::Approach), &mut rng)),
+                vec![31, 245]
+            );
         }
-        assert_eq!(ids(&enc.tick(&state(105.0, FlightPhase::Approach), &mut rng)), vec![31]);
+        assert_eq!(
+            ids(&enc.tick(&state(105.0, FlightPhase::Approach), &mut rng)),
+            vec![31]
+        );
         // a phase change brings the system state at once, right after the attitude
         let f3 = enc.tick(&state(105.0, FlightPhase::OnWall), &mut rng);
         assert_eq!(ids(&f3), vec![31, 245, 132, 32]);
@@ -511,14 +538,21 @@ mod tests {
     fn attitude_rate_meets_the_contract() {
         let c = TelemetryConfig::default();
         assert!(c.attitude_hz >= MIN_ATTITUDE_HZ);
-        let slow = TelemetryConfig { attitude_hz: 99, ..c };
+        let slow = TelemetryConfig {
+            attitude_hz: 99,
+            ..c
+        };
         assert!(slow.validate().is_err());
         assert!(c.validate().is_ok());
     }
 
     #[test]
     fn faults_are_seeded_and_corruption_breaks_the_crc_only() {
-        let faults = Faults { drop_probability: 0.2, corrupt_probability: 0.3, ..Faults::default() };
+        let faults = Faults {
+            drop_probability: 0.2,
+            corrupt_probability: 0.3,
+            ..Faults::default()
+        };
         let run = |seed| {
             let mut enc = TelemetryEncoder::new(TelemetryConfig::default(), faults);
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -529,15 +563,25 @@ mod tests {
         let a = run(7);
         let b = run(7);
         assert_eq!(a.len(), b.len());
-        assert!(a.iter().zip(&b).all(|(x, y)| x.bytes == y.bytes && x.fate == y.fate));
+        assert!(
+            a.iter()
+                .zip(&b)
+                .all(|(x, y)| x.bytes == y.bytes && x.fate == y.fate)
+        );
         let dropped = a.iter().filter(|f| f.fate == FrameFate::Dropped).count();
         let corrupted = a.iter().filter(|f| f.fate == FrameFate::Corrupted).count();
         let n = a.len() as f64;
         // binomial: 4σ bands around the expected counts
         let band = |p: f64| 4.0 * (n * p * (1.0 - p)).sqrt();
-        assert!((dropped as f64 - 0.2 * n).abs() < band(0.2), "{dropped} of {n}");
+        assert!(
+            (dropped as f64 - 0.2 * n).abs() < band(0.2),
+            "{dropped} of {n}"
+        );
         let p_c = 0.8 * 0.3;
-        assert!((corrupted as f64 - p_c * n).abs() < band(p_c), "{corrupted} of {n}");
+        assert!(
+            (corrupted as f64 - p_c * n).abs() < band(p_c),
+            "{corrupted} of {n}"
+        );
         for f in &a {
             match f.fate {
                 FrameFate::Corrupted => {
@@ -548,12 +592,19 @@ mod tests {
             }
         }
         let c = run(8);
-        assert!(a.iter().zip(&c).any(|(x, y)| x.bytes != y.bytes), "seed must matter");
+        assert!(
+            a.iter().zip(&c).any(|(x, y)| x.bytes != y.bytes),
+            "seed must matter"
+        );
     }
 
     #[test]
     fn noise_and_bias_have_the_configured_statistics() {
-        let faults = Faults { pitch_noise_deg: 0.5, pitch_bias_deg: 1.0, ..Faults::default() };
+        let faults = Faults {
+            pitch_noise_deg: 0.5,
+            pitch_bias_deg: 1.0,
+            ..Faults::default()
+        };
         let mut enc = TelemetryEncoder::new(TelemetryConfig::default(), faults);
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         let mut pitches = Vec::new();

@@ -119,9 +119,15 @@ fn frame_len(bytes: &[u8]) -> Result<usize, String> {
             let flags = *bytes.get(2).ok_or("frame header cut short")?;
             let unknown = flags & !mavlink::consts::v2::SUPPORTED_IFLAGS;
             if unknown != 0 {
-                return Err(format!("unknown MAVLink 2 incompatibility flags {flags:#04x}"));
+                return Err(format!(
+                    "unknown MAVLink 2 incompatibility flags {flags:#04x}"
+                ));
             }
-            let header = if flags & mavlink::consts::v2::IFLAG_SYSID32 != 0 { 12 } else { 9 };
+            let header = if flags & mavlink::consts::v2::IFLAG_SYSID32 != 0 {
+                12
+            } else {
+                9
+            };
             let signature = if flags & mavlink::consts::v2::IFLAG_SIGNED != 0 {
                 mavlink::consts::v2::SIGNATURE_SIZE
             } else {
@@ -129,23 +135,33 @@ fn frame_len(bytes: &[u8]) -> Result<usize, String> {
             };
             Ok(1 + header + len + 2 + signature)
         }
-        other => Err(format!("byte {other:#04x} is not a MAVLink start byte (0xFE or 0xFD)")),
+        other => Err(format!(
+            "byte {other:#04x} is not a MAVLink start byte (0xFE or 0xFD)"
+        )),
     }
 }
 
 /// True when `frame` (exactly one whole frame) carries a known message with a valid CRC.
 pub fn frame_crc_ok(frame: &[u8]) -> bool {
-    let Some(&stx) = frame.first() else { return false };
+    let Some(&stx) = frame.first() else {
+        return false;
+    };
     let (msgid, crc_start, crc_end) = match stx {
         STX_V1 => {
-            let Some(&id) = frame.get(5) else { return false };
+            let Some(&id) = frame.get(5) else {
+                return false;
+            };
             (u32::from(id), 1, frame.len().saturating_sub(2))
         }
         STX_V2 => {
-            let Some(flags) = frame.get(2) else { return false };
+            let Some(flags) = frame.get(2) else {
+                return false;
+            };
             let sysid32 = flags & mavlink::consts::v2::IFLAG_SYSID32 != 0;
             let id_at = if sysid32 { 10 } else { 7 };
-            let Some(id) = frame.get(id_at..id_at + 3) else { return false };
+            let Some(id) = frame.get(id_at..id_at + 3) else {
+                return false;
+            };
             let msgid = u32::from_le_bytes([id[0], id[1], id[2], 0]);
             let sig = if flags & mavlink::consts::v2::IFLAG_SIGNED != 0 {
                 mavlink::consts::v2::SIGNATURE_SIZE
@@ -159,8 +175,10 @@ pub fn frame_crc_ok(frame: &[u8]) -> bool {
     if MavMessage::default_message_from_id(msgid).is_none() {
         return false;
     }
-    let (Some(body), Some(crc)) = (frame.get(crc_start..crc_end), frame.get(crc_end..crc_end + 2))
-    else {
+    let (Some(body), Some(crc)) = (
+        frame.get(crc_start..crc_end),
+        frame.get(crc_end..crc_end + 2),
+    ) else {
         return false;
     };
     let expected = mavlink::calculate_crc(body, MavMessage::extra_crc(msgid));
@@ -174,7 +192,11 @@ fn record_at(
     prev_ts: Option<u64>,
 ) -> Result<TlogRecord, TlogRecordError> {
     let available = bytes.len() - offset;
-    let truncated = |needed| TlogRecordError::Truncated { offset, needed, available };
+    let truncated = |needed| TlogRecordError::Truncated {
+        offset,
+        needed,
+        available,
+    };
     let garbage = |reason: String| TlogRecordError::Garbage {
         offset,
         resync_at: bytes.len(),
@@ -208,7 +230,11 @@ fn record_at(
             "frame fails its CRC and timestamp {timestamp_us} µs is implausible"
         )));
     }
-    Ok(TlogRecord { timestamp_us, frame: frame.to_vec(), offset })
+    Ok(TlogRecord {
+        timestamp_us,
+        frame: frame.to_vec(),
+        offset,
+    })
 }
 
 /// Reads all records of a log held in memory.
@@ -226,11 +252,13 @@ pub fn parse(bytes: &[u8]) -> TlogContents {
             Err(TlogRecordError::Garbage { reason, .. }) => {
                 // Resynchronise: the next offset where a record with a valid CRC starts.
                 let resync = (offset + 1..bytes.len())
-                    .find(|&o| {
-                        record_at(bytes, o, prev_ts).is_ok_and(|r| frame_crc_ok(&r.frame))
-                    })
+                    .find(|&o| record_at(bytes, o, prev_ts).is_ok_and(|r| frame_crc_ok(&r.frame)))
                     .unwrap_or(bytes.len());
-                out.errors.push(TlogRecordError::Garbage { offset, resync_at: resync, reason });
+                out.errors.push(TlogRecordError::Garbage {
+                    offset,
+                    resync_at: resync,
+                    reason,
+                });
                 offset = resync;
             }
             Err(truncated @ TlogRecordError::Truncated { .. }) => {
@@ -261,15 +289,21 @@ pub fn parse(bytes: &[u8]) -> TlogContents {
 /// Reads a log file. A file with no good record at all is an error; otherwise the good records
 /// and the list of bad stretches come back.
 pub fn read_file(path: &Path) -> Result<TlogContents, TlogError> {
-    let bytes =
-        std::fs::read(path).map_err(|source| TlogError::Io { path: path.to_owned(), source })?;
+    let bytes = std::fs::read(path).map_err(|source| TlogError::Io {
+        path: path.to_owned(),
+        source,
+    })?;
     let contents = parse(&bytes);
     if contents.records.is_empty() {
         let first = contents
             .errors
             .first()
             .map_or_else(|| "empty file".to_owned(), ToString::to_string);
-        return Err(TlogError::NoRecords { path: path.to_owned(), len: bytes.len(), first });
+        return Err(TlogError::NoRecords {
+            path: path.to_owned(),
+            len: bytes.len(),
+            first,
+        });
     }
     Ok(contents)
 }
@@ -300,9 +334,16 @@ impl TlogWriter {
         let mut tmp = path.as_os_str().to_owned();
         tmp.push(".partial");
         let tmp = PathBuf::from(tmp);
-        let file =
-            File::create(&tmp).map_err(|source| TlogError::Io { path: tmp.clone(), source })?;
-        Ok(Self { path: path.to_owned(), tmp, out: BufWriter::new(file), records: 0 })
+        let file = File::create(&tmp).map_err(|source| TlogError::Io {
+            path: tmp.clone(),
+            source,
+        })?;
+        Ok(Self {
+            path: path.to_owned(),
+            tmp,
+            out: BufWriter::new(file),
+            records: 0,
+        })
     }
 
     /// Appends one record.
@@ -310,9 +351,14 @@ impl TlogWriter {
         if frame.len() > MAX_FRAME_BYTES {
             return Err(TlogError::FrameTooLong(frame.len()));
         }
-        let written =
-            self.out.write_all(&timestamp_us.to_be_bytes()).and_then(|()| self.out.write_all(frame));
-        written.map_err(|source| TlogError::Io { path: self.tmp.clone(), source })?;
+        let written = self
+            .out
+            .write_all(&timestamp_us.to_be_bytes())
+            .and_then(|()| self.out.write_all(frame));
+        written.map_err(|source| TlogError::Io {
+            path: self.tmp.clone(),
+            source,
+        })?;
         self.records += 1;
         Ok(())
     }
@@ -324,12 +370,24 @@ impl TlogWriter {
 
     /// Flushes, syncs and renames the log into place; returns the record count.
     pub fn finish(self) -> Result<u64, TlogError> {
-        let Self { path, tmp, out, records } = self;
-        let file = out
-            .into_inner()
-            .map_err(|e| TlogError::Io { path: tmp.clone(), source: e.into_error() })?;
-        file.sync_all().map_err(|source| TlogError::Io { path: tmp.clone(), source })?;
-        std::fs::rename(&tmp, &path).map_err(|source| TlogError::Io { path: path.clone(), source })?;
+        let Self {
+            path,
+            tmp,
+            out,
+            records,
+        } = self;
+        let file = out.into_inner().map_err(|e| TlogError::Io {
+            path: tmp.clone(),
+            source: e.into_error(),
+        })?;
+        file.sync_all().map_err(|source| TlogError::Io {
+            path: tmp.clone(),
+            source,
+        })?;
+        std::fs::rename(&tmp, &path).map_err(|source| TlogError::Io {
+            path: path.clone(),
+            source,
+        })?;
         Ok(records)
     }
 }
@@ -344,14 +402,22 @@ mod tests {
 
     fn v2_heartbeat(seq: u8) -> Vec<u8> {
         let mut raw = MAVLinkV2MessageRaw::new();
-        let header = MavHeader { system_id: 1, component_id: 1, sequence: seq };
+        let header = MavHeader {
+            system_id: 1,
+            component_id: 1,
+            sequence: seq,
+        };
         raw.serialize_message(header, &MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()));
         raw.raw_bytes().to_vec()
     }
 
     fn v1_heartbeat(seq: u8) -> Vec<u8> {
         let mut raw = MAVLinkV1MessageRaw::new();
-        let header = MavHeader { system_id: 1, component_id: 1, sequence: seq };
+        let header = MavHeader {
+            system_id: 1,
+            component_id: 1,
+            sequence: seq,
+        };
         raw.serialize_message(header, &MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()));
         raw.raw_bytes().to_vec()
     }
@@ -413,7 +479,9 @@ mod tests {
         assert_eq!(c.records.len(), 4, "{:?}", c.errors);
         assert_eq!(c.errors.len(), 1);
         match &c.errors[0] {
-            TlogRecordError::Garbage { offset, resync_at, .. } => {
+            TlogRecordError::Garbage {
+                offset, resync_at, ..
+            } => {
                 assert_eq!(*offset, garbage_at);
                 assert_eq!(*resync_at, garbage_at + 9);
             }
@@ -460,7 +528,9 @@ mod tests {
         let c = read_file(&path).unwrap();
         assert_eq!(c.records.len(), 2);
         assert!(matches!(
-            TlogWriter::create(&path).unwrap().write(0, &[0; MAX_FRAME_BYTES + 1]),
+            TlogWriter::create(&path)
+                .unwrap()
+                .write(0, &[0; MAX_FRAME_BYTES + 1]),
             Err(TlogError::FrameTooLong(_))
         ));
         std::fs::write(&path, b"garbage").unwrap();

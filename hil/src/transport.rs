@@ -63,7 +63,10 @@ pub enum TransportError {
 }
 
 fn iox<E: core::fmt::Debug>(what: &'static str) -> impl FnOnce(E) -> TransportError {
-    move |e| TransportError::Iceoryx { what, detail: format!("{e:?}") }
+    move |e| TransportError::Iceoryx {
+        what,
+        detail: format!("{e:?}"),
+    }
 }
 
 /// The telemetry service type.
@@ -92,8 +95,14 @@ pub struct Transport {
 pub fn validate_prefix(prefix: &str) -> Result<(), TransportError> {
     let ok = !prefix.is_empty()
         && prefix.len() <= 40
-        && prefix.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_');
-    if ok { Ok(()) } else { Err(TransportError::BadPrefix(prefix.to_owned())) }
+        && prefix
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_');
+    if ok {
+        Ok(())
+    } else {
+        Err(TransportError::BadPrefix(prefix.to_owned()))
+    }
 }
 
 /// The prefix to use: the explicit one, else [`PREFIX_ENV`], else none.
@@ -154,7 +163,9 @@ impl Transport {
             .map_err(iox("telemetry service"))?;
         let decision_name = service_name(prefix, DECISION_SERVICE);
         let decision = node
-            .service_builder(&ServiceName::new(&decision_name).map_err(iox("decision service name"))?)
+            .service_builder(
+                &ServiceName::new(&decision_name).map_err(iox("decision service name"))?,
+            )
             .publish_subscribe::<DecisionRecord>()
             .max_publishers(MAX_PUBLISHERS)
             .max_subscribers(MAX_SUBSCRIBERS)
@@ -164,7 +175,12 @@ impl Transport {
             .enable_safe_overflow(true)
             .open_or_create()
             .map_err(iox("decision service"))?;
-        Ok(Self { node, telemetry, decision, prefix: prefix.map(str::to_owned) })
+        Ok(Self {
+            node,
+            telemetry,
+            decision,
+            prefix: prefix.map(str::to_owned),
+        })
     }
 
     /// The node.
@@ -300,7 +316,9 @@ pub fn request_shutdown() {
 pub fn monotonic_ns() -> Result<u64, TransportError> {
     let t = Time::now_with_clock(ClockType::Monotonic)
         .map_err(|e| TransportError::Clock(format!("{e:?}")))?;
-    Ok(t.seconds().saturating_mul(1_000_000_000).saturating_add(u64::from(t.nanoseconds())))
+    Ok(t.seconds()
+        .saturating_mul(1_000_000_000)
+        .saturating_add(u64::from(t.nanoseconds())))
 }
 
 /// The monotonic clock, or 0 if it is unavailable (latency bookkeeping only).
@@ -315,7 +333,10 @@ pub fn publish_frame(
 ) -> Result<(), TransportError> {
     let sample = publisher.loan_uninit().map_err(iox("telemetry loan"))?;
     frame.published_mono_ns = monotonic_ns_or_zero();
-    sample.write_payload(frame).send().map_err(iox("telemetry send"))?;
+    sample
+        .write_payload(frame)
+        .send()
+        .map_err(iox("telemetry send"))?;
     Ok(())
 }
 
@@ -325,7 +346,10 @@ pub fn publish_decision(
     record: DecisionRecord,
 ) -> Result<(), TransportError> {
     let sample = publisher.loan_uninit().map_err(iox("decision loan"))?;
-    sample.write_payload(record).send().map_err(iox("decision send"))?;
+    sample
+        .write_payload(record)
+        .send()
+        .map_err(iox("decision send"))?;
     Ok(())
 }
 
@@ -333,21 +357,29 @@ pub fn publish_decision(
 pub fn receive_frame(
     subscriber: &TelemetrySubscriber,
 ) -> Result<Option<TelemetryFrame>, TransportError> {
-    Ok(subscriber.receive().map_err(iox("telemetry receive"))?.map(|s| *s))
+    Ok(subscriber
+        .receive()
+        .map_err(iox("telemetry receive"))?
+        .map(|s| *s))
 }
 
 /// Receives one decision record, if any.
 pub fn receive_decision(
     subscriber: &DecisionSubscriber,
 ) -> Result<Option<DecisionRecord>, TransportError> {
-    Ok(subscriber.receive().map_err(iox("decision receive"))?.map(|s| *s))
+    Ok(subscriber
+        .receive()
+        .map_err(iox("decision receive"))?
+        .map(|s| *s))
 }
 
 /// Sends SIGTERM to a process (a child we started); false if it does not exist or the signal
 /// could not be sent.
 pub fn send_terminate(pid: u32) -> bool {
     use iceoryx2_bb_posix::process::{Process, ProcessId};
-    let Ok(pid) = i32::try_from(pid) else { return false };
+    let Ok(pid) = i32::try_from(pid) else {
+        return false;
+    };
     Process::from_pid(ProcessId::new(pid))
         .send_signal(iceoryx2_bb_posix::signal::Signal::Terminate)
         .is_ok()
@@ -359,7 +391,11 @@ pub fn generated_prefix(tag: &str) -> String {
     static COUNTER: AtomicU32 = AtomicU32::new(0);
     let n = COUNTER.fetch_add(1, Ordering::Relaxed);
     let t = monotonic_ns_or_zero() % 1_000_000_000;
-    let tag: String = tag.chars().filter(|c| c.is_ascii_alphanumeric()).take(12).collect();
+    let tag: String = tag
+        .chars()
+        .filter(|c| c.is_ascii_alphanumeric())
+        .take(12)
+        .collect();
     format!("{tag}{}x{t}x{n}", std::process::id())
 }
 
@@ -379,7 +415,10 @@ mod tests {
     #[test]
     fn service_names_are_versioned_and_prefixed() {
         assert_eq!(service_name(None, TELEMETRY_SERVICE), "perch/v1/telemetry");
-        assert_eq!(service_name(Some("t1"), DECISION_SERVICE), "t1/perch/v1/decision");
+        assert_eq!(
+            service_name(Some("t1"), DECISION_SERVICE),
+            "t1/perch/v1/decision"
+        );
     }
 
     #[test]
@@ -393,7 +432,10 @@ mod tests {
         publish_frame(&publisher, frame).unwrap();
         let got = receive_frame(&sub).unwrap().expect("frame delivered");
         assert_eq!(got.frame_bytes(), &[0xFD, 9, 9]);
-        assert_eq!((got.receive_time_us, got.flight_id, got.frame_index), (42, 7, 3));
+        assert_eq!(
+            (got.receive_time_us, got.flight_id, got.frame_index),
+            (42, 7, 3)
+        );
         assert!(got.published_mono_ns > 0);
         assert_eq!(a.telemetry_publishers(), 1);
         assert_eq!(a.telemetry_subscribers(), 1);
@@ -415,6 +457,9 @@ mod tests {
         let sub = b.telemetry_subscriber().unwrap();
         let publisher = a.telemetry_publisher().unwrap();
         publish_frame(&publisher, TelemetryFrame::new(1, 1, 0, &[1]).unwrap()).unwrap();
-        assert_eq!(receive_frame(&sub).unwrap().map(|f| f.receive_time_us), None);
+        assert_eq!(
+            receive_frame(&sub).unwrap().map(|f| f.receive_time_us),
+            None
+        );
     }
 }

@@ -57,7 +57,10 @@ impl TelemetryFrame {
             reserved: [0; 6],
             bytes: [0; MAX_FRAME_BYTES],
         };
-        let dst = frame.bytes.get_mut(..bytes.len()).ok_or(FrameTooLong(bytes.len()))?;
+        let dst = frame
+            .bytes
+            .get_mut(..bytes.len())
+            .ok_or(FrameTooLong(bytes.len()))?;
         dst.copy_from_slice(bytes);
         frame.len = u16::try_from(bytes.len()).map_err(|_| FrameTooLong(bytes.len()))?;
         Ok(frame)
@@ -172,12 +175,20 @@ pub struct DecisionRecord {
 impl DecisionRecord {
     /// The verdict; any value but 1 is NO-GO.
     pub fn verdict(&self) -> Verdict {
-        if self.verdict == 1 { Verdict::Go } else { Verdict::NoGo }
+        if self.verdict == 1 {
+            Verdict::Go
+        } else {
+            Verdict::NoGo
+        }
     }
 
     /// The source; any value but 0 is a watchdog record.
     pub fn source(&self) -> DecisionSource {
-        if self.source == 0 { DecisionSource::Frame } else { DecisionSource::Watchdog }
+        if self.source == 0 {
+            DecisionSource::Frame
+        } else {
+            DecisionSource::Watchdog
+        }
     }
 
     /// The event; unknown codes read as watchdog (never as a verdict).

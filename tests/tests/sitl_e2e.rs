@@ -26,8 +26,16 @@ fn bin() -> &'static Path {
         }
         let exe = std::env::current_exe().expect("test executable path");
         // target/<profile>/deps/<test> -> target/<profile>
-        let profile_dir = exe.parent().and_then(Path::parent).expect("target profile dir").to_path_buf();
-        let profile = profile_dir.file_name().and_then(|n| n.to_str()).unwrap_or("debug").to_owned();
+        let profile_dir = exe
+            .parent()
+            .and_then(Path::parent)
+            .expect("target profile dir")
+            .to_path_buf();
+        let profile = profile_dir
+            .file_name()
+            .and_then(|n| n.to_str())
+            .unwrap_or("debug")
+            .to_owned();
         let target_dir = profile_dir.parent().expect("target dir").to_path_buf();
         let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
         let mut cmd = Command::new(cargo);
@@ -64,7 +72,10 @@ impl Proc {
             .stderr(Stdio::piped())
             .spawn()
             .unwrap_or_else(|e| panic!("start {name}: {e}"));
-        Proc { name, child: Some(child) }
+        Proc {
+            name,
+            child: Some(child),
+        }
     }
 
     fn pid(&self) -> u32 {
@@ -133,8 +144,16 @@ impl Drop for Proc {
 /// Runs `perch-sitl args` to completion within `limit`; asserts success; its stdout+stderr.
 fn run_ok(args: &[&str], prefix: &str, limit: Duration) -> String {
     let out = Proc::spawn("perch-sitl", args, prefix).finish(limit);
-    let text = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
-    assert!(out.status.success(), "perch-sitl {args:?} failed ({}):\n{text}", out.status);
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        out.status.success(),
+        "perch-sitl {args:?} failed ({}):\n{text}",
+        out.status
+    );
     text
 }
 
@@ -145,7 +164,11 @@ fn funnel() -> &'static Path {
         let dir = tempfile::tempdir().expect("tempdir");
         let path = dir.path().join("sitl-test-funnel.json");
         let p = path.to_str().expect("utf-8 path").to_owned();
-        run_ok(&["test-funnel", "--out", &p], &generated_prefix("tf"), Duration::from_secs(300));
+        run_ok(
+            &["test-funnel", "--out", &p],
+            &generated_prefix("tf"),
+            Duration::from_secs(300),
+        );
         (dir, path)
     })
     .1
@@ -154,8 +177,12 @@ fn funnel() -> &'static Path {
 /// The centre of the test funnel (deg, deg/s): a state it surely contains.
 fn centre() -> (f64, f64) {
     let spec = perch_hil::funnel_io::TestFunnelSpec::default();
-    let truth = perch_hil::aircraft::SharedSimTruth::new(perch_shared::model::Airframe::nominal()).expect("equilibrium");
-    (truth.equilibrium().q_a_rad.to_degrees() + spec.centre_offset_deg, spec.centre_rate_deg_s)
+    let truth = perch_hil::aircraft::SharedSimTruth::new(perch_shared::model::Airframe::nominal())
+        .expect("equilibrium");
+    (
+        truth.equilibrium().q_a_rad.to_degrees() + spec.centre_offset_deg,
+        spec.centre_rate_deg_s,
+    )
 }
 
 fn centre_arg() -> String {
@@ -164,8 +191,10 @@ fn centre_arg() -> String {
 }
 
 fn read_json(path: &Path) -> Value {
-    serde_json::from_slice(&std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display())))
-        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+    serde_json::from_slice(
+        &std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display())),
+    )
+    .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
 fn read_lines(path: &Path) -> Vec<Value> {
@@ -186,7 +215,18 @@ fn campaign_of_200_touchdowns_over_iceoryx2_has_no_go_and_failed() {
     let out = dir.path().join("campaign");
     let prefix = generated_prefix("camp");
     let text = run_ok(
-        &["campaign", "--funnel", s(funnel()), "--n", "200", "--seed", "11", "--out", s(&out), "--quiet"],
+        &[
+            "campaign",
+            "--funnel",
+            s(funnel()),
+            "--n",
+            "200",
+            "--seed",
+            "11",
+            "--out",
+            s(&out),
+            "--quiet",
+        ],
         &prefix,
         Duration::from_secs(900),
     );
@@ -194,20 +234,41 @@ fn campaign_of_200_touchdowns_over_iceoryx2_has_no_go_and_failed() {
     let m = &c["confusion"];
     let count = |k: &str| m[k].as_u64().unwrap_or_else(|| panic!("{k} missing: {c}"));
     // The soundness assertion: no GO on a touchdown that truly fails.
-    assert_eq!(count("go_failed"), 0, "GO & failed flights: {}", c["soundness_violations"]);
+    assert_eq!(
+        count("go_failed"),
+        0,
+        "GO & failed flights: {}",
+        c["soundness_violations"]
+    );
     assert_eq!(
         count("go_perched") + count("go_failed") + count("no_go_perched") + count("no_go_failed"),
         200
     );
     // ...and the check is not vacuous: the funnel was used and failures were flown.
     assert!(count("go_perched") > 0, "no GO at all: {c}");
-    assert!(count("no_go_failed") > 0, "no failing touchdowns were flown: {c}");
-    assert!(c["by_stratum"]["safe-outside"]["no_go_perched"].as_u64().unwrap_or(0) > 0, "no truly safe state outside the funnel: {c}");
-    assert!(c["coverage_of_truly_safe"].as_f64().is_some_and(|v| (0.0..=1.0).contains(&v)));
+    assert!(
+        count("no_go_failed") > 0,
+        "no failing touchdowns were flown: {c}"
+    );
+    assert!(
+        c["by_stratum"]["safe-outside"]["no_go_perched"]
+            .as_u64()
+            .unwrap_or(0)
+            > 0,
+        "no truly safe state outside the funnel: {c}"
+    );
+    assert!(
+        c["coverage_of_truly_safe"]
+            .as_f64()
+            .is_some_and(|v| (0.0..=1.0).contains(&v))
+    );
     // every published frame was answered and measured; the default noise drops and corrupts
     let frames = c["frames"].as_u64().unwrap();
     let dropped = c["dropped_frames"].as_u64().unwrap();
-    assert!(c["corrupted_frames"].as_u64().unwrap() > 0 && dropped > 0, "{c}");
+    assert!(
+        c["corrupted_frames"].as_u64().unwrap() > 0 && dropped > 0,
+        "{c}"
+    );
     assert_eq!(c["latency"]["samples"].as_u64().unwrap(), frames - dropped);
     assert!(c["latency"]["p50_us"].as_f64().unwrap() > 0.0);
     assert!(c["frames_per_second"].as_f64().unwrap() > 0.0);
@@ -225,16 +286,44 @@ fn record_then_replay_is_deterministic_and_identical_to_the_live_run() {
     let tlog = dir.path().join("live.tlog");
     let prefix = generated_prefix("rec");
     run_ok(
-        &["campaign", "--funnel", s(funnel()), "--n", "12", "--seed", "5", "--out", s(&out), "--record", s(&tlog), "--quiet", "--no-plot"],
+        &[
+            "campaign",
+            "--funnel",
+            s(funnel()),
+            "--n",
+            "12",
+            "--seed",
+            "5",
+            "--out",
+            s(&out),
+            "--record",
+            s(&tlog),
+            "--quiet",
+            "--no-plot",
+        ],
         &prefix,
         Duration::from_secs(300),
     );
     let live = read_lines(&out.join("decisions.jsonl"));
-    assert!(live.len() >= 12, "expected at least one decision per flight, got {}", live.len());
-    assert!(live.iter().any(|d| d["verdict"] == "GO"), "no GO in the live run");
+    assert!(
+        live.len() >= 12,
+        "expected at least one decision per flight, got {}",
+        live.len()
+    );
+    assert!(
+        live.iter().any(|d| d["verdict"] == "GO"),
+        "no GO in the live run"
+    );
     let replay = |name: &str, mode: &[&str]| {
         let path = dir.path().join(name);
-        let mut args = vec!["replay", s(&tlog), "--funnel", s(funnel()), "--decisions", s(&path)];
+        let mut args = vec![
+            "replay",
+            s(&tlog),
+            "--funnel",
+            s(funnel()),
+            "--decisions",
+            s(&path),
+        ];
         args.extend_from_slice(mode);
         run_ok(&args, &generated_prefix("rep"), Duration::from_secs(300));
         read_lines(&path)
@@ -258,13 +347,27 @@ mod foreign {
 
     fn v2(sys: u8, comp: u8, seq: u8, msg: &MavMessage) -> Vec<u8> {
         let mut raw = MAVLinkV2MessageRaw::new();
-        raw.serialize_message(MavHeader { system_id: u32::from(sys), component_id: comp, sequence: seq }, msg);
+        raw.serialize_message(
+            MavHeader {
+                system_id: u32::from(sys),
+                component_id: comp,
+                sequence: seq,
+            },
+            msg,
+        );
         raw.raw_bytes().to_vec()
     }
 
     fn v1(sys: u8, comp: u8, seq: u8, msg: &MavMessage) -> Vec<u8> {
         let mut raw = MAVLinkV1MessageRaw::new();
-        raw.serialize_message(MavHeader { system_id: u32::from(sys), component_id: comp, sequence: seq }, msg);
+        raw.serialize_message(
+            MavHeader {
+                system_id: u32::from(sys),
+                component_id: comp,
+                sequence: seq,
+            },
+            msg,
+        );
         raw.raw_bytes().to_vec()
     }
 
@@ -312,28 +415,67 @@ mod foreign {
             seq = seq.wrapping_add(1);
             seq
         };
-        rec(out, start_us, v2(1, 1, next(), &heartbeat(MavType::MAV_TYPE_FIXED_WING)));
-        rec(out, start_us + 100, v1(255, 190, 0, &heartbeat(MavType::MAV_TYPE_GCS)));
-        rec(out, start_us + 200, v2(1, 1, next(), &landed(MavLandedState::MAV_LANDED_STATE_LANDING)));
+        rec(
+            out,
+            start_us,
+            v2(1, 1, next(), &heartbeat(MavType::MAV_TYPE_FIXED_WING)),
+        );
+        rec(
+            out,
+            start_us + 100,
+            v1(255, 190, 0, &heartbeat(MavType::MAV_TYPE_GCS)),
+        );
+        rec(
+            out,
+            start_us + 200,
+            v2(
+                1,
+                1,
+                next(),
+                &landed(MavLandedState::MAV_LANDED_STATE_LANDING),
+            ),
+        );
         let contact_us = start_us + 1_500_000;
         for k in 0..=150u64 {
             let t_us = start_us + 1_000 + k * 10_000;
             let dt = (t_us as f64 - contact_us as f64) * 1e-6;
-            let frame = v2(1, 1, next(), &attitude((t_us / 1000) as u32, q_td + qd_td * dt, qd_td));
+            let frame = v2(
+                1,
+                1,
+                next(),
+                &attitude((t_us / 1000) as u32, q_td + qd_td * dt, qd_td),
+            );
             rec(out, t_us, frame);
             if k % 10 == 0 {
                 let status = MavMessage::SYS_STATUS(SYS_STATUS_DATA::default());
                 rec(out, t_us + 50, v2(1, 1, next(), &status));
             }
             if k % 100 == 0 && k > 0 {
-                rec(out, t_us + 80, v2(1, 1, next(), &heartbeat(MavType::MAV_TYPE_FIXED_WING)));
+                rec(
+                    out,
+                    t_us + 80,
+                    v2(1, 1, next(), &heartbeat(MavType::MAV_TYPE_FIXED_WING)),
+                );
             }
         }
         // contact, right after the attitude sample at 1.491 s... the last one is at 1.501 s
-        rec(out, start_us + 1_502_000, v2(1, 1, next(), &landed(MavLandedState::MAV_LANDED_STATE_ON_GROUND)));
+        rec(
+            out,
+            start_us + 1_502_000,
+            v2(
+                1,
+                1,
+                next(),
+                &landed(MavLandedState::MAV_LANDED_STATE_ON_GROUND),
+            ),
+        );
         for k in 0..10u64 {
             let t_us = start_us + 1_511_000 + k * 10_000;
-            rec(out, t_us, v2(1, 1, next(), &attitude((t_us / 1000) as u32, q_td, 0.0)));
+            rec(
+                out,
+                t_us,
+                v2(1, 1, next(), &attitude((t_us / 1000) as u32, q_td, 0.0)),
+            );
         }
     }
 }
@@ -353,7 +495,15 @@ fn a_foreign_pymavlink_style_tlog_replays_and_bad_records_are_reported_not_fatal
     let replay = |tlog: &Path, name: &str| {
         let path = dir.path().join(name);
         let text = run_ok(
-            &["replay", s(tlog), "--funnel", s(funnel()), "--fast", "--decisions", s(&path)],
+            &[
+                "replay",
+                s(tlog),
+                "--funnel",
+                s(funnel()),
+                "--fast",
+                "--decisions",
+                s(&path),
+            ],
             &generated_prefix("frn"),
             Duration::from_secs(300),
         );
@@ -362,9 +512,22 @@ fn a_foreign_pymavlink_style_tlog_replays_and_bad_records_are_reported_not_fatal
     let (d, _) = replay(&clean, "clean.jsonl");
     let verdicts: Vec<(u64, &str, &str)> = d
         .iter()
-        .map(|x| (x["flight"].as_u64().unwrap(), x["event"].as_str().unwrap(), x["verdict"].as_str().unwrap()))
+        .map(|x| {
+            (
+                x["flight"].as_u64().unwrap(),
+                x["event"].as_str().unwrap(),
+                x["verdict"].as_str().unwrap(),
+            )
+        })
         .collect();
-    assert_eq!(verdicts, vec![(0, "contact-verdict", "GO"), (1, "contact-verdict", "NO-GO")], "{d:?}");
+    assert_eq!(
+        verdicts,
+        vec![
+            (0, "contact-verdict", "GO"),
+            (1, "contact-verdict", "NO-GO")
+        ],
+        "{d:?}"
+    );
     let q = d[0]["q_a_deg"].as_f64().unwrap();
     assert!((q - cq).abs() < 0.2, "judged q_A {q}, flown {cq}");
 
@@ -382,9 +545,16 @@ fn a_foreign_pymavlink_style_tlog_replays_and_bad_records_are_reported_not_fatal
 
     // Pure garbage is a clear error, not a panic.
     let junk = dir.path().join("junk.tlog");
-    std::fs::File::create(&junk).unwrap().write_all(b"not a telemetry log\n").unwrap();
-    let out = Proc::spawn("replay", &["replay", s(&junk), "--funnel", s(funnel()), "--fast"], &generated_prefix("jnk"))
-        .finish(Duration::from_secs(60));
+    std::fs::File::create(&junk)
+        .unwrap()
+        .write_all(b"not a telemetry log\n")
+        .unwrap();
+    let out = Proc::spawn(
+        "replay",
+        &["replay", s(&junk), "--funnel", s(funnel()), "--fast"],
+        &generated_prefix("jnk"),
+    )
+    .finish(Duration::from_secs(60));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success());
     assert!(err.contains("no valid tlog record"), "{err}");
@@ -416,40 +586,76 @@ fn killed_aircraft_is_no_go_stale_and_restarts_are_served() {
     let dir = tempfile::tempdir().unwrap();
     let prefix = generated_prefix("kill");
     let stats = dir.path().join("supervisor.json");
-    let supervisor = Proc::spawn("supervisor", &["supervisor", "--funnel", s(funnel()), "--stats", s(&stats)], &prefix);
+    let supervisor = Proc::spawn(
+        "supervisor",
+        &["supervisor", "--funnel", s(funnel()), "--stats", s(&stats)],
+        &prefix,
+    );
     let observer = Transport::open("sitl_test_observer", Some(&prefix)).unwrap();
     let sub = observer.decision_subscriber().unwrap();
     let mut seen = Vec::new();
 
     // A real-time approach (contact at 2 s), killed 0.5 s in: mid-approach.
     let c = centre_arg();
-    let aircraft = Proc::spawn("aircraft", &["aircraft", "--command", &c, "--speed", "1"], &prefix);
-    let first = wait_for(&sub, Duration::from_secs(20), |r| r.source() == DecisionSource::Frame, &mut seen);
-    assert!(first.is_some(), "the supervisor never answered the aircraft");
+    let aircraft = Proc::spawn(
+        "aircraft",
+        &["aircraft", "--command", &c, "--speed", "1"],
+        &prefix,
+    );
+    let first = wait_for(
+        &sub,
+        Duration::from_secs(20),
+        |r| r.source() == DecisionSource::Frame,
+        &mut seen,
+    );
+    assert!(
+        first.is_some(),
+        "the supervisor never answered the aircraft"
+    );
     std::thread::sleep(Duration::from_millis(500));
     let pid = aircraft.pid();
     aircraft.crash();
     let killed_at = Instant::now();
-    let stale = wait_for(&sub, Duration::from_secs(3), |r| r.source() == DecisionSource::Watchdog && r.reason == 200, &mut seen)
-        .unwrap_or_else(|| panic!("no stale NO-GO within 3 s of killing pid {pid}"));
+    let stale = wait_for(
+        &sub,
+        Duration::from_secs(3),
+        |r| r.source() == DecisionSource::Watchdog && r.reason == 200,
+        &mut seen,
+    )
+    .unwrap_or_else(|| panic!("no stale NO-GO within 3 s of killing pid {pid}"));
     assert_eq!(stale.verdict(), Verdict::NoGo);
     // stale bound 100 ms; 3 s allows for a loaded machine
     assert!(killed_at.elapsed() < Duration::from_secs(3));
     let dead = wait_for(&sub, Duration::from_secs(5), |r| r.reason == 201, &mut seen);
-    assert!(dead.is_some_and(|r| r.verdict() == Verdict::NoGo), "the dead publisher was not noticed");
+    assert!(
+        dead.is_some_and(|r| r.verdict() == Verdict::NoGo),
+        "the dead publisher was not noticed"
+    );
     let before_restart = seen.len();
-    assert!(seen.iter().all(|r| r.verdict() == Verdict::NoGo), "a GO before any contact");
+    assert!(
+        seen.iter().all(|r| r.verdict() == Verdict::NoGo),
+        "a GO before any contact"
+    );
 
     // A restarted aircraft is served.
     let decisions = dir.path().join("restart.jsonl");
     run_ok(
-        &["aircraft", "--command", &c, "--flight-offset", "1", "--decisions", s(&decisions)],
+        &[
+            "aircraft",
+            "--command",
+            &c,
+            "--flight-offset",
+            "1",
+            "--decisions",
+            s(&decisions),
+        ],
         &prefix,
         Duration::from_secs(120),
     );
     let d = read_lines(&decisions);
     assert!(
-        d.iter().any(|x| x["flight"] == 1 && x["event"] == "contact-verdict" && x["verdict"] == "GO"),
+        d.iter()
+            .any(|x| x["flight"] == 1 && x["event"] == "contact-verdict" && x["verdict"] == "GO"),
         "restarted aircraft not served: {d:?}"
     );
     let _ = wait_for(&sub, Duration::from_millis(200), |_| false, &mut seen);
@@ -457,17 +663,37 @@ fn killed_aircraft_is_no_go_stale_and_restarts_are_served() {
 
     // Crash the supervisor too: its stale shared memory must not block the next one.
     supervisor.crash();
-    let supervisor2 = Proc::spawn("supervisor", &["supervisor", "--funnel", s(funnel()), "--stats", s(&stats)], &prefix);
+    let supervisor2 = Proc::spawn(
+        "supervisor",
+        &["supervisor", "--funnel", s(funnel()), "--stats", s(&stats)],
+        &prefix,
+    );
     let decisions2 = dir.path().join("after-crash.jsonl");
     run_ok(
-        &["aircraft", "--command", &c, "--flight-offset", "2", "--decisions", s(&decisions2)],
+        &[
+            "aircraft",
+            "--command",
+            &c,
+            "--flight-offset",
+            "2",
+            "--decisions",
+            s(&decisions2),
+        ],
         &prefix,
         Duration::from_secs(120),
     );
     let d2 = read_lines(&decisions2);
-    assert!(d2.iter().any(|x| x["flight"] == 2 && x["event"] == "contact-verdict"), "not served after a supervisor crash: {d2:?}");
+    assert!(
+        d2.iter()
+            .any(|x| x["flight"] == 2 && x["event"] == "contact-verdict"),
+        "not served after a supervisor crash: {d2:?}"
+    );
     let out = supervisor2.stop();
-    assert!(out.status.success(), "supervisor did not end cleanly on SIGTERM: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "supervisor did not end cleanly on SIGTERM: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let st = read_json(&stats);
     assert!(st["frames"].as_u64().unwrap() > 0, "{st}");
 }
