@@ -142,8 +142,9 @@ pub struct FunnelOutcome {
     pub chosen: usize,
     /// Validation of the chosen iterate.
     pub validation: Validation,
-    /// Certified area per iterate after validation (deg²/s).
-    pub iterate_areas: Vec<f64>,
+    /// Certified area per iterate after validation (deg²/s); None where validation was
+    /// skipped because a validated iterate already beat the iterate's unvalidated area.
+    pub iterate_areas: Vec<Option<f64>>,
     /// Time per phase.
     pub times: PhaseTimes,
 }
@@ -563,21 +564,38 @@ pub fn generate(
 
     let t4 = Instant::now();
     let grid = ValidationGrid::new(&t, &region, settings.validation_grid);
-    let validations: Vec<Validation> = result
+    // Validation only shrinks a candidate, so its unvalidated area bounds its validated one
+    // (measured on the coarser area grid, hence the 2 % allowance): candidates are validated
+    // from the largest down, until the best validated area beats every remaining bound.
+    let mut order: Vec<(usize, f64)> = result
         .iterates
         .iter()
-        .map(|it: &Iterate| validate(af, &t, &scaling, &barriers, &it.v, &grid))
-        .collect();
-    let iterate_areas: Vec<f64> = validations.iter().map(|v| v.area_deg2_per_s).collect();
-    let chosen = validations
-        .iter()
         .enumerate()
-        .filter(|(_, v)| v.unsound_cells == 0 && v.level > 0.0)
-        .max_by(|a, b| a.1.area_deg2_per_s.total_cmp(&b.1.area_deg2_per_s))
-        .map(|(i, _)| i)
-        .ok_or(PipelineError::NoValidIterate)?;
+        .map(|(i, it)| (i, 1.02 * area(&it.v)))
+        .collect();
+    order.sort_by(|a, b| b.1.total_cmp(&a.1));
+    let mut validations: Vec<Option<Validation>> = vec![None; result.iterates.len()];
+    let mut best: Option<(usize, f64)> = None;
+    for &(i, bound) in &order {
+        if best.is_some_and(|(_, a)| a >= bound) {
+            break;
+        }
+        let v = validate(af, &t, &scaling, &barriers, &result.iterates[i].v, &grid);
+        if v.unsound_cells == 0 && v.level > 0.0 && best.is_none_or(|(_, a)| v.area_deg2_per_s > a)
+        {
+            best = Some((i, v.area_deg2_per_s));
+        }
+        validations[i] = Some(v);
+    }
+    let iterate_areas: Vec<Option<f64>> = validations
+        .iter()
+        .map(|v| v.as_ref().map(|v| v.area_deg2_per_s))
+        .collect();
+    let chosen = best.map(|(i, _)| i).ok_or(PipelineError::NoValidIterate)?;
     times.validation_s = t4.elapsed().as_secs_f64();
-    let validation = validations[chosen].clone();
+    let validation = validations[chosen]
+        .clone()
+        .ok_or(PipelineError::NoValidIterate)?;
     // Steps up to and including the V-step that produced the chosen iterate.
     let chosen_steps = if chosen == 0 {
         1
