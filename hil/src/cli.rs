@@ -406,6 +406,9 @@ pub enum CliError {
     /// Interrupted by a signal.
     #[error("interrupted")]
     Interrupted,
+    /// A campaign found GO on touchdowns that truly failed (outputs are written).
+    #[error("SOUNDNESS VIOLATION: GO on truly failing touchdowns, flights {0:?}")]
+    Soundness(Vec<u32>),
 }
 
 fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> CliError + '_ {
@@ -1092,10 +1095,19 @@ fn run_campaign(c: &CampaignArgs) -> Result<(), CliError> {
     } else {
         aircraft.wait(Duration::from_secs(60))?
     };
-    if let Some(r) = recorder.as_mut() {
-        r.terminate();
-    }
+    // The recorder drains its buffer on SIGTERM; a failure means the log is incomplete.
+    let recorded = recorder.as_mut().map(ChildGuard::terminate);
     supervisor.terminate();
+    if let Some(rec) = recorded
+        && !rec.is_some_and(|s| s.success())
+    {
+        return Err(CliError::Child(format!(
+            "the recorder failed ({rec:?}): {} is incomplete",
+            c.record
+                .as_deref()
+                .map_or_else(String::new, |p| p.display().to_string())
+        )));
+    }
     if !status.success() {
         return Err(CliError::Child(format!(
             "the aircraft process failed ({status})"
@@ -1166,6 +1178,9 @@ fn run_campaign(c: &CampaignArgs) -> Result<(), CliError> {
         summary.corrupted
     );
     println!("campaign: wrote {}", c.out.join("campaign.json").display());
+    if !score.soundness_violations.is_empty() {
+        return Err(CliError::Soundness(score.soundness_violations.clone()));
+    }
     Ok(())
 }
 

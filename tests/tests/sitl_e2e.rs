@@ -332,6 +332,63 @@ fn record_then_replay_is_deterministic_and_identical_to_the_live_run() {
     let b = replay("b.jsonl", &["--fast"]);
     assert_eq!(a, b, "two replays differ");
     assert_eq!(a, live, "the replay differs from the live run");
+    // the live run itself is deterministic for its seed (all but the timing figures)...
+    let again = dir.path().join("again");
+    run_ok(
+        &[
+            "campaign",
+            "--funnel",
+            s(funnel()),
+            "--n",
+            "12",
+            "--seed",
+            "5",
+            "--out",
+            s(&again),
+            "--quiet",
+            "--no-plot",
+        ],
+        &generated_prefix("rec2"),
+        Duration::from_secs(300),
+    );
+    assert_eq!(
+        read_lines(&again.join("decisions.jsonl")),
+        live,
+        "same seed, other decisions"
+    );
+    let strip = |mut v: Value| {
+        for k in ["latency", "frames_per_second", "wall_time_s"] {
+            v.as_object_mut().expect("object").remove(k);
+        }
+        v
+    };
+    let first = strip(read_json(&out.join("campaign.json")));
+    assert_eq!(strip(read_json(&again.join("campaign.json"))), first);
+    // ...and the seed matters
+    let other = dir.path().join("other");
+    run_ok(
+        &[
+            "campaign",
+            "--funnel",
+            s(funnel()),
+            "--n",
+            "12",
+            "--seed",
+            "6",
+            "--out",
+            s(&other),
+            "--quiet",
+            "--no-plot",
+        ],
+        &generated_prefix("rec3"),
+        Duration::from_secs(300),
+    );
+    assert_ne!(
+        read_json(&other.join("commands.json")),
+        read_json(&out.join("commands.json"))
+    );
+    assert_ne!(read_lines(&other.join("decisions.jsonl")), live);
+
     // paced replay (50× real time) through the same path gives the same decisions
     let paced = replay("paced.jsonl", &["--speed", "50"]);
     assert_eq!(paced, live, "paced replay differs from the live run");
