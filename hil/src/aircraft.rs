@@ -782,6 +782,29 @@ mod tests {
     }
 
     #[test]
+    fn gust_pitch_acceleration_stays_inside_the_firmware_bound() {
+        // The documented bound: about 3 rad/s² for the default 0.3° RMS (firmware default 5).
+        let mut worst: f64 = 0.0;
+        for seed in 0..200 {
+            let p = FlightPlan::new(
+                0,
+                TouchdownState {
+                    q_a_deg: 96.0,
+                    q_a_dot_deg_s: -35.0,
+                },
+                ApproachConfig::default(),
+                seed,
+            );
+            for k in 0..40 {
+                let t = 1.8 + 0.2 * f64::from(k) / 40.0; // the glide
+                worst = worst.max(p.pitch_acceleration(t).abs());
+            }
+        }
+        assert!(worst < 3.2, "gust pitch acceleration {worst} rad/s²");
+        assert!(worst > 0.1, "gusts had no effect");
+    }
+
+    #[test]
     fn interpolation_is_linear_and_clamped() {
         let s = vec![(0.0, [0.0, 1.0]), (1.0, [2.0, 3.0])];
         assert_eq!(interpolate(&s, 0.5), [1.0, 2.0]);
