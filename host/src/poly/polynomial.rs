@@ -222,30 +222,15 @@ impl Poly {
 
     /// p(q1(z), …, qn(z)): substitutes polynomial `subs[i]` for x_i (missing ones: x_i → 0).
     /// The result has as many indeterminates as the substitutes; `None` on exponent overflow.
+    ///
+    /// Nested Horner: p = Σ_k x1^k p_k(x2, …) is evaluated as (…(p_d q1 + p_{d−1}) q1 + …),
+    /// each p_k recursively in the next variable, so every step multiplies by one substitute
+    /// instead of forming powers and products of them per term.
     pub fn compose(&self, subs: &[Poly]) -> Option<Poly> {
         let nz = subs.iter().map(Poly::nvars).max().unwrap_or(0);
-        // powers[i][e] = subs[i]^e, filled on demand
-        let mut powers: Vec<Vec<Poly>> = (0..self.nvars)
-            .map(|_| vec![Poly::constant(nz, 1.0)])
-            .collect();
-        let mut out = Poly::zero(nz);
-        for (m, c) in &self.terms {
-            let mut term = Poly::constant(nz, *c);
-            for (i, table) in powers.iter_mut().enumerate() {
-                let e = usize::from(m.exponent(i));
-                if e == 0 {
-                    continue;
-                }
-                let base = subs.get(i).cloned().unwrap_or_else(|| Poly::zero(nz));
-                while table.len() <= e {
-                    let next = table.last()?.checked_mul(&base)?;
-                    table.push(next);
-                }
-                term = term.checked_mul(&table[e])?;
-            }
-            out += &term;
-        }
-        Some(out)
+        let terms: Vec<(Monomial, f64)> = self.terms.iter().map(|(m, c)| (*m, *c)).collect();
+        let zero = Poly::zero(nz);
+        horner(&terms, 0, self.nvars, subs, &zero)
     }
 
     /// p(M z + c): the affine change of variables x = M z + c (M is n×m, z has m entries).
@@ -303,6 +288,43 @@ impl Poly {
         self.nvars = nvars.max(used).min(MAX_VARS);
         self
     }
+}
+
+/// Σ over `terms` of c·Π_{i ≥ var} subs[i]^{α_i} (the exponents of earlier variables are
+/// ignored: they were consumed by the caller).
+fn horner(
+    terms: &[(Monomial, f64)],
+    var: usize,
+    nvars: usize,
+    subs: &[Poly],
+    zero: &Poly,
+) -> Option<Poly> {
+    if var >= nvars {
+        let c: f64 = terms.iter().map(|(_, c)| c).sum();
+        let mut out = zero.clone();
+        out.add_term(Monomial::ONE, c);
+        return Some(out);
+    }
+    let max_e = terms
+        .iter()
+        .map(|(m, _)| m.exponent(var))
+        .max()
+        .unwrap_or(0);
+    let mut groups: Vec<Vec<(Monomial, f64)>> = vec![Vec::new(); usize::from(max_e) + 1];
+    for &(m, c) in terms {
+        groups[usize::from(m.exponent(var))].push((m, c));
+    }
+    let base = subs.get(var).unwrap_or(zero);
+    let mut acc = zero.clone();
+    for group in groups.iter().rev() {
+        if !acc.is_zero() {
+            acc = acc.checked_mul(base)?;
+        }
+        if !group.is_empty() {
+            acc += &horner(group, var + 1, nvars, subs, zero)?;
+        }
+    }
+    Some(acc)
 }
 
 impl fmt::Debug for Poly {
@@ -485,6 +507,38 @@ mod tests {
         assert_eq!(q.coeff(&Monomial::new(&[2]).unwrap()), 4.0);
         assert_eq!(q.coeff(&Monomial::new(&[1]).unwrap()), 4.0);
         assert_eq!(q.coeff(&Monomial::ONE), 1.0);
+    }
+
+    #[test]
+    fn six_variables_degree_eight_substitution() {
+        // every monomial of degree ≤ 8 in 6 variables (3003 terms), a full 6×6 map and a
+        // shift: the expanded result agrees with evaluating at M z + c (1e-9 relative: the
+        // expansion sums thousands of terms of mixed sign)
+        let n = 6;
+        let p = Poly::from_terms(
+            n,
+            Monomial::all(n, 0, 8)
+                .into_iter()
+                .enumerate()
+                .map(|(k, m)| (m, 1.0 + (k % 7) as f64 - 3.0)),
+        );
+        assert_eq!(p.len(), 3003 - 429); // every seventh coefficient is 0
+        let m = DMatrix::from_fn(n, n, |i, j| {
+            if i == j {
+                0.9
+            } else {
+                0.05 * (i + j) as f64 - 0.2
+            }
+        });
+        let c = DVector::from_fn(n, |i, _| 0.1 * i as f64 - 0.2);
+        let q = p.affine_substitute(&m, &c).unwrap();
+        let z = [0.3, -0.2, 0.1, 0.4, -0.5, 0.25];
+        let x: Vec<f64> = (&m * DVector::from_column_slice(&z) + &c)
+            .iter()
+            .copied()
+            .collect();
+        let (a, b) = (q.eval(&z), p.eval(&x));
+        assert!((a - b).abs() <= 1e-9 * (1.0 + b.abs()), "{a} vs {b}");
     }
 
     #[test]
