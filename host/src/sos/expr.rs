@@ -53,6 +53,24 @@ impl LinExpr {
         }
     }
 
+    /// c + Σ a_k v_k from terms in any order (repeated variables are added, exact zeros
+    /// dropped): one sort instead of a merge per term.
+    pub fn from_terms(constant: f64, mut terms: Vec<(DecisionVar, f64)>) -> Self {
+        terms.sort_by_key(|t| t.0);
+        let mut merged: Vec<(DecisionVar, f64)> = Vec::with_capacity(terms.len());
+        for (v, c) in terms {
+            match merged.last_mut() {
+                Some(last) if last.0 == v => last.1 += c,
+                _ => merged.push((v, c)),
+            }
+        }
+        merged.retain(|t| t.1 != 0.0);
+        LinExpr {
+            constant,
+            terms: merged,
+        }
+    }
+
     /// The constant part.
     pub fn constant_part(&self) -> f64 {
         self.constant
@@ -306,11 +324,19 @@ impl PolyExpr {
     /// # Panics
     /// On exponent overflow (degrees above 255; see [`Monomial::mul`]).
     pub fn mul_poly(&self, p: &Poly) -> PolyExpr {
-        let mut out = PolyExpr::zero(self.nvars.max(p.nvars()));
+        // gather every contribution per monomial, merge once
+        let mut acc: std::collections::HashMap<Monomial, (f64, Vec<(DecisionVar, f64)>)> =
+            std::collections::HashMap::new();
         for (mp, cp) in p.terms() {
             for (m, e) in &self.terms {
-                out.add_term(m.mul(mp), &e.scale(cp));
+                let entry = acc.entry(m.mul(mp)).or_default();
+                entry.0 += e.constant * cp;
+                entry.1.extend(e.terms.iter().map(|&(v, c)| (v, c * cp)));
             }
+        }
+        let mut out = PolyExpr::zero(self.nvars.max(p.nvars()));
+        for (m, (c0, terms)) in acc {
+            out.add_term(m, &LinExpr::from_terms(c0, terms));
         }
         out
     }
@@ -460,6 +486,14 @@ mod tests {
         let s = &e1 + &e2;
         assert_eq!(s.terms(), &[(a, 1.0), (b, 3.0)]);
         assert_eq!(s.eval(&[1.0, 2.0, 100.0]), 1.0 + 1.0 + 6.0);
+    }
+
+    #[test]
+    fn from_terms_sorts_merges_and_drops_zeros() {
+        let (a, b, c) = (DecisionVar(0), DecisionVar(1), DecisionVar(2));
+        let e = LinExpr::from_terms(1.5, vec![(c, 1.0), (a, 2.0), (c, -1.0), (b, 0.5), (a, 1.0)]);
+        assert_eq!(e.terms(), &[(a, 3.0), (b, 0.5)]);
+        assert_eq!(e.constant_part(), 1.5);
     }
 
     #[test]

@@ -460,21 +460,25 @@ impl Rows<'_> {
 pub(crate) fn identity_rows(prog: &Program, sos_index: usize) -> Vec<(Monomial, LinExpr)> {
     let c = &prog.sos[sos_index];
     let g = &prog.grams[c.gram.0];
-    let mut rows: HashMap<Monomial, LinExpr> =
+    // gather every term per monomial first, merge once (no quadratic re-merging)
+    let mut rows: HashMap<Monomial, (f64, Vec<(DecisionVar, f64)>)> =
         HashMap::with_capacity(c.poly.terms().count() + svec::len(g.size()));
     for (m, e) in c.poly.terms() {
-        rows.insert(*m, e.clone());
+        let entry = rows.entry(*m).or_default();
+        entry.0 += e.constant_part();
+        entry.1.extend_from_slice(e.terms());
     }
     for j in 0..g.size() {
         for i in 0..=j {
             let coeff = if i == j { -1.0 } else { -2.0 };
             let m = g.basis[i].mul(&g.basis[j]);
-            rows.entry(m)
-                .or_default()
-                .add_scaled(&LinExpr::term(g.entry(i, j), coeff), 1.0);
+            rows.entry(m).or_default().1.push((g.entry(i, j), coeff));
         }
     }
-    let mut out: Vec<(Monomial, LinExpr)> = rows.into_iter().collect();
+    let mut out: Vec<(Monomial, LinExpr)> = rows
+        .into_iter()
+        .map(|(m, (c0, terms))| (m, LinExpr::from_terms(c0, terms)))
+        .collect();
     out.sort_by_key(|a| a.0);
     out
 }

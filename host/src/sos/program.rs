@@ -202,15 +202,21 @@ impl Program {
     /// m' Q m for a Gram block, as a polynomial in its entries.
     pub fn gram_poly(&self, id: GramId) -> PolyExpr {
         let g = &self.grams[id.0];
-        let mut p = PolyExpr::zero(self.nvars);
+        // gather the entries of each monomial, merge once
+        let mut by_monomial: std::collections::HashMap<Monomial, Vec<(DecisionVar, f64)>> =
+            std::collections::HashMap::new();
         for j in 0..g.size() {
             for i in 0..=j {
                 let c = if i == j { 1.0 } else { 2.0 };
-                p.add_term(
-                    g.basis[i].mul(&g.basis[j]),
-                    &LinExpr::term(g.entry(i, j), c),
-                );
+                by_monomial
+                    .entry(g.basis[i].mul(&g.basis[j]))
+                    .or_default()
+                    .push((g.entry(i, j), c));
             }
+        }
+        let mut p = PolyExpr::zero(self.nvars);
+        for (m, terms) in by_monomial {
+            p.add_term(m, &LinExpr::from_terms(0.0, terms));
         }
         p
     }
