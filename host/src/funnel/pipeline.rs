@@ -17,7 +17,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use super::algorithm::{
-    self, AlgorithmResult, AlgorithmSettings, Iterate, PolyProblem, StepRecord,
+    self, AlgorithmResult, AlgorithmSettings, PolyProblem, StepRecord,
 };
 use super::barrier::{self, Barrier, BarrierSettings, Region};
 use super::taylor::{self, Scaling};
