@@ -16,9 +16,7 @@ use perch_shared::poly::Poly2;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use super::algorithm::{
-    self, AlgorithmResult, AlgorithmSettings, PolyProblem, StepRecord,
-};
+use super::algorithm::{self, AlgorithmResult, AlgorithmSettings, PolyProblem, StepRecord};
 use super::barrier::{self, Barrier, BarrierSettings, Region};
 use super::taylor::{self, Scaling};
 use crate::poly::Poly;
