@@ -751,6 +751,8 @@ impl Program {
     }
 
     /// Re-validates a decision vector against this program (e.g. a stored or modified one).
+    /// The vector is treated as a solver's `Solved` claim: the record says `Solved`, and
+    /// `valid` depends on the checks alone.
     pub fn validate(&self, x: &[f64], settings: &ValidationSettings) -> CertificateRecord {
         validate(self, x, SolverStatus::Solved, settings)
     }
