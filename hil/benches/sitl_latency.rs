@@ -127,6 +127,8 @@ fn bench(c: &mut Criterion) {
     drop(link);
     transport::send_terminate(child.id());
     let _ = child.wait();
+    drop(t);
+    let _ = transport::remove_domain_leftovers(&prefix);
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -992,10 +992,19 @@ fn run_campaign(c: &CampaignArgs) -> Result<(), CliError> {
     if c.n == 0 {
         return Err(CliError::Input("--n must be at least 1".into()));
     }
-    let prefix = match prefix_of(&c.common)? {
-        Some(p) => p,
-        None => transport::generated_prefix("campaign"),
+    let (prefix, generated) = match prefix_of(&c.common)? {
+        Some(p) => (p, false),
+        None => (transport::generated_prefix("campaign"), true),
     };
+    let result = campaign_in(c, &prefix);
+    if generated {
+        let _ = transport::remove_domain_leftovers(&prefix);
+    }
+    result
+}
+
+fn campaign_in(c: &CampaignArgs, prefix: &str) -> Result<(), CliError> {
+    let prefix = prefix.to_owned();
     std::fs::create_dir_all(&c.out).map_err(io_err(&c.out))?;
     let (funnel, _) = funnel_io::load(&c.funnel)?;
     let airframe = funnel.data().header.airframe;
@@ -1291,10 +1300,24 @@ fn run_replay(r: &ReplayArgs) -> Result<(), CliError> {
         eprintln!("replay: {}: {e}", r.tlog.display());
     }
     let frames = replay_frames(&contents.records)?;
-    let prefix = match prefix_of(&r.common)? {
-        Some(p) => p,
-        None => transport::generated_prefix("replay"),
+    let (prefix, generated) = match prefix_of(&r.common)? {
+        Some(p) => (p, false),
+        None => (transport::generated_prefix("replay"), true),
     };
+    let result = replay_in(r, &prefix, &contents, &frames);
+    if generated {
+        let _ = transport::remove_domain_leftovers(&prefix);
+    }
+    result
+}
+
+fn replay_in(
+    r: &ReplayArgs,
+    prefix: &str,
+    contents: &tlog::TlogContents,
+    frames: &[TelemetryFrame],
+) -> Result<(), CliError> {
+    let prefix = prefix.to_owned();
     // Validate the funnel before starting anything.
     funnel_io::load(&r.funnel)?;
     let mut sup_args = vec![
@@ -1335,7 +1358,7 @@ fn run_replay(r: &ReplayArgs) -> Result<(), CliError> {
             let pass_shift_us = span_us + 2 * SESSION_GAP_US;
             let pass_flights = frames.last().map_or(1, |l| l.flight_id + 1);
             for pass in 0..r.repeat {
-                for f in &frames {
+                for f in frames {
                     let mut f = *f;
                     f.receive_time_us += u64::from(pass) * pass_shift_us;
                     f.flight_id += pass * pass_flights;
@@ -1361,7 +1384,7 @@ fn run_replay(r: &ReplayArgs) -> Result<(), CliError> {
             // Make sure the supervisor is listening before pacing starts.
             LockstepLink::connect(&t, 1, Duration::from_secs(10), answered)?;
             let mut link = PacedLink::new(&t, speed)?;
-            for f in &frames {
+            for f in frames {
                 let answer = link.send(*f)?;
                 measure(&answer);
                 published += 1;

@@ -373,6 +373,30 @@ pub fn receive_decision(
         .map(|s| *s))
 }
 
+/// Removes the one file iceoryx2 keeps per domain after its last node has gone (a 16-byte
+/// node counter, `iox2_<prefix>_…node…global_mgmt` in shared memory). Call it only for a
+/// generated prefix, after every process that used it has ended; anything else in the domain
+/// (nodes, services) must already be gone. Returns whether a file was removed.
+#[allow(unsafe_code)] // iceoryx2 marks the removal unsafe: no process may still use the domain.
+pub fn remove_domain_leftovers(prefix: &str) -> Result<bool, TransportError> {
+    validate_prefix(prefix)?;
+    let mut config = Config::global_config().clone();
+    config.global.prefix =
+        FileName::new(format!("iox2_{prefix}_").as_bytes()).map_err(iox("file prefix"))?;
+    let mut alive = 0;
+    let _ = Node::<ipc::Service>::list(&config, |_| {
+        alive += 1;
+        CallbackProgression::Continue
+    });
+    if alive > 0 {
+        return Ok(false);
+    }
+    // SAFETY: the caller guarantees that no process uses this (generated, private) domain any
+    // more, and we just checked that no node of it is registered.
+    unsafe { iceoryx2::testing::remove_global_mgmt_segment::<ipc::Service>(&config) }
+        .map_err(iox("removing the domain's management segment"))
+}
+
 /// Sends SIGTERM to a process (a child we started); false if it does not exist or the signal
 /// could not be sent.
 pub fn send_terminate(pid: u32) -> bool {
@@ -448,12 +472,38 @@ mod tests {
         publish_decision(&dpub, rec).unwrap();
         assert_eq!(receive_decision(&dsub).unwrap(), Some(rec));
         assert_eq!(receive_decision(&dsub).unwrap(), None);
+        drop((sub, publisher, dsub, dpub, a, b));
+        assert!(remove_domain_leftovers(&prefix).unwrap());
+    }
+
+    #[test]
+    fn a_finished_domain_leaves_nothing_behind() {
+        let prefix = generated_prefix("gone");
+        {
+            let t = Transport::open("gone_a", Some(&prefix)).unwrap();
+            assert!(
+                !remove_domain_leftovers(&prefix).unwrap(),
+                "removed while a node is alive"
+            );
+            drop(t);
+        }
+        assert!(remove_domain_leftovers(&prefix).unwrap());
+        assert!(!remove_domain_leftovers(&prefix).unwrap());
+        let leftovers = std::fs::read_dir("/dev/shm")
+            .map(|d| {
+                d.filter_map(Result::ok)
+                    .filter(|e| e.file_name().to_string_lossy().contains(&prefix))
+                    .count()
+            })
+            .unwrap_or(0);
+        assert_eq!(leftovers, 0);
     }
 
     #[test]
     fn isolated_prefixes_do_not_see_each_other() {
-        let a = Transport::open("iso_a", Some(&generated_prefix("isoa"))).unwrap();
-        let b = Transport::open("iso_b", Some(&generated_prefix("isob"))).unwrap();
+        let (pa, pb) = (generated_prefix("isoa"), generated_prefix("isob"));
+        let a = Transport::open("iso_a", Some(&pa)).unwrap();
+        let b = Transport::open("iso_b", Some(&pb)).unwrap();
         let sub = b.telemetry_subscriber().unwrap();
         let publisher = a.telemetry_publisher().unwrap();
         publish_frame(&publisher, TelemetryFrame::new(1, 1, 0, &[1]).unwrap()).unwrap();
@@ -461,5 +511,7 @@ mod tests {
             receive_frame(&sub).unwrap().map(|f| f.receive_time_us),
             None
         );
+        drop((sub, publisher, a, b));
+        assert!(remove_domain_leftovers(&pa).unwrap() && remove_domain_leftovers(&pb).unwrap());
     }
 }

@@ -63,10 +63,13 @@ struct Proc {
 }
 
 impl Proc {
-    fn spawn(name: &'static str, args: &[&str], prefix: &str) -> Proc {
+    /// Starts `perch-sitl args`, under `prefix` if given (campaign and replay generate their
+    /// own, private prefix otherwise, and remove what iceoryx2 leaves of it when done).
+    fn spawn(name: &'static str, args: &[&str], prefix: Option<&str>) -> Proc {
+        let prefix_args: Vec<&str> = prefix.map_or_else(Vec::new, |p| vec!["--service-prefix", p]);
         let child = Command::new(bin())
             .args(args)
-            .args(["--service-prefix", prefix])
+            .args(&prefix_args)
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
@@ -141,8 +144,17 @@ impl Drop for Proc {
     }
 }
 
+/// A private iceoryx2 domain, removed when dropped (after every process using it ended).
+struct Domain(String);
+
+impl Drop for Domain {
+    fn drop(&mut self) {
+        let _ = transport::remove_domain_leftovers(&self.0);
+    }
+}
+
 /// Runs `perch-sitl args` to completion within `limit`; asserts success; its stdout+stderr.
-fn run_ok(args: &[&str], prefix: &str, limit: Duration) -> String {
+fn run_ok(args: &[&str], prefix: Option<&str>, limit: Duration) -> String {
     let out = Proc::spawn("perch-sitl", args, prefix).finish(limit);
     let text = format!(
         "{}{}",
@@ -157,21 +169,28 @@ fn run_ok(args: &[&str], prefix: &str, limit: Duration) -> String {
     text
 }
 
-/// The conservative test funnel, built once per test run.
-fn funnel() -> &'static Path {
-    static F: OnceLock<(tempfile::TempDir, PathBuf)> = OnceLock::new();
-    &F.get_or_init(|| {
+/// The conservative test funnel, built once per test run (its bytes; each test writes its own
+/// copy into its own temporary directory, so nothing outlives the tests).
+fn funnel_bytes() -> &'static [u8] {
+    static F: OnceLock<Vec<u8>> = OnceLock::new();
+    F.get_or_init(|| {
         let dir = tempfile::tempdir().expect("tempdir");
         let path = dir.path().join("sitl-test-funnel.json");
         let p = path.to_str().expect("utf-8 path").to_owned();
         run_ok(
             &["test-funnel", "--out", &p],
-            &generated_prefix("tf"),
+            None,
             Duration::from_secs(300),
         );
-        (dir, path)
+        std::fs::read(&path).expect("read the test funnel")
     })
-    .1
+}
+
+/// The test funnel written into `dir`.
+fn funnel_in(dir: &Path) -> PathBuf {
+    let path = dir.join("sitl-test-funnel.json");
+    std::fs::write(&path, funnel_bytes()).expect("write the test funnel");
+    path
 }
 
 /// The centre of the test funnel (deg, deg/s): a state it surely contains.
@@ -212,13 +231,13 @@ fn s(p: &Path) -> &str {
 #[test]
 fn campaign_of_200_touchdowns_over_iceoryx2_has_no_go_and_failed() {
     let dir = tempfile::tempdir().unwrap();
+    let f = funnel_in(dir.path());
     let out = dir.path().join("campaign");
-    let prefix = generated_prefix("camp");
     let text = run_ok(
         &[
             "campaign",
             "--funnel",
-            s(funnel()),
+            s(&f),
             "--n",
             "200",
             "--seed",
@@ -227,7 +246,7 @@ fn campaign_of_200_touchdowns_over_iceoryx2_has_no_go_and_failed() {
             s(&out),
             "--quiet",
         ],
-        &prefix,
+        None,
         Duration::from_secs(900),
     );
     let c = read_json(&out.join("campaign.json"));
@@ -282,14 +301,14 @@ fn campaign_of_200_touchdowns_over_iceoryx2_has_no_go_and_failed() {
 #[test]
 fn record_then_replay_is_deterministic_and_identical_to_the_live_run() {
     let dir = tempfile::tempdir().unwrap();
+    let f = funnel_in(dir.path());
     let out = dir.path().join("live");
     let tlog = dir.path().join("live.tlog");
-    let prefix = generated_prefix("rec");
     run_ok(
         &[
             "campaign",
             "--funnel",
-            s(funnel()),
+            s(&f),
             "--n",
             "12",
             "--seed",
@@ -301,7 +320,7 @@ fn record_then_replay_is_deterministic_and_identical_to_the_live_run() {
             "--quiet",
             "--no-plot",
         ],
-        &prefix,
+        None,
         Duration::from_secs(300),
     );
     let live = read_lines(&out.join("decisions.jsonl"));
@@ -320,12 +339,12 @@ fn record_then_replay_is_deterministic_and_identical_to_the_live_run() {
             "replay",
             s(&tlog),
             "--funnel",
-            s(funnel()),
+            s(&f),
             "--decisions",
             s(&path),
         ];
         args.extend_from_slice(mode);
-        run_ok(&args, &generated_prefix("rep"), Duration::from_secs(300));
+        run_ok(&args, None, Duration::from_secs(300));
         read_lines(&path)
     };
     let a = replay("a.jsonl", &["--fast"]);
@@ -338,7 +357,7 @@ fn record_then_replay_is_deterministic_and_identical_to_the_live_run() {
         &[
             "campaign",
             "--funnel",
-            s(funnel()),
+            s(&f),
             "--n",
             "12",
             "--seed",
@@ -348,7 +367,7 @@ fn record_then_replay_is_deterministic_and_identical_to_the_live_run() {
             "--quiet",
             "--no-plot",
         ],
-        &generated_prefix("rec2"),
+        None,
         Duration::from_secs(300),
     );
     assert_eq!(
@@ -370,7 +389,7 @@ fn record_then_replay_is_deterministic_and_identical_to_the_live_run() {
         &[
             "campaign",
             "--funnel",
-            s(funnel()),
+            s(&f),
             "--n",
             "12",
             "--seed",
@@ -380,7 +399,7 @@ fn record_then_replay_is_deterministic_and_identical_to_the_live_run() {
             "--quiet",
             "--no-plot",
         ],
-        &generated_prefix("rec3"),
+        None,
         Duration::from_secs(300),
     );
     assert_ne!(
@@ -540,6 +559,7 @@ mod foreign {
 #[test]
 fn a_foreign_pymavlink_style_tlog_replays_and_bad_records_are_reported_not_fatal() {
     let dir = tempfile::tempdir().unwrap();
+    let f = funnel_in(dir.path());
     // Flight 0 at the funnel's centre region, flight 1 far outside, 10 s apart.
     let mut bytes = Vec::new();
     let (cq, cqd) = centre();
@@ -556,12 +576,12 @@ fn a_foreign_pymavlink_style_tlog_replays_and_bad_records_are_reported_not_fatal
                 "replay",
                 s(tlog),
                 "--funnel",
-                s(funnel()),
+                s(&f),
                 "--fast",
                 "--decisions",
                 s(&path),
             ],
-            &generated_prefix("frn"),
+            None,
             Duration::from_secs(300),
         );
         (read_lines(&path), text)
@@ -608,8 +628,8 @@ fn a_foreign_pymavlink_style_tlog_replays_and_bad_records_are_reported_not_fatal
         .unwrap();
     let out = Proc::spawn(
         "replay",
-        &["replay", s(&junk), "--funnel", s(funnel()), "--fast"],
-        &generated_prefix("jnk"),
+        &["replay", s(&junk), "--funnel", s(&f), "--fast"],
+        None,
     )
     .finish(Duration::from_secs(60));
     let err = String::from_utf8_lossy(&out.stderr);
@@ -641,12 +661,15 @@ fn wait_for(
 #[test]
 fn killed_aircraft_is_no_go_stale_and_restarts_are_served() {
     let dir = tempfile::tempdir().unwrap();
+    let f = funnel_in(dir.path());
     let prefix = generated_prefix("kill");
+    // Dropped last: removes what iceoryx2 leaves of the private domain once all is stopped.
+    let _domain = Domain(prefix.clone());
     let stats = dir.path().join("supervisor.json");
     let supervisor = Proc::spawn(
         "supervisor",
-        &["supervisor", "--funnel", s(funnel()), "--stats", s(&stats)],
-        &prefix,
+        &["supervisor", "--funnel", s(&f), "--stats", s(&stats)],
+        Some(&prefix),
     );
     let observer = Transport::open("sitl_test_observer", Some(&prefix)).unwrap();
     let sub = observer.decision_subscriber().unwrap();
@@ -657,7 +680,7 @@ fn killed_aircraft_is_no_go_stale_and_restarts_are_served() {
     let aircraft = Proc::spawn(
         "aircraft",
         &["aircraft", "--command", &c, "--speed", "1"],
-        &prefix,
+        Some(&prefix),
     );
     let first = wait_for(
         &sub,
@@ -706,7 +729,7 @@ fn killed_aircraft_is_no_go_stale_and_restarts_are_served() {
             "--decisions",
             s(&decisions),
         ],
-        &prefix,
+        Some(&prefix),
         Duration::from_secs(120),
     );
     let d = read_lines(&decisions);
@@ -722,8 +745,8 @@ fn killed_aircraft_is_no_go_stale_and_restarts_are_served() {
     supervisor.crash();
     let supervisor2 = Proc::spawn(
         "supervisor",
-        &["supervisor", "--funnel", s(funnel()), "--stats", s(&stats)],
-        &prefix,
+        &["supervisor", "--funnel", s(&f), "--stats", s(&stats)],
+        Some(&prefix),
     );
     let decisions2 = dir.path().join("after-crash.jsonl");
     run_ok(
@@ -736,7 +759,7 @@ fn killed_aircraft_is_no_go_stale_and_restarts_are_served() {
             "--decisions",
             s(&decisions2),
         ],
-        &prefix,
+        Some(&prefix),
         Duration::from_secs(120),
     );
     let d2 = read_lines(&decisions2);
