@@ -229,3 +229,28 @@ fn bisection_path_gives_the_same_level() {
         LevelOutcome::NotCertified { reason, .. } => panic!("{reason}"),
     }
 }
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(24))]
+
+    /// ẋ = −a x + b x³ with V = x²: V̇ = 0 at x² = a/b, so the level is a/b. The certificate
+    /// never claims more (1e-7 relative: solver slack) and loses at most 1e-3, across three
+    /// decades of a and b.
+    #[test]
+    fn cubic_family_level_is_a_over_b(la in -1.0f64..1.0, lb in -1.0f64..1.0) {
+        let (a, b) = (10f64.powf(la), 10f64.powf(lb));
+        let x = names(&["x"]);
+        let mut f = parse_poly("x^3", &x).unwrap().scale(b);
+        f -= &parse_poly("x", &x).unwrap().scale(a);
+        let problem = LevelProblem {
+            dynamics: vec![f],
+            equilibrium: vec![0.0],
+            v: parse_poly("x^2", &x).unwrap(),
+            barriers: vec![],
+        };
+        let c = certified(&problem);
+        let truth = a / b;
+        proptest::prop_assert!(c.rho <= truth * (1.0 + 1e-7), "rho {} > {truth}", c.rho);
+        proptest::prop_assert!(c.rho >= truth * (1.0 - 1e-3), "rho {} << {truth}", c.rho);
+    }
+}
