@@ -1509,6 +1509,36 @@ mod tests {
     }
 
     #[test]
+    fn decision_lines_carry_degrees_and_hide_unevaluated_values() {
+        let mut r = DecisionRecord::empty();
+        r.event = crate::wire::event_code::CONTACT_VERDICT;
+        r.verdict = 1;
+        r.state_valid = 1;
+        r.q_a_rad = 95.0 * RAD_PER_DEG;
+        r.q_a_dot_rad_s = -20.0 * RAD_PER_DEG;
+        r.v_value = 0.25;
+        r.v_upper = f64::NAN;
+        let l = DecisionLine::from_record(&r);
+        assert_eq!(
+            (l.event, l.verdict, l.reason.as_str()),
+            (DecisionEvent::ContactVerdict, Verdict::Go, "inside-funnel")
+        );
+        assert!(
+            (l.q_a_deg.unwrap() - 95.0).abs() < 1e-12
+                && (l.q_a_dot_deg_s.unwrap() + 20.0).abs() < 1e-12
+        );
+        assert_eq!((l.v, l.v_upper), (Some(0.25), None));
+        assert!(is_decision(&r));
+        r.state_valid = 0;
+        assert_eq!(DecisionLine::from_record(&r).q_a_deg, None);
+        r.source = 1;
+        assert!(!is_decision(&r), "watchdog records are not decisions");
+        r.source = 0;
+        r.event = crate::wire::event_code::STATUS;
+        assert!(!is_decision(&r), "status records are not decisions");
+    }
+
+    #[test]
     fn replay_sessions_follow_the_supervisor_rule() {
         let rec = |t: u64| tlog::TlogRecord {
             timestamp_us: t,
