@@ -172,3 +172,26 @@ fn linear_system_is_capped_not_unbounded() {
         LevelOutcome::NotCertified { reason, .. } => panic!("{reason}"),
     }
 }
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(24))]
+
+    /// Linear dynamics ẋ = A x (A = −I + a skew part: Hurwitz, so V̇ < 0 everywhere) with
+    /// V = x'Px from the Lyapunov equation and one barrier c'x + 1 ≥ 0: only the barrier
+    /// limits the level, and the largest ellipse inside the half-plane has
+    /// ρ = 1 / (c'P⁻¹c). Never above (1e-7 relative), at most 1e-3 below.
+    #[test]
+    fn half_plane_barrier_level(w in -3.0f64..3.0, c1 in -2.0f64..2.0, c2 in -2.0f64..2.0) {
+        proptest::prop_assume!(c1.abs() + c2.abs() > 0.1);
+        let f = vec![
+            &p("-x1") + &p("x2").scale(w),
+            &p("-x2") - &p("x1").scale(w),
+        ];
+        let barrier = &(&p("x1").scale(c1) + &p("x2").scale(c2)) + &Poly::constant(2, 1.0);
+        let (pm, c) = level(f, vec![0.0, 0.0], vec![barrier]);
+        let cv = nalgebra::DVector::from_column_slice(&[c1, c2]);
+        let truth = 1.0 / (cv.transpose() * pm.try_inverse().unwrap() * &cv)[(0, 0)];
+        proptest::prop_assert!(c.rho <= truth * (1.0 + 1e-7), "rho {} > {truth}", c.rho);
+        proptest::prop_assert!(c.rho >= truth * (1.0 - 1e-3), "rho {} << {truth}", c.rho);
+    }
+}
