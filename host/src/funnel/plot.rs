@@ -11,9 +11,9 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use super::pipeline::FunnelOutcome;
-use crate::io::write_atomic;
 use crate::truth::plot::{
-    PlotError, SIZE, constraint_colour, register_font, success_runs, view_box, zero_contour,
+    Picture, PlotError, constraint_colour, flow_arrows, success_runs, view_box, write_picture,
+    zero_contour,
 };
 
 fn draw<DB: DrawingBackend>(
@@ -62,37 +62,13 @@ fn draw<DB: DrawingBackend>(
         .label(format!("true ROA: {:.0} deg²/s", o.truth.area_deg2_per_s))
         .legend(move |(a, b)| Rectangle::new([(a, b - 6), (a + 18, b + 6)], light.filled()));
     // The polynomial vector field.
-    let grey = RGBColor(160, 160, 160);
-    let (nx, ny) = (26, 20);
-    let (sx, sy) = ((x.1 - x.0) / nx as f64, (y.1 - y.0) / ny as f64);
-    let mut arrows = Vec::new();
-    for i in 0..nx {
-        for j in 0..ny {
-            let (q, r) = (x.0 + (i as f64 + 0.5) * sx, y.0 + (j as f64 + 0.5) * sy);
-            let z = to_z(q, r);
-            let (u, v) = (
-                o.dynamics[0].eval(&z) * s.d[0] / RAD_PER_DEG / sx,
-                o.dynamics[1].eval(&z) * s.d[1] / RAD_PER_DEG / sy,
-            );
-            let n = (u * u + v * v).sqrt();
-            if !(n.is_finite() && n > 0.0) {
-                continue;
-            }
-            let (u, v) = (0.4 * u / n, 0.4 * v / n);
-            let tip = (q + u * sx, r + v * sy);
-            arrows.push(PathElement::new(vec![(q, r), tip], grey));
-            arrows.push(PathElement::new(
-                vec![
-                    (
-                        tip.0 - 0.3 * (u - 0.5 * v) * sx,
-                        tip.1 - 0.3 * (v + 0.5 * u) * sy,
-                    ),
-                    tip,
-                ],
-                grey,
-            ));
-        }
-    }
+    let arrows = flow_arrows((x, y), &|q, r| {
+        let z = to_z(q, r);
+        Some((
+            o.dynamics[0].eval(&z) * s.d[0] / RAD_PER_DEG,
+            o.dynamics[1].eval(&z) * s.d[1] / RAD_PER_DEG,
+        ))
+    });
     chart.draw_series(arrows).map_err(err)?;
     // The certified region: {V ≤ 1} ∩ S on a fine grid, as vertical runs.
     let (n, m) = (360usize, 360usize);
@@ -203,26 +179,15 @@ fn draw<DB: DrawingBackend>(
     Ok(())
 }
 
-/// Writes `funnel.png` and `funnel.svg`.
+struct FunnelPicture<'a>(&'a FunnelOutcome);
+
+impl Picture for FunnelPicture<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: DrawingArea<DB, Shift>) -> Result<(), PlotError> {
+        draw(root, self.0)
+    }
+}
+
+/// Writes `funnel.png` and `funnel.svg`, both atomically.
 pub fn write_pictures(o: &FunnelOutcome, png: &Path, svg: &Path) -> Result<(), PlotError> {
-    register_font();
-    let dir = png.parent().unwrap_or_else(|| Path::new("."));
-    let tmp = dir.join(format!(".funnel.tmp-{}.png", std::process::id()));
-    {
-        let root = BitMapBackend::new(&tmp, SIZE).into_drawing_area();
-        if let Err(e) = draw(root, o) {
-            let _ = std::fs::remove_file(&tmp);
-            return Err(e);
-        }
-    }
-    std::fs::rename(&tmp, png).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        PlotError::new("funnel.png", e)
-    })?;
-    let mut text = String::new();
-    {
-        let root = SVGBackend::with_string(&mut text, SIZE).into_drawing_area();
-        draw(root, o)?;
-    }
-    write_atomic(svg, text.as_bytes()).map_err(|e| PlotError::new("funnel.svg", e))
+    write_picture(&FunnelPicture(o), png, svg)
 }

@@ -196,36 +196,10 @@ pub fn draw_truth_layers<DB: DrawingBackend>(
             .legend(move |(a, b)| Rectangle::new([(a, b - 6), (a + 18, b + 6)], green.filled()));
     }
     // Vector field: short arrows of the flow direction, scaled to the picture.
-    let grey = RGBColor(150, 150, 150);
-    let (nx, ny) = (26, 20);
-    let (sx, sy) = ((x.1 - x.0) / nx as f64, (y.1 - y.0) / ny as f64);
-    let mut arrows = Vec::new();
-    for i in 0..nx {
-        for j in 0..ny {
-            let (q, r) = (x.0 + (i as f64 + 0.5) * sx, y.0 + (j as f64 + 0.5) * sy);
-            let Ok(f) = model::vector_field(af, &[q * RAD_PER_DEG, r * RAD_PER_DEG]) else {
-                continue;
-            };
-            let (u, v) = (f[0] / RAD_PER_DEG / sx, f[1] / RAD_PER_DEG / sy);
-            let norm = (u * u + v * v).sqrt();
-            if !(norm.is_finite() && norm > 0.0) {
-                continue;
-            }
-            let (u, v) = (0.4 * u / norm, 0.4 * v / norm);
-            let tip = (q + u * sx, r + v * sy);
-            arrows.push(PathElement::new(vec![(q, r), tip], grey));
-            arrows.push(PathElement::new(
-                vec![
-                    (
-                        tip.0 - 0.3 * (u - 0.5 * v) * sx,
-                        tip.1 - 0.3 * (v + 0.5 * u) * sy,
-                    ),
-                    tip,
-                ],
-                grey,
-            ));
-        }
-    }
+    let arrows = flow_arrows(view, &|q, r| {
+        let f = model::vector_field(af, &[q * RAD_PER_DEG, r * RAD_PER_DEG]).ok()?;
+        Some((f[0] / RAD_PER_DEG, f[1] / RAD_PER_DEG))
+    });
     chart.draw_series(arrows).map_err(err)?;
     for c in Constraint::ALL {
         let segments = constraint_contour(af, c, x, y);
@@ -312,27 +286,85 @@ fn draw_phase<DB: DrawingBackend>(
     Ok(())
 }
 
-/// Writes `phase.png` and `phase.svg` for a truth into `dir`.
-pub fn write_phase(truth: &Truth, png: &Path, svg: &Path) -> Result<(), PlotError> {
+/// Short grey arrows of the flow direction on a 26 × 20 lattice over `view`; `field` gives
+/// (dq_A/dt, dq̇_A/dt) in deg/s and deg/s² at (q_A, q̇_A) in deg and deg/s, or None.
+pub fn flow_arrows(
+    view: ((f64, f64), (f64, f64)),
+    field: &dyn Fn(f64, f64) -> Option<(f64, f64)>,
+) -> Vec<PathElement<(f64, f64)>> {
+    let ((x0, x1), (y0, y1)) = view;
+    let grey = RGBColor(150, 150, 150);
+    let (nx, ny) = (26, 20);
+    let (sx, sy) = ((x1 - x0) / nx as f64, (y1 - y0) / ny as f64);
+    let mut arrows = Vec::new();
+    for i in 0..nx {
+        for j in 0..ny {
+            let (q, r) = (x0 + (i as f64 + 0.5) * sx, y0 + (j as f64 + 0.5) * sy);
+            let Some((fq, fr)) = field(q, r) else {
+                continue;
+            };
+            let (u, v) = (fq / sx, fr / sy);
+            let norm = (u * u + v * v).sqrt();
+            if !(norm.is_finite() && norm > 0.0) {
+                continue;
+            }
+            let (u, v) = (0.4 * u / norm, 0.4 * v / norm);
+            let tip = (q + u * sx, r + v * sy);
+            let barb = (
+                tip.0 - 0.3 * (u - 0.5 * v) * sx,
+                tip.1 - 0.3 * (v + 0.5 * u) * sy,
+            );
+            arrows.push(PathElement::new(vec![(q, r), tip], grey));
+            arrows.push(PathElement::new(vec![barb, tip], grey));
+        }
+    }
+    arrows
+}
+
+/// A picture perch writes as PNG and SVG.
+pub trait Picture {
+    /// Draws the picture on any backend.
+    fn draw<DB: DrawingBackend>(&self, root: DrawingArea<DB, Shift>) -> Result<(), PlotError>;
+}
+
+/// Writes a picture to `png` and `svg`, both atomically.
+pub fn write_picture(picture: &impl Picture, png: &Path, svg: &Path) -> Result<(), PlotError> {
     register_font();
     // The bitmap backend picks the encoder from the extension, so the temporary keeps `.png`.
     let dir = png.parent().unwrap_or_else(|| Path::new("."));
-    let tmp = dir.join(format!(".phase.tmp-{}.png", std::process::id()));
+    let stem = png
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let tmp = dir.join(format!(".{stem}.tmp-{}.png", std::process::id()));
     {
         let root = BitMapBackend::new(&tmp, SIZE).into_drawing_area();
-        if let Err(e) = draw_phase(root, truth) {
+        if let Err(e) = picture.draw(root) {
             let _ = std::fs::remove_file(&tmp);
             return Err(e);
         }
     }
     std::fs::rename(&tmp, png).map_err(|e| {
         let _ = std::fs::remove_file(&tmp);
-        PlotError::new("phase.png", e)
+        PlotError::new(&png.display().to_string(), e)
     })?;
     let mut text = String::new();
     {
         let root = SVGBackend::with_string(&mut text, SIZE).into_drawing_area();
-        draw_phase(root, truth)?;
+        picture.draw(root)?;
     }
-    write_atomic(svg, text.as_bytes()).map_err(|e| PlotError::new("phase.svg", e))
+    write_atomic(svg, text.as_bytes()).map_err(|e| PlotError::new(&svg.display().to_string(), e))
+}
+
+struct PhasePicture<'a>(&'a Truth);
+
+impl Picture for PhasePicture<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: DrawingArea<DB, Shift>) -> Result<(), PlotError> {
+        draw_phase(root, self.0)
+    }
+}
+
+/// Writes `phase.png` and `phase.svg` for a truth.
+pub fn write_phase(truth: &Truth, png: &Path, svg: &Path) -> Result<(), PlotError> {
+    write_picture(&PhasePicture(truth), png, svg)
 }
