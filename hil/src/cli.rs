@@ -115,7 +115,7 @@ pub struct FirmwareArgs {
     #[arg(long, default_value_t = 30)]
     pub attitude_stale_ms: u64,
     /// Wall normal heading (deg, NED yaw).
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     pub wall_heading_deg: f64,
 }
 
@@ -135,8 +135,7 @@ impl FirmwareArgs {
             self.prediction_horizon_s.to_string(),
             "--attitude-stale-ms".into(),
             self.attitude_stale_ms.to_string(),
-            "--wall-heading-deg".into(),
-            self.wall_heading_deg.to_string(),
+            format!("--wall-heading-deg={}", self.wall_heading_deg),
         ]
     }
 }
@@ -151,7 +150,7 @@ pub struct AircraftArgs {
     #[arg(long)]
     pub commands: Option<PathBuf>,
     /// One commanded touchdown state `Q_DEG,QDOT_DEG_S` (repeatable).
-    #[arg(long, value_parser = parse_state)]
+    #[arg(long, value_parser = parse_state, allow_hyphen_values = true)]
     pub command: Vec<TouchdownState>,
     /// Number of flights drawn uniformly over 90..105 deg, -90..30 deg/s (without commands).
     #[arg(long, default_value_t = 1)]
@@ -199,7 +198,7 @@ pub struct AircraftArgs {
     #[arg(long, default_value_t = 0.05)]
     pub gust_speed_mps: f64,
     /// Wall normal heading (deg, NED yaw).
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     pub wall_heading_deg: f64,
 }
 
@@ -279,7 +278,7 @@ pub struct CampaignArgs {
     #[arg(long)]
     pub quiet: bool,
     /// Sampling window `QLO,QHI,QDLO,QDHI` (deg, deg/s); default: the funnel's box widened.
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub window: Option<String>,
     /// Skip the picture (and its truth grid).
     #[arg(long)]
@@ -1063,8 +1062,7 @@ fn campaign_in(c: &CampaignArgs, prefix: &str) -> Result<(), CliError> {
         path_arg(&decisions_path),
         "--summary".into(),
         path_arg(&summary_path),
-        "--wall-heading-deg".into(),
-        c.firmware.wall_heading_deg.to_string(),
+        format!("--wall-heading-deg={}", c.firmware.wall_heading_deg),
         "--progress".into(),
     ];
     let mut aircraft =
@@ -1490,6 +1488,46 @@ mod tests {
         for bad in ["pitch", "pitch=x", "wind=1", "drop=2", "pitch=-1"] {
             assert!(bad.parse::<NoiseSpec>().is_err(), "{bad}");
         }
+    }
+
+    #[test]
+    fn negative_numbers_are_values_not_flags() {
+        let cli = Cli::try_parse_from([
+            "perch-sitl",
+            "aircraft",
+            "--command",
+            "-5,-35",
+            "--wall-heading-deg",
+            "-160",
+        ])
+        .unwrap();
+        let Cmd::Aircraft(a) = cli.command else {
+            panic!("not aircraft")
+        };
+        assert_eq!(
+            a.command,
+            vec![TouchdownState {
+                q_a_deg: -5.0,
+                q_a_dot_deg_s: -35.0
+            }]
+        );
+        assert_eq!(a.wall_heading_deg, -160.0);
+        let f = FirmwareArgs {
+            prediction_horizon_s: 0.03,
+            attitude_stale_ms: 30,
+            wall_heading_deg: -160.0,
+        };
+        let mut args = vec![
+            "perch-sitl".to_owned(),
+            "supervisor".into(),
+            "--funnel".into(),
+            "f".into(),
+        ];
+        args.extend(f.to_args());
+        let Cmd::Supervisor(s) = Cli::try_parse_from(args).unwrap().command else {
+            panic!()
+        };
+        assert_eq!(s.firmware.wall_heading_deg, -160.0);
     }
 
     #[test]
