@@ -300,7 +300,8 @@ fn violation(af: &Airframe, x: &State) -> Option<(Constraint, bool)> {
 
 /// How much larger than the settle box the checked region is: a trajectory that enters the
 /// box near a stable focus can still swing out by the ratio of the Lyapunov ellipse's axes,
-/// which is below 3 for the airframes of Table I (eigenvector condition numbers ≈ 1.5).
+/// so the checked region is larger than the box by this margin (a chosen safety factor, not
+/// derived from the eigenvectors).
 pub const SETTLE_CHECK_FACTOR: f64 = 3.0;
 
 /// True when every constraint margin is positive on an 11 × 11 grid over the settle box
@@ -500,7 +501,6 @@ mod energy_tests {
             (lost - dissipated).abs() < 1e-6 * lost,
             "lost {lost}, dissipated {dissipated}"
         );
-        let _ = equilibrium(&af).unwrap();
     }
 
     #[test]

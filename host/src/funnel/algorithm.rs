@@ -266,10 +266,10 @@ fn add_invariance(
 ) -> Result<(Option<PolyExpr>, Vec<PolyExpr>), AlgorithmError> {
     let sos_err = |e: crate::sos::SosError| AlgorithmError::Input(e.to_string());
     let one_minus_v = &PolyExpr::from_poly(&one()) - v;
-    // λ · (1 − V): affine in λ when V is fixed, in V when λ is fixed; never bilinear.
-    let times_one_minus_v = |lam: &PolyExpr| match mode {
-        Mode::Multipliers(vp) => lam.mul_poly(&(&one() - vp)),
-        Mode::VStep(_) => unreachable!("fixed multipliers are polynomials"),
+    // λ · (1 − V) with λ a fresh unknown: affine in λ because V is fixed in this mode.
+    let fixed_one_minus_v = match mode {
+        Mode::Multipliers(vp) => Some(&one() - vp),
+        Mode::VStep(_) => None,
     };
     // (8): −V̇ − ε₂V − λ(1 − V) − Σ σ_i B_i. Everything vanishes at z = 0, so λ, σ_i have no
     // constant term.
@@ -282,7 +282,9 @@ fn add_invariance(
         Mode::Multipliers(_) => {
             let (lam, _) =
                 prog.new_sos_poly("decrease/lambda", &sos_basis(deg.decrease - deg.v, false));
-            target -= &times_one_minus_v(&lam);
+            if let Some(p) = &fixed_one_minus_v {
+                target -= &lam.mul_poly(p);
+            }
             Some(lam)
         }
     };
@@ -308,7 +310,9 @@ fn add_invariance(
             Mode::Multipliers(_) => {
                 let (lam, _) =
                     prog.new_sos_poly(&format!("barrier{i}/lambda"), &sos_basis(d_i - deg.v, true));
-                t -= &times_one_minus_v(&lam);
+                if let Some(p) = &fixed_one_minus_v {
+                    t -= &lam.mul_poly(p);
+                }
                 lambda_barrier.push(lam);
             }
         }
@@ -344,6 +348,14 @@ fn radius_sq(shape: &[[f64; 2]; 2], c: [f64; 2], b: f64) -> f64 {
     let cs =
         c[0] * (inv[0][0] * c[0] + inv[0][1] * c[1]) + c[1] * (inv[1][0] * c[0] + inv[1][1] * c[1]);
     cs - b
+}
+
+/// The validation record of a solve that produced a solution (certified or refused).
+fn record_of(outcome: &SolveOutcome) -> Option<&CertificateRecord> {
+    match outcome {
+        SolveOutcome::Certified(sol) | SolveOutcome::Rejected(sol) => Some(&sol.record),
+        _ => None,
+    }
 }
 
 fn step_error(step: &str, outcome: &SolveOutcome) -> AlgorithmError {
@@ -414,10 +426,7 @@ fn multiplier_step(
     steps.push(StepRecord::new(
         name.into(),
         outcome.status(),
-        outcome.certified().map(|c| &c.record).or(match &outcome {
-            SolveOutcome::Rejected(sol) => Some(&sol.record),
-            _ => None,
-        }),
+        record_of(&outcome),
         time,
     ));
     let Some(sol) = outcome.certified() else {
@@ -452,10 +461,7 @@ fn v_step(
             format!("{name} (Gram margin {margin:.0e})")
         };
         let (outcome, v, b, c) = v_step_program(problem, s, fixed, shape, margin)?;
-        let record = match &outcome {
-            SolveOutcome::Certified(sol) | SolveOutcome::Rejected(sol) => Some(&sol.record),
-            _ => None,
-        };
+        let record = record_of(&outcome);
         steps.push(StepRecord::new(
             label.clone(),
             outcome.status(),
