@@ -5,6 +5,7 @@
 #![no_std]
 #![deny(missing_docs)]
 
+pub mod coords;
 pub mod funnel;
 pub mod interval;
 pub mod model;

@@ -258,6 +258,45 @@ pub fn rate_coefficients<S: Scalar>(
     })
 }
 
+/// The equation of motion in the leg angle φ (see [`crate::coords`]):
+/// `φ̈ = a_φ(φ) + b_φ(φ) φ̇ + c_φ(φ) φ̇²`, analytic through the straight leg φ = 0 where the
+/// pitch form is singular.
+///
+/// With q = Q(φ) = acos(cos φ / κ), Q′ = sin φ / (κ sin q) and
+/// Q″ = cos φ / (κ sin q) − Q′² cos q / sin q, the pitch form q̈ = a + b q̇ + c q̇² and
+/// q̇ = Q′ φ̇, q̈ = Q′ φ̈ + Q″ φ̇² give a_φ = a/Q′, b_φ = b, c_φ = c Q′ − Q″/Q′, and the
+/// generalised mass M_φ = M Q′². Evaluated here through the pitch form, so defined for
+/// φ ∈ (0, π) (the modelled branch); the jets of the host expand it exactly about the
+/// equilibrium, where nothing is singular.
+pub fn leg_rate_coefficients<S: Scalar>(
+    af: &Airframe,
+    phi: S,
+) -> Result<RateCoefficients<S>, ModelError> {
+    let kappa = -af.hip_to_tail_m() / af.leg_length_m;
+    let (sin_p, cos_p) = (phi.sin(), phi.cos());
+    // NaN-safe: a NaN angle is refused too.
+    if sin_p.re().is_nan() || sin_p.re() <= 0.0 {
+        return Err(ModelError::OutsideKinematicRange);
+    }
+    let q = (cos_p / kappa).acos();
+    let (sin_q, cos_q) = (q.sin(), q.cos());
+    let dq = sin_p / (sin_q * kappa);
+    let ddq = cos_p / (sin_q * kappa) - dq * dq * cos_q / sin_q;
+    let r = rate_coefficients(af, q)?;
+    Ok(RateCoefficients {
+        a: r.a / dq,
+        b: r.b,
+        c: r.c * dq - ddq / dq,
+        mass: r.mass * dq * dq,
+    })
+}
+
+/// The vector field in leg coordinates, y = (φ, φ̇) ↦ (φ̇, φ̈).
+pub fn leg_vector_field(af: &Airframe, y: &[f64; 2]) -> Result<[f64; 2], ModelError> {
+    let r = leg_rate_coefficients(af, y[0])?;
+    Ok([y[1], r.a + r.b * y[1] + r.c * y[1] * y[1]])
+}
+
 /// Pitch acceleration q̈_A (rad/s²) at the state `(q_a, q_a_dot)`.
 pub fn pitch_acceleration<S: Scalar>(af: &Airframe, q_a: S, q_a_dot: S) -> Result<S, ModelError> {
     let r = rate_coefficients(af, q_a)?;
