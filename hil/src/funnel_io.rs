@@ -13,7 +13,8 @@
 use std::path::Path;
 
 use perch_shared::funnel::{
-    self, Barrier, Certificate, Constraint, Funnel, FunnelData, Header, PostHocCheck, Summary,
+    self, Barrier, Certificate, Constraint, Coordinates, Funnel, FunnelData, Header, PostHocCheck,
+    Summary,
 };
 use perch_shared::model::{Airframe, RAD_PER_DEG};
 use perch_shared::poly::Poly2;
@@ -228,6 +229,7 @@ pub fn test_funnel_at_scale(
         .map_err(|_| FunnelIoError::Build("too many checks".into()))?;
     let data = FunnelData {
         header: Header::new(TEST_FUNNEL_MODEL_ID, *airframe).map_err(build)?,
+        coordinates: Coordinates::Pitch,
         scaling: d,
         equilibrium: centre,
         v,

@@ -221,16 +221,19 @@ mod tests {
             Funnel::decode(&a[..n]).unwrap_err(),
             FunnelError::BadMagic { found: *b"XFNL" }
         );
-        let mut a = buf;
-        a[4..6].copy_from_slice(&2u16.to_le_bytes());
-        reseal(&mut a[..n]);
-        assert_eq!(
-            Funnel::decode(&a[..n]).unwrap_err(),
-            FunnelError::UnsupportedVersion {
-                found: 2,
-                supported: FORMAT_VERSION
-            }
-        );
+        // Version 1 (before the `coordinates` field) and any later version are refused.
+        for v in [1u16, FORMAT_VERSION + 1] {
+            let mut a = buf;
+            a[4..6].copy_from_slice(&v.to_le_bytes());
+            reseal(&mut a[..n]);
+            assert_eq!(
+                Funnel::decode(&a[..n]).unwrap_err(),
+                FunnelError::UnsupportedVersion {
+                    found: v,
+                    supported: FORMAT_VERSION
+                }
+            );
+        }
         let mut a = buf;
         a[n - 1] ^= 0xff;
         assert!(matches!(

@@ -87,6 +87,11 @@ pub enum FunnelError {
         /// The field name (as in `perch_shared::model::Airframe`).
         field: &'static str,
     },
+    /// An airframe parameter is not physical, so the state map cannot be built.
+    InvalidAirframe {
+        /// The parameter (as `perch_shared::model::Airframe::validate` names it).
+        field: &'static str,
+    },
     /// The stored airframe hash does not match the airframe parameters.
     AirframeHashMismatch {
         /// Hash stored.
@@ -225,6 +230,9 @@ impl fmt::Display for FunnelError {
             }
             Self::NonFiniteAirframe { field } => {
                 write!(f, "airframe parameter {field} is not finite")
+            }
+            Self::InvalidAirframe { field } => {
+                write!(f, "airframe parameter {field} is not physical")
             }
             Self::AirframeHashMismatch { stored, computed } => write!(
                 f,

@@ -7,8 +7,8 @@
 use heapless::{String, Vec};
 
 use super::{
-    Barrier, Certificate, Constraint, Funnel, FunnelData, FunnelError, Header, PolyRole,
-    PostHocCheck, Summary,
+    Barrier, Certificate, Constraint, Coordinates, Funnel, FunnelData, FunnelError, Header,
+    PolyRole, PostHocCheck, Summary,
 };
 use crate::model::{Airframe, RAD_PER_DEG};
 use crate::poly::Poly2;
@@ -72,6 +72,7 @@ pub fn ellipse_with_nose_barrier() -> Result<Funnel, FunnelError> {
         .map_err(|_| FunnelError::BadCertificateValue { field: "checks" })?;
     let data = FunnelData {
         header: Header::new(EXAMPLE_MODEL_ID, Airframe::nominal())?,
+        coordinates: Coordinates::Pitch,
         scaling: [
             EXAMPLE_SCALING_DEG[0] * RAD_PER_DEG,
             EXAMPLE_SCALING_DEG[1] * RAD_PER_DEG,

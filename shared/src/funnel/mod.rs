@@ -13,7 +13,9 @@
 //! no_std code path here, on the host and on the aircraft alike.
 //!
 //! State is SI: `x = (q_A [rad], q̇_A [rad/s])`. The polynomials live in normalised
-//! coordinates `z = D⁻¹ (x − x0)`, D diagonal. Membership: `V(z) ≤ level` (the certified
+//! coordinates `z = D⁻¹ (y − y0)`, D diagonal, where `y` is the state in the artifact's
+//! [`Coordinates`]: the pitch itself (`y = x`) or the leg angle and its rate (`y = (φ, φ̇)`,
+//! see [`crate::coords`]), in which the dynamics are analytic through the straight leg. Membership: `V(z) ≤ level` (the certified
 //! level, normally 1) and every barrier `B_i(z) ≥ 0`. Robust membership for a box of states uses sound
 //! interval bounds ([`crate::interval`]): inside only if the upper bound of V is ≤ level and
 //! the lower bound of every barrier is ≥ 0 over the whole box.
@@ -54,8 +56,10 @@
 use heapless::{String, Vec};
 use serde::{Deserialize, Serialize};
 
+pub use crate::coords::Coordinates;
+use crate::coords::StateMap;
 use crate::interval::Interval;
-use crate::model::Airframe;
+use crate::model::{Airframe, ModelError};
 use crate::poly::{IntervalMonomials, Poly2};
 
 pub mod codec;
@@ -65,8 +69,8 @@ pub mod example;
 pub use codec::{HEADER_LEN, MAGIC, MAX_ENCODED_LEN};
 pub use error::{FunnelError, PolyRole};
 
-/// Binary and JSON format version this build writes and reads.
-pub const FORMAT_VERSION: u16 = 1;
+/// Binary and JSON format version this build writes and reads (2: the `coordinates` field).
+pub const FORMAT_VERSION: u16 = 2;
 
 /// The magic string in the schema header (JSON and binary body).
 pub const MAGIC_STRING: &str = "perch-funnel";
@@ -266,9 +270,11 @@ pub struct Summary {
 pub struct FunnelData {
     /// Header.
     pub header: Header,
-    /// Diagonal of D (rad, rad/s), strictly positive: z = D⁻¹ (x − x0).
+    /// The coordinates y the polynomials are written in (through z = D⁻¹ (y − y0)).
+    pub coordinates: Coordinates,
+    /// Diagonal of D (rad, rad/s), strictly positive: z = D⁻¹ (y − y0).
     pub scaling: [f64; 2],
-    /// Equilibrium x0 (rad, rad/s).
+    /// Equilibrium y0 in the coordinates y (rad, rad/s).
     pub equilibrium: [f64; 2],
     /// Lyapunov function V(z).
     pub v: Poly2,
@@ -393,6 +399,8 @@ impl FunnelData {
 #[serde(try_from = "FunnelData", into = "FunnelData")]
 pub struct Funnel {
     data: FunnelData,
+    /// The map x ↦ y of `data.coordinates` for the header's airframe.
+    map: StateMap,
     /// Highest degree over V and the barriers (monomials computed once per evaluation).
     max_degree: u8,
     /// 1 / D, computed once: z = (x − x0) · D⁻¹.
@@ -589,6 +597,10 @@ impl Funnel {
     /// Validate `data` into a funnel.
     pub fn new(data: FunnelData) -> Result<Self, FunnelError> {
         data.validate()?;
+        let map = StateMap::new(data.coordinates, &data.header.airframe).map_err(|e| match e {
+            ModelError::InvalidParameter(field) => FunnelError::InvalidAirframe { field },
+            _ => FunnelError::InvalidAirframe { field: "airframe" },
+        })?;
         let max_degree = data
             .barriers
             .iter()
@@ -598,6 +610,7 @@ impl Funnel {
         let packed = Packed::new(&data);
         Ok(Self {
             data,
+            map,
             max_degree,
             inv_scaling,
             packed,
@@ -619,13 +632,22 @@ impl Funnel {
         self.data.barriers.get(i)
     }
 
-    /// Normalised coordinates z = D⁻¹ (x − x0) of an SI state (multiplication by the
-    /// reciprocal of D, computed once at load).
+    /// The map from the SI state x to the artifact's coordinates y.
+    pub fn state_map(&self) -> &StateMap {
+        &self.map
+    }
+
+    /// Normalised coordinates z = D⁻¹ (y(x) − y0) of an SI state (multiplication by the
+    /// reciprocal of D, computed once at load). NaN where the map cannot take x (outside the
+    /// kinematic range, or a non-finite state): such a state is never inside.
     #[inline]
     pub fn normalise(&self, x: [f64; 2]) -> [f64; 2] {
+        let Some(y) = self.map.forward(x) else {
+            return [f64::NAN; 2];
+        };
         let [i0, i1] = self.inv_scaling;
         let [e0, e1] = self.data.equilibrium;
-        [(x[0] - e0) * i0, (x[1] - e1) * i1]
+        [(y[0] - e0) * i0, (y[1] - e1) * i1]
     }
 
     fn constraints(&self) -> [Constraint; MAX_BARRIERS] {
@@ -670,10 +692,12 @@ impl Funnel {
     pub fn evaluate_box(&self, x: [Interval; 2]) -> BoxEvaluation {
         let [d0, d1] = self.data.scaling;
         let [e0, e1] = self.data.equilibrium;
-        // z = (x − x0) / D, each step outward-rounded (an exact division, not the rounded
-        // reciprocal the point evaluation uses, so the box encloses the exact z).
-        let z0 = x[0].add_scalar(-e0).div_positive(d0);
-        let z1 = x[1].add_scalar(-e1).div_positive(d1);
+        // y ⊇ y(box) by the map's interval extension, then z = (y − y0) / D, each step
+        // outward-rounded (an exact division, not the rounded reciprocal the point evaluation
+        // uses, so the box encloses the exact z).
+        let y = self.map.forward_box(x);
+        let z0 = y[0].add_scalar(-e0).div_positive(d0);
+        let z1 = y[1].add_scalar(-e1).div_positive(d1);
         let m = IntervalMonomials::new(z0, z1, self.max_degree);
         let mut margins = [Interval::ENTIRE; MAX_BARRIERS];
         for (slot, b) in margins.iter_mut().zip(self.data.barriers.iter()) {
@@ -706,7 +730,7 @@ impl Funnel {
 mod tests {
     extern crate std;
     use super::*;
-    use crate::model::RAD_PER_DEG;
+    use crate::model::{self, RAD_PER_DEG};
 
     fn deg(q: f64, qd: f64) -> [f64; 2] {
         [q * RAD_PER_DEG, qd * RAD_PER_DEG]
@@ -766,6 +790,46 @@ mod tests {
         assert!(!f.inside_box(deg(97.0, 0.0), [f64::INFINITY, 0.0]));
     }
 
+    /// The example's ellipse written in leg coordinates: the same V and barriers applied to
+    /// z = D⁻¹(y(x) − y0). Membership follows the map, the box evaluation encloses every
+    /// point of the box, and a state beyond the straight leg is never inside.
+    #[test]
+    fn leg_angle_funnel_evaluates_through_the_map() {
+        let mut d = example::ellipse_with_nose_barrier().unwrap().data().clone();
+        let af = d.header.airframe;
+        let map = StateMap::new(Coordinates::LegAngle, &af).unwrap();
+        let eq = model::equilibrium(&af).unwrap().q_a_rad;
+        d.coordinates = Coordinates::LegAngle;
+        d.equilibrium = map.forward([eq, 0.0]).unwrap();
+        d.scaling = [4.0 * d.scaling[0], 4.0 * d.scaling[1]];
+        // Only V: the example's barriers are written for pitch coordinates.
+        d.barriers.clear();
+        let f = Funnel::new(d).unwrap();
+        let x = deg(95.0, -10.0);
+        let y = map.forward(x).unwrap();
+        let z = f.normalise(x);
+        let fd = f.data();
+        assert!((z[0] - (y[0] - fd.equilibrium[0]) / fd.scaling[0]).abs() < 1e-15);
+        assert!((z[1] - (y[1] - fd.equilibrium[1]) / fd.scaling[1]).abs() < 1e-15);
+        assert!(f.inside([eq, 0.0]));
+        let beyond = [af.kinematic_limit_rad() + 1e-6, 0.0];
+        assert!(!f.inside(beyond));
+        assert_eq!(f.evaluate(beyond).membership(), Membership::NotFinite);
+        assert!(!f.inside_box([af.kinematic_limit_rad() - 1e-3, 0.0], [2e-3, 0.0]));
+        let b = f.evaluate_around(x, deg(0.5, 5.0));
+        for (s, t) in [
+            (-1.0, -1.0),
+            (1.0, -1.0),
+            (-1.0, 1.0),
+            (1.0, 1.0),
+            (0.3, -0.7),
+        ] {
+            let p = f.evaluate([x[0] + s * 0.5 * RAD_PER_DEG, x[1] + t * 5.0 * RAD_PER_DEG]);
+            assert!(b.v.contains(p.v), "{:?} vs {}", b.v, p.v);
+        }
+        assert!(f.inside_box([eq, 0.0], deg(0.2, 2.0)));
+    }
+
     #[test]
     fn validate_names_each_problem() {
         let good = example::ellipse_with_nose_barrier().unwrap().data().clone();
@@ -797,12 +861,24 @@ mod tests {
             FunnelError::NonFiniteAirframe { field: "mass_kg" }
         );
         let mut d = good.clone();
-        d.header.format_version = 2;
+        d.header.format_version = 1;
         assert_eq!(
             Funnel::new(d).unwrap_err(),
             FunnelError::UnsupportedVersion {
-                found: 2,
-                supported: 1
+                found: 1,
+                supported: FORMAT_VERSION
+            }
+        );
+        // A finite but unphysical airframe (the tail no farther from the hip than the leg is
+        // long) cannot carry a leg-angle map.
+        let mut d = good.clone();
+        d.header.airframe.tail_length_m = 0.1;
+        d.header.airframe_hash = airframe_hash(&d.header.airframe);
+        d.coordinates = Coordinates::LegAngle;
+        assert_eq!(
+            Funnel::new(d).unwrap_err(),
+            FunnelError::InvalidAirframe {
+                field: "tail_length_m"
             }
         );
         let mut d = good.clone();
