@@ -5,6 +5,7 @@ use perch_host::funnel::barrier::{self, BarrierSettings};
 use perch_host::funnel::pipeline::{bounding_constraints, region_and_scaling};
 use perch_host::poly::Poly;
 use perch_host::truth::{self, CellLabel, TruthSettings};
+use perch_shared::coords::StateMap;
 use perch_shared::model::{Airframe, Constraint, Margins, RAD_PER_DEG};
 
 fn truth_of(mass_kg: f64) -> truth::Truth {
@@ -50,7 +51,7 @@ fn constraints_left_out_hold_on_the_roa() {
 #[test]
 fn fitted_barriers_are_conservative() {
     let t = truth_of(0.4);
-    let (region, scaling) = region_and_scaling(&t, 0.15);
+    let (region, scaling) = region_and_scaling(&t, 0.15, StateMap::Pitch);
     let settings = BarrierSettings::default();
     let mut seed: u64 = 12345;
     let mut next = move || {
@@ -93,7 +94,7 @@ fn fitted_barriers_are_conservative() {
 #[test]
 fn nose_barrier_is_exact() {
     let t = truth_of(0.4);
-    let (_, scaling) = region_and_scaling(&t, 0.15);
+    let (_, scaling) = region_and_scaling(&t, 0.15, StateMap::Pitch);
     let b = barrier::nose_barrier(&scaling);
     let z = scaling.to_z(&[90.0 * RAD_PER_DEG, 0.3]);
     assert!(b.poly.eval(&z).abs() < 1e-12);

@@ -53,12 +53,15 @@ fn funnels_are_sound_cover_the_roa_and_keep_the_paper_ordering() {
         assert_sound(o);
     }
     let coverage = |o: &pipeline::FunnelOutcome| o.funnel.data().summary.coverage.unwrap();
-    // The paper certifies 78 % of the nominal ROA; we must do at least as well there.
-    assert!(
-        coverage(&heavy) >= 0.78,
-        "nominal coverage {}",
-        coverage(&heavy)
-    );
+    // The paper certifies 78 % of both ROAs; we must do at least as well.
+    for o in [&heavy, &light] {
+        assert!(
+            coverage(o) >= 0.78,
+            "m = {}: coverage {}",
+            o.truth.airframe.mass_kg,
+            coverage(o)
+        );
+    }
     // The lighter airframe has the larger funnel (the paper's design conclusion).
     let area = |o: &pipeline::FunnelOutcome| o.funnel.data().summary.certified_area_deg2_s;
     assert!(
@@ -68,22 +71,26 @@ fn funnels_are_sound_cover_the_roa_and_keep_the_paper_ordering() {
         area(&heavy)
     );
 
-    // JSON and binary round-trip bit-exactly and evaluate identically.
-    let json = serde_json::to_string(&heavy.funnel).unwrap();
-    let from_json: Funnel = serde_json::from_str(&json).unwrap();
-    let mut buf = vec![0u8; MAX_ENCODED_LEN];
-    let n = heavy.funnel.encode(&mut buf).unwrap();
-    let from_bin = Funnel::decode(&buf[..n]).unwrap();
-    assert_eq!(from_json, heavy.funnel);
-    assert_eq!(from_bin, heavy.funnel);
-    assert_eq!(serde_json::to_string(&from_bin).unwrap(), json);
-    for k in 0..1000 {
-        let x = [
-            (90.0 + 0.015 * k as f64) * RAD_PER_DEG,
-            (-100.0 + 0.15 * k as f64) * RAD_PER_DEG,
-        ];
-        let (a, b) = (from_json.evaluate(x), from_bin.evaluate(x));
-        assert_eq!(a.v.to_bits(), b.v.to_bits());
-        assert_eq!(a.inside(), b.inside());
+    // JSON and binary round-trip bit-exactly and evaluate identically, in whichever
+    // coordinates each funnel was certified (the two airframes differ here: see
+    // `CoordinateChoice`).
+    for o in [&heavy, &light] {
+        let json = serde_json::to_string(&o.funnel).unwrap();
+        let from_json: Funnel = serde_json::from_str(&json).unwrap();
+        let mut buf = vec![0u8; MAX_ENCODED_LEN];
+        let n = o.funnel.encode(&mut buf).unwrap();
+        let from_bin = Funnel::decode(&buf[..n]).unwrap();
+        assert_eq!(from_json, o.funnel);
+        assert_eq!(from_bin, o.funnel);
+        assert_eq!(serde_json::to_string(&from_bin).unwrap(), json);
+        for k in 0..1000 {
+            let x = [
+                (90.0 + 0.015 * k as f64) * RAD_PER_DEG,
+                (-100.0 + 0.15 * k as f64) * RAD_PER_DEG,
+            ];
+            let (a, b) = (from_json.evaluate(x), from_bin.evaluate(x));
+            assert_eq!(a.v.to_bits(), b.v.to_bits());
+            assert_eq!(a.inside(), b.inside());
+        }
     }
 }

@@ -4,12 +4,12 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use perch_shared::funnel::{Funnel, MAX_ENCODED_LEN};
+use perch_shared::funnel::{Coordinates, Funnel, MAX_ENCODED_LEN};
 use perch_shared::model::RAD_PER_DEG;
 
 use super::CliError;
 use super::truth::{AirframeArgs, progress_bar};
-use crate::funnel::pipeline::{self, FunnelSettings};
+use crate::funnel::pipeline::{self, CoordinateChoice, FunnelSettings};
 use crate::io::write_atomic;
 
 /// Arguments of `perch funnel`.
@@ -27,6 +27,10 @@ pub struct FunnelArgs {
     /// Most alternations of Algorithm 2.
     #[arg(long, default_value_t = 40)]
     pub max_iterations: usize,
+    /// Coordinates of the certificate: the pitch, the leg angle (analytic through the
+    /// straight leg), or both in parallel, keeping the larger validated funnel.
+    #[arg(long, value_enum, default_value_t = CoordinateChoice::Both)]
+    pub coordinates: CoordinateChoice,
     /// Output directory.
     #[arg(long, default_value = "out/funnel")]
     pub out: PathBuf,
@@ -59,6 +63,7 @@ pub fn run(args: &FunnelArgs) -> Result<(), CliError> {
     }
     let mut settings = FunnelSettings {
         taylor_order: args.taylor_order,
+        coordinates: args.coordinates,
         ..FunnelSettings::default()
     };
     settings.algorithm.v_degree = args.v_degree;
@@ -99,6 +104,19 @@ pub fn run(args: &FunnelArgs) -> Result<(), CliError> {
         af.mass_kg, args.v_degree, args.taylor_order
     );
     println!("  certified area   {:.1} deg²/s", s.certified_area_deg2_s);
+    let tried: Vec<String> = o
+        .tried
+        .iter()
+        .map(|(c, r)| match r {
+            Ok(a) => format!("{} {a:.1} deg²/s", coordinates_label(*c)),
+            Err(e) => format!("{} failed ({e})", coordinates_label(*c)),
+        })
+        .collect();
+    println!(
+        "  coordinates      {} (tried: {})",
+        coordinates_label(o.funnel.data().coordinates),
+        tried.join(", ")
+    );
     println!("  true area        {:.1} deg²/s", o.truth.area_deg2_per_s);
     println!(
         "  coverage         {:.1} %",
@@ -146,6 +164,13 @@ pub fn run(args: &FunnelArgs) -> Result<(), CliError> {
         args.out.display()
     );
     Ok(())
+}
+
+fn coordinates_label(c: Coordinates) -> &'static str {
+    match c {
+        Coordinates::Pitch => "pitch",
+        Coordinates::LegAngle => "leg angle",
+    }
 }
 
 /// Arguments of `perch eval`.

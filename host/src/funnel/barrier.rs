@@ -22,6 +22,7 @@ use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus,
 };
+use perch_shared::coords::StateMap;
 use perch_shared::model::{Airframe, Constraint, Margins, RAD_PER_DEG};
 use serde::Serialize;
 
@@ -140,10 +141,15 @@ pub enum BarrierError {
     NotFitted,
 }
 
-/// The exact nose barrier (q_A − 90°)/D1 ≥ 0, in z.
+/// The exact nose barrier, linear in z: (q_A − 90°)/D1 ≥ 0 in pitch coordinates, and
+/// (90° − φ)/D1 ≥ 0 in leg coordinates (φ decreases with q_A and is 90° where q_A is).
 pub fn nose_barrier(scaling: &Scaling) -> Barrier {
-    let offset = (scaling.x0[0] - 90.0 * RAD_PER_DEG) / scaling.d[0];
-    let mut poly = Poly::var(2, 0);
+    let (sign, nose) = match scaling.map {
+        StateMap::Pitch => (1.0, 90.0 * RAD_PER_DEG),
+        StateMap::LegAngle { .. } => (-1.0, 90.0 * RAD_PER_DEG),
+    };
+    let offset = sign * (scaling.x0[0] - nose) / scaling.d[0];
+    let mut poly = Poly::var(2, 0).scale(sign);
     poly.add_term(
         Monomial::new(&[0, 0]).unwrap_or_else(|| unreachable!()),
         offset,

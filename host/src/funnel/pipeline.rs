@@ -8,10 +8,11 @@
 
 use std::time::Instant;
 
+use perch_shared::coords::{Coordinates, StateMap};
 use perch_shared::funnel::{
     self as artifact, Certificate, Funnel, FunnelData, Header, PostHocCheck, SolverStep, Summary,
 };
-use perch_shared::model::{self, Airframe, Constraint, RAD_PER_DEG};
+use perch_shared::model::{Airframe, Constraint, RAD_PER_DEG};
 use perch_shared::poly::Poly2;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -39,6 +40,37 @@ pub struct FunnelSettings {
     /// Padding of the region of interest around the true ROA, as a fraction of its extent
     /// (default 0.15).
     pub region_padding: f64,
+    /// The coordinates the certificate is computed in (default: both, keeping the larger
+    /// validated funnel; see [`CoordinateChoice`]).
+    pub coordinates: CoordinateChoice,
+}
+
+/// The coordinates to certify in.
+///
+/// Neither wins everywhere. In the pitch q_A the region is compact and a quartic V covers the
+/// nominal ROA well, but the dynamics have a branch point at the straight leg, so where an
+/// airframe's ROA reaches toward it (the 200 g one) the Taylor model is wrong and validation
+/// must cut the funnel down. In the leg angle φ the model is right everywhere, but the same
+/// corner is stretched (φ̇ = G q̇ with |G| growing like 1/sin φ) into a lobe a quartic V follows
+/// less well. `Both` certifies in each (in parallel) and keeps the larger validated funnel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+pub enum CoordinateChoice {
+    /// The pitch and its rate.
+    Pitch,
+    /// The leg angle and its rate.
+    Leg,
+    /// Both; the larger validated funnel wins.
+    Both,
+}
+
+impl CoordinateChoice {
+    fn candidates(self) -> &'static [Coordinates] {
+        match self {
+            Self::Pitch => &[Coordinates::Pitch],
+            Self::Leg => &[Coordinates::LegAngle],
+            Self::Both => &[Coordinates::Pitch, Coordinates::LegAngle],
+        }
+    }
 }
 
 impl Default for FunnelSettings {
@@ -54,6 +86,7 @@ impl Default for FunnelSettings {
             truth: TruthSettings::default(),
             validation_grid: 300,
             region_padding: 0.15,
+            coordinates: CoordinateChoice::Both,
         }
     }
 }
@@ -143,8 +176,24 @@ pub struct FunnelOutcome {
     /// Certified area per iterate after validation (deg²/s); None where validation was
     /// skipped because a validated iterate already beat the iterate's unvalidated area.
     pub iterate_areas: Vec<Option<f64>>,
-    /// Time per phase.
+    /// Time per phase (the truth, then the phases of the chosen coordinates' run).
     pub times: PhaseTimes,
+    /// Every coordinate system tried: its validated area (deg²/s), or why it gave none.
+    pub tried: Vec<(Coordinates, Result<f64, String>)>,
+}
+
+/// One coordinate system's certification (everything of [`FunnelOutcome`] but the truth).
+struct Certified {
+    funnel: Funnel,
+    barriers: Vec<Barrier>,
+    scaling: Scaling,
+    region: Region,
+    dynamics: [Poly; 2],
+    algorithm: AlgorithmResult,
+    chosen: usize,
+    validation: Validation,
+    iterate_areas: Vec<Option<f64>>,
+    times: PhaseTimes,
 }
 
 /// The constraints that bound the true ROA (and so get a barrier), besides the exact nose:
@@ -166,8 +215,9 @@ pub fn bounding_constraints(t: &Truth) -> Vec<Constraint> {
 /// forces vary like 1/sin φ and no fixed grid can vouch for a fitted barrier.
 pub const LIMIT_CLEARANCE_DEG: f64 = 0.25;
 
-/// Region of interest and normalisation from the true ROA's extent.
-pub fn region_and_scaling(t: &Truth, padding: f64) -> (Region, Scaling) {
+/// Region of interest (in x) and normalisation (in the coordinates y of `map`) from the true
+/// ROA's extent; y0 is the equilibrium.
+pub fn region_and_scaling(t: &Truth, padding: f64, map: StateMap) -> (Region, Scaling) {
     let (mut ql, mut qh, mut rl, mut rh) = (
         f64::INFINITY,
         f64::NEG_INFINITY,
@@ -187,10 +237,22 @@ pub fn region_and_scaling(t: &Truth, padding: f64) -> (Region, Scaling) {
         q_a_deg: (t.grid.q_a_deg.0, (qh + pq).min(limit - LIMIT_CLEARANCE_DEG)),
         q_a_dot_deg_s: (rl - pr, rh + pr),
     };
-    let scaling = Scaling {
-        x0: [t.equilibrium.q_a_rad, 0.0],
-        d: [0.5 * (qh - ql) * RAD_PER_DEG, 0.5 * (rh - rl) * RAD_PER_DEG],
-    };
+    let y0 = map
+        .forward([t.equilibrium.q_a_rad, 0.0])
+        .unwrap_or([t.equilibrium.q_a_rad, 0.0]);
+    // D is the ROA's half-extent in x carried through the map's slope at the equilibrium,
+    // |dφ/dq_A| = 4.0 (nominal) for the leg angle: near the equilibrium z is then the same in
+    // either coordinates. (The ROA's own extent in φ̇ is no measure: its corner near the
+    // straight leg stretches to 1500°/s and would squash the rest of the region into
+    // |z₂| < 0.3; measured, that cost the 200 g funnel 12 points of coverage.)
+    let slope = map
+        .push_forward([t.equilibrium.q_a_rad, 0.0], [1.0, 0.0])
+        .map_or(1.0, |v| v[0].abs());
+    let d = [
+        slope * 0.5 * (qh - ql) * RAD_PER_DEG,
+        slope * 0.5 * (rh - rl) * RAD_PER_DEG,
+    ];
+    let scaling = Scaling { map, x0: y0, d };
     (region, scaling)
 }
 
@@ -282,9 +344,8 @@ fn validate(
                     && q <= d.q_a_deg.1
                     && r >= d.q_a_dot_deg_s.0
                     && r <= d.q_a_dot_deg_s.1;
-                let (decrease_ok, barrier_ok) = match model::vector_field(af, &x) {
-                    Ok(f) => {
-                        let fz = [f[0] / scaling.d[0], f[1] / scaling.d[1]];
+                let (decrease_ok, barrier_ok) = match scaling.true_field_z(af, &x) {
+                    Some(fz) => {
                         let vdot = grad_v[0].eval(&z) * fz[0] + grad_v[1].eval(&z) * fz[1];
                         // Near a barrier (within one grid cell of its zero set) the true
                         // flow must not leave S.
@@ -295,7 +356,7 @@ fn validate(
                         });
                         (vv < DECREASE_FLOOR || vdot < 0.0, inflow)
                     }
-                    Err(_) => (false, false),
+                    None => (false, false),
                 };
                 col.decrease += usize::from(!decrease_ok);
                 col.barrier += usize::from(!barrier_ok);
@@ -400,8 +461,12 @@ fn short_label(step: &str) -> String {
 }
 
 /// The model identifier written into the artifact.
-pub fn model_id(order: u32) -> String {
-    format!("perch-1dof-v1/taylor{order}")
+pub fn model_id(coordinates: Coordinates, order: u32) -> String {
+    let c = match coordinates {
+        Coordinates::Pitch => "pitch",
+        Coordinates::LegAngle => "leg",
+    };
+    format!("perch-1dof-v1/{c}/taylor{order}")
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -488,7 +553,9 @@ fn build_artifact(
         checks.push(c).map_err(|_| err("too many checks".into()))?;
     }
     let data = FunnelData {
-        header: Header::new(&model_id(order), *af).map_err(|e| err(e.to_string()))?,
+        header: Header::new(&model_id(scaling.map.coordinates(), order), *af)
+            .map_err(|e| err(e.to_string()))?,
+        coordinates: scaling.map.coordinates(),
         scaling: scaling.d,
         equilibrium: scaling.x0,
         v: dense(&v.scale(1.0 / validation.level))?,
@@ -516,14 +583,82 @@ pub fn generate(
     settings: &FunnelSettings,
     progress: truth::Progress<'_>,
 ) -> Result<FunnelOutcome, PipelineError> {
-    let mut times = PhaseTimes::default();
     let t0 = Instant::now();
     let t = truth::compute(af, &settings.truth, progress)?;
-    times.truth_s = t0.elapsed().as_secs_f64();
+    let truth_s = t0.elapsed().as_secs_f64();
 
+    let run = |c: Coordinates| -> Result<Certified, PipelineError> {
+        let map = StateMap::new(c, af).map_err(|e| PipelineError::Artifact(e.to_string()))?;
+        certify(af, &t, map, settings)
+    };
+    let runs: Vec<(Coordinates, Result<Certified, PipelineError>)> =
+        match settings.coordinates.candidates() {
+            [a, b] => {
+                let (ra, rb) = rayon::join(|| run(*a), || run(*b));
+                vec![(*a, ra), (*b, rb)]
+            }
+            cs => cs.iter().map(|c| (*c, run(*c))).collect(),
+        };
+    let tried = runs
+        .iter()
+        .map(|(c, r)| {
+            (
+                *c,
+                r.as_ref()
+                    .map(|x| x.validation.area_deg2_per_s)
+                    .map_err(ToString::to_string),
+            )
+        })
+        .collect();
+    // The largest validated funnel; if none, the first run's error.
+    let mut best: Option<Certified> = None;
+    let mut first_error = None;
+    for (_, r) in runs {
+        match r {
+            Ok(x) => {
+                if best
+                    .as_ref()
+                    .is_none_or(|b| x.validation.area_deg2_per_s > b.validation.area_deg2_per_s)
+                {
+                    best = Some(x);
+                }
+            }
+            Err(e) => {
+                first_error.get_or_insert(e);
+            }
+        }
+    }
+    let Some(c) = best else {
+        return Err(first_error.unwrap_or(PipelineError::NoValidIterate));
+    };
+    Ok(FunnelOutcome {
+        funnel: c.funnel,
+        truth: t,
+        barriers: c.barriers,
+        scaling: c.scaling,
+        region: c.region,
+        dynamics: c.dynamics,
+        algorithm: c.algorithm,
+        chosen: c.chosen,
+        validation: c.validation,
+        iterate_areas: c.iterate_areas,
+        times: PhaseTimes { truth_s, ..c.times },
+        tried,
+    })
+}
+
+/// Certifies in the coordinates of `map`: barriers → Taylor model → Algorithms 1 and 2 →
+/// validation on the true dynamics → the artifact.
+fn certify(
+    af: &Airframe,
+    t: &Truth,
+    map: StateMap,
+    settings: &FunnelSettings,
+) -> Result<Certified, PipelineError> {
+    let mut times = PhaseTimes::default();
     let t1 = Instant::now();
-    let (region, scaling) = region_and_scaling(&t, settings.region_padding);
-    let fitted: Result<Vec<Barrier>, _> = bounding_constraints(&t)
+    let (region, scaling) = region_and_scaling(t, settings.region_padding, map);
+    let fitted: Result<Vec<Barrier>, _> = bounding_constraints(t)
         .par_iter()
         .map(|&c| barrier::fit_barrier(af, c, &scaling, &region, &settings.barriers))
         .collect();
@@ -540,7 +675,7 @@ pub fn generate(
         dynamics: dynamics.clone(),
         barriers: barriers.iter().map(|b| b.poly.clone()).collect(),
     };
-    let area_grid = ValidationGrid::new(&t, &region, AREA_GRID);
+    let area_grid = ValidationGrid::new(t, &region, AREA_GRID);
     let area = |v: &Poly| -> f64 {
         let mut n = 0usize;
         for &q in &area_grid.q {
@@ -561,7 +696,7 @@ pub fn generate(
     times.sos_s = t3.elapsed().as_secs_f64();
 
     let t4 = Instant::now();
-    let grid = ValidationGrid::new(&t, &region, settings.validation_grid);
+    let grid = ValidationGrid::new(t, &region, settings.validation_grid);
     // Validation only shrinks a candidate, so its unvalidated area bounds its validated one
     // (measured on the coarser area grid, hence the 2 % allowance): candidates are validated
     // from the largest down, until the best validated area beats every remaining bound.
@@ -578,7 +713,7 @@ pub fn generate(
         if best.is_some_and(|(_, a)| a >= bound) {
             break;
         }
-        let v = validate(af, &t, &scaling, &barriers, &result.iterates[i].v, &grid);
+        let v = validate(af, t, &scaling, &barriers, &result.iterates[i].v, &grid);
         if v.unsound_cells == 0 && v.level > 0.0 && best.is_none_or(|(_, a)| v.area_deg2_per_s > a)
         {
             best = Some((i, v.area_deg2_per_s));
@@ -616,9 +751,8 @@ pub fn generate(
         t.area_deg2_per_s,
         settings.taylor_order,
     )?;
-    Ok(FunnelOutcome {
+    Ok(Certified {
         funnel,
-        truth: t,
         barriers,
         scaling,
         region,

@@ -24,7 +24,12 @@ fn draw<DB: DrawingBackend>(
     root.fill(&WHITE).map_err(err)?;
     let (x, y) = view_box(&o.truth);
     let s = &o.scaling;
-    let to_z = |q: f64, r: f64| s.to_z(&[q * RAD_PER_DEG, r * RAD_PER_DEG]);
+    // z of a plotted point; None where the coordinates cannot take it (beyond the straight
+    // leg), so contours and arrows stop there.
+    let to_z = |q: f64, r: f64| {
+        let z = s.to_z(&[q * RAD_PER_DEG, r * RAD_PER_DEG]);
+        z.iter().all(|v| v.is_finite()).then_some(z)
+    };
     let summary = o.funnel.data().summary;
     let mut chart = ChartBuilder::on(&root)
         .caption(
@@ -63,11 +68,10 @@ fn draw<DB: DrawingBackend>(
         .legend(move |(a, b)| Rectangle::new([(a, b - 6), (a + 18, b + 6)], light.filled()));
     // The polynomial vector field.
     let arrows = flow_arrows((x, y), &|q, r| {
-        let z = to_z(q, r);
-        Some((
-            o.dynamics[0].eval(&z) * s.d[0] / RAD_PER_DEG,
-            o.dynamics[1].eval(&z) * s.d[1] / RAD_PER_DEG,
-        ))
+        let z = to_z(q, r)?;
+        let zd = [o.dynamics[0].eval(&z), o.dynamics[1].eval(&z)];
+        let xd = s.z_field_to_x(&[q * RAD_PER_DEG, r * RAD_PER_DEG], &zd)?;
+        Some((xd[0] / RAD_PER_DEG, xd[1] / RAD_PER_DEG))
     });
     chart.draw_series(arrows).map_err(err)?;
     // The certified region: {V ≤ 1} ∩ S on a fine grid, as vertical runs.
@@ -106,7 +110,7 @@ fn draw<DB: DrawingBackend>(
     // The funnel's V = 1 level (green line), and the approximated barriers.
     let v = o.funnel.data().v.clone();
     let level_fn = |q: f64, r: f64| {
-        let z = to_z(q, r);
+        let z = to_z(q, r)?;
         Some(v.eval(z[0], z[1]) - 1.0)
     };
     let dark = RGBColor(20, 110, 40);
@@ -120,7 +124,7 @@ fn draw<DB: DrawingBackend>(
         .label("V = 1")
         .legend(move |(a, b)| PathElement::new(vec![(a, b), (a + 18, b)], dark.stroke_width(2)));
     for b in &o.barriers {
-        let f = |q: f64, r: f64| Some(b.poly.eval(&to_z(q, r)));
+        let f = |q: f64, r: f64| Some(b.poly.eval(&to_z(q, r)?));
         let colour = constraint_colour(b.constraint);
         let segments = zero_contour(&f, x, y, 240);
         if segments.is_empty() {
@@ -152,7 +156,7 @@ fn draw<DB: DrawingBackend>(
     }
     // The naive method: Algorithm 1's ellipse, limited by the barriers.
     let v0 = o.algorithm.initial.v.clone();
-    let naive = |q: f64, r: f64| Some(v0.eval(&to_z(q, r)) - 1.0);
+    let naive = |q: f64, r: f64| Some(v0.eval(&to_z(q, r)?) - 1.0);
     let blue = RGBColor(0, 0, 0);
     chart
         .draw_series(
@@ -163,7 +167,7 @@ fn draw<DB: DrawingBackend>(
         .map_err(err)?
         .label("fixed-centre ellipse (Algorithm 1)")
         .legend(move |(a, b)| PathElement::new(vec![(a, b), (a + 18, b)], blue.stroke_width(2)));
-    let eq = (o.scaling.x0[0] / RAD_PER_DEG, 0.0);
+    let eq = (o.truth.equilibrium.q_a_rad / RAD_PER_DEG, 0.0);
     chart
         .draw_series(std::iter::once(Circle::new(eq, 5, RED.filled())))
         .map_err(err)?;

@@ -11,6 +11,7 @@ use std::ops::{Add, Div, Mul, Neg, Sub};
 
 use num_dual::{Dual3, DualNum};
 use perch_shared::Scalar;
+use perch_shared::coords::StateMap;
 use perch_shared::model::{self, Airframe, ModelError};
 
 use crate::poly::{Monomial, Poly};
@@ -107,9 +108,18 @@ pub struct RateTaylor {
     pub c: Vec<f64>,
 }
 
-/// Expands the rate coefficients about `q0`.
+/// Expands the pitch-form rate coefficients about `q0` (rad).
 pub fn rate_taylor(af: &Airframe, q0: f64) -> Result<RateTaylor, ModelError> {
-    let r = model::rate_coefficients(af, Jet::variable(q0))?;
+    expand(model::rate_coefficients(af, Jet::variable(q0))?, q0)
+}
+
+/// Expands the leg-angle rate coefficients (`model::leg_rate_coefficients`) about `phi0`
+/// (rad); the result's `q0` is `phi0`.
+pub fn leg_rate_taylor(af: &Airframe, phi0: f64) -> Result<RateTaylor, ModelError> {
+    expand(model::leg_rate_coefficients(af, Jet::variable(phi0))?, phi0)
+}
+
+fn expand(r: model::RateCoefficients<Jet>, q0: f64) -> Result<RateTaylor, ModelError> {
     let mut factorial = 1.0;
     let (mut a, mut b, mut c) = (Vec::new(), Vec::new(), Vec::new());
     for n in 0..=MAX_ORDER {
@@ -123,27 +133,57 @@ pub fn rate_taylor(af: &Airframe, q0: f64) -> Result<RateTaylor, ModelError> {
     Ok(RateTaylor { q0, a, b, c })
 }
 
-/// The normalisation z = D⁻¹(x − x0): x0 = (q*, 0) and D = diag(angle, rate) in rad, rad/s.
+/// The certificate's coordinates and normalisation: y = map(x) (the identity or the leg
+/// angle, see `perch_shared::coords`), z = D⁻¹(y − y0) with y0 = (equilibrium, 0) and
+/// D = diag(angle, rate) in rad, rad/s.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Scaling {
-    /// Equilibrium (rad, rad/s).
+    /// The map from the state x = (q_A, q̇_A) to the coordinates y.
+    pub map: StateMap,
+    /// Equilibrium y0 (rad, rad/s).
     pub x0: [f64; 2],
     /// Diagonal of D (rad, rad/s).
     pub d: [f64; 2],
 }
 
 impl Scaling {
-    /// z of a state x.
+    /// z of a state x (NaN where the map cannot take x: never inside anything).
     pub fn to_z(&self, x: &[f64; 2]) -> [f64; 2] {
+        match self.map.forward(*x) {
+            Some(y) => self.y_to_z(&y),
+            None => [f64::NAN; 2],
+        }
+    }
+
+    /// z of coordinates y.
+    pub fn y_to_z(&self, y: &[f64; 2]) -> [f64; 2] {
         [
-            (x[0] - self.x0[0]) / self.d[0],
-            (x[1] - self.x0[1]) / self.d[1],
+            (y[0] - self.x0[0]) / self.d[0],
+            (y[1] - self.x0[1]) / self.d[1],
         ]
     }
 
-    /// x of a normalised state z.
-    pub fn to_x(&self, z: &[f64; 2]) -> [f64; 2] {
+    /// Coordinates y of a normalised z.
+    pub fn z_to_y(&self, z: &[f64; 2]) -> [f64; 2] {
         [self.x0[0] + self.d[0] * z[0], self.x0[1] + self.d[1] * z[1]]
+    }
+
+    /// The state x of a normalised z (NaN where z names no modelled state).
+    pub fn to_x(&self, z: &[f64; 2]) -> [f64; 2] {
+        self.map.inverse(self.z_to_y(z)).unwrap_or([f64::NAN; 2])
+    }
+
+    /// ẋ at the state x of a motion given in z (ż): the pull-back of `D ż`.
+    pub fn z_field_to_x(&self, x: &[f64; 2], z_dot: &[f64; 2]) -> Option<[f64; 2]> {
+        self.map
+            .pull_back(*x, [z_dot[0] * self.d[0], z_dot[1] * self.d[1]])
+    }
+
+    /// ż of the true dynamics at the state x, or `None` outside the model's range.
+    pub fn true_field_z(&self, af: &Airframe, x: &[f64; 2]) -> Option<[f64; 2]> {
+        let f = model::vector_field(af, x).ok()?;
+        let fy = self.map.push_forward(*x, f)?;
+        Some([fy[0] / self.d[0], fy[1] / self.d[1]])
     }
 }
 
@@ -161,7 +201,8 @@ pub enum TaylorError {
     Model(ModelError),
 }
 
-/// The polynomial vector field ż = D⁻¹ f(x0 + D z), Taylor-expanded to total degree `order`.
+/// The polynomial vector field ż = D⁻¹ f_y(y0 + D z), f_y the dynamics in the scaling's
+/// coordinates y, Taylor-expanded to total degree `order`.
 pub fn polynomial_dynamics(
     af: &Airframe,
     scaling: &Scaling,
@@ -170,7 +211,11 @@ pub fn polynomial_dynamics(
     if !(1..=MAX_ORDER).contains(&order) {
         return Err(TaylorError::Order(order));
     }
-    let t = rate_taylor(af, scaling.x0[0]).map_err(TaylorError::Model)?;
+    let t = match scaling.map {
+        StateMap::Pitch => rate_taylor(af, scaling.x0[0]),
+        StateMap::LegAngle { .. } => leg_rate_taylor(af, scaling.x0[0]),
+    }
+    .map_err(TaylorError::Model)?;
     if t.a[0].abs() > EQUILIBRIUM_TOLERANCE || scaling.x0[1] != 0.0 {
         return Err(TaylorError::NotEquilibrium(t.a[0]));
     }
@@ -235,6 +280,7 @@ mod tests {
         let af = Airframe::nominal();
         let eq = model::equilibrium(&af).unwrap();
         let s = Scaling {
+            map: StateMap::Pitch,
             x0: [eq.q_a_rad, 0.0],
             d: [7.0 * RAD_PER_DEG, 60.0 * RAD_PER_DEG],
         };
@@ -257,5 +303,38 @@ mod tests {
         }
         assert!(polynomial_dynamics(&af, &s, 0).is_err());
         assert!(polynomial_dynamics(&af, &s, 7).is_err());
+    }
+
+    /// Near the straight leg the pitch model's Taylor series diverges (its branch point is
+    /// 9.6° from the 200 g equilibrium) and the leg-angle one does not. At (103°, −150°/s),
+    /// inside the 200 g ROA, the measured errors |ż₂ − f̂₂| at order 3 are 52.7 (pitch) and
+    /// 2.3 (leg angle) in z-units per second, with D = (7°, 100°/s) in pitch terms (carried
+    /// through dφ/dq at the equilibrium for the leg angle). The bounds leave a factor 1.5 on
+    /// the leg error and ask for at least a tenfold improvement.
+    #[test]
+    fn leg_coordinates_follow_the_dynamics_near_the_straight_leg() {
+        let af = Airframe {
+            mass_kg: 0.2,
+            ..Airframe::nominal()
+        };
+        let eq = model::equilibrium(&af).unwrap().q_a_rad;
+        let x = [103.0 * RAD_PER_DEG, -150.0 * RAD_PER_DEG];
+        let d = [7.0 * RAD_PER_DEG, 100.0 * RAD_PER_DEG];
+        let error = |c: perch_shared::coords::Coordinates| {
+            let map = StateMap::new(c, &af).unwrap();
+            let g = map.push_forward([eq, 0.0], [1.0, 0.0]).unwrap()[0].abs();
+            let s = Scaling {
+                map,
+                x0: map.forward([eq, 0.0]).unwrap(),
+                d: [g * d[0], g * d[1]],
+            };
+            let f = polynomial_dynamics(&af, &s, 3).unwrap();
+            let z = s.to_z(&x);
+            let truth = s.true_field_z(&af, &x).unwrap();
+            (f[1].eval(&z) - truth[1]).abs()
+        };
+        let pitch = error(perch_shared::coords::Coordinates::Pitch);
+        let leg = error(perch_shared::coords::Coordinates::LegAngle);
+        assert!(leg < 3.5 && leg < 0.1 * pitch, "pitch {pitch}, leg {leg}");
     }
 }
