@@ -5,7 +5,7 @@ use perch_host::funnel::barrier::{self, BarrierSettings};
 use perch_host::funnel::pipeline::{bounding_constraints, region_and_scaling};
 use perch_host::poly::Poly;
 use perch_host::truth::{self, CellLabel, TruthSettings};
-use perch_shared::coords::StateMap;
+use perch_shared::coords::{Coordinates, StateMap};
 use perch_shared::model::{Airframe, Constraint, Margins, RAD_PER_DEG};
 
 fn truth_of(mass_kg: f64) -> truth::Truth {
@@ -47,11 +47,10 @@ fn constraints_left_out_hold_on_the_roa() {
 
 /// B̂ ≥ 0 implies the true margin ≥ 0 on a grid 4× finer than the fit (what the fit
 /// guarantees), and on 20 000 pseudo-random points of the region besides, which the fit
-/// never saw. Each barrier gives up less than 5 % of the truly safe area of the region.
+/// never saw; for both airframes, in both coordinates. Each barrier gives up less than 5 %
+/// of the truly safe area of the region.
 #[test]
 fn fitted_barriers_are_conservative() {
-    let t = truth_of(0.4);
-    let (region, scaling) = region_and_scaling(&t, 0.15, StateMap::Pitch);
     let settings = BarrierSettings::default();
     let mut seed: u64 = 12345;
     let mut next = move || {
@@ -60,45 +59,63 @@ fn fitted_barriers_are_conservative() {
             .wrapping_add(1442695040888963407);
         (seed >> 11) as f64 / (1u64 << 53) as f64
     };
-    for c in [Constraint::Tail, Constraint::Adhesion] {
-        let b = barrier::fit_barrier(&t.airframe, c, &scaling, &region, &settings).unwrap();
-        let report = b.report.clone().unwrap();
-        assert!(
-            report.verify_points >= 16 * report.fit_samples - 1000,
-            "{report:?}"
-        );
-        assert!(
-            report.lost_area_deg2_per_s < 0.05 * report.safe_area_deg2_per_s,
-            "{c:?}: {report:?}"
-        );
-        for _ in 0..20_000 {
-            let q = region.q_a_deg.0 + next() * (region.q_a_deg.1 - region.q_a_deg.0);
-            let r =
-                region.q_a_dot_deg_s.0 + next() * (region.q_a_dot_deg_s.1 - region.q_a_dot_deg_s.0);
-            let x = [q * RAD_PER_DEG, r * RAD_PER_DEG];
-            let Ok(m) = Margins::at(&t.airframe, x[0], x[1]) else {
-                continue;
-            };
-            if b.poly.eval(&scaling.to_z(&x)) >= 0.0 {
+    for mass in [0.4, 0.2] {
+        let t = truth_of(mass);
+        for coordinates in [Coordinates::Pitch, Coordinates::LegAngle] {
+            let map = StateMap::new(coordinates, &t.airframe).unwrap();
+            let (region, scaling) = region_and_scaling(&t, 0.15, map);
+            for c in [Constraint::Tail, Constraint::Adhesion] {
+                let b = barrier::fit_barrier(&t.airframe, c, &scaling, &region, &settings).unwrap();
+                let report = b.report.clone().unwrap();
+                let case = format!("m = {mass}, {coordinates:?}, {c:?}");
                 assert!(
-                    m.get(c) >= 0.0,
-                    "{c:?}: B̂ ≥ 0 but margin {} at ({q}, {r})",
-                    m.get(c)
+                    report.verify_points >= 16 * report.fit_samples - 1000,
+                    "{case}: {report:?}"
                 );
+                assert!(
+                    report.lost_area_deg2_per_s < 0.05 * report.safe_area_deg2_per_s,
+                    "{case}: {report:?}"
+                );
+                for _ in 0..20_000 {
+                    let q = region.q_a_deg.0 + next() * (region.q_a_deg.1 - region.q_a_deg.0);
+                    let r = region.q_a_dot_deg_s.0
+                        + next() * (region.q_a_dot_deg_s.1 - region.q_a_dot_deg_s.0);
+                    let x = [q * RAD_PER_DEG, r * RAD_PER_DEG];
+                    let Ok(m) = Margins::at(&t.airframe, x[0], x[1]) else {
+                        continue;
+                    };
+                    if b.poly.eval(&scaling.to_z(&x)) >= 0.0 {
+                        assert!(
+                            m.get(c) >= 0.0,
+                            "{case}: B̂ ≥ 0 but margin {} at ({q}, {r})",
+                            m.get(c)
+                        );
+                    }
+                }
             }
         }
     }
 }
 
-/// The exact nose barrier is zero exactly at 90°.
+/// The exact nose barrier is zero exactly at 90° and positive above it, in either
+/// coordinates (in the leg angle it is 90° − φ, φ decreasing with q_A).
 #[test]
 fn nose_barrier_is_exact() {
     let t = truth_of(0.4);
-    let (_, scaling) = region_and_scaling(&t, 0.15, StateMap::Pitch);
-    let b = barrier::nose_barrier(&scaling);
-    let z = scaling.to_z(&[90.0 * RAD_PER_DEG, 0.3]);
-    assert!(b.poly.eval(&z).abs() < 1e-12);
-    assert!(b.exact);
+    for map in [
+        StateMap::Pitch,
+        StateMap::new(Coordinates::LegAngle, &t.airframe).unwrap(),
+    ] {
+        let (_, scaling) = region_and_scaling(&t, 0.15, map);
+        let b = barrier::nose_barrier(&scaling);
+        let z = scaling.to_z(&[90.0 * RAD_PER_DEG, 0.3]);
+        assert!(b.poly.eval(&z).abs() < 1e-12, "{map:?}");
+        for q in [89.0, 90.5, 95.0, 104.0] {
+            let z = scaling.to_z(&[q * RAD_PER_DEG, -0.5]);
+            assert_eq!(b.poly.eval(&z) > 0.0, q > 90.0, "{map:?} at {q}°");
+        }
+        assert!(b.exact);
+    }
 }
 
 fn van_der_pol() -> [Poly; 2] {
@@ -173,4 +190,24 @@ fn failed_step_is_named() {
         err.contains("algorithm 1") || err.to_lowercase().contains("stable"),
         "{err}"
     );
+}
+
+/// The measure's patience rule: with a measure that never grows, the alternation stops after
+/// exactly `measure_patience` iterations, whatever the ellipse does, and says why.
+#[test]
+fn alternation_stops_when_the_measure_stops_growing() {
+    let barrier = &Poly::var(2, 0) + &Poly::constant(2, 1.5);
+    let problem = PolyProblem {
+        dynamics: van_der_pol(),
+        barriers: vec![barrier],
+    };
+    let settings = AlgorithmSettings {
+        max_iterations: 10,
+        measure_patience: 2,
+        ..AlgorithmSettings::default()
+    };
+    let flat = |_: &Poly| 1.0;
+    let r = algorithm::run_measured(&problem, &settings, Some(&flat)).unwrap();
+    assert_eq!(r.iterates.len(), 1 + 2, "{}", r.stop_reason);
+    assert!(r.stop_reason.contains("has not grown"), "{}", r.stop_reason);
 }

@@ -45,6 +45,12 @@ pub struct AlgorithmSettings {
     /// Stop when the contained ellipse's radius grows by less than this fraction in one
     /// alternation (default 0.005), the paper's rule.
     pub min_growth: f64,
+    /// With a measure: stop once this many alternations in a row have not raised the best
+    /// measure so far by `min_growth` (default 3). The shifted ellipse can keep growing into
+    /// a part of the plane the measure hardly counts while the measure falls (seen in leg
+    /// coordinates, where the corner near the straight leg is stretched): the iterates past
+    /// the best are then only cost.
+    pub measure_patience: usize,
     /// The initial ellipse is {V₀ ≤ r} with this r < 1 (default 0.95).
     pub initial_ellipse_level: f64,
     /// Fixed Gram margins t of the V-step (Q ⪰ t·I), tried in order until the optimum
@@ -64,6 +70,7 @@ impl Default for AlgorithmSettings {
             multiplier_extra_degree: 2,
             max_iterations: 12,
             min_growth: 0.005,
+            measure_patience: 3,
             initial_ellipse_level: 0.95,
             gram_margins: vec![1e-7, 1e-5, 1e-3],
             solver: SolverSettings::default(),
@@ -609,8 +616,9 @@ pub fn run(
 /// Runs Algorithms 1 and 2. With `measure` (e.g. the area of {V ≤ 1} ∩ S), the alternation
 /// stops when neither the ellipse radius nor the measure grew by `min_growth` in one
 /// iteration: SOS-NOTES found that the area keeps growing after the ellipse has stalled
-/// (the shifted ellipse stops, V keeps reshaping). Every validated iterate is returned; the
-/// caller picks the best.
+/// (the shifted ellipse stops, V keeps reshaping); or when `measure_patience` iterations in a
+/// row have not raised the best measure so far (the ellipse can also keep growing while the
+/// measure falls). Every validated iterate is returned; the caller picks the best.
 pub fn run_measured(
     problem: &PolyProblem,
     s: &AlgorithmSettings,
@@ -627,6 +635,8 @@ pub fn run_measured(
     let mut iterates = vec![initial.clone()];
     let mut current = initial.clone();
     let mut stop_reason = format!("iteration cap ({})", s.max_iterations);
+    let mut best_measure = measure.map(|m| m(&initial.v));
+    let mut stale = 0usize;
     for k in 1..=s.max_iterations {
         let fixed = match multiplier_step(
             problem,
@@ -660,12 +670,27 @@ pub fn run_measured(
         };
         let growth = (next.radius_sq.max(0.0).sqrt() - current.radius_sq.max(0.0).sqrt())
             / current.radius_sq.max(f64::MIN_POSITIVE).sqrt();
-        let measure_growth = measure.map(|m| {
-            let (before, after) = (m(&current.v), m(&next.v));
-            (after - before) / before.max(f64::MIN_POSITIVE)
-        });
+        let measured = measure.map(|m| (m(&current.v), m(&next.v)));
+        let measure_growth =
+            measured.map(|(before, after)| (after - before) / before.max(f64::MIN_POSITIVE));
+        if let (Some((_, after)), Some(best)) = (measured, best_measure.as_mut()) {
+            if after > *best * (1.0 + s.min_growth) {
+                stale = 0;
+            } else {
+                stale += 1;
+            }
+            *best = best.max(after);
+        }
         iterates.push(next.clone());
         current = next;
+        if stale >= s.measure_patience.max(1) {
+            stop_reason = format!(
+                "the area has not grown {:.2} % past its best ({:.1}) for {stale} iterations",
+                100.0 * s.min_growth,
+                best_measure.unwrap_or(0.0)
+            );
+            break;
+        }
         if growth < s.min_growth && measure_growth.is_none_or(|g| g < s.min_growth) {
             stop_reason = match measure_growth {
                 Some(g) => format!(
