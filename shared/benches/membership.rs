@@ -12,6 +12,7 @@ use std::hint::black_box;
 
 use criterion::measurement::{Measurement, ValueFormatter};
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use perch_shared::coords::{Coordinates, StateMap};
 use perch_shared::funnel::{Funnel, example};
 use perch_shared::model::RAD_PER_DEG;
 use perch_shared::poly::{EXPONENTS, Poly2, n_monomials};
@@ -110,12 +111,24 @@ fn quartic_funnel() -> Funnel {
     Funnel::new(data).expect("valid")
 }
 
+/// The quartic funnel written in leg-angle coordinates: the same polynomials, evaluated
+/// after the map x ↦ (φ, φ̇) (the coordinates `perch funnel` picks for the 200 g airframe).
+fn leg_quartic_funnel() -> Funnel {
+    let mut data = quartic_funnel().data().clone();
+    let map = StateMap::new(Coordinates::LegAngle, &data.header.airframe).expect("map");
+    data.coordinates = Coordinates::LegAngle;
+    data.equilibrium = map.forward(data.equilibrium).expect("equilibrium in range");
+    data.scaling = [4.0 * data.scaling[0], 4.0 * data.scaling[1]];
+    Funnel::new(data).expect("valid")
+}
+
 fn bench<M: Measurement + 'static>(c: &mut Criterion<M>, tag: &str) {
     let ex = example::ellipse_with_nose_barrier().expect("example funnel");
     let q = quartic_funnel();
+    let leg = leg_quartic_funnel();
     let x = [95.0 * RAD_PER_DEG, 10.0 * RAD_PER_DEG];
     assert!(
-        ex.inside(x) && q.inside(x),
+        ex.inside(x) && q.inside(x) && leg.inside(x),
         "the benchmark state must be inside (worst case: no early exit)"
     );
     let r = [0.5 * RAD_PER_DEG, 2.0 * RAD_PER_DEG];
@@ -127,6 +140,13 @@ fn bench<M: Measurement + 'static>(c: &mut Criterion<M>, tag: &str) {
         &format!("{tag}/inside/quartic (quartic V, 6 quartic barriers)"),
         |b| b.iter(|| black_box(&q).inside(black_box(x))),
     );
+    c.bench_function(
+        &format!("{tag}/inside/leg-angle quartic (map, quartic V, 6 barriers)"),
+        |b| b.iter(|| black_box(&leg).inside(black_box(x))),
+    );
+    c.bench_function(&format!("{tag}/inside_box/leg-angle quartic"), |b| {
+        b.iter(|| black_box(&leg).inside_box(black_box(x), black_box(r)))
+    });
     c.bench_function(&format!("{tag}/evaluate/quartic (V + all margins)"), |b| {
         b.iter(|| black_box(&q).evaluate(black_box(x)))
     });

@@ -83,7 +83,8 @@ impl StateMap {
         match *self {
             Self::Pitch => Some(x),
             Self::LegAngle { kappa } => {
-                let (sin_q, cos_q) = (libm::sin(x[0]), libm::cos(x[0]));
+                // One range reduction for both (this is the membership fast path).
+                let (sin_q, cos_q) = libm::sincos(x[0]);
                 let c = kappa * cos_q;
                 if !(c.abs() < 1.0) || !(sin_q > 0.0) || !x[1].is_finite() {
                     return None;
