@@ -200,6 +200,11 @@ pub struct AircraftArgs {
     /// Wall normal heading (deg, NED yaw).
     #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     pub wall_heading_deg: f64,
+    /// Fly the airframe this funnel artifact was certified for (its header's parameters);
+    /// default: the nominal airframe. `campaign` passes its own funnel, so touchdowns are
+    /// judged on the airframe the funnel is for.
+    #[arg(long)]
+    pub airframe_of: Option<PathBuf>,
 }
 
 fn parse_state(s: &str) -> Result<TouchdownState, String> {
@@ -622,8 +627,11 @@ fn run_aircraft(a: &AircraftArgs) -> Result<(), CliError> {
     };
     approach.validate().map_err(CliError::Input)?;
     let commands = aircraft_commands(a)?;
-    let truth =
-        SharedSimTruth::new(perch_shared::model::Airframe::nominal()).map_err(CliError::Input)?;
+    let airframe = match &a.airframe_of {
+        Some(path) => funnel_io::load(path)?.0.data().header.airframe,
+        None => perch_shared::model::Airframe::nominal(),
+    };
+    let truth = SharedSimTruth::new(airframe).map_err(CliError::Input)?;
     let node = format!("perch_aircraft_{}", std::process::id());
     let t = Transport::open(&node, prefix.as_deref())?;
     let connect = Duration::from_secs_f64(a.connect_timeout_s.max(0.0));
@@ -1063,6 +1071,8 @@ fn campaign_in(c: &CampaignArgs, prefix: &str) -> Result<(), CliError> {
         "--summary".into(),
         path_arg(&summary_path),
         format!("--wall-heading-deg={}", c.firmware.wall_heading_deg),
+        "--airframe-of".into(),
+        path_arg(&c.funnel),
         "--progress".into(),
     ];
     let mut aircraft =

@@ -298,6 +298,74 @@ fn campaign_of_200_touchdowns_over_iceoryx2_has_no_go_and_failed() {
     assert!(text.contains("GO&failed 0"), "{text}");
 }
 
+/// A campaign flies the airframe its funnel was certified for. With the certified 200 g
+/// funnel (leg-angle coordinates, from `perch funnel --set mass_kg=0.2`), every reported
+/// outcome is the 200 g airframe's true outcome from the actual touchdown state (re-simulated
+/// here), and every actual touchdown inside the funnel perched. (Before the aircraft took its
+/// airframe from the funnel it flew the nominal one: in a 200-flight campaign, seed 3, 32 of
+/// the 75 touchdowns inside this funnel were reported failed.)
+#[test]
+fn campaign_judges_touchdowns_on_the_funnels_airframe() {
+    use perch_host::funnel::pipeline::{self, FunnelSettings};
+    use perch_shared::model::{self, Airframe, RAD_PER_DEG};
+    use perch_shared::sim::{self, SimSettings};
+    let af = Airframe {
+        mass_kg: 0.2,
+        ..Airframe::nominal()
+    };
+    let o = pipeline::generate(&af, &FunnelSettings::default(), &|_, _, _| {}).expect("funnel");
+    let dir = tempfile::tempdir().unwrap();
+    let f = dir.path().join("funnel-200g.bin");
+    let mut buf = vec![0u8; perch_shared::funnel::MAX_ENCODED_LEN];
+    let n = o.funnel.encode(&mut buf).unwrap();
+    std::fs::write(&f, &buf[..n]).unwrap();
+    let out = dir.path().join("campaign");
+    run_ok(
+        &[
+            "campaign",
+            "--funnel",
+            s(&f),
+            "--n",
+            "60",
+            "--seed",
+            "3",
+            "--out",
+            s(&out),
+            "--quiet",
+            "--no-plot",
+        ],
+        None,
+        Duration::from_secs(600),
+    );
+    let eq = model::equilibrium(&af).unwrap();
+    let flights = read_lines(&out.join("flights.jsonl"));
+    assert_eq!(flights.len(), 60);
+    let mut inside = 0;
+    for fl in &flights {
+        let a = &fl["actual"];
+        let x = [
+            a["q_a_deg"].as_f64().unwrap() * RAD_PER_DEG,
+            a["q_a_dot_deg_s"].as_f64().unwrap() * RAD_PER_DEG,
+        ];
+        let perched = fl["outcome"]["perched"].as_bool().unwrap();
+        let truth = sim::simulate(&af, &eq, x, &SimSettings::default(), |_, _| {}).is_perched();
+        assert_eq!(
+            perched, truth,
+            "flight {}: reported {perched}",
+            fl["flight_id"]
+        );
+        if o.funnel.inside(x) {
+            inside += 1;
+            assert!(
+                perched,
+                "flight {} is inside the funnel but failed",
+                fl["flight_id"]
+            );
+        }
+    }
+    assert!(inside > 10, "only {inside} touchdowns inside the funnel");
+}
+
 #[test]
 fn record_then_replay_is_deterministic_and_identical_to_the_live_run() {
     let dir = tempfile::tempdir().unwrap();
