@@ -73,6 +73,11 @@ pub enum Reason {
         /// The constraint it stands for.
         constraint: Constraint,
     },
+    /// The box reaches beyond the straight-leg limit, where the tail cannot touch the wall
+    /// (outside the domain of a leg-angle funnel's coordinates).
+    BeyondStraightLeg,
+    /// Before contact: the predicted touchdown box reaches beyond the straight-leg limit.
+    PredictedBeyondStraightLeg,
     /// No trusted attitude within the staleness bound (or none at all).
     StaleAttitude,
     /// No HEARTBEAT within the staleness bound (or none at all).
@@ -106,6 +111,8 @@ impl Reason {
             Self::InvalidTiming => 7,
             Self::NoValidFunnel => 8,
             Self::InvalidConfig => 9,
+            Self::BeyondStraightLeg => 30,
+            Self::PredictedBeyondStraightLeg => 31,
         }
     }
 }
@@ -132,6 +139,10 @@ impl fmt::Display for Reason {
             Self::InvalidTiming => f.write_str("time went backwards"),
             Self::NoValidFunnel => f.write_str("no valid funnel"),
             Self::InvalidConfig => f.write_str("invalid supervisor configuration"),
+            Self::BeyondStraightLeg => f.write_str("beyond the straight-leg limit"),
+            Self::PredictedBeyondStraightLeg => {
+                f.write_str("predicted touchdown beyond the straight-leg limit")
+            }
         }
     }
 }

@@ -27,7 +27,9 @@
 //! contact, `ContactVerdict` at wall contact), `verdict` (`Go` / `NoGo`), `reason`
 //! ([`Reason`]: `InsideFunnel`, `OutsideLevel`, `Barrier{index, constraint}`,
 //! `PredictedOutsideLevel`, `PredictedBarrier{..}`, `StaleAttitude`, `StaleHeartbeat`,
-//! `InvalidData`, `AttitudeOutOfPlane`, `InvalidTiming`, `NoValidFunnel`, `InvalidConfig`;
+//! `InvalidData`, `AttitudeOutOfPlane`, `InvalidTiming`, `NoValidFunnel`, `InvalidConfig`,
+//! `BeyondStraightLeg`, `PredictedBeyondStraightLeg` (a leg-angle funnel's box reaches past
+//! the straight-leg limit);
 //! `reason.code()` is a stable number), `state` ([`StateBox`]: q_A, q̇_A centre and radius,
 //! SI), `v` (V at the centre), `v_upper` (sup of V over the box), `level`, `margins` (barrier
 //! values at the centre), `margins_lower` (inf over the box), `n_barriers`. Fields not

@@ -636,6 +636,7 @@ impl Supervisor {
             Membership::OutsideLevel => Reason::OutsideLevel,
             Membership::Barrier { index, constraint } => Reason::Barrier { index, constraint },
             Membership::NotFinite => Reason::InvalidData,
+            Membership::OutsideDomain => Reason::BeyondStraightLeg,
         };
         self.judged(
             DecisionKind::ContactVerdict,
@@ -675,6 +676,7 @@ impl Supervisor {
                 Reason::PredictedBarrier { index, constraint }
             }
             Membership::NotFinite => Reason::InvalidData,
+            Membership::OutsideDomain => Reason::PredictedBeyondStraightLeg,
         };
         Some(self.judged(
             DecisionKind::EarlyGoAround,

@@ -781,3 +781,49 @@ fn memory_footprint_is_bounded() {
         "{sup} {funnel} {decision}"
     );
 }
+
+/// A leg-angle funnel (the example's V about the equilibrium, in leg coordinates): a contact
+/// whose box reaches past the straight-leg limit (104.48°) is NO-GO `BeyondStraightLeg`, not
+/// invalid data; the equilibrium is GO through the same map.
+#[test]
+fn beyond_the_straight_leg_is_its_own_reason() {
+    use perch_firmware::perch_shared::coords::{Coordinates, StateMap};
+    use perch_firmware::perch_shared::model::{self, Airframe};
+    let mut d = example::ellipse_with_nose_barrier().unwrap().data().clone();
+    let af = Airframe::nominal();
+    let map = StateMap::new(Coordinates::LegAngle, &af).unwrap();
+    let eq = model::equilibrium(&af).unwrap().q_a_rad;
+    d.coordinates = Coordinates::LegAngle;
+    d.equilibrium = map.forward([eq, 0.0]).unwrap();
+    d.scaling = [4.0 * d.scaling[0], 4.0 * d.scaling[1]];
+    d.barriers.clear();
+    let f = Funnel::new(d).unwrap();
+    let mut buf = vec![0u8; MAX_ENCODED_LEN];
+    let n = f.encode(&mut buf).unwrap();
+    let leg = |pitch_deg: f64| {
+        let mut s = Supervisor::new(SupervisorConfig::default(), &buf[..n]);
+        assert!(s.funnel_error().is_none());
+        approach(&mut s, pitch_deg, 0.0);
+        contact(&mut s, 105_000)
+    };
+    let beyond = leg(104.45);
+    assert_eq!(beyond.verdict, Verdict::NoGo);
+    assert_eq!(beyond.reason, Reason::BeyondStraightLeg);
+    assert_eq!(beyond.reason.code(), 30);
+    let home = leg(eq / DEG);
+    assert_eq!(
+        (home.verdict, home.reason),
+        (Verdict::Go, Reason::InsideFunnel)
+    );
+    // Before contact: the predicted box around 103.5° (± about 2°) reaches past the limit.
+    let mut s = Supervisor::new(SupervisorConfig::default(), &buf[..n]);
+    let early = prediction_inputs(&mut s, 103.5, 0.0).unwrap();
+    assert_eq!(
+        (early.kind, early.reason),
+        (
+            DecisionKind::EarlyGoAround,
+            Reason::PredictedBeyondStraightLeg
+        )
+    );
+    assert_eq!(early.reason.code(), 31);
+}

@@ -153,12 +153,18 @@ impl StateMap {
     }
 
     /// A sound enclosure of y over the box x ∈ `x[0]` × `x[1]`: every state of the box maps
-    /// into the result. Unbounded intervals where the box leaves the kinematic range.
-    pub fn forward_box(&self, x: [Interval; 2]) -> [Interval; 2] {
+    /// into the result. `None` where the box is unbounded or leaves the kinematic range.
+    pub fn forward_box(&self, x: [Interval; 2]) -> Option<[Interval; 2]> {
         match *self {
-            Self::Pitch => x,
-            Self::LegAngle { kappa } => leg_box(kappa, x).unwrap_or([Interval::ENTIRE; 2]),
+            Self::Pitch => Some(x),
+            Self::LegAngle { kappa } => leg_box(kappa, x),
         }
+    }
+
+    /// Whether the map takes every finite state (the identity) or only those of the kinematic
+    /// range (the leg angle).
+    pub fn is_total(&self) -> bool {
+        matches!(self, Self::Pitch)
     }
 }
 
@@ -309,12 +315,14 @@ mod tests {
             let ri = Interval::around(r, wr);
             let b = m.forward_box([qi, ri]);
             let x = [qi.lo() + s * (qi.hi() - qi.lo()), ri.lo() + t * (ri.hi() - ri.lo())];
-            match m.forward(x) {
-                Some(y) => {
-                    prop_assert!(b[0].contains(y[0]) || !b[0].is_bounded(), "{:?} {:?}", y, b);
-                    prop_assert!(b[1].contains(y[1]) || !b[1].is_bounded(), "{:?} {:?}", y, b);
+            match (m.forward(x), b) {
+                (Some(y), Some(b)) => {
+                    prop_assert!(b[0].contains(y[0]), "{:?} {:?}", y, b);
+                    prop_assert!(b[1].contains(y[1]), "{:?} {:?}", y, b);
                 }
-                None => prop_assert!(!b[0].is_bounded()),
+                // A state of the box outside the range: the box must be refused.
+                (None, b) => prop_assert!(b.is_none()),
+                (Some(_), None) => {}
             }
         }
     }
@@ -365,9 +373,19 @@ mod tests {
     fn forward_box_refuses_boxes_beyond_the_kinematic_range() {
         let m = leg_map();
         let lim = Airframe::nominal().kinematic_limit_rad();
-        let b = m.forward_box([Interval::around(lim, 1e-3), Interval::point(0.0)]);
-        assert!(!b[0].is_bounded() && !b[1].is_bounded());
-        let b = m.forward_box([Interval::ENTIRE, Interval::point(0.0)]);
-        assert!(!b[0].is_bounded());
+        assert!(
+            m.forward_box([Interval::around(lim, 1e-3), Interval::point(0.0)])
+                .is_none()
+        );
+        assert!(
+            m.forward_box([Interval::ENTIRE, Interval::point(0.0)])
+                .is_none()
+        );
+        assert!(
+            m.forward_box([Interval::point(1.6), Interval::ENTIRE])
+                .is_none()
+        );
+        let inside = m.forward_box([Interval::around(1.6, 1e-3), Interval::point(0.0)]);
+        assert!(inside.is_some_and(|b| b[0].is_bounded() && b[1].is_bounded()));
     }
 }

@@ -178,7 +178,9 @@ fn coordinates_label(c: Coordinates) -> &'static str {
 pub struct EvalArgs {
     /// The funnel artifact, `.json` or `.bin`.
     pub funnel: PathBuf,
-    /// CSV of points: header line, then `q_a_deg,q_a_dot_deg_s` rows.
+    /// CSV of points: header line, then `q_a_deg,q_a_dot_deg_s` rows. A point a leg-angle
+    /// funnel's coordinates cannot take (beyond the straight-leg limit) is `inside = false`
+    /// with NaN for V and every barrier.
     #[arg(long)]
     pub points: PathBuf,
 }

@@ -486,6 +486,9 @@ pub enum Membership {
     Inside,
     /// The state is NaN / infinite, or the box could not be bounded.
     NotFinite,
+    /// The state (or part of the box) is finite but outside the domain of the artifact's
+    /// coordinates: beyond the straight-leg limit, where the tail cannot touch the wall.
+    OutsideDomain,
     /// V exceeds the level (for a box: its upper bound does).
     OutsideLevel,
     /// A barrier is negative (for a box: its lower bound is).
@@ -500,6 +503,8 @@ pub enum Membership {
 /// V and every barrier margin at one state (for `perch eval` and the decision record).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Evaluation {
+    /// The state was finite but outside the coordinates' domain (V and margins are NaN).
+    pub outside_domain: bool,
     /// V(z).
     pub v: f64,
     /// The certified level.
@@ -522,6 +527,9 @@ impl Evaluation {
 
     /// Classify (first failing condition).
     pub fn membership(&self) -> Membership {
+        if self.outside_domain {
+            return Membership::OutsideDomain;
+        }
         if !self.v.is_finite() || self.margins().iter().any(|m| !m.is_finite()) {
             return Membership::NotFinite;
         }
@@ -548,6 +556,9 @@ impl Evaluation {
 /// Interval bounds of V and every barrier over a box of states.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BoxEvaluation {
+    /// The box was bounded but reached outside the coordinates' domain (every enclosure is
+    /// then unbounded).
+    pub outside_domain: bool,
     /// Enclosure of V over the box.
     pub v: Interval,
     /// The certified level.
@@ -570,6 +581,9 @@ impl BoxEvaluation {
 
     /// Classify: inside only if `sup V ≤ level` and `inf B_i ≥ 0` for every barrier.
     pub fn membership(&self) -> Membership {
+        if self.outside_domain {
+            return Membership::OutsideDomain;
+        }
         if !self.v.is_bounded() || self.margins().iter().any(|m| !m.is_bounded()) {
             return Membership::NotFinite;
         }
@@ -668,6 +682,7 @@ impl Funnel {
             *slot = b;
         }
         Evaluation {
+            outside_domain: x.iter().all(|v| v.is_finite()) && self.map.forward(x).is_none(),
             v,
             level: self.data.level,
             margins,
@@ -695,7 +710,16 @@ impl Funnel {
         // y ⊇ y(box) by the map's interval extension, then z = (y − y0) / D, each step
         // outward-rounded (an exact division, not the rounded reciprocal the point evaluation
         // uses, so the box encloses the exact z).
-        let y = self.map.forward_box(x);
+        let Some(y) = self.map.forward_box(x) else {
+            return BoxEvaluation {
+                outside_domain: x[0].is_bounded() && x[1].is_bounded(),
+                v: Interval::ENTIRE,
+                level: self.data.level,
+                margins: [Interval::ENTIRE; MAX_BARRIERS],
+                constraints: self.constraints(),
+                n_barriers: self.data.barriers.len() as u8,
+            };
+        };
         let z0 = y[0].add_scalar(-e0).div_positive(d0);
         let z1 = y[1].add_scalar(-e1).div_positive(d1);
         let m = IntervalMonomials::new(z0, z1, self.max_degree);
@@ -704,6 +728,7 @@ impl Funnel {
             *slot = b.poly.eval_box_with(&m, z0, z1);
         }
         BoxEvaluation {
+            outside_domain: false,
             v: self.data.v.eval_box_with(&m, z0, z1),
             level: self.data.level,
             margins,
@@ -814,8 +839,18 @@ mod tests {
         assert!(f.inside([eq, 0.0]));
         let beyond = [af.kinematic_limit_rad() + 1e-6, 0.0];
         assert!(!f.inside(beyond));
-        assert_eq!(f.evaluate(beyond).membership(), Membership::NotFinite);
-        assert!(!f.inside_box([af.kinematic_limit_rad() - 1e-3, 0.0], [2e-3, 0.0]));
+        assert_eq!(f.evaluate(beyond).membership(), Membership::OutsideDomain);
+        assert_eq!(
+            f.evaluate([f64::NAN, 0.0]).membership(),
+            Membership::NotFinite
+        );
+        let across = f.evaluate_around([af.kinematic_limit_rad() - 1e-3, 0.0], [2e-3, 0.0]);
+        assert_eq!(across.membership(), Membership::OutsideDomain);
+        assert_eq!(
+            f.evaluate_around([eq, 0.0], [f64::INFINITY, 0.0])
+                .membership(),
+            Membership::NotFinite
+        );
         let b = f.evaluate_around(x, deg(0.5, 5.0));
         for (s, t) in [
             (-1.0, -1.0),
