@@ -8,7 +8,9 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use perch_firmware::perch_shared::funnel::{Funnel, HEADER_LEN, MAX_ENCODED_LEN, example};
+use perch_firmware::perch_shared::funnel::{
+    Coordinates, FORMAT_VERSION, Funnel, HEADER_LEN, MAX_ENCODED_LEN, example,
+};
 
 fn crc32(parts: &[&[u8]]) -> u32 {
     // CRC-32/ISO-HDLC, bitwise (independent of the crc crate used by the loader).
@@ -27,7 +29,7 @@ fn crc32(parts: &[&[u8]]) -> u32 {
 fn seal(body: &[u8]) -> Vec<u8> {
     let mut h = [0u8; HEADER_LEN];
     h[0..4].copy_from_slice(b"PFNL");
-    h[4..6].copy_from_slice(&1u16.to_le_bytes());
+    h[4..6].copy_from_slice(&FORMAT_VERSION.to_le_bytes());
     h[8..12].copy_from_slice(&(body.len() as u32).to_le_bytes());
     let crc = crc32(&[&h[0..12], body]);
     h[12..16].copy_from_slice(&crc.to_le_bytes());
@@ -42,7 +44,7 @@ fn check(bytes: &[u8]) {
     let n = f.encode(&mut buf).expect("an accepted funnel re-encodes");
     let g = Funnel::decode(&buf[..n]).expect("a re-encoded funnel decodes");
     assert_eq!(f, g);
-    for x in [[0.0, 0.0], [1.7, 0.3], [f64::MAX, -1.0], [-3.0, 1e300]] {
+    for x in [[0.0, 0.0], [1.7, 0.3], [1.823, -2.0], [f64::MAX, -1.0], [-3.0, 1e300]] {
         let _ = f.evaluate(x);
         let _ = f.inside_box(x, [0.01, 0.1]);
     }
@@ -52,11 +54,19 @@ fn check(bytes: &[u8]) {
 
 fuzz_target!(|data: &[u8]| {
     let Some((&mode, rest)) = data.split_first() else { return };
-    match mode % 3 {
+    match mode % 4 {
         0 => check(rest),
         1 => check(&seal(rest)),
-        _ => {
-            let Ok(f) = example::ellipse_with_nose_barrier() else { return };
+        m => {
+            // Patches on the example in pitch (2) or leg-angle (3) coordinates.
+            let Ok(mut f) = example::ellipse_with_nose_barrier() else { return };
+            if m == 3 {
+                let mut d = f.data().clone();
+                d.coordinates = Coordinates::LegAngle;
+                d.equilibrium = [1.22, 0.0];
+                let Ok(g) = Funnel::new(d) else { return };
+                f = g;
+            }
             let mut buf = vec![0u8; MAX_ENCODED_LEN];
             let Ok(n) = f.encode(&mut buf) else { return };
             let mut body = buf[HEADER_LEN..n].to_vec();
