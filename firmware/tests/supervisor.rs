@@ -782,22 +782,14 @@ fn memory_footprint_is_bounded() {
     );
 }
 
-/// A leg-angle funnel (the example's V about the equilibrium, in leg coordinates): a contact
+/// A leg-angle funnel (the example's polynomials, in leg coordinates): a contact
 /// whose box reaches past the straight-leg limit (104.48°) is NO-GO `BeyondStraightLeg`, not
 /// invalid data; the equilibrium is GO through the same map.
 #[test]
 fn beyond_the_straight_leg_is_its_own_reason() {
-    use perch_firmware::perch_shared::coords::{Coordinates, StateMap};
-    use perch_firmware::perch_shared::model::{self, Airframe};
-    let mut d = example::ellipse_with_nose_barrier().unwrap().data().clone();
-    let af = Airframe::nominal();
-    let map = StateMap::new(Coordinates::LegAngle, &af).unwrap();
-    let eq = model::equilibrium(&af).unwrap().q_a_rad;
-    d.coordinates = Coordinates::LegAngle;
-    d.equilibrium = map.forward([eq, 0.0]).unwrap();
-    d.scaling = [4.0 * d.scaling[0], 4.0 * d.scaling[1]];
-    d.barriers.clear();
-    let f = Funnel::new(d).unwrap();
+    let ex = example::ellipse_with_nose_barrier().unwrap();
+    let f = Funnel::new(example::in_leg_coordinates(ex.data()).unwrap()).unwrap();
+    let eq = ex.data().equilibrium[0];
     let mut buf = vec![0u8; MAX_ENCODED_LEN];
     let n = f.encode(&mut buf).unwrap();
     let leg = |pitch_deg: f64| {

@@ -12,7 +12,6 @@ use std::hint::black_box;
 
 use criterion::measurement::{Measurement, ValueFormatter};
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use perch_shared::coords::{Coordinates, StateMap};
 use perch_shared::funnel::{Funnel, example};
 use perch_shared::model::RAD_PER_DEG;
 use perch_shared::poly::{EXPONENTS, Poly2, n_monomials};
@@ -114,12 +113,8 @@ fn quartic_funnel() -> Funnel {
 /// The quartic funnel written in leg-angle coordinates: the same polynomials, evaluated
 /// after the map x ↦ (φ, φ̇) (the coordinates `perch funnel` picks for the 200 g airframe).
 fn leg_quartic_funnel() -> Funnel {
-    let mut data = quartic_funnel().data().clone();
-    let map = StateMap::new(Coordinates::LegAngle, &data.header.airframe).expect("map");
-    data.coordinates = Coordinates::LegAngle;
-    data.equilibrium = map.forward(data.equilibrium).expect("equilibrium in range");
-    data.scaling = [4.0 * data.scaling[0], 4.0 * data.scaling[1]];
-    Funnel::new(data).expect("valid")
+    Funnel::new(example::in_leg_coordinates(quartic_funnel().data()).expect("in range"))
+        .expect("valid")
 }
 
 fn bench<M: Measurement + 'static>(c: &mut Criterion<M>, tag: &str) {

@@ -119,14 +119,7 @@ impl StateMap {
         match *self {
             Self::Pitch => Some(x_dot),
             Self::LegAngle { kappa } => {
-                let (sin_q, cos_q) = (libm::sin(x[0]), libm::cos(x[0]));
-                let c = kappa * cos_q;
-                if !(c.abs() < 1.0) || !(sin_q > 0.0) {
-                    return None;
-                }
-                let sin_phi = libm::sqrt(1.0 - c * c);
-                let g = kappa * sin_q / sin_phi;
-                let g_d = c * (1.0 - g * g) / sin_phi;
+                let (g, g_d) = leg_slope(kappa, x[0])?;
                 Some([g * x_dot[0], g_d * x_dot[0] * x_dot[0] + g * x_dot[1]])
             }
         }
@@ -138,14 +131,7 @@ impl StateMap {
         match *self {
             Self::Pitch => Some(y_dot),
             Self::LegAngle { kappa } => {
-                let (sin_q, cos_q) = (libm::sin(x[0]), libm::cos(x[0]));
-                let c = kappa * cos_q;
-                if !(c.abs() < 1.0) || !(sin_q > 0.0) {
-                    return None;
-                }
-                let sin_phi = libm::sqrt(1.0 - c * c);
-                let g = kappa * sin_q / sin_phi;
-                let g_d = c * (1.0 - g * g) / sin_phi;
+                let (g, g_d) = leg_slope(kappa, x[0])?;
                 let q_dot = y_dot[0] / g;
                 Some([q_dot, (y_dot[1] - g_d * q_dot * q_dot) / g])
             }
@@ -166,6 +152,19 @@ impl StateMap {
     pub fn is_total(&self) -> bool {
         matches!(self, Self::Pitch)
     }
+}
+
+/// G = dφ/dq_A = κ sin q / sin φ and G′ = dG/dq_A = cos φ (1 − G²) / sin φ at the pitch `q`;
+/// `None` outside the kinematic range.
+fn leg_slope(kappa: f64, q: f64) -> Option<(f64, f64)> {
+    let (sin_q, cos_q) = libm::sincos(q);
+    let c = kappa * cos_q;
+    if !(c.abs() < 1.0) || !(sin_q > 0.0) {
+        return None;
+    }
+    let sin_phi = libm::sqrt(1.0 - c * c);
+    let g = kappa * sin_q / sin_phi;
+    Some((g, c * (1.0 - g * g) / sin_phi))
 }
 
 /// The interval extension of the leg map, or `None` when the box is not inside the kinematic

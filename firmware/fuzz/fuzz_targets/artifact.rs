@@ -9,7 +9,7 @@
 
 use libfuzzer_sys::fuzz_target;
 use perch_firmware::perch_shared::funnel::{
-    Coordinates, FORMAT_VERSION, Funnel, HEADER_LEN, MAX_ENCODED_LEN, example,
+    FORMAT_VERSION, Funnel, HEADER_LEN, MAX_ENCODED_LEN, example,
 };
 
 fn crc32(parts: &[&[u8]]) -> u32 {
@@ -19,7 +19,11 @@ fn crc32(parts: &[&[u8]]) -> u32 {
         for &b in *p {
             crc ^= u32::from(b);
             for _ in 0..8 {
-                crc = if crc & 1 != 0 { (crc >> 1) ^ 0xEDB8_8320 } else { crc >> 1 };
+                crc = if crc & 1 != 0 {
+                    (crc >> 1) ^ 0xEDB8_8320
+                } else {
+                    crc >> 1
+                };
             }
         }
     }
@@ -44,7 +48,13 @@ fn check(bytes: &[u8]) {
     let n = f.encode(&mut buf).expect("an accepted funnel re-encodes");
     let g = Funnel::decode(&buf[..n]).expect("a re-encoded funnel decodes");
     assert_eq!(f, g);
-    for x in [[0.0, 0.0], [1.7, 0.3], [1.823, -2.0], [f64::MAX, -1.0], [-3.0, 1e300]] {
+    for x in [
+        [0.0, 0.0],
+        [1.7, 0.3],
+        [1.823, -2.0],
+        [f64::MAX, -1.0],
+        [-3.0, 1e300],
+    ] {
         let _ = f.evaluate(x);
         let _ = f.inside_box(x, [0.01, 0.1]);
     }
@@ -53,17 +63,21 @@ fn check(bytes: &[u8]) {
 }
 
 fuzz_target!(|data: &[u8]| {
-    let Some((&mode, rest)) = data.split_first() else { return };
+    let Some((&mode, rest)) = data.split_first() else {
+        return;
+    };
     match mode % 4 {
         0 => check(rest),
         1 => check(&seal(rest)),
         m => {
             // Patches on the example in pitch (2) or leg-angle (3) coordinates.
-            let Ok(mut f) = example::ellipse_with_nose_barrier() else { return };
+            let Ok(mut f) = example::ellipse_with_nose_barrier() else {
+                return;
+            };
             if m == 3 {
-                let mut d = f.data().clone();
-                d.coordinates = Coordinates::LegAngle;
-                d.equilibrium = [1.22, 0.0];
+                let Ok(d) = example::in_leg_coordinates(f.data()) else {
+                    return;
+                };
                 let Ok(g) = Funnel::new(d) else { return };
                 f = g;
             }

@@ -156,8 +156,17 @@ pub fn run(args: &FunnelArgs) -> Result<(), CliError> {
     println!("  SDP solves       {sdp}");
     let t = &o.times;
     println!(
-        "  time             {total_s:.2} s: truth {:.2}, barriers {:.2}, taylor {:.3}, SOS {:.2}, validation {:.2}",
-        t.truth_s, t.barriers_s, t.taylor_s, t.sos_s, t.validation_s
+        "  time             {total_s:.2} s: truth {:.2}, then {}barriers {:.2}, taylor {:.3}, SOS {:.2}, validation {:.2}",
+        t.truth_s,
+        if o.tried.len() > 1 {
+            "in parallel per coordinate system, the chosen one: "
+        } else {
+            ""
+        },
+        t.barriers_s,
+        t.taylor_s,
+        t.sos_s,
+        t.validation_s
     );
     println!(
         "  wrote            {}/{{funnel.json,funnel.bin,funnel.png,funnel.svg}}",

@@ -10,6 +10,7 @@ use super::{
     Barrier, Certificate, Constraint, Coordinates, Funnel, FunnelData, FunnelError, Header,
     PolyRole, PostHocCheck, Summary,
 };
+use crate::coords::StateMap;
 use crate::model::{Airframe, RAD_PER_DEG};
 use crate::poly::Poly2;
 
@@ -98,6 +99,28 @@ pub fn ellipse_with_nose_barrier() -> Result<Funnel, FunnelError> {
         },
     };
     Funnel::new(data)
+}
+
+/// `data` re-labelled as a leg-angle funnel, for tests and benchmarks of the leg-angle
+/// evaluation path: coordinates `LegAngle`, the equilibrium carried through the map and D
+/// scaled by |dφ/dq_A| there (so z near the equilibrium is what it was). The polynomials are
+/// kept as they are, so they now describe other sets. Errors if the equilibrium is outside
+/// the kinematic range.
+pub fn in_leg_coordinates(data: &FunnelData) -> Result<FunnelData, FunnelError> {
+    let map = StateMap::new(Coordinates::LegAngle, &data.header.airframe)
+        .map_err(|_| FunnelError::InvalidAirframe { field: "airframe" })?;
+    let unit_rate = [data.equilibrium[0], 1.0];
+    let [_, slope] = map
+        .forward(unit_rate)
+        .ok_or(FunnelError::NonFiniteEquilibrium { axis: 0 })?;
+    let [phi, _] = map
+        .forward([data.equilibrium[0], 0.0])
+        .ok_or(FunnelError::NonFiniteEquilibrium { axis: 0 })?;
+    let mut out = data.clone();
+    out.coordinates = Coordinates::LegAngle;
+    out.equilibrium = [phi, slope * data.equilibrium[1]];
+    out.scaling = [slope.abs() * data.scaling[0], slope.abs() * data.scaling[1]];
+    Ok(out)
 }
 
 fn poly(p: Result<Poly2, crate::poly::PolyError>, role: PolyRole) -> Result<Poly2, FunnelError> {

@@ -755,7 +755,7 @@ impl Funnel {
 mod tests {
     extern crate std;
     use super::*;
-    use crate::model::{self, RAD_PER_DEG};
+    use crate::model::RAD_PER_DEG;
 
     fn deg(q: f64, qd: f64) -> [f64; 2] {
         [q * RAD_PER_DEG, qd * RAD_PER_DEG]
@@ -815,21 +815,16 @@ mod tests {
         assert!(!f.inside_box(deg(97.0, 0.0), [f64::INFINITY, 0.0]));
     }
 
-    /// The example's ellipse written in leg coordinates: the same V and barriers applied to
+    /// The example's polynomials written in leg coordinates: applied to
     /// z = D⁻¹(y(x) − y0). Membership follows the map, the box evaluation encloses every
     /// point of the box, and a state beyond the straight leg is never inside.
     #[test]
     fn leg_angle_funnel_evaluates_through_the_map() {
-        let mut d = example::ellipse_with_nose_barrier().unwrap().data().clone();
-        let af = d.header.airframe;
+        let ex = example::ellipse_with_nose_barrier().unwrap();
+        let f = Funnel::new(example::in_leg_coordinates(ex.data()).unwrap()).unwrap();
+        let af = f.data().header.airframe;
         let map = StateMap::new(Coordinates::LegAngle, &af).unwrap();
-        let eq = model::equilibrium(&af).unwrap().q_a_rad;
-        d.coordinates = Coordinates::LegAngle;
-        d.equilibrium = map.forward([eq, 0.0]).unwrap();
-        d.scaling = [4.0 * d.scaling[0], 4.0 * d.scaling[1]];
-        // Only V: the example's barriers are written for pitch coordinates.
-        d.barriers.clear();
-        let f = Funnel::new(d).unwrap();
+        let eq = ex.data().equilibrium[0];
         let x = deg(95.0, -10.0);
         let y = map.forward(x).unwrap();
         let z = f.normalise(x);
