@@ -117,13 +117,22 @@ fn leg_quartic_funnel() -> Funnel {
         .expect("valid")
 }
 
+/// The shape of a certified funnel: quartic V and three quartic barriers (nose, tail,
+/// adhesion), in leg-angle coordinates as `perch funnel --set mass_kg=0.2` writes it.
+fn certified_shape_leg_funnel() -> Funnel {
+    let mut data = example::in_leg_coordinates(quartic_funnel().data()).expect("in range");
+    data.barriers.truncate(3);
+    Funnel::new(data).expect("valid")
+}
+
 fn bench<M: Measurement + 'static>(c: &mut Criterion<M>, tag: &str) {
     let ex = example::ellipse_with_nose_barrier().expect("example funnel");
     let q = quartic_funnel();
     let leg = leg_quartic_funnel();
+    let leg3 = certified_shape_leg_funnel();
     let x = [95.0 * RAD_PER_DEG, 10.0 * RAD_PER_DEG];
     assert!(
-        ex.inside(x) && q.inside(x) && leg.inside(x),
+        ex.inside(x) && q.inside(x) && leg.inside(x) && leg3.inside(x),
         "the benchmark state must be inside (worst case: no early exit)"
     );
     let r = [0.5 * RAD_PER_DEG, 2.0 * RAD_PER_DEG];
@@ -138,6 +147,10 @@ fn bench<M: Measurement + 'static>(c: &mut Criterion<M>, tag: &str) {
     c.bench_function(
         &format!("{tag}/inside/leg-angle quartic (map, quartic V, 6 barriers)"),
         |b| b.iter(|| black_box(&leg).inside(black_box(x))),
+    );
+    c.bench_function(
+        &format!("{tag}/inside/leg-angle certified shape (quartic V, 3 barriers)"),
+        |b| b.iter(|| black_box(&leg3).inside(black_box(x))),
     );
     c.bench_function(&format!("{tag}/inside_box/leg-angle quartic"), |b| {
         b.iter(|| black_box(&leg).inside_box(black_box(x), black_box(r)))
