@@ -106,6 +106,9 @@ pub enum PipelineError {
     /// An SOS step failed.
     #[error("{0}")]
     Algorithm(#[from] algorithm::AlgorithmError),
+    /// The coordinates cannot be built for the airframe.
+    #[error("coordinates: {0}")]
+    Coordinates(perch_shared::model::ModelError),
     /// No iterate survived validation.
     #[error("no certified iterate survived validation on the true dynamics")]
     NoValidIterate,
@@ -588,7 +591,7 @@ pub fn generate(
     let truth_s = t0.elapsed().as_secs_f64();
 
     let run = |c: Coordinates| -> Result<Certified, PipelineError> {
-        let map = StateMap::new(c, af).map_err(|e| PipelineError::Artifact(e.to_string()))?;
+        let map = StateMap::new(c, af).map_err(PipelineError::Coordinates)?;
         certify(af, &t, map, settings)
     };
     let runs: Vec<(Coordinates, Result<Certified, PipelineError>)> =
