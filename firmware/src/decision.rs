@@ -73,11 +73,12 @@ pub enum Reason {
         /// The constraint it stands for.
         constraint: Constraint,
     },
-    /// The box reaches beyond the straight-leg limit, where the tail cannot touch the wall
-    /// (outside the domain of a leg-angle funnel's coordinates).
-    BeyondStraightLeg,
-    /// Before contact: the predicted touchdown box reaches beyond the straight-leg limit.
-    PredictedBeyondStraightLeg,
+    /// The box reaches outside the kinematic range, where the tail cannot touch the wall
+    /// (beyond the straight-leg limit, or the nose far into the wall): outside the domain of
+    /// a leg-angle funnel's coordinates.
+    OutsideKinematicRange,
+    /// Before contact: the predicted touchdown box reaches outside the kinematic range.
+    PredictedOutsideKinematicRange,
     /// No trusted attitude within the staleness bound (or none at all).
     StaleAttitude,
     /// No HEARTBEAT within the staleness bound (or none at all).
@@ -111,8 +112,8 @@ impl Reason {
             Self::InvalidTiming => 7,
             Self::NoValidFunnel => 8,
             Self::InvalidConfig => 9,
-            Self::BeyondStraightLeg => 30,
-            Self::PredictedBeyondStraightLeg => 31,
+            Self::OutsideKinematicRange => 30,
+            Self::PredictedOutsideKinematicRange => 31,
         }
     }
 }
@@ -139,9 +140,9 @@ impl fmt::Display for Reason {
             Self::InvalidTiming => f.write_str("time went backwards"),
             Self::NoValidFunnel => f.write_str("no valid funnel"),
             Self::InvalidConfig => f.write_str("invalid supervisor configuration"),
-            Self::BeyondStraightLeg => f.write_str("beyond the straight-leg limit"),
-            Self::PredictedBeyondStraightLeg => {
-                f.write_str("predicted touchdown beyond the straight-leg limit")
+            Self::OutsideKinematicRange => f.write_str("outside the kinematic range"),
+            Self::PredictedOutsideKinematicRange => {
+                f.write_str("predicted touchdown outside the kinematic range")
             }
         }
     }

@@ -28,7 +28,7 @@
 //! ([`Reason`]: `InsideFunnel`, `OutsideLevel`, `Barrier{index, constraint}`,
 //! `PredictedOutsideLevel`, `PredictedBarrier{..}`, `StaleAttitude`, `StaleHeartbeat`,
 //! `InvalidData`, `AttitudeOutOfPlane`, `InvalidTiming`, `NoValidFunnel`, `InvalidConfig`,
-//! `BeyondStraightLeg`, `PredictedBeyondStraightLeg` (a leg-angle funnel's box reaches past
+//! `OutsideKinematicRange`, `PredictedOutsideKinematicRange` (a leg-angle funnel's box reaches past
 //! the straight-leg limit);
 //! `reason.code()` is a stable number), `state` ([`StateBox`]: q_A, q̇_A centre and radius,
 //! SI), `v` (V at the centre), `v_upper` (sup of V over the box), `level`, `margins` (barrier

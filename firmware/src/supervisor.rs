@@ -636,7 +636,7 @@ impl Supervisor {
             Membership::OutsideLevel => Reason::OutsideLevel,
             Membership::Barrier { index, constraint } => Reason::Barrier { index, constraint },
             Membership::NotFinite => Reason::InvalidData,
-            Membership::OutsideDomain => Reason::BeyondStraightLeg,
+            Membership::OutsideDomain => Reason::OutsideKinematicRange,
         };
         self.judged(
             DecisionKind::ContactVerdict,
@@ -676,7 +676,7 @@ impl Supervisor {
                 Reason::PredictedBarrier { index, constraint }
             }
             Membership::NotFinite => Reason::InvalidData,
-            Membership::OutsideDomain => Reason::PredictedBeyondStraightLeg,
+            Membership::OutsideDomain => Reason::PredictedOutsideKinematicRange,
         };
         Some(self.judged(
             DecisionKind::EarlyGoAround,

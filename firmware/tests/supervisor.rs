@@ -783,7 +783,7 @@ fn memory_footprint_is_bounded() {
 }
 
 /// A leg-angle funnel (the example's polynomials, in leg coordinates): a contact
-/// whose box reaches past the straight-leg limit (104.48°) is NO-GO `BeyondStraightLeg`, not
+/// whose box reaches past the straight-leg limit (104.48°) is NO-GO `OutsideKinematicRange`, not
 /// invalid data; the equilibrium is GO through the same map.
 #[test]
 fn beyond_the_straight_leg_is_its_own_reason() {
@@ -800,7 +800,7 @@ fn beyond_the_straight_leg_is_its_own_reason() {
     };
     let beyond = leg(104.45);
     assert_eq!(beyond.verdict, Verdict::NoGo);
-    assert_eq!(beyond.reason, Reason::BeyondStraightLeg);
+    assert_eq!(beyond.reason, Reason::OutsideKinematicRange);
     assert_eq!(beyond.reason.code(), 30);
     let home = leg(eq / DEG);
     assert_eq!(
@@ -814,7 +814,7 @@ fn beyond_the_straight_leg_is_its_own_reason() {
         (early.kind, early.reason),
         (
             DecisionKind::EarlyGoAround,
-            Reason::PredictedBeyondStraightLeg
+            Reason::PredictedOutsideKinematicRange
         )
     );
     assert_eq!(early.reason.code(), 31);

@@ -193,7 +193,8 @@ fn failed_step_is_named() {
 }
 
 /// The measure's patience rule: with a measure that never grows, the alternation stops after
-/// exactly `measure_patience` iterations, whatever the ellipse does, and says why.
+/// exactly `measure_patience` iterations while the ellipse is still growing (which it does
+/// over the first two here; otherwise the growth rule would stop it first), and says why.
 #[test]
 fn alternation_stops_when_the_measure_stops_growing() {
     let barrier = &Poly::var(2, 0) + &Poly::constant(2, 1.5);

@@ -7,9 +7,10 @@
 //! Taylor model of the 200 g airframe misses the true q̈ by tens of z-units per second 1.5°
 //! short of the limit. The leg angle φ (`cos φ = κ cos q_A`, `κ = −(l_t − l_h)/l_f`) is a
 //! regular coordinate through the straight leg: q_A = acos(cos φ / κ) is analytic in φ for
-//! every real φ (|cos φ / κ| ≤ 1/|κ| < 1), and so are the dynamics in (φ, φ̇). Their complex
-//! singularities sit where cos φ = ±κ, at |Im φ| = acosh |κ| (2.06 rad for Table I), so a
-//! Taylor expansion about the perched equilibrium converges over the whole region of interest.
+//! every real φ (|cos φ / κ| ≤ 1/|κ| < 1), and so are the dynamics in (φ, φ̇): their nearest
+//! singularities are complex (zeros of the generalised mass M_φ off the real axis), and a
+//! Taylor expansion about the perched equilibrium follows the dynamics across the region of
+//! interest (`leg_coordinates_follow_the_dynamics_near_the_straight_leg` in the host).
 //!
 //! [`Coordinates`] names the choice in the artifact; [`StateMap`] carries it out: a point map
 //! x ↦ y with its inverse and its push-forward of velocities, and a sound interval extension
@@ -83,6 +84,10 @@ impl StateMap {
         match *self {
             Self::Pitch => Some(x),
             Self::LegAngle { kappa } => {
+                // The modelled pitches lie in (0, π); no wrapping by 2π.
+                if !(x[0] > 0.0 && x[0] < core::f64::consts::PI) {
+                    return None;
+                }
                 // One range reduction for both (this is the membership fast path).
                 let (sin_q, cos_q) = libm::sincos(x[0]);
                 let c = kappa * cos_q;
@@ -146,17 +151,14 @@ impl StateMap {
             Self::LegAngle { kappa } => leg_box(kappa, x),
         }
     }
-
-    /// Whether the map takes every finite state (the identity) or only those of the kinematic
-    /// range (the leg angle).
-    pub fn is_total(&self) -> bool {
-        matches!(self, Self::Pitch)
-    }
 }
 
 /// G = dφ/dq_A = κ sin q / sin φ and G′ = dG/dq_A = cos φ (1 − G²) / sin φ at the pitch `q`;
 /// `None` outside the kinematic range.
 fn leg_slope(kappa: f64, q: f64) -> Option<(f64, f64)> {
+    if !(q > 0.0 && q < core::f64::consts::PI) {
+        return None;
+    }
     let (sin_q, cos_q) = libm::sincos(q);
     let c = kappa * cos_q;
     if !(c.abs() < 1.0) || !(sin_q > 0.0) {
@@ -252,6 +254,11 @@ mod tests {
         );
         assert!(m.forward([af.kinematic_limit_rad() + 1e-9, 0.0]).is_none());
         assert!(m.forward([f64::NAN, 0.0]).is_none());
+        // No wrapping: the same pitch one turn on is not a modelled state.
+        assert!(
+            m.forward([93.0 * RAD_PER_DEG + 2.0 * core::f64::consts::PI, 0.0])
+                .is_none()
+        );
         assert!(m.forward([1.6, f64::INFINITY]).is_none());
         assert!(m.inverse([0.0, 0.0]).is_none());
         assert_eq!(

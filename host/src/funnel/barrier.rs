@@ -144,11 +144,11 @@ pub enum BarrierError {
 /// The exact nose barrier, linear in z: (q_A − 90°)/D1 ≥ 0 in pitch coordinates, and
 /// (90° − φ)/D1 ≥ 0 in leg coordinates (φ decreases with q_A and is 90° where q_A is).
 pub fn nose_barrier(scaling: &Scaling) -> Barrier {
-    let (sign, nose) = match scaling.map {
-        StateMap::Pitch => (1.0, 90.0 * RAD_PER_DEG),
-        StateMap::LegAngle { .. } => (-1.0, 90.0 * RAD_PER_DEG),
+    let sign = match scaling.map {
+        StateMap::Pitch => 1.0,
+        StateMap::LegAngle { .. } => -1.0,
     };
-    let offset = sign * (scaling.x0[0] - nose) / scaling.d[0];
+    let offset = sign * (scaling.x0[0] - 90.0 * RAD_PER_DEG) / scaling.d[0];
     let mut poly = Poly::var(2, 0).scale(sign);
     poly.add_term(
         Monomial::new(&[0, 0]).unwrap_or_else(|| unreachable!()),

@@ -244,7 +244,7 @@ pub fn region_and_scaling(t: &Truth, padding: f64, map: StateMap) -> (Region, Sc
         .forward([t.equilibrium.q_a_rad, 0.0])
         .unwrap_or([t.equilibrium.q_a_rad, 0.0]);
     // D is the ROA's half-extent in x carried through the map's slope at the equilibrium,
-    // |dφ/dq_A| = 4.0 (nominal) for the leg angle: near the equilibrium z is then the same in
+    // |dφ/dq_A| = 4.11 (nominal) for the leg angle: near the equilibrium z is then the same in
     // either coordinates. (The ROA's own extent in φ̇ is no measure: its corner near the
     // straight leg stretches to 1500°/s and would squash the rest of the region into
     // |z₂| < 0.3; measured, that cost the 200 g funnel 12 points of coverage.)
@@ -267,7 +267,15 @@ struct ValidationGrid {
     r: Vec<f64>,
     cell: f64,
     domain: Region,
+    /// Extra columns from the region's upper pitch bound to the straight-leg limit, 0.0025°
+    /// apart, checked but not counted in the area. Near the straight leg a band 0.05° wide
+    /// in q_A (one column of the grid) is several degrees wide in φ, so a leg-angle funnel could
+    /// otherwise reach past the region between two columns.
+    edge_q: Vec<f64>,
 }
+
+/// Spacing of the extra validation columns next to the straight-leg limit (deg).
+const EDGE_COLUMN_DEG: f64 = 0.0025;
 
 impl ValidationGrid {
     fn new(t: &Truth, region: &Region, n: usize) -> Self {
@@ -280,11 +288,17 @@ impl ValidationGrid {
         let (q0, q1) = (89.5, limit_deg + 0.5);
         let dq = (q1 - q0) / n as f64;
         let dr = (r1 - r0) / n as f64;
+        let edge = region.q_a_deg.1;
+        let n_edge = ((limit_deg - edge) / EDGE_COLUMN_DEG).ceil().max(0.0) as usize;
         Self {
             q: (0..n).map(|i| q0 + (i as f64 + 0.5) * dq).collect(),
             r: (0..n).map(|j| r0 + (j as f64 + 0.5) * dr).collect(),
             cell: dq * dr,
             domain: *region,
+            edge_q: (0..n_edge)
+                .map(|k| edge + (k as f64 + 0.5) * EDGE_COLUMN_DEG)
+                .filter(|q| *q < limit_deg)
+                .collect(),
         }
     }
 }
@@ -300,6 +314,60 @@ fn inside(v: &Poly, barriers: &[Barrier], z: &[f64; 2], level: f64) -> bool {
     v.eval(z) <= level && barriers.iter().all(|b| b.poly.eval(z) >= 0.0)
 }
 
+/// What the true flow does at the barrier boundary point nearest a grid point.
+enum BoundaryCheck {
+    /// It enters S (or runs along the boundary).
+    Enters,
+    /// The boundary point is not on the funnel (V > 1 or another barrier negative there).
+    NotOnFunnel,
+    /// It leaves S, or the point is outside the model's range; V there.
+    Leaves { v_at: f64 },
+}
+
+/// Barrier `k`'s inflow condition Ḃ ≥ 0 checked on its zero set itself: the grid point z
+/// is carried onto B_k = 0 by Newton steps along ∇B_k, mapped back to the state it names,
+/// and the true flow there must not leave S. (Checking Ḃ at the grid point instead asks
+/// more than invariance needs: inside S the flow may well approach the boundary.)
+fn boundary_inflow(
+    af: &Airframe,
+    scaling: &Scaling,
+    v: &Poly,
+    barriers: &[Barrier],
+    grads_b: &[Vec<Poly>],
+    k: usize,
+    z: &[f64; 2],
+) -> BoundaryCheck {
+    let (b, g) = (&barriers[k].poly, &grads_b[k]);
+    let mut zs = *z;
+    for _ in 0..3 {
+        let (g0, g1) = (g[0].eval(&zs), g[1].eval(&zs));
+        let gg = g0 * g0 + g1 * g1;
+        if gg.is_nan() || gg <= 0.0 {
+            break;
+        }
+        let bz = b.eval(&zs);
+        zs = [zs[0] - bz * g0 / gg, zs[1] - bz * g1 / gg];
+    }
+    let v_at = v.eval(&zs);
+    let on_funnel = v_at <= 1.0
+        && barriers
+            .iter()
+            .enumerate()
+            .all(|(j, o)| j == k || o.poly.eval(&zs) >= 0.0);
+    if !on_funnel {
+        return BoundaryCheck::NotOnFunnel;
+    }
+    let xs = scaling.to_x(&zs);
+    let Some(fz) = scaling.true_field_z(af, &xs) else {
+        return BoundaryCheck::Leaves { v_at };
+    };
+    if g[0].eval(&zs) * fz[0] + g[1].eval(&zs) * fz[1] >= 0.0 {
+        BoundaryCheck::Enters
+    } else {
+        BoundaryCheck::Leaves { v_at }
+    }
+}
+
 /// Validates a candidate {V ≤ 1} ∩ S on the true dynamics and returns the level at which
 /// every check passes (see the module docs of `perch funnel` in `docs/funnel.md`).
 fn validate(
@@ -312,9 +380,10 @@ fn validate(
 ) -> Validation {
     let grad_v = v.gradient();
     let grads_b: Vec<Vec<Poly>> = barriers.iter().map(|b| b.poly.gradient()).collect();
-    let dz = [
-        (grid.q[1] - grid.q[0]) * RAD_PER_DEG / scaling.d[0],
-        (grid.r[1] - grid.r[0]) * RAD_PER_DEG / scaling.d[1],
+    // One grid step in x, in radians; its image in z depends on the point in leg coordinates.
+    let step = [
+        (grid.q[1] - grid.q[0]) * RAD_PER_DEG,
+        (grid.r[1] - grid.r[0]) * RAD_PER_DEG,
     ];
     // Per column of the grid: points checked, failures of each kind, and the lowest V of a
     // failing point (the level must be cut below it).
@@ -326,8 +395,8 @@ fn validate(
         domain: usize,
         cut: f64,
     }
-    let columns: Vec<Column> = grid
-        .q
+    let all_q: Vec<f64> = grid.q.iter().chain(&grid.edge_q).copied().collect();
+    let columns: Vec<Column> = all_q
         .par_iter()
         .map(|&q| {
             let mut col = Column {
@@ -347,16 +416,40 @@ fn validate(
                     && q <= d.q_a_deg.1
                     && r >= d.q_a_dot_deg_s.0
                     && r <= d.q_a_dot_deg_s.1;
+                // The lowest V a failure asks the level to stay below.
+                let mut cut = vv;
                 let (decrease_ok, barrier_ok) = match scaling.true_field_z(af, &x) {
                     Some(fz) => {
                         let vdot = grad_v[0].eval(&z) * fz[0] + grad_v[1].eval(&z) * fz[1];
                         // Near a barrier (within one grid cell of its zero set) the true
-                        // flow must not leave S.
-                        let inflow = barriers.iter().zip(&grads_b).all(|(b, g)| {
+                        // flow must not leave S there. The cell's extent in z is measured to
+                        // the neighbouring grid points on either side (the larger; where one
+                        // is outside the coordinates' domain the other counts).
+                        let reach = |dx: [f64; 2]| {
+                            let zf = scaling.to_z(&[x[0] + dx[0], x[1] + dx[1]]);
+                            let zb = scaling.to_z(&[x[0] - dx[0], x[1] - dx[1]]);
+                            [
+                                (zf[0] - z[0]).abs().max((zb[0] - z[0]).abs()),
+                                (zf[1] - z[1]).abs().max((zb[1] - z[1]).abs()),
+                            ]
+                        };
+                        let (along_q, along_r) = (reach([step[0], 0.0]), reach([0.0, step[1]]));
+                        let dz = [along_q[0] + along_r[0], along_q[1] + along_r[1]];
+                        let mut inflow = true;
+                        for (k, (b, g)) in barriers.iter().zip(&grads_b).enumerate() {
                             let (g0, g1) = (g[0].eval(&z), g[1].eval(&z));
-                            let band = g0.abs() * dz[0] + g1.abs() * dz[1];
-                            b.poly.eval(&z) > band || g0 * fz[0] + g1 * fz[1] >= 0.0
-                        });
+                            let bz = b.poly.eval(&z);
+                            if bz > g0.abs() * dz[0] + g1.abs() * dz[1] {
+                                continue;
+                            }
+                            match boundary_inflow(af, scaling, v, barriers, &grads_b, k, &z) {
+                                BoundaryCheck::Enters | BoundaryCheck::NotOnFunnel => {}
+                                BoundaryCheck::Leaves { v_at } => {
+                                    inflow = false;
+                                    cut = cut.min(v_at);
+                                }
+                            }
+                        }
                         (vv < DECREASE_FLOOR || vdot < 0.0, inflow)
                     }
                     None => (false, false),
@@ -365,7 +458,7 @@ fn validate(
                 col.barrier += usize::from(!barrier_ok);
                 col.domain += usize::from(!domain_ok);
                 if !(decrease_ok && barrier_ok && domain_ok) {
-                    col.cut = col.cut.min(vv);
+                    col.cut = col.cut.min(cut);
                 }
             }
             col

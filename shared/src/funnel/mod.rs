@@ -656,9 +656,14 @@ impl Funnel {
     /// kinematic range, or a non-finite state): such a state is never inside.
     #[inline]
     pub fn normalise(&self, x: [f64; 2]) -> [f64; 2] {
-        let Some(y) = self.map.forward(x) else {
-            return [f64::NAN; 2];
-        };
+        self.map
+            .forward(x)
+            .map_or([f64::NAN; 2], |y| self.normalise_y(y))
+    }
+
+    /// z = D⁻¹ (y − y0) of coordinates y.
+    #[inline]
+    fn normalise_y(&self, y: [f64; 2]) -> [f64; 2] {
         let [i0, i1] = self.inv_scaling;
         let [e0, e1] = self.data.equilibrium;
         [(y[0] - e0) * i0, (y[1] - e1) * i1]
@@ -675,14 +680,15 @@ impl Funnel {
     /// V and every barrier margin at the SI state `x = (q_A, q̇_A)`.
     #[inline]
     pub fn evaluate(&self, x: [f64; 2]) -> Evaluation {
-        let [z0, z1] = self.normalise(x);
+        let y = self.map.forward(x);
+        let [z0, z1] = y.map_or([f64::NAN; 2], |y| self.normalise_y(y));
         let [v, rest @ ..] = self.packed.eval(z0, z1, self.max_degree);
         let mut margins = [0.0; MAX_BARRIERS];
         for (slot, b) in margins.iter_mut().zip(rest).take(self.data.barriers.len()) {
             *slot = b;
         }
         Evaluation {
-            outside_domain: x.iter().all(|v| v.is_finite()) && self.map.forward(x).is_none(),
+            outside_domain: y.is_none() && x.iter().all(|v| v.is_finite()),
             v,
             level: self.data.level,
             margins,
