@@ -65,7 +65,7 @@ impl StateMap {
         Ok(match coordinates {
             Coordinates::Pitch => Self::Pitch,
             Coordinates::LegAngle => Self::LegAngle {
-                kappa: -af.hip_to_tail_m() / af.leg_length_m,
+                kappa: af.leg_ratio(),
             },
         })
     }

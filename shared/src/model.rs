@@ -144,6 +144,12 @@ impl Airframe {
         self.tail_length_m - self.hip_offset_m
     }
 
+    /// κ = −(l_t − l_h)/l_f in the tail constraint `cos φ = κ cos q_A` (−4 for Table I; below
+    /// −1 for every valid airframe).
+    pub fn leg_ratio(&self) -> f64 {
+        -self.hip_to_tail_m() / self.leg_length_m
+    }
+
     /// The straight-leg limit (rad): the largest pitch at which the tail still reaches the
     /// wall, where the leg is perpendicular to the wall. `cos q = −l_f / (l_t − l_h)`;
     /// 104.48° for Table I.
@@ -187,7 +193,7 @@ pub struct Kinematics<S> {
 pub fn kinematics<S: Scalar>(af: &Airframe, q_a: S) -> Result<Kinematics<S>, ModelError> {
     let l_f = af.leg_length_m;
     let l_h = af.hip_offset_m;
-    let kappa = -af.hip_to_tail_m() / l_f;
+    let kappa = af.leg_ratio();
     let (sin_q, cos_q) = (q_a.sin(), q_a.cos());
     let c = cos_q * kappa;
     let c_re = c.re();
@@ -272,7 +278,7 @@ pub fn leg_rate_coefficients<S: Scalar>(
     af: &Airframe,
     phi: S,
 ) -> Result<RateCoefficients<S>, ModelError> {
-    let kappa = -af.hip_to_tail_m() / af.leg_length_m;
+    let kappa = af.leg_ratio();
     let (sin_p, cos_p) = (phi.sin(), phi.cos());
     // NaN-safe: a NaN angle is refused too.
     if sin_p.re().is_nan() || sin_p.re() <= 0.0 {
