@@ -16,9 +16,11 @@ use serde::{Deserialize, Serialize};
 use crate::Scalar;
 
 mod airframe;
+pub mod uncertain;
 pub use airframe::{
     AIRFRAME_FIELDS, Airframe, AirframeField, PhysicalRange, RAD_PER_DEG, UserUnit,
 };
+pub use uncertain::{ParameterBox, UncertainParameter};
 
 /// Why a state cannot be evaluated by the model.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
