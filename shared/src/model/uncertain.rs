@@ -33,7 +33,9 @@ impl FieldKey {
 
     /// The field itself.
     pub fn field(self) -> AirframeField {
-        AIRFRAME_FIELDS[usize::from(self.0) % AIRFRAME_FIELDS.len()]
+        // Only `by_key` makes a key, so the index is always in the table.
+        let [first, ..] = AIRFRAME_FIELDS;
+        AIRFRAME_FIELDS.get(self.index()).copied().unwrap_or(first)
     }
 
     /// Its index in [`AIRFRAME_FIELDS`].
@@ -246,15 +248,15 @@ impl ParameterBox {
     }
 
     /// The interval of field `index` of [`AIRFRAME_FIELDS`]: the box's, or the point value
-    /// of `nominal`.
-    pub fn interval(&self, nominal: &Airframe, index: usize) -> (f64, f64) {
-        match self.parameters.iter().find(|p| p.key.index() == index) {
-            Some(p) => (p.lo, p.hi),
-            None => {
-                let v = AIRFRAME_FIELDS[index].get(nominal);
-                (v, v)
-            }
-        }
+    /// of `nominal`; `None` past the table.
+    pub fn interval(&self, nominal: &Airframe, index: usize) -> Option<(f64, f64)> {
+        let field = AIRFRAME_FIELDS.get(index)?;
+        Some(
+            match self.parameters.iter().find(|p| p.key.index() == index) {
+                Some(p) => (p.lo, p.hi),
+                None => (field.get(nominal), field.get(nominal)),
+            },
+        )
     }
 }
 
@@ -331,8 +333,9 @@ mod tests {
         let mut outside = c;
         outside.inertia_kgm2 *= 2.0;
         assert!(!b.contains(&nominal, &outside));
-        assert_eq!(b.interval(&nominal, 1), (0.0164, 0.0164));
-        assert_eq!(b.interval(&nominal, 0), (0.36, 0.44));
+        assert_eq!(b.interval(&nominal, 1), Some((0.0164, 0.0164)));
+        assert_eq!(b.interval(&nominal, 0), Some((0.36, 0.44)));
+        assert_eq!(b.interval(&nominal, AIRFRAME_FIELDS.len()), None);
     }
 
     #[test]
