@@ -57,6 +57,16 @@ impl Funnel {
     /// Write the binary artifact into `buf`; returns the number of bytes written.
     /// A buffer of [`MAX_ENCODED_LEN`] bytes always suffices.
     pub fn encode(&self, buf: &mut [u8]) -> Result<usize, FunnelError> {
+        self.data().encode_canonical(buf)
+    }
+}
+
+impl FunnelData {
+    /// The canonical binary artifact of this data, validated or not: what the integrity
+    /// digest and the signature cover (`funnel::signature`). A loader encodes a JSON
+    /// artifact's data this way to check its digest *before* trusting its content; only
+    /// [`Funnel::encode`] writes artifacts.
+    pub fn encode_canonical(&self, buf: &mut [u8]) -> Result<usize, FunnelError> {
         let available = buf.len();
         let Some((header, body_buf)) = buf.split_at_mut_checked(HEADER_LEN) else {
             return Err(FunnelError::BufferTooSmall {
@@ -64,10 +74,10 @@ impl Funnel {
                 available,
             });
         };
-        let body_len = match postcard::to_slice(self.data(), body_buf) {
+        let body_len = match postcard::to_slice(self, body_buf) {
             Ok(body) => body.len(),
             Err(postcard::Error::SerializeBufferFull) => {
-                let needed = postcard::experimental::serialized_size(self.data())
+                let needed = postcard::experimental::serialized_size(self)
                     .map_err(FunnelError::BodyEncode)?;
                 return Err(FunnelError::BufferTooSmall {
                     needed: HEADER_LEN + needed,
@@ -89,7 +99,9 @@ impl Funnel {
         header.copy_from_slice(&h);
         Ok(HEADER_LEN + body_len)
     }
+}
 
+impl Funnel {
     /// Load and validate a binary artifact from `bytes` (exactly one artifact, nothing after).
     pub fn decode(bytes: &[u8]) -> Result<Self, FunnelError> {
         if bytes.len() < HEADER_LEN {

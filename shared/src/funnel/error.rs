@@ -5,6 +5,7 @@
 
 use core::fmt;
 
+use super::signature::KeyId;
 use crate::poly::PolyError;
 
 /// Which polynomial of the artifact an error is about.
@@ -161,6 +162,56 @@ pub enum FunnelError {
     },
     /// More barriers than the fixed capacity.
     TooManyBarriers,
+    /// The artifact has no seal and the reader requires one (its trust allows nothing
+    /// unsigned).
+    Unsigned,
+    /// The artifact is sealed by a key the reader does not trust.
+    UntrustedKey {
+        /// The signer's key ID ([`super::signature::KeyId`]).
+        key_id: [u8; 8],
+    },
+    /// The seal's signature does not verify over the artifact: tampered, or re-signed badly.
+    BadSignature {
+        /// The key ID the seal names.
+        key_id: [u8; 8],
+    },
+    /// A seal trailer is cut short.
+    SealTruncated {
+        /// Trailer bytes present.
+        found: usize,
+    },
+    /// A seal format version this loader does not read.
+    UnsupportedSealVersion {
+        /// Version found.
+        found: u16,
+    },
+    /// A trusted public key is not a valid (non-weak) Ed25519 key (configuration).
+    BadPublicKey,
+    /// More trusted keys than [`super::signature::MAX_TRUSTED_KEYS`] (configuration).
+    TooManyTrustedKeys,
+    /// A JSON artifact has no integrity digest (written before artifacts were sealed).
+    MissingDigest,
+    /// A JSON artifact's content does not match its integrity digest: it was edited.
+    DigestMismatch,
+}
+
+impl FunnelError {
+    /// Whether this refusal is about who vouches for the artifact (seal, key, digest)
+    /// rather than about its content: the firmware names these `untrusted-funnel`.
+    pub fn is_untrusted(&self) -> bool {
+        matches!(
+            self,
+            Self::Unsigned
+                | Self::UntrustedKey { .. }
+                | Self::BadSignature { .. }
+                | Self::SealTruncated { .. }
+                | Self::UnsupportedSealVersion { .. }
+                | Self::BadPublicKey
+                | Self::TooManyTrustedKeys
+                | Self::MissingDigest
+                | Self::DigestMismatch
+        )
+    }
 }
 
 impl FunnelError {
@@ -282,6 +333,41 @@ impl fmt::Display for FunnelError {
             Self::TooManyBarriers => {
                 write!(f, "more than {} barriers", super::MAX_BARRIERS)
             }
+            Self::Unsigned => f.write_str(
+                "funnel artifact is not signed, and a signature is required (sign it with `perch sign`)",
+            ),
+            Self::UntrustedKey { key_id } => write!(
+                f,
+                "funnel artifact is signed by key {}, which is not trusted here",
+                KeyId(*key_id)
+            ),
+            Self::BadSignature { key_id } => write!(
+                f,
+                "funnel artifact signature (key {}) does not verify: the artifact was changed after signing",
+                KeyId(*key_id)
+            ),
+            Self::SealTruncated { found } => write!(
+                f,
+                "funnel artifact signature trailer is cut short ({found} of {} bytes)",
+                super::signature::TRAILER_LEN
+            ),
+            Self::UnsupportedSealVersion { found } => write!(
+                f,
+                "funnel artifact signature version {found} is not supported (this build reads version {})",
+                super::signature::SEAL_VERSION
+            ),
+            Self::BadPublicKey => f.write_str("a trusted public key is not a valid Ed25519 key"),
+            Self::TooManyTrustedKeys => write!(
+                f,
+                "more than {} trusted public keys",
+                super::signature::MAX_TRUSTED_KEYS
+            ),
+            Self::MissingDigest => f.write_str(
+                "JSON funnel artifact has no integrity digest (written before artifacts carried one): regenerate it with `perch funnel`, or re-seal it with `perch sign`",
+            ),
+            Self::DigestMismatch => f.write_str(
+                "JSON funnel artifact does not match its integrity digest: it was edited after it was written",
+            ),
         }
     }
 }

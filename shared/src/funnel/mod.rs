@@ -67,6 +67,7 @@ pub mod example;
 #[cfg(feature = "std")]
 pub mod file;
 mod membership;
+pub mod signature;
 
 pub use codec::{HEADER_LEN, MAGIC, MAX_ENCODED_LEN};
 pub use error::{FunnelError, PolyRole};
