@@ -193,6 +193,12 @@ pub enum FunnelError {
     MissingDigest,
     /// A JSON artifact's content does not match its integrity digest: it was edited.
     DigestMismatch,
+    /// A JSON artifact's integrity field is malformed (digest or seal not hex of the right
+    /// length, an algorithm other than Ed25519, a key ID that is not its key's).
+    BadIntegrityField {
+        /// Which field.
+        field: &'static str,
+    },
 }
 
 impl FunnelError {
@@ -210,6 +216,7 @@ impl FunnelError {
                 | Self::TooManyTrustedKeys
                 | Self::MissingDigest
                 | Self::DigestMismatch
+                | Self::BadIntegrityField { .. }
         )
     }
 }
@@ -365,6 +372,9 @@ impl fmt::Display for FunnelError {
             Self::MissingDigest => f.write_str(
                 "JSON funnel artifact has no integrity digest (written before artifacts carried one): regenerate it with `perch funnel`, or re-seal it with `perch sign`",
             ),
+            Self::BadIntegrityField { field } => {
+                write!(f, "JSON funnel artifact integrity field {field} is malformed")
+            }
             Self::DigestMismatch => f.write_str(
                 "JSON funnel artifact does not match its integrity digest: it was edited after it was written",
             ),

@@ -19,7 +19,8 @@ use std::string::{String, ToString};
 use std::vec;
 use std::vec::Vec;
 
-use super::{Funnel, FunnelError, MAGIC, MAX_ENCODED_LEN};
+use super::signature::{self, SECRET_KEY_LEN, Seal};
+use super::{Funnel, FunnelData, FunnelError, MAGIC, MAX_ENCODED_LEN};
 
 /// The two encodings of a funnel artifact.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -73,6 +74,13 @@ pub enum FileError {
     Encode(FunnelError),
     /// The funnel could not be written as JSON (the serialiser's message).
     EncodeJson(String),
+    /// A key file is not what it should be.
+    Key {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        detail: String,
+    },
 }
 
 impl core::fmt::Display for FileError {
@@ -91,6 +99,7 @@ impl core::fmt::Display for FileError {
             ),
             FileError::Encode(e) => write!(f, "cannot encode the funnel: {e}"),
             FileError::EncodeJson(e) => write!(f, "cannot write the funnel as JSON: {e}"),
+            FileError::Key { path, detail } => write!(f, "{}: {detail}", path.display()),
         }
     }
 }
@@ -113,29 +122,240 @@ pub struct Loaded {
     pub bytes: Vec<u8>,
     /// The encoding the bytes were in.
     pub encoding: Encoding,
+    /// The seal, if the artifact is signed; already checked to be whole (a valid signature
+    /// by its own key). Whether that key is trusted is the reader's decision
+    /// ([`signature::Trust`]).
+    pub seal: Option<Seal>,
 }
 
-/// Parses an artifact from bytes in either encoding (chosen by [`Encoding::sniff`]).
-/// The error names the encoding and what is wrong.
-pub fn parse(bytes: &[u8]) -> Result<Funnel, (Encoding, String)> {
-    let encoding = Encoding::sniff(bytes);
-    match encoding {
-        Encoding::Binary => Funnel::decode(bytes).map_err(|e| (encoding, e.to_string())),
-        Encoding::Json => {
-            serde_json::from_slice::<Funnel>(bytes).map_err(|e| (encoding, e.to_string()))
+impl Loaded {
+    /// The binary artifact with its seal, whatever the file's encoding: what the firmware
+    /// loads. A JSON artifact's seal covers the same canonical bytes, so it moves over whole.
+    pub fn sealed_binary(&self) -> Result<Vec<u8>, FunnelError> {
+        sealed_binary(&self.funnel, self.seal.as_ref())
+    }
+
+    /// What the envelope says (signed by whom, or unsigned), for reports.
+    pub fn envelope(&self) -> Envelope {
+        self.seal.map_or(Envelope::Unsigned, Envelope::Signed)
+    }
+}
+
+/// The JSON artifact: the schema's fields, then the envelope field `integrity`.
+#[derive(serde::Serialize)]
+struct JsonOut<'a> {
+    #[serde(flatten)]
+    data: &'a FunnelData,
+    integrity: Integrity,
+}
+
+/// A JSON artifact as read: the schema's fields and, if written by this build, `integrity`.
+#[derive(serde::Deserialize)]
+struct JsonIn {
+    #[serde(flatten)]
+    data: FunnelData,
+    integrity: Option<Integrity>,
+}
+
+/// The JSON artifact's envelope: SHA-256 of the canonical binary artifact and the seal.
+#[derive(serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Integrity {
+    /// Hex SHA-256 of the canonical binary artifact (`signature::digest`).
+    sha256: String,
+    /// The seal over the same canonical bytes, if signed.
+    signature: Option<JsonSeal>,
+}
+
+#[derive(serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct JsonSeal {
+    /// Always `ed25519`.
+    algorithm: String,
+    /// The signer's key ID (hex), for people; checked against `public_key`.
+    key_id: String,
+    /// The signer's public key (hex).
+    public_key: String,
+    /// The signature (hex).
+    value: String,
+}
+
+const ALGORITHM: &str = "ed25519";
+
+impl JsonSeal {
+    fn new(seal: &Seal) -> Self {
+        Self {
+            algorithm: ALGORITHM.to_string(),
+            key_id: seal.key_id().to_string(),
+            public_key: hex::encode(seal.public_key),
+            value: hex::encode(seal.signature),
+        }
+    }
+
+    fn seal(&self) -> Result<Seal, FunnelError> {
+        let bad = |field| FunnelError::BadIntegrityField { field };
+        let mut public_key = [0u8; signature::PUBLIC_KEY_LEN];
+        let mut value = [0u8; signature::SIGNATURE_LEN];
+        if self.algorithm != ALGORITHM {
+            return Err(bad("signature.algorithm"));
+        }
+        hex::decode_to_slice(&self.public_key, &mut public_key)
+            .map_err(|_| bad("signature.public_key"))?;
+        hex::decode_to_slice(&self.value, &mut value).map_err(|_| bad("signature.value"))?;
+        let seal = Seal {
+            public_key,
+            signature: value,
+        };
+        if seal.key_id().to_string() != self.key_id {
+            return Err(bad("signature.key_id"));
+        }
+        Ok(seal)
+    }
+}
+
+/// An artifact parsed from bytes: the validated funnel and its checked seal.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Parsed {
+    /// The validated funnel.
+    pub funnel: Funnel,
+    /// The seal, checked to be whole.
+    pub seal: Option<Seal>,
+}
+
+/// What an artifact's envelope says of its content, as [`examine`] found it.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Envelope {
+    /// Sealed, and the seal is a valid signature of the content by its own key.
+    Signed(Seal),
+    /// Not signed; the content matches its check (the JSON digest, the binary CRC).
+    Unsigned,
+    /// The envelope refuses the content (no digest, digest mismatch, a seal that does not
+    /// verify): the reason.
+    Broken(FunnelError),
+}
+
+impl core::fmt::Display for Envelope {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Envelope::Signed(seal) => {
+                write!(f, "signed by key {} (signature valid)", seal.key_id())
+            }
+            Envelope::Unsigned => f.write_str("unsigned (integrity check passed)"),
+            Envelope::Broken(why) => write!(f, "refused by its envelope: {why}"),
         }
     }
 }
 
-/// Reads and validates a funnel artifact, binary or JSON by its magic bytes.
-pub fn load(path: &Path) -> Result<Loaded, FileError> {
-    let bytes = std::fs::read(path).map_err(|source| FileError::Io {
+/// An artifact examined without trusting its envelope: the content (validated, or why not)
+/// and what the envelope says. For `perch verify`, which judges the content itself.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Examined {
+    /// The content, validated by the one loader's validation.
+    pub funnel: Result<Funnel, String>,
+    /// The envelope's verdict.
+    pub envelope: Envelope,
+}
+
+/// Examines an artifact in either encoding: the binary envelope ([`signature::open`], the
+/// CRC, the seal) or the JSON's digest over the re-encoded canonical bytes and its seal,
+/// and, independently, the content's validation. Fails only when there is no content to
+/// judge (not JSON of the schema, a binary that does not decode).
+pub fn examine(bytes: &[u8]) -> Result<Examined, (Encoding, String)> {
+    let encoding = Encoding::sniff(bytes);
+    let fail = |e: String| (encoding, e);
+    match encoding {
+        Encoding::Binary => {
+            let env = signature::open(bytes).map_err(|e| fail(e.to_string()))?;
+            let funnel = Funnel::decode(env.canonical).map_err(|e| fail(e.to_string()))?;
+            let envelope = match env.seal {
+                Some(seal) => match seal.check(env.canonical) {
+                    Ok(()) => Envelope::Signed(seal),
+                    Err(e) => Envelope::Broken(e),
+                },
+                None => Envelope::Unsigned,
+            };
+            Ok(Examined {
+                funnel: Ok(funnel),
+                envelope,
+            })
+        }
+        Encoding::Json => {
+            let json: JsonIn = serde_json::from_slice(bytes).map_err(|e| fail(e.to_string()))?;
+            let canonical = canonical_bytes(&json.data).map_err(|e| fail(e.to_string()))?;
+            let envelope = match &json.integrity {
+                None => Envelope::Broken(FunnelError::MissingDigest),
+                Some(integrity) => json_envelope(integrity, &canonical),
+            };
+            Ok(Examined {
+                funnel: Funnel::new(json.data).map_err(|e| e.to_string()),
+                envelope,
+            })
+        }
+    }
+}
+
+/// The JSON envelope's verdict on the canonical bytes of its content.
+fn json_envelope(integrity: &Integrity, canonical: &[u8]) -> Envelope {
+    let mut stored = [0u8; 32];
+    if hex::decode_to_slice(&integrity.sha256, &mut stored).is_err() {
+        return Envelope::Broken(FunnelError::BadIntegrityField { field: "sha256" });
+    }
+    if signature::digest(canonical) != stored {
+        return Envelope::Broken(FunnelError::DigestMismatch);
+    }
+    match integrity.signature.as_ref().map(JsonSeal::seal) {
+        None => Envelope::Unsigned,
+        Some(Err(e)) => Envelope::Broken(e),
+        Some(Ok(seal)) => match seal.check(canonical) {
+            Ok(()) => Envelope::Signed(seal),
+            Err(e) => Envelope::Broken(e),
+        },
+    }
+}
+
+/// Parses an artifact from bytes in either encoding (chosen by [`Encoding::sniff`]) and
+/// accepts it only if its envelope does ([`examine`]): the JSON digest is checked against
+/// the re-encoded canonical bytes, and an envelope's refusal is reported before any problem
+/// of the content. A seal is checked to be a valid signature by its own key (whether that
+/// key is trusted is the reader's [`signature::Trust`]). The error names the encoding and
+/// what is wrong.
+pub fn parse(bytes: &[u8]) -> Result<Parsed, (Encoding, String)> {
+    let encoding = Encoding::sniff(bytes);
+    let e = examine(bytes)?;
+    let seal = match e.envelope {
+        Envelope::Broken(why) => return Err((encoding, why.to_string())),
+        Envelope::Signed(seal) => Some(seal),
+        Envelope::Unsigned => None,
+    };
+    let funnel = e.funnel.map_err(|why| (encoding, why))?;
+    Ok(Parsed { funnel, seal })
+}
+
+/// Parses a JSON artifact written before artifacts carried an integrity digest (validated
+/// like any other). Only for re-sealing it deliberately (`perch sign`): its content is
+/// vouched for by nobody until then.
+pub fn parse_undigested_json(bytes: &[u8]) -> Result<Funnel, String> {
+    let json: JsonIn = serde_json::from_slice(bytes).map_err(|e| e.to_string())?;
+    if json.integrity.is_some() {
+        return Err("it has an integrity digest: load it normally".into());
+    }
+    Funnel::new(json.data).map_err(|e| e.to_string())
+}
+
+fn read(path: &Path) -> Result<Vec<u8>, FileError> {
+    std::fs::read(path).map_err(|source| FileError::Io {
         path: path.to_path_buf(),
         source,
-    })?;
+    })
+}
+
+/// Reads and validates a funnel artifact, binary or JSON by its magic bytes.
+pub fn load(path: &Path) -> Result<Loaded, FileError> {
+    let bytes = read(path)?;
     match parse(&bytes) {
-        Ok(funnel) => Ok(Loaded {
-            funnel,
+        Ok(p) => Ok(Loaded {
+            funnel: p.funnel,
+            seal: p.seal,
             encoding: Encoding::sniff(&bytes),
             bytes,
         }),
@@ -147,25 +367,78 @@ pub fn load(path: &Path) -> Result<Loaded, FileError> {
     }
 }
 
-/// The binary artifact of a funnel.
-pub fn encode_binary(funnel: &Funnel) -> Result<Vec<u8>, FunnelError> {
+/// Reads and [`examine`]s a funnel artifact without trusting its envelope.
+pub fn examine_file(path: &Path) -> Result<Examined, FileError> {
+    let bytes = read(path)?;
+    examine(&bytes).map_err(|(encoding, detail)| FileError::Refused {
+        path: path.to_path_buf(),
+        encoding,
+        detail,
+    })
+}
+
+/// The canonical binary artifact of `data` (validated or not).
+fn canonical_bytes(data: &FunnelData) -> Result<Vec<u8>, FunnelError> {
     let mut buf = vec![0u8; MAX_ENCODED_LEN];
-    let n = funnel.encode(&mut buf)?;
+    let n = data.encode_canonical(&mut buf)?;
     buf.truncate(n);
     Ok(buf)
 }
 
-/// The pretty-printed JSON artifact of a funnel (no trailing newline).
-pub fn encode_json(funnel: &Funnel) -> Result<Vec<u8>, FileError> {
-    serde_json::to_vec_pretty(funnel).map_err(|e| FileError::EncodeJson(e.to_string()))
+/// The binary artifact of a funnel, unsigned (the canonical bytes).
+pub fn encode_binary(funnel: &Funnel) -> Result<Vec<u8>, FunnelError> {
+    canonical_bytes(funnel.data())
 }
 
-/// The bytes of a funnel in `encoding`.
-pub fn encode(funnel: &Funnel, encoding: Encoding) -> Result<Vec<u8>, FileError> {
-    match encoding {
-        Encoding::Binary => encode_binary(funnel).map_err(FileError::Encode),
-        Encoding::Json => encode_json(funnel),
+/// The binary artifact of a funnel followed by its seal's trailer, if any.
+pub fn sealed_binary(funnel: &Funnel, seal: Option<&Seal>) -> Result<Vec<u8>, FunnelError> {
+    let mut bytes = encode_binary(funnel)?;
+    if let Some(seal) = seal {
+        bytes.extend_from_slice(&seal.to_trailer());
     }
+    Ok(bytes)
+}
+
+/// The pretty-printed JSON artifact of a funnel with its integrity digest and, if given,
+/// its seal (no trailing newline).
+pub fn sealed_json(funnel: &Funnel, seal: Option<&Seal>) -> Result<Vec<u8>, FileError> {
+    let canonical = encode_binary(funnel).map_err(FileError::Encode)?;
+    let out = JsonOut {
+        data: funnel.data(),
+        integrity: Integrity {
+            sha256: hex::encode(signature::digest(&canonical)),
+            signature: seal.map(JsonSeal::new),
+        },
+    };
+    serde_json::to_vec_pretty(&out).map_err(|e| FileError::EncodeJson(e.to_string()))
+}
+
+/// The pretty-printed JSON artifact of a funnel, unsigned, with its integrity digest.
+pub fn encode_json(funnel: &Funnel) -> Result<Vec<u8>, FileError> {
+    sealed_json(funnel, None)
+}
+
+/// The bytes of a funnel in `encoding`, sealed if `seal` is given.
+pub fn encode_sealed(
+    funnel: &Funnel,
+    encoding: Encoding,
+    seal: Option<&Seal>,
+) -> Result<Vec<u8>, FileError> {
+    match encoding {
+        Encoding::Binary => sealed_binary(funnel, seal).map_err(FileError::Encode),
+        Encoding::Json => sealed_json(funnel, seal),
+    }
+}
+
+/// The bytes of a funnel in `encoding`, unsigned.
+pub fn encode(funnel: &Funnel, encoding: Encoding) -> Result<Vec<u8>, FileError> {
+    encode_sealed(funnel, encoding, None)
+}
+
+/// The seal of `funnel` by a secret key.
+pub fn seal_with(funnel: &Funnel, secret_key: &[u8; SECRET_KEY_LEN]) -> Result<Seal, FileError> {
+    let canonical = encode_binary(funnel).map_err(FileError::Encode)?;
+    Ok(Seal::sign(secret_key, &canonical))
 }
 
 /// Encodes `funnel` in `encoding` and writes it to `path` atomically.
@@ -175,6 +448,31 @@ pub fn save(path: &Path, funnel: &Funnel, encoding: Encoding) -> Result<(), File
         path: path.to_path_buf(),
         source,
     })
+}
+
+/// Why a key file was refused.
+fn key_refused(path: &Path, what: &str) -> FileError {
+    FileError::Key {
+        path: path.to_path_buf(),
+        detail: format!("not a perch {what} key file (one line: `{}<64 hex digits>`)", match what {
+            "public" => signature::PUBLIC_KEY_FILE_PREFIX,
+            _ => signature::SECRET_KEY_FILE_PREFIX,
+        }),
+    }
+}
+
+/// Reads a public key file (`perch keygen` writes `KEY.pub`).
+pub fn read_public_key(path: &Path) -> Result<[u8; signature::PUBLIC_KEY_LEN], FileError> {
+    let text = String::from_utf8(read(path)?).map_err(|_| key_refused(path, "public"))?;
+    signature::parse_key_line(&text, signature::PUBLIC_KEY_FILE_PREFIX)
+        .ok_or_else(|| key_refused(path, "public"))
+}
+
+/// Reads a secret key file (`perch keygen` writes it, mode 0600).
+pub fn read_secret_key(path: &Path) -> Result<[u8; SECRET_KEY_LEN], FileError> {
+    let text = String::from_utf8(read(path)?).map_err(|_| key_refused(path, "secret"))?;
+    signature::parse_key_line(&text, signature::SECRET_KEY_FILE_PREFIX)
+        .ok_or_else(|| key_refused(path, "secret"))
 }
 
 /// Writes `bytes` to `path` atomically, creating the parent directory if needed: a temporary
