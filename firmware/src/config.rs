@@ -10,6 +10,8 @@
 
 use core::fmt;
 
+use perch_shared::funnel::signature::Trust;
+
 use crate::attitude::AttitudeLimits;
 
 /// Supervisor configuration (SI units; every field documented with its default).
@@ -42,6 +44,11 @@ pub struct SupervisorConfig {
     /// flight: with None, a ground station's HEARTBEAT also counts as fresh, and two vehicles'
     /// attitudes would mix.
     pub source_system: Option<u8>,
+    /// Which funnel artifacts the supervisor accepts: signed by one of these public keys
+    /// (built in, or given at boot), or, only with `allow_unsigned` (development), unsigned.
+    /// Default: no key and nothing unsigned, so every artifact is refused
+    /// (`Reason::UntrustedFunnel`) until a key is configured.
+    pub artifact_trust: Trust,
 }
 
 const DEG: f64 = core::f64::consts::PI / 180.0;
@@ -60,6 +67,7 @@ impl Default for SupervisorConfig {
             quaternion_norm_tolerance: 0.01,
             max_body_rate_rad_s: 35.0,
             source_system: None,
+            artifact_trust: Trust::none(),
         }
     }
 }

@@ -100,6 +100,10 @@ pub enum Reason {
     InvalidTiming,
     /// The funnel artifact was refused at boot (see `Supervisor::funnel_error`).
     NoValidFunnel,
+    /// The funnel artifact was refused at boot for who vouches for it, before it was
+    /// decoded: unsigned where a signature is required, signed by a key that is not trusted,
+    /// or a signature that does not verify (`Supervisor::funnel_error` names which).
+    UntrustedFunnel,
     /// The supervisor configuration was refused at boot.
     InvalidConfig,
     /// The attitude samples do not follow the declared sensor model: the estimator's residual
@@ -126,6 +130,7 @@ impl Reason {
             Self::OutsideKinematicRange => 30,
             Self::PredictedOutsideKinematicRange => 31,
             Self::SensorMismatch => 32,
+            Self::UntrustedFunnel => 33,
         }
     }
 
@@ -166,6 +171,7 @@ impl Reason {
             30 => "outside-kinematic-range",
             31 => "predicted-outside-kinematic-range",
             32 => "sensor-mismatch",
+            33 => "untrusted-funnel",
             _ => return None,
         })
     }
@@ -224,6 +230,7 @@ impl fmt::Display for Reason {
             Self::AttitudeOutOfPlane => f.write_str("attitude out of the wall-normal plane"),
             Self::InvalidTiming => f.write_str("time went backwards"),
             Self::NoValidFunnel => f.write_str("no valid funnel"),
+            Self::UntrustedFunnel => f.write_str("funnel not signed by a trusted key"),
             Self::InvalidConfig => f.write_str("invalid supervisor configuration"),
             Self::OutsideKinematicRange => f.write_str("outside the kinematic range"),
             Self::PredictedOutsideKinematicRange => {
@@ -484,7 +491,7 @@ mod tests {
     use super::*;
 
     /// One of each variant (barriers at their lowest and highest index).
-    fn every_reason() -> [Reason; 17] {
+    fn every_reason() -> [Reason; 18] {
         let c = Constraint::Nose;
         let last = (MAX_BARRIERS - 1) as u8;
         [
@@ -515,6 +522,7 @@ mod tests {
             Reason::AttitudeOutOfPlane,
             Reason::InvalidTiming,
             Reason::NoValidFunnel,
+            Reason::UntrustedFunnel,
             Reason::InvalidConfig,
             Reason::SensorMismatch,
         ]

@@ -7,9 +7,12 @@
 //! # API summary (for SITL / HIL / replay hosts)
 //!
 //! ```text
-//! let mut sup = Supervisor::new(SupervisorConfig::default(), artifact_bytes); // never fails
+//! let mut sup = Supervisor::new(config, artifact_bytes); // never fails; config.artifact_trust
+//!                                     //   names the trusted keys (default: none, so every
+//!                                     //   artifact is refused) or allows unsigned (development)
 //! sup.funnel_error()                  // Some(&FunnelError) if the artifact was refused
-//!                                     //   (then every decision is NO-GO NoValidFunnel)
+//!                                     //   (then every decision is NO-GO UntrustedFunnel for
+//!                                     //   its seal, NoValidFunnel for its content)
 //! sup.push_bytes(&chunk, now_us)      // raw MAVLink v2 bytes, any chunking -> Option<Decision>
 //! sup.push_bytes_with(&chunk, now_us, |d: Decision| ..)   // every decision, in order
 //! sup.step(Input::Attitude{..} | Input::Landed(..) | .. | Input::Tick, now_us) -> Option<Decision>
@@ -27,7 +30,7 @@
 //! contact, `ContactVerdict` at wall contact), `verdict` (`Go` / `NoGo`), `reason`
 //! ([`Reason`]: `InsideFunnel`, `OutsideLevel`, `Barrier{index, constraint}`,
 //! `PredictedOutsideLevel`, `PredictedBarrier{..}`, `StaleAttitude`, `StaleHeartbeat`,
-//! `InvalidData`, `AttitudeOutOfPlane`, `InvalidTiming`, `NoValidFunnel`, `InvalidConfig`,
+//! `InvalidData`, `AttitudeOutOfPlane`, `InvalidTiming`, `NoValidFunnel`, `UntrustedFunnel`, `InvalidConfig`,
 //! `OutsideKinematicRange`, `PredictedOutsideKinematicRange` (a leg-angle funnel's box reaches past
 //! the straight-leg limit), `SensorMismatch` (the samples fail the estimator's residual test);
 //! `reason.code()` is a stable number), `state` ([`StateBox`]: q_A, q̇_A centre and radius,

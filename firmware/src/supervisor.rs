@@ -46,12 +46,19 @@
 //!   GO contact verdict is latched.
 //!
 //! ```
+//! use perch_firmware::perch_shared::funnel::signature::{self, Seal, TRAILER_LEN, Trust};
 //! use perch_firmware::perch_shared::funnel::{MAX_ENCODED_LEN, example};
 //! use perch_firmware::{Input, LandedState, Reason, Supervisor, SupervisorConfig, Verdict};
 //!
-//! let mut artifact = [0u8; MAX_ENCODED_LEN];
+//! // The host signs the artifact (`perch funnel --sign KEY`); the firmware trusts the key.
+//! let secret = [7u8; 32];
+//! let mut artifact = [0u8; MAX_ENCODED_LEN + TRAILER_LEN];
 //! let n = example::ellipse_with_nose_barrier()?.encode(&mut artifact)?;
-//! let mut sup = Supervisor::new(SupervisorConfig::default(), &artifact[..n]);
+//! let seal = Seal::sign(&secret, &artifact[..n]);
+//! artifact[n..n + TRAILER_LEN].copy_from_slice(&seal.to_trailer());
+//! let trust = Trust::none().with_key(&signature::public_key_of(&secret))?;
+//! let config = SupervisorConfig { artifact_trust: trust, ..SupervisorConfig::default() };
+//! let mut sup = Supervisor::new(config, &artifact[..n + TRAILER_LEN]);
 //!
 //! // 97° nose-up, no rates (yaw 0 = wall heading 0): quaternion of a rotation about y,
 //! // 20 samples at 200 Hz (the estimator fits the newest 50 ms of them).
@@ -160,12 +167,18 @@ impl Supervisor {
     /// `include_bytes!` of a built-in artifact, or a slice supplied at boot). Never fails: a
     /// refused artifact or configuration leaves it in a permanent NO-GO naming the reason
     /// ([`Supervisor::funnel_error`], [`Supervisor::config_error`]).
+    /// The artifact's seal is judged by `config.artifact_trust` before anything is decoded.
     pub fn new(config: SupervisorConfig, artifact: &[u8]) -> Self {
-        Self::with_funnel(config, Funnel::decode(artifact))
+        let funnel = config
+            .artifact_trust
+            .check(artifact)
+            .and_then(|accepted| Funnel::decode(accepted.canonical));
+        Self::with_funnel(config, funnel)
     }
 
     /// As [`Supervisor::new`] with an already loaded funnel (or the error loading it).
-    pub fn with_funnel(config: SupervisorConfig, funnel: Result<Funnel, FunnelError>) -> Self {
+    /// Private: every funnel goes through the trust check of [`Supervisor::new`].
+    fn with_funnel(config: SupervisorConfig, funnel: Result<Funnel, FunnelError>) -> Self {
         Self {
             config_error: config.validate().err(),
             config,
@@ -433,8 +446,10 @@ impl Supervisor {
         if self.config_error.is_some() {
             return Err(Reason::InvalidConfig);
         }
-        let Ok(funnel) = &self.funnel else {
-            return Err(Reason::NoValidFunnel);
+        let funnel = match &self.funnel {
+            Ok(funnel) => funnel,
+            Err(e) if e.is_untrusted() => return Err(Reason::UntrustedFunnel),
+            Err(_) => return Err(Reason::NoValidFunnel),
         };
         if self.timing_fault {
             return Err(Reason::InvalidTiming);

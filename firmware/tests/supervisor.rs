@@ -8,6 +8,7 @@ mod test_frames;
 
 use mavlink::dialects::common::{MavCmd, MavLandedState, MavMessage};
 use perch_firmware::decoder::FrameDecoder;
+use perch_firmware::perch_shared::funnel::signature::{self, Seal, Trust};
 use perch_firmware::perch_shared::funnel::{
     Constraint, Funnel, FunnelError, MAX_ENCODED_LEN, example,
 };
@@ -19,7 +20,17 @@ use test_frames::*;
 
 const DEG: f64 = std::f64::consts::PI / 180.0;
 
-fn artifact() -> Vec<u8> {
+/// The test signing key (public: it signs only test artifacts).
+const TEST_SECRET: [u8; 32] = [0x42; 32];
+
+/// The canonical artifact followed by its seal by the test key.
+fn signed(canonical: &[u8]) -> Vec<u8> {
+    let mut out = canonical.to_vec();
+    out.extend_from_slice(&Seal::sign(&TEST_SECRET, canonical).to_trailer());
+    out
+}
+
+fn unsigned_artifact() -> Vec<u8> {
     let f = example::ellipse_with_nose_barrier().unwrap();
     let mut buf = vec![0u8; MAX_ENCODED_LEN];
     let n = f.encode(&mut buf).unwrap();
@@ -27,8 +38,23 @@ fn artifact() -> Vec<u8> {
     buf
 }
 
+/// The example artifact, signed by the test key.
+fn artifact() -> Vec<u8> {
+    signed(&unsigned_artifact())
+}
+
+/// The default configuration, trusting the test key.
+fn config() -> SupervisorConfig {
+    SupervisorConfig {
+        artifact_trust: Trust::none()
+            .with_key(&signature::public_key_of(&TEST_SECRET))
+            .unwrap(),
+        ..SupervisorConfig::default()
+    }
+}
+
 fn supervisor() -> Supervisor {
-    Supervisor::new(SupervisorConfig::default(), &artifact())
+    Supervisor::new(config(), &artifact())
 }
 
 fn attitude(pitch_deg: f64, rate_deg_s: f64) -> Input {
@@ -443,10 +469,15 @@ fn time_going_backwards() {
 
 #[test]
 fn refused_artifact_is_a_permanent_no_go() {
-    let mut bytes = artifact();
+    // Development trust (unsigned allowed), so the corruption reaches the decoder's CRC.
+    let dev = SupervisorConfig {
+        artifact_trust: Trust::none().allowing_unsigned(),
+        ..config()
+    };
+    let mut bytes = unsigned_artifact();
     let mid = bytes.len() / 2;
     bytes[mid] ^= 0x40;
-    let mut s = Supervisor::new(SupervisorConfig::default(), &bytes);
+    let mut s = Supervisor::new(dev, &bytes);
     assert!(matches!(s.funnel_error(), Some(FunnelError::BadCrc { .. })));
     let d = approach(&mut s, 97.0, 0.0);
     assert_eq!(d.len(), 1);
@@ -455,7 +486,7 @@ fn refused_artifact_is_a_permanent_no_go() {
         (DecisionKind::EarlyGoAround, Reason::NoValidFunnel)
     );
     assert_eq!(contact(&mut s, 105_000).reason, Reason::NoValidFunnel);
-    let s = Supervisor::new(SupervisorConfig::default(), &[]);
+    let s = Supervisor::new(dev, &[]);
     assert!(matches!(
         s.funnel_error(),
         Some(FunnelError::Truncated { .. })
@@ -463,8 +494,85 @@ fn refused_artifact_is_a_permanent_no_go() {
 }
 
 #[test]
+fn unsigned_wrongly_signed_and_tampered_artifacts_are_refused_before_decoding() {
+    let key_id = |secret: &[u8; 32]| signature::KeyId::of(&signature::public_key_of(secret)).0;
+    let other = [0x24u8; 32];
+    let mut by_other = unsigned_artifact();
+    by_other.extend_from_slice(&Seal::sign(&other, &unsigned_artifact()).to_trailer());
+    // The level's bytes changed and the CRC recomputed: the seal no longer verifies.
+    let mut tampered = artifact();
+    let n = unsigned_artifact().len();
+    tampered[n - 1] ^= 0x01;
+    let mut truncated = artifact();
+    truncated.truncate(truncated.len() - 1);
+    let cases = [
+        (
+            "unsigned",
+            config(),
+            unsigned_artifact(),
+            FunnelError::Unsigned,
+        ),
+        (
+            "wrong key",
+            config(),
+            by_other,
+            FunnelError::UntrustedKey {
+                key_id: key_id(&other),
+            },
+        ),
+        (
+            "tampered",
+            config(),
+            tampered,
+            FunnelError::BadSignature {
+                key_id: key_id(&TEST_SECRET),
+            },
+        ),
+        (
+            "truncated signature",
+            config(),
+            truncated,
+            FunnelError::SealTruncated {
+                found: signature::TRAILER_LEN - 1,
+            },
+        ),
+        (
+            "default configuration, signed",
+            SupervisorConfig::default(),
+            artifact(),
+            FunnelError::UntrustedKey {
+                key_id: key_id(&TEST_SECRET),
+            },
+        ),
+        (
+            "default configuration, unsigned",
+            SupervisorConfig::default(),
+            unsigned_artifact(),
+            FunnelError::Unsigned,
+        ),
+    ];
+    for (what, cfg, bytes, error) in cases {
+        let mut s = Supervisor::new(cfg, &bytes);
+        assert_eq!(s.funnel_error(), Some(&error), "{what}");
+        approach(&mut s, 97.0, 0.0);
+        let d = contact(&mut s, 105_000);
+        assert_eq!(
+            (d.verdict, d.reason),
+            (Verdict::NoGo, Reason::UntrustedFunnel),
+            "{what}"
+        );
+        assert_eq!(d.reason.name(), "untrusted-funnel");
+    }
+    // The same bytes with their key trusted: GO inside.
+    let mut s = supervisor();
+    assert!(s.funnel_error().is_none());
+    approach(&mut s, 97.0, 0.0);
+    assert_eq!(contact(&mut s, 105_000).verdict, Verdict::Go);
+}
+
+#[test]
 fn invalid_config() {
-    let mut cfg = SupervisorConfig::default();
+    let mut cfg = config();
     cfg.sensors.pitch_noise_rad = f64::NAN;
     let mut s = Supervisor::new(cfg, &artifact());
     assert_eq!(s.config_error().unwrap().field, "sensors.pitch_noise_rad");
@@ -495,7 +603,7 @@ fn corrupted_frames_are_counted_and_never_decide() {
 fn foreign_system_is_ignored() {
     let cfg = SupervisorConfig {
         source_system: Some(1),
-        ..SupervisorConfig::default()
+        ..config()
     };
     let mut s = Supervisor::new(cfg, &artifact());
     let _ = s.push_bytes(&frame_bytes_from(2, 0, &heartbeat_msg()), 0);
@@ -586,7 +694,7 @@ impl Glide {
 }
 
 fn input_of(ev: &Ev, now_us: u64, glide: Glide) -> Input {
-    let cfg = SupervisorConfig::default();
+    let cfg = config();
     match *ev {
         Ev::Glide { noise_q, noise_r } => {
             let (q, qd) = glide.at(now_us);
@@ -730,7 +838,7 @@ fn check_go(
 /// One random input sequence through `step`; returns how many GO decisions it produced.
 fn run_sequence(evs: &[(Ev, u64, u8)], glide: Glide) -> Result<usize, TestCaseError> {
     let funnel = example::ellipse_with_nose_barrier().unwrap();
-    let cfg = SupervisorConfig::default();
+    let cfg = config();
     let mut s = Supervisor::new(cfg, &artifact());
     let mut o = Oracle::new(glide);
     let mut now = 0u64;
@@ -843,7 +951,7 @@ proptest! {
         chunk in 1usize..300,
     ) {
         let funnel = example::ellipse_with_nose_barrier().unwrap();
-        let cfg = SupervisorConfig::default();
+        let cfg = config();
         let mut s = Supervisor::new(cfg, &artifact());
         // Build the stream and remember each frame's receive time.
         let mut stream = Vec::new();
@@ -946,7 +1054,7 @@ fn beyond_the_straight_leg_is_its_own_reason() {
     let mut buf = vec![0u8; MAX_ENCODED_LEN];
     let n = f.encode(&mut buf).unwrap();
     let leg = |pitch_deg: f64| {
-        let mut s = Supervisor::new(SupervisorConfig::default(), &buf[..n]);
+        let mut s = Supervisor::new(config(), &signed(&buf[..n]));
         assert!(s.funnel_error().is_none());
         approach(&mut s, pitch_deg, 0.0);
         contact(&mut s, 105_000)
@@ -961,7 +1069,7 @@ fn beyond_the_straight_leg_is_its_own_reason() {
         (Verdict::Go, Reason::InsideFunnel)
     );
     // Before contact: the predicted box around 106° lies wholly past the limit.
-    let mut s = Supervisor::new(SupervisorConfig::default(), &buf[..n]);
+    let mut s = Supervisor::new(config(), &signed(&buf[..n]));
     let early = prediction_inputs(&mut s, 106.0, 0.0).unwrap();
     assert_eq!(
         (early.kind, early.reason),
@@ -977,7 +1085,7 @@ fn beyond_the_straight_leg_is_its_own_reason() {
 /// reason at contact (before contact it only suppresses the prediction).
 #[test]
 fn noise_beyond_the_declared_model_is_sensor_mismatch() {
-    let cfg = SupervisorConfig::default();
+    let cfg = config();
     let sigma = cfg.sensors.pitch_noise_rad / DEG;
     let mut s = supervisor();
     s.step(Input::Heartbeat, 0);

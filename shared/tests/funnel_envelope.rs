@@ -117,7 +117,10 @@ fn findings() -> Vec<(&'static str, Box<dyn Fn(&mut Value)>)> {
         }
     }
     vec![
-        ("level ×100", Box::new(|v: &mut Value| v["level"] = 100.0.into())),
+        (
+            "level ×100",
+            Box::new(|v: &mut Value| v["level"] = 100.0.into()),
+        ),
         (
             "scaling ×10",
             Box::new(|v: &mut Value| {
@@ -130,7 +133,10 @@ fn findings() -> Vec<(&'static str, Box<dyn Fn(&mut Value)>)> {
             "all-zero V",
             Box::new(|v: &mut Value| coefficients(v, |_| 0.0)),
         ),
-        ("negated V", Box::new(|v: &mut Value| coefficients(v, |c| -c))),
+        (
+            "negated V",
+            Box::new(|v: &mut Value| coefficients(v, |c| -c)),
+        ),
         (
             "barrier removed",
             Box::new(|v: &mut Value| {
@@ -227,7 +233,10 @@ fn a_json_without_a_digest_is_refused_with_the_way_to_fix_it() {
     );
     let (encoding, msg) = file::parse(&old).unwrap_err();
     assert_eq!(encoding, Encoding::Json);
-    assert!(msg.contains("perch sign") && msg.contains("perch funnel"), "{msg}");
+    assert!(
+        msg.contains("perch sign") && msg.contains("perch funnel"),
+        "{msg}"
+    );
     // `perch sign` adopts it deliberately: the content is the same.
     assert_eq!(file::parse_undigested_json(&old).unwrap(), f);
 }

@@ -8,6 +8,7 @@
 use core::hint::black_box;
 use core::panic::PanicInfo;
 
+use perch_firmware::perch_shared::funnel::signature::{self, Seal, TRAILER_LEN, Trust};
 use perch_firmware::perch_shared::funnel::{MAX_ENCODED_LEN, example};
 use perch_firmware::{Input, LandedState, Supervisor, SupervisorConfig, Verdict};
 
@@ -24,10 +25,19 @@ fn panic(_: &PanicInfo) -> ! {
 pub extern "C" fn rust_eh_personality() {}
 
 fn run() -> i32 {
-    let mut artifact = [0u8; MAX_ENCODED_LEN];
+    let mut artifact = [0u8; MAX_ENCODED_LEN + TRAILER_LEN];
     let Ok(funnel) = example::ellipse_with_nose_barrier() else { return 2 };
     let Ok(n) = funnel.encode(&mut artifact) else { return 3 };
-    let mut sup = Supervisor::new(SupervisorConfig::default(), black_box(&artifact[..n]));
+    // Signed with a fixed (public, test-only) key that the configuration trusts, so the
+    // signature check and Ed25519 verification are linked and run too.
+    let secret = black_box([0x42u8; 32]);
+    let Some((canonical, trailer)) = artifact.split_at_mut_checked(n) else { return 8 };
+    let seal = Seal::sign(&secret, canonical);
+    let Some(t) = trailer.get_mut(..TRAILER_LEN) else { return 8 };
+    t.copy_from_slice(&seal.to_trailer());
+    let Ok(trust) = Trust::none().with_key(&signature::public_key_of(&secret)) else { return 9 };
+    let config = SupervisorConfig { artifact_trust: trust, ..SupervisorConfig::default() };
+    let mut sup = Supervisor::new(config, black_box(&artifact[..n + TRAILER_LEN]));
     if sup.funnel_error().is_some() {
         return 4;
     }

@@ -36,6 +36,9 @@ pub struct FunnelArgs {
     /// Output directory.
     #[arg(long, default_value = "out/funnel")]
     pub out: PathBuf,
+    /// Sign both artifacts with this secret key (`perch keygen`); read before any work.
+    #[arg(long, value_name = "KEY")]
+    pub sign: Option<PathBuf>,
 }
 
 /// The files of `perch funnel`'s output set.
@@ -63,6 +66,11 @@ pub fn run(args: &FunnelArgs) -> Result<(), CliError> {
     };
     settings.algorithm.v_degree = args.v_degree;
     settings.algorithm.max_iterations = args.max_iterations;
+    let secret_key = args
+        .sign
+        .as_deref()
+        .map(super::sign::read_secret)
+        .transpose()?;
     // the output directory is checked and locked before any work
     let set = OutputSet::prepare(&args.out, FUNNEL_FILES).map_err(output_error)?;
     let bar = progress_bar();
@@ -77,10 +85,14 @@ pub fn run(args: &FunnelArgs) -> Result<(), CliError> {
     let o = result.map_err(|e| CliError::Failed(format!("no funnel written: {e}")))?;
     let total_s = started.elapsed().as_secs_f64();
 
-    // Everything is encoded before anything is written.
-    let json = file::encode(&o.funnel, Encoding::Json)
+    // Everything is encoded (and signed) before anything is written.
+    let seal = secret_key
+        .map(|k| file::seal_with(&o.funnel, &k))
+        .transpose()
+        .map_err(|e| CliError::Failed(e.to_string()))?;
+    let json = file::encode_sealed(&o.funnel, Encoding::Json, seal.as_ref())
         .map_err(|e| CliError::Failed(format!("funnel.json: {e}")))?;
-    let bin = file::encode(&o.funnel, Encoding::Binary)
+    let bin = file::encode_sealed(&o.funnel, Encoding::Binary, seal.as_ref())
         .map_err(|e| CliError::Failed(format!("encoding funnel.bin: {e}")))?;
     // Every file into the staging directory, then the whole set published at once.
     crate::funnel::plot::write_pictures(&o, &set.path("funnel.png"), &set.path("funnel.svg"))
@@ -180,8 +192,9 @@ pub fn run(args: &FunnelArgs) -> Result<(), CliError> {
         t.validation_s
     );
     println!(
-        "  wrote            {}/{{funnel.json,funnel.bin,funnel.png,funnel.svg}}",
-        args.out.display()
+        "  wrote            {}/{{funnel.json,funnel.bin,funnel.png,funnel.svg}}, {}",
+        args.out.display(),
+        super::sign::signed_by(seal.as_ref())
     );
     Ok(())
 }
@@ -206,16 +219,17 @@ pub struct EvalArgs {
 }
 
 /// Loads a funnel artifact, binary or JSON by its first bytes (never by its extension); the
-/// one validating loader checks everything. Every refusal names the file.
+/// one validating loader checks everything, its envelope (digest, seal) first. Every refusal
+/// names the file. Says on stderr who signed it (stdout is the CSV).
 pub fn load_funnel(path: &Path) -> Result<Funnel, CliError> {
-    file::load(path)
-        .map(|loaded| loaded.funnel)
-        .map_err(|e| match e {
-            FileError::Io { path, source } => {
-                CliError::Input(format!("cannot read {}: {source}", path.display()))
-            }
-            other => CliError::Input(other.to_string()),
-        })
+    let loaded = file::load(path).map_err(|e| match e {
+        FileError::Io { path, source } => {
+            CliError::Input(format!("cannot read {}: {source}", path.display()))
+        }
+        other => CliError::Input(other.to_string()),
+    })?;
+    eprintln!("perch eval: {}: {}", path.display(), loaded.envelope());
+    Ok(loaded.funnel)
 }
 
 /// Runs `perch eval`: streams the points file line by line and writes each CSV row as it is

@@ -55,8 +55,10 @@ pub fn stdout_failed(e: &std::io::Error) -> ! {
 }
 
 pub mod funnel;
+pub mod keygen;
 pub mod optimize;
 pub mod roa;
+pub mod sign;
 pub mod sweep;
 pub mod truth;
 pub mod verify;
@@ -87,6 +89,10 @@ pub enum Command {
     Optimize(optimize::OptimizeArgs),
     /// Re-prove a funnel artifact on the true dynamics (exit 0 proved, 1 refuted, 2 bad input).
     Verify(verify::VerifyArgs),
+    /// A new Ed25519 signing key: KEY (secret, mode 0600) and KEY.pub; never overwrites.
+    Keygen(keygen::KeygenArgs),
+    /// Sign an existing funnel artifact (both files of a set), after re-proving it.
+    Sign(sign::SignArgs),
 }
 
 /// An error that ends a subcommand, with the exit status it maps to.
@@ -120,5 +126,7 @@ pub fn run(cli: Cli) -> Result<(), CliError> {
         Command::Sweep(args) => sweep::run(&args),
         Command::Optimize(args) => optimize::run(&args),
         Command::Verify(args) => verify::run(&args),
+        Command::Keygen(args) => keygen::run(&args),
+        Command::Sign(args) => sign::run(&args),
     }
 }

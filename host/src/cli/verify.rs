@@ -2,8 +2,10 @@
 //! state of the funnel the true system perches without violating a constraint.
 //!
 //! Uses only `perch_shared` (the loader and the prover, through [`crate::proof`]), never the
-//! synthesis code. Exit 0 `proved`; 1 refuted or undecided, with the condition and the box;
-//! 2 for an unreadable or invalid artifact.
+//! synthesis code. It judges the content itself, whoever signed it and whether its envelope
+//! (digest, seal) holds: the last line says what the envelope says. Exit 0 `proved`; 1
+//! refuted or undecided, with the condition and the box; 2 for an unreadable or invalid
+//! artifact.
 
 use std::path::PathBuf;
 
@@ -21,8 +23,13 @@ pub struct VerifyArgs {
 
 /// Runs `perch verify`.
 pub fn run(args: &VerifyArgs) -> Result<(), CliError> {
-    let loaded = file::load(&args.funnel).map_err(|e| CliError::Input(e.to_string()))?;
-    let funnel = loaded.funnel;
+    let examined = file::examine_file(&args.funnel).map_err(|e| CliError::Input(e.to_string()))?;
+    let funnel = examined.funnel.map_err(|e| {
+        CliError::Input(format!(
+            "{}: refused as a funnel artifact: {e}",
+            args.funnel.display()
+        ))
+    })?;
     let p = proof::prove(&funnel);
     let r = &p.report;
     let line = proof::describe(&funnel, &r.outcome);
@@ -38,6 +45,7 @@ pub fn run(args: &VerifyArgs) -> Result<(), CliError> {
         r.local_half_width,
         p.time_s
     );
+    println!("envelope {}", examined.envelope);
     if r.outcome.is_proved() {
         Ok(())
     } else {

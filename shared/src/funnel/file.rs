@@ -454,10 +454,13 @@ pub fn save(path: &Path, funnel: &Funnel, encoding: Encoding) -> Result<(), File
 fn key_refused(path: &Path, what: &str) -> FileError {
     FileError::Key {
         path: path.to_path_buf(),
-        detail: format!("not a perch {what} key file (one line: `{}<64 hex digits>`)", match what {
-            "public" => signature::PUBLIC_KEY_FILE_PREFIX,
-            _ => signature::SECRET_KEY_FILE_PREFIX,
-        }),
+        detail: format!(
+            "not a perch {what} key file (one line: `{}<64 hex digits>`)",
+            match what {
+                "public" => signature::PUBLIC_KEY_FILE_PREFIX,
+                _ => signature::SECRET_KEY_FILE_PREFIX,
+            }
+        ),
     }
 }
 

@@ -260,7 +260,10 @@ impl fmt::Display for Signer {
             Self::Unsigned => f.write_str("unsigned (allowed: allow_unsigned)"),
             Self::Trusted(id) => write!(f, "signed by trusted key {id}"),
             Self::Untrusted(id) => {
-                write!(f, "signed by key {id}, not trusted here (allowed: allow_unsigned)")
+                write!(
+                    f,
+                    "signed by key {id}, not trusted here (allowed: allow_unsigned)"
+                )
             }
         }
     }
@@ -280,7 +283,9 @@ pub struct Accepted<'a> {
 /// The default trusts no key and allows nothing unsigned: it refuses every artifact.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Trust {
-    keys: [Option<VerifyingKey>; MAX_TRUSTED_KEYS],
+    /// Trusted public keys, checked to be valid and non-weak when added; kept compressed
+    /// (32 bytes each, not the 192 of a decompressed key: the supervisor's RAM budget).
+    keys: [Option<[u8; PUBLIC_KEY_LEN]>; MAX_TRUSTED_KEYS],
     allow_unsigned: bool,
 }
 
@@ -310,9 +315,9 @@ impl Trust {
         let slot = self
             .keys
             .iter_mut()
-            .find(|k| k.is_none_or(|k| k == key))
+            .find(|k| k.is_none_or(|k| &k == public_key))
             .ok_or(FunnelError::TooManyTrustedKeys)?;
-        *slot = Some(key);
+        *slot = Some(*public_key);
         Ok(self)
     }
 
@@ -323,7 +328,7 @@ impl Trust {
 
     /// The IDs of the trusted keys.
     pub fn key_ids(&self) -> impl Iterator<Item = KeyId> + '_ {
-        self.keys.iter().flatten().map(|k| KeyId::of(k.as_bytes()))
+        self.keys.iter().flatten().map(KeyId::of)
     }
 
     /// Judges a binary artifact (canonical bytes and trailer) before it is decoded: a seal
@@ -345,18 +350,15 @@ impl Trust {
             };
         };
         let key_id = seal.key_id();
-        let trusted = self
-            .keys
-            .iter()
-            .flatten()
-            .find(|k| k.as_bytes() == &seal.public_key);
+        let trusted = self.keys.iter().flatten().any(|k| k == &seal.public_key);
         let signer = match trusted {
-            Some(key) if verify(key, &seal.signature, canonical) => Signer::Trusted(key_id),
-            Some(_) => return Err(FunnelError::BadSignature { key_id: key_id.0 }),
-            None if !self.allow_unsigned => {
+            // The key was checked when it was added; the seal carries the same bytes.
+            true if seal.is_valid_for(canonical) => Signer::Trusted(key_id),
+            true => return Err(FunnelError::BadSignature { key_id: key_id.0 }),
+            false if !self.allow_unsigned => {
                 return Err(FunnelError::UntrustedKey { key_id: key_id.0 });
             }
-            None => {
+            false => {
                 seal.check(canonical)?;
                 Signer::Untrusted(key_id)
             }
@@ -398,16 +400,18 @@ impl fmt::Debug for KeyLine<'_> {
 
 /// The public key of a secret key (its 32-byte seed).
 pub fn public_key_of(secret_key: &[u8; SECRET_KEY_LEN]) -> [u8; PUBLIC_KEY_LEN] {
-    SigningKey::from_bytes(secret_key).verifying_key().to_bytes()
+    SigningKey::from_bytes(secret_key)
+        .verifying_key()
+        .to_bytes()
 }
 
 #[cfg(test)]
 mod tests {
     extern crate std;
     use super::*;
-    use std::string::ToString;
     use crate::funnel::{MAX_ENCODED_LEN, example};
     use proptest::prelude::*;
+    use std::string::ToString;
 
     const SECRET_A: [u8; 32] = [7; 32];
     const SECRET_B: [u8; 32] = [9; 32];
