@@ -42,7 +42,12 @@ fn setup() -> (Vec<u8>, Vec<TelemetryFrame>, perch_shared::funnel::Funnel) {
     )
     .expect("funnel");
     let artifact = encode_binary(&funnel).expect("encode");
-    let engine = FirmwareEngine::new(sitl_firmware_config(), &artifact).expect("engine");
+    // The uncertified test funnel is unsigned: development trust, as `--allow-unsigned`.
+    let config = perch_firmware::SupervisorConfig {
+        artifact_trust: perch_shared::funnel::signature::Trust::none().allowing_unsigned(),
+        ..sitl_firmware_config()
+    };
+    let engine = FirmwareEngine::new(config, &artifact).expect("engine");
     let mut direct = DirectLink {
         core: SupervisorCore::new(engine),
     };
@@ -125,7 +130,7 @@ fn bench(c: &mut Criterion) {
     let mut child = Command::new(env!("CARGO_BIN_EXE_perch-sitl"))
         .args(["supervisor", "--funnel"])
         .arg(&funnel_path)
-        .args(["--service-prefix", &prefix])
+        .args(["--allow-unsigned", "--service-prefix", &prefix])
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()

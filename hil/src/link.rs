@@ -253,7 +253,11 @@ mod tests {
 
     #[test]
     fn firmware_in_the_loop_says_go_at_the_centre_and_no_go_far_outside() {
-        let cfg = crate::supervisor::sitl_firmware_config();
+        // The test funnel is unsigned: development trust (perch-sitl's --allow-unsigned).
+        let cfg = perch_firmware::SupervisorConfig {
+            artifact_trust: perch_shared::funnel::signature::Trust::none().allowing_unsigned(),
+            ..crate::supervisor::sitl_firmware_config()
+        };
         // the test funnel's centre
         let spec = TestFunnelSpec::default();
         let eq_deg = SharedSimTruth::new(Airframe::nominal())

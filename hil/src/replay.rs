@@ -110,8 +110,9 @@ fn replay_in(
     contents: &TlogContents,
     frames: &[TelemetryFrame],
 ) -> Result<(), RunError> {
-    // Validate the funnel before starting anything.
-    file::load(&r.funnel)?;
+    // Validate the funnel before starting anything; the supervisor judges its signature.
+    let loaded = file::load(&r.funnel)?;
+    eprintln!("replay: funnel {}: {}", r.funnel.display(), loaded.envelope());
     let mut sup_args = vec![
         "supervisor".into(),
         "--funnel".into(),

@@ -83,7 +83,7 @@ impl FirmwareEngine {
     pub fn new(config: perch_firmware::SupervisorConfig, artifact: &[u8]) -> Result<Self, String> {
         let sup = perch_firmware::Supervisor::new(config, artifact);
         if let Some(e) = sup.funnel_error() {
-            return Err(format!("the firmware refused the funnel artifact: {e:?}"));
+            return Err(format!("the firmware refused the funnel artifact: {e}"));
         }
         if let Some(e) = sup.config_error() {
             return Err(format!("the firmware refused its configuration: {e}"));
@@ -183,6 +183,18 @@ impl DecisionEngine for FirmwareEngine {
             garbage_bytes: self.carried.garbage_bytes + c.garbage_bytes,
             decisions: self.carried.decisions + c.decisions,
         }
+    }
+}
+
+/// Says on stderr who vouches for the funnel the firmware accepted (the key ID, or that it is
+/// unsigned and allowed for development).
+pub fn report_signer(
+    path: &std::path::Path,
+    config: &perch_firmware::SupervisorConfig,
+    artifact: &[u8],
+) {
+    if let Ok(accepted) = config.artifact_trust.check(artifact) {
+        eprintln!("funnel {}: {}", path.display(), accepted.signer);
     }
 }
 
@@ -444,9 +456,10 @@ pub struct SupervisorRun {
 /// before anything is served.
 pub fn serve(s: &SupervisorRun) -> Result<(), RunError> {
     let prefix = transport::checked_prefix(s.service_prefix.as_deref())?;
-    let funnel = file::load(&s.funnel)?.funnel;
-    let artifact = file::encode_binary(&funnel).map_err(FileError::Encode)?;
+    let loaded = file::load(&s.funnel)?;
+    let artifact = loaded.sealed_binary().map_err(FileError::Encode)?;
     let engine = FirmwareEngine::new(s.firmware, &artifact).map_err(RunError::Input)?;
+    report_signer(&s.funnel, &s.firmware, &artifact);
     let node = format!("perch_supervisor_{}", std::process::id());
     let t = Transport::open(&node, prefix.as_deref())?;
     let mut core = SupervisorCore::new(engine);

@@ -186,11 +186,49 @@ fn funnel_bytes() -> &'static [u8] {
     })
 }
 
-/// The test funnel written into `dir`.
+/// The test signing key (public: it signs only test funnels).
+const TEST_SECRET: [u8; 32] = [0x3c; 32];
+
+/// The test funnel written into `dir`, signed by the test key, with the public key beside
+/// it ([`public_key_of`]): every run below trusts that key, as a flight would.
 fn funnel_in(dir: &Path) -> PathBuf {
+    let funnel = perch_shared::funnel::file::parse(funnel_bytes())
+        .expect("the test funnel")
+        .funnel;
     let path = dir.join("sitl-test-funnel.json");
+    write_signed(&funnel, &path);
+    path
+}
+
+/// Writes `funnel` to `path` (its encoding by the extension) signed by the test key, and
+/// the public key beside it ([`public_key_of`]).
+fn write_signed(funnel: &perch_shared::funnel::Funnel, path: &Path) {
+    use perch_shared::funnel::file::{self, Encoding};
+    use perch_shared::funnel::signature::{self, KeyLine, PUBLIC_KEY_FILE_PREFIX};
+    let seal = file::seal_with(funnel, &TEST_SECRET).expect("sign the funnel");
+    let encoding = match path.extension().and_then(|e| e.to_str()) {
+        Some("bin") => Encoding::Binary,
+        _ => Encoding::Json,
+    };
+    let bytes = file::encode_sealed(funnel, encoding, Some(&seal)).expect("encode");
+    std::fs::write(path, bytes).expect("write the funnel");
+    let key = KeyLine {
+        prefix: PUBLIC_KEY_FILE_PREFIX,
+        key: &signature::public_key_of(&TEST_SECRET),
+    };
+    std::fs::write(public_key_of(path), format!("{key}\n")).expect("write the public key");
+}
+
+/// The unsigned test funnel written into `dir` (for `--allow-unsigned` and refusals).
+fn unsigned_funnel_in(dir: &Path) -> PathBuf {
+    let path = dir.join("sitl-test-funnel-unsigned.json");
     std::fs::write(&path, funnel_bytes()).expect("write the test funnel");
     path
+}
+
+/// The public key file [`funnel_in`] wrote beside `funnel`.
+fn public_key_of(funnel: &Path) -> String {
+    funnel.with_extension("pub").to_str().expect("utf-8 path").to_owned()
 }
 
 /// The centre of the test funnel (deg, deg/s): a state it surely contains.
@@ -228,6 +266,68 @@ fn s(p: &Path) -> &str {
     p.to_str().expect("utf-8 path")
 }
 
+/// perch-sitl flies only funnels its trust flags accept: neither flag is exit 2 naming
+/// them; an unsigned funnel or another key's is refused by the firmware with the reason named;
+/// `--allow-unsigned` flies the unsigned test funnel and says so; the trusted key's funnel
+/// flies and its key ID is reported.
+#[test]
+fn campaigns_fly_only_funnels_their_trust_flags_accept() {
+    let dir = tempfile::tempdir().unwrap();
+    let signed = funnel_in(dir.path());
+    let unsigned = unsigned_funnel_in(dir.path());
+    let other_key = dir.path().join("other.pub");
+    std::fs::write(
+        &other_key,
+        format!(
+            "{}\n",
+            perch_shared::funnel::signature::KeyLine {
+                prefix: perch_shared::funnel::signature::PUBLIC_KEY_FILE_PREFIX,
+                key: &perch_shared::funnel::signature::public_key_of(&[0x11; 32]),
+            }
+        ),
+    )
+    .unwrap();
+    let out = dir.path().join("campaign");
+    let campaign = |funnel: &Path, trust: &[&str]| {
+        let mut args = vec![
+            "campaign",
+            "--funnel",
+            s(funnel),
+            "--n",
+            "4",
+            "--in-process",
+            "--quiet",
+            "--no-plot",
+            "--out",
+            s(&out),
+        ];
+        args.extend_from_slice(trust);
+        let o = Proc::spawn("campaign", &args, None).finish(Duration::from_secs(120));
+        let err = String::from_utf8_lossy(&o.stderr).into_owned();
+        assert!(!err.contains("panicked"), "{err}");
+        (o.status.code(), err)
+    };
+    let (code, err) = campaign(&signed, &[]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("--public-key"), "{err}");
+    let key = public_key_of(&signed);
+    let (code, err) = campaign(&unsigned, &["--public-key", &key]);
+    assert_ne!(code, Some(0), "{err}");
+    assert!(err.contains("is not signed"), "{err}");
+    let (code, err) = campaign(&signed, &["--public-key", s(&other_key)]);
+    assert_ne!(code, Some(0), "{err}");
+    assert!(err.contains("not trusted here"), "{err}");
+    let (code, err) = campaign(&unsigned, &["--allow-unsigned"]);
+    assert_eq!(code, Some(0), "{err}");
+    assert!(err.contains("unsigned (allowed"), "{err}");
+    let (code, err) = campaign(&signed, &["--public-key", &key]);
+    assert_eq!(code, Some(0), "{err}");
+    let id = perch_shared::funnel::signature::KeyId::of(
+        &perch_shared::funnel::signature::public_key_of(&TEST_SECRET),
+    );
+    assert!(err.contains(&format!("signed by trusted key {id}")), "{err}");
+}
+
 #[test]
 fn campaign_of_200_touchdowns_over_iceoryx2_has_no_go_and_failed() {
     let dir = tempfile::tempdir().unwrap();
@@ -238,6 +338,8 @@ fn campaign_of_200_touchdowns_over_iceoryx2_has_no_go_and_failed() {
             "campaign",
             "--funnel",
             s(&f),
+            "--public-key",
+            &public_key_of(&f),
             "--n",
             "200",
             "--seed",
@@ -316,15 +418,15 @@ fn campaign_judges_touchdowns_on_the_funnels_airframe() {
     let o = pipeline::generate(&af, &FunnelSettings::default(), &|_, _, _| {}).expect("funnel");
     let dir = tempfile::tempdir().unwrap();
     let f = dir.path().join("funnel-200g.bin");
-    let mut buf = vec![0u8; perch_shared::funnel::MAX_ENCODED_LEN];
-    let n = o.funnel.encode(&mut buf).unwrap();
-    std::fs::write(&f, &buf[..n]).unwrap();
+    write_signed(&o.funnel, &f);
     let out = dir.path().join("campaign");
     run_ok(
         &[
             "campaign",
             "--funnel",
             s(&f),
+            "--public-key",
+            &public_key_of(&f),
             "--n",
             "60",
             "--seed",
@@ -377,6 +479,8 @@ fn record_then_replay_is_deterministic_and_identical_to_the_live_run() {
             "campaign",
             "--funnel",
             s(&f),
+            "--public-key",
+            &public_key_of(&f),
             "--n",
             "12",
             "--seed",
@@ -401,6 +505,7 @@ fn record_then_replay_is_deterministic_and_identical_to_the_live_run() {
         live.iter().any(|d| d["verdict"] == "GO"),
         "no GO in the live run"
     );
+    let key = public_key_of(&f);
     let replay = |name: &str, mode: &[&str]| {
         let path = dir.path().join(name);
         let mut args = vec![
@@ -408,6 +513,8 @@ fn record_then_replay_is_deterministic_and_identical_to_the_live_run() {
             s(&tlog),
             "--funnel",
             s(&f),
+            "--public-key",
+            &key,
             "--decisions",
             s(&path),
         ];
@@ -426,6 +533,8 @@ fn record_then_replay_is_deterministic_and_identical_to_the_live_run() {
             "campaign",
             "--funnel",
             s(&f),
+            "--public-key",
+            &public_key_of(&f),
             "--n",
             "12",
             "--seed",
@@ -458,6 +567,8 @@ fn record_then_replay_is_deterministic_and_identical_to_the_live_run() {
             "campaign",
             "--funnel",
             s(&f),
+            "--public-key",
+            &public_key_of(&f),
             "--n",
             "12",
             "--seed",
@@ -647,6 +758,8 @@ fn a_foreign_pymavlink_style_tlog_replays_and_bad_records_are_reported_not_fatal
                 s(tlog),
                 "--funnel",
                 s(&f),
+                "--public-key",
+                &public_key_of(&f),
                 "--fast",
                 "--decisions",
                 s(&path),
@@ -698,7 +811,7 @@ fn a_foreign_pymavlink_style_tlog_replays_and_bad_records_are_reported_not_fatal
         .unwrap();
     let out = Proc::spawn(
         "replay",
-        &["replay", s(&junk), "--funnel", s(&f), "--fast"],
+        &["replay", s(&junk), "--funnel", s(&f), "--public-key", &public_key_of(&f), "--fast"],
         None,
     )
     .finish(Duration::from_secs(60));
@@ -738,7 +851,7 @@ fn killed_aircraft_is_no_go_stale_and_restarts_are_served() {
     let stats = dir.path().join("supervisor.json");
     let supervisor = Proc::spawn(
         "supervisor",
-        &["supervisor", "--funnel", s(&f), "--stats", s(&stats)],
+        &["supervisor", "--funnel", s(&f), "--public-key", &public_key_of(&f), "--stats", s(&stats)],
         Some(&prefix),
     );
     let observer = Transport::open("sitl_test_observer", Some(&prefix)).unwrap();
@@ -815,7 +928,7 @@ fn killed_aircraft_is_no_go_stale_and_restarts_are_served() {
     supervisor.crash();
     let supervisor2 = Proc::spawn(
         "supervisor",
-        &["supervisor", "--funnel", s(&f), "--stats", s(&stats)],
+        &["supervisor", "--funnel", s(&f), "--public-key", &public_key_of(&f), "--stats", s(&stats)],
         Some(&prefix),
     );
     let decisions2 = dir.path().join("after-crash.jsonl");
@@ -854,12 +967,15 @@ fn killed_aircraft_is_no_go_stale_and_restarts_are_served() {
 fn in_process_and_iceoryx2_campaigns_decide_identically() {
     let dir = tempfile::tempdir().unwrap();
     let f = funnel_in(dir.path());
+    let key = public_key_of(&f);
     let run = |name: &str, extra: &[&str]| {
         let out = dir.path().join(name);
         let mut args = vec![
             "campaign",
             "--funnel",
             s(&f),
+            "--public-key",
+            &key,
             "--n",
             "40",
             "--seed",
@@ -910,6 +1026,8 @@ fn noise_beyond_the_declared_model_is_refused_as_sensor_mismatch() {
             "campaign",
             "--funnel",
             s(&f),
+            "--public-key",
+            &public_key_of(&f),
             "--n",
             "60",
             "--seed",
@@ -952,6 +1070,8 @@ fn check_decisions_in_the_log(dir: &Path, f: &Path, tlog: &Path, decisions: &[Va
             s(tlog),
             "--funnel",
             s(f),
+            "--public-key",
+            &public_key_of(f),
             "--fast",
             "--recorded-decisions",
             s(&recorded),

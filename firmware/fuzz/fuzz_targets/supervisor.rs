@@ -138,7 +138,14 @@ fuzz_target!(|data: &[u8]| {
     let Ok(funnel) = example::ellipse_with_nose_barrier() else { return };
     let mut art = vec![0u8; MAX_ENCODED_LEN];
     let Ok(n) = funnel.encode(&mut art) else { return };
-    let mut sup = Supervisor::new(SupervisorConfig::default(), &art[..n]);
+    // The example artifact is unsigned: development trust, so the decisions are fuzzed (the
+    // default configuration refuses every artifact; the trust check is the host fuzz target
+    // signed_artifact's).
+    let config = SupervisorConfig {
+        artifact_trust: perch_firmware::perch_shared::funnel::signature::Trust::none().allowing_unsigned(),
+        ..SupervisorConfig::default()
+    };
+    let mut sup = Supervisor::new(config, &art[..n]);
     let mut b = Bytes(data);
     let mut now = 1_000_000u64;
     let mut seq = 0u8;

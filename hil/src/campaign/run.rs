@@ -7,7 +7,7 @@ use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
 use std::process::Stdio;
 
-use perch_shared::funnel::file;
+use perch_shared::funnel::file::{self, FileError};
 use std::time::Duration;
 
 use crate::aircraft::process::{AircraftRun, Flights, InProcess};
@@ -86,7 +86,13 @@ pub fn parse_window(s: &str) -> Result<Window, RunError> {
 
 fn campaign_in(c: &CampaignRun, prefix: &str) -> Result<(), RunError> {
     std::fs::create_dir_all(&c.out).map_err(io_err(&c.out))?;
-    let funnel = file::load(&c.funnel)?.funnel;
+    let loaded = file::load(&c.funnel)?;
+    // The firmware's bytes: the binary artifact and its seal, whichever file it came from.
+    let artifact = loaded.sealed_binary().map_err(FileError::Encode)?;
+    let funnel = loaded.funnel;
+    // Refused here, before any work, if the firmware would refuse it.
+    crate::supervisor::FirmwareEngine::new(c.firmware, &artifact).map_err(RunError::Input)?;
+    crate::supervisor::report_signer(&c.funnel, &c.firmware, &artifact);
     let airframe = funnel.data().header.airframe;
     let truth = SharedSimTruth::new(airframe).map_err(RunError::Input)?;
     let window = match &c.window {
@@ -111,8 +117,6 @@ fn campaign_in(c: &CampaignRun, prefix: &str) -> Result<(), RunError> {
     let sup_stats = c.out.join("supervisor.json");
     let _ = std::fs::remove_file(&sup_stats);
     if let Some(threads) = c.in_process {
-        let artifact = perch_shared::funnel::file::encode_binary(&funnel)
-            .map_err(|e| RunError::Input(format!("funnel artifact: {e:?}")))?;
         crate::aircraft::process::run(&AircraftRun {
             service_prefix: None,
             flights: Flights::File(commands_path.clone()),

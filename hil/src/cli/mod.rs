@@ -118,6 +118,8 @@ mod tests {
             attitude_stale_ms: 30,
             wall_heading_deg: -160.0,
             sensors: None,
+            public_key: vec!["k.pub".into()],
+            allow_unsigned: true,
         };
         let mut args = vec![
             "perch-sitl".to_owned(),
@@ -130,6 +132,9 @@ mod tests {
             panic!()
         };
         assert_eq!(s.firmware.wall_heading_deg, -160.0);
+        // The trust flags pass on to the supervisor a campaign or replay starts.
+        assert_eq!(s.firmware.public_key, f.public_key);
+        assert!(s.firmware.allow_unsigned);
     }
 
     #[test]

@@ -48,6 +48,8 @@ pub struct ReplayArgs {
 
 /// Runs `perch-sitl replay`.
 pub fn run(r: &ReplayArgs) -> Result<(), RunError> {
+    // The supervisor's trust flags are checked here, before anything starts.
+    r.firmware.trust()?;
     replay::run(&ReplayRun {
         service_prefix: r.common.service_prefix.clone(),
         tlog: r.tlog.clone(),

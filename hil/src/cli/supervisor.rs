@@ -6,6 +6,8 @@ use std::path::PathBuf;
 
 use clap::Args;
 
+use perch_shared::funnel::file;
+use perch_shared::funnel::signature::Trust;
 use perch_shared::model::RAD_PER_DEG;
 
 use super::Common;
@@ -29,19 +31,51 @@ pub struct FirmwareArgs {
     /// built in.
     #[arg(long)]
     pub sensors: Option<PathBuf>,
+    /// Trust funnel artifacts signed by this public key (`perch keygen` writes `KEY.pub`);
+    /// repeatable (up to 4, e.g. the old and the new key while rotating). This or
+    /// `--allow-unsigned` is required (exit 2 without either).
+    #[arg(long, value_name = "FILE", required_unless_present = "allow_unsigned")]
+    pub public_key: Vec<PathBuf>,
+    /// Development only: also accept unsigned funnel artifacts (and signatures by keys not
+    /// given with `--public-key`). A signature that does not verify is still refused.
+    #[arg(long)]
+    pub allow_unsigned: bool,
 }
 
 impl FirmwareArgs {
     /// The firmware configuration these options give (the sensor model from `--sensors`).
     pub fn config(&self) -> Result<perch_firmware::SupervisorConfig, RunError> {
+        let artifact_trust = self.trust()?;
         let sensors = SensorFile::load(self.sensors.as_deref())?;
         Ok(perch_firmware::SupervisorConfig {
+            artifact_trust,
             prediction_horizon_s: self.prediction_horizon_s,
             attitude_stale_us: self.attitude_stale_ms.saturating_mul(1000),
             wall_heading_rad: self.wall_heading_deg * RAD_PER_DEG,
             sensors: sensors.model(),
             ..supervisor::sitl_firmware_config()
         })
+    }
+
+    /// The firmware's artifact trust from `--public-key` and `--allow-unsigned`; neither is
+    /// an input error (exit 2) naming both: perch-sitl never picks a trust by default.
+    pub fn trust(&self) -> Result<Trust, RunError> {
+        if self.public_key.is_empty() && !self.allow_unsigned {
+            return Err(RunError::Input(
+                "which funnel artifacts to trust: give --public-key FILE (the signer's KEY.pub from perch keygen) or, for development, --allow-unsigned".into(),
+            ));
+        }
+        let mut trust = Trust::none();
+        if self.allow_unsigned {
+            trust = trust.allowing_unsigned();
+        }
+        for path in &self.public_key {
+            let key = file::read_public_key(path).map_err(|e| RunError::Input(e.to_string()))?;
+            trust = trust
+                .with_key(&key)
+                .map_err(|e| RunError::Input(format!("--public-key {}: {e}", path.display())))?;
+        }
+        Ok(trust)
     }
 
     /// The options as `supervisor` flags (for the supervisor a campaign or replay starts).
@@ -56,6 +90,13 @@ impl FirmwareArgs {
         if let Some(p) = &self.sensors {
             args.push("--sensors".into());
             args.push(p.display().to_string());
+        }
+        for p in &self.public_key {
+            args.push("--public-key".into());
+            args.push(p.display().to_string());
+        }
+        if self.allow_unsigned {
+            args.push("--allow-unsigned".into());
         }
         args
     }
