@@ -112,7 +112,11 @@ fn replay_in(
 ) -> Result<(), RunError> {
     // Validate the funnel before starting anything; the supervisor judges its signature.
     let loaded = file::load(&r.funnel)?;
-    eprintln!("replay: funnel {}: {}", r.funnel.display(), loaded.envelope());
+    eprintln!(
+        "replay: funnel {}: {}",
+        r.funnel.display(),
+        loaded.envelope()
+    );
     let mut sup_args = vec![
         "supervisor".into(),
         "--funnel".into(),

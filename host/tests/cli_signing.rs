@@ -9,8 +9,10 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::OnceLock;
 
+use perch_shared::funnel::FunnelData;
 use perch_shared::funnel::file::{self, Encoding};
 use perch_shared::funnel::signature::{self, KeyId};
+use perch_shared::poly::Poly2;
 use serde_json::Value;
 
 fn perch(args: &[&str]) -> Output {
@@ -80,7 +82,10 @@ fn keygen_writes_a_private_secret_and_never_overwrites() {
     let o = perch(&["keygen", "--out", s(&key)]);
     assert_eq!(o.status.code(), Some(2), "{}", text(&o));
     assert!(!key.exists());
-    assert_eq!(std::fs::read(dir.path().join("perch.key.pub")).unwrap(), public);
+    assert_eq!(
+        std::fs::read(dir.path().join("perch.key.pub")).unwrap(),
+        public
+    );
     assert_ne!(secret, public);
     // The public key is not a secret key, and the reverse.
     let pub_path = dir.path().join("perch.key.pub");
@@ -240,41 +245,49 @@ fn the_issues_content_findings_are_refused_by_the_loader_and_refuted_by_verify()
     let dir = tempfile::tempdir().unwrap();
     let points = dir.path().join("points.csv");
     std::fs::write(&points, "q_a_deg,q_a_dot_deg_s\n97,0\n").unwrap();
-    fn coefficients(v: &mut Value, map: fn(f64) -> f64) {
-        for c in v["v"]["coefficients"].as_array_mut().unwrap() {
-            *c = map(c.as_f64().unwrap()).into();
-        }
+    // Each finding as an edit of the content; the JSON keeps the digest it was written with.
+    fn mapped_v(d: &mut FunnelData, map: fn(f64) -> f64) {
+        let c: Vec<f64> = d.v.coefficients().iter().copied().map(map).collect();
+        d.v = Poly2::from_coefficients(d.v.degree(), &c).unwrap();
     }
-    let findings: Vec<(&str, Box<dyn Fn(&mut Value)>)> = vec![
-        ("level 100", Box::new(|v: &mut Value| v["level"] = 100.0.into())),
-        (
-            "scaling ×10",
-            Box::new(|v: &mut Value| {
-                for d in v["scaling"].as_array_mut().unwrap() {
-                    *d = (d.as_f64().unwrap() * 10.0).into();
-                }
-            }),
-        ),
-        ("all-zero V", Box::new(|v: &mut Value| coefficients(v, |_| 0.0))),
-        ("negated V", Box::new(|v: &mut Value| coefficients(v, |c| -c))),
-        (
-            "barrier removed",
-            Box::new(|v: &mut Value| {
-                v["barriers"].as_array_mut().unwrap().remove(1);
-            }),
-        ),
+    type ContentEdit = fn(&mut FunnelData);
+    let findings: [(&str, ContentEdit); 5] = [
+        ("level 100", |d| d.level = 100.0),
+        ("scaling ×10", |d| d.scaling = d.scaling.map(|x| x * 10.0)),
+        ("all-zero V", |d| mapped_v(d, |_| 0.0)),
+        ("negated V", |d| mapped_v(d, |c| -c)),
+        ("barrier removed", |d| {
+            d.barriers.remove(1);
+        }),
     ];
+    let original = file::parse(&nominal_json()).unwrap().funnel;
+    let with_content = |edit: ContentEdit| {
+        let mut data = original.data().clone();
+        edit(&mut data);
+        edited(&nominal_json(), |v| {
+            let integrity = v["integrity"].clone();
+            *v = serde_json::to_value(&data).unwrap();
+            v["integrity"] = integrity;
+        })
+    };
     let path = dir.path().join("edited.json");
     for (what, edit) in findings {
-        std::fs::write(&path, edited(&nominal_json(), edit)).unwrap();
+        std::fs::write(&path, with_content(edit)).unwrap();
         let o = perch(&["eval", s(&path), "--points", s(&points)]);
         assert_eq!(o.status.code(), Some(2), "{what}: {}", text(&o));
-        assert!(text(&o).contains("integrity digest"), "{what}: {}", text(&o));
+        assert!(
+            text(&o).contains("integrity digest"),
+            "{what}: {}",
+            text(&o)
+        );
         let o = perch(&["verify", s(&path)]);
         assert_eq!(o.status.code(), Some(1), "{what}: {}", text(&o));
         let out = String::from_utf8_lossy(&o.stdout);
         assert!(out.starts_with("refuted"), "{what}: {out}");
-        assert!(out.contains("envelope refused by its envelope"), "{what}: {out}");
+        assert!(
+            out.contains("envelope refused by its envelope"),
+            "{what}: {out}"
+        );
     }
     // A solver step marked infeasible is not content the theorem uses: the loader refuses the
     // edit, and verify proves the content and says the envelope is broken.

@@ -11,6 +11,9 @@ use perch_shared::funnel::signature::{self, Seal, Signer, Trust};
 use perch_shared::funnel::{Funnel, FunnelData, FunnelError, MAX_ENCODED_LEN};
 use serde_json::Value;
 
+/// An edit of a JSON artifact.
+type Edit = Box<dyn Fn(&mut Value)>;
+
 const SECRET: [u8; 32] = [0x5a; 32];
 const OTHER_SECRET: [u8; 32] = [0xa5; 32];
 
@@ -110,7 +113,7 @@ fn the_json_digest_refuses_the_issues_level_edit() {
 }
 
 /// The issue's findings as edits of the JSON artifact's content.
-fn findings() -> Vec<(&'static str, Box<dyn Fn(&mut Value)>)> {
+fn findings() -> Vec<(&'static str, Edit)> {
     fn coefficients(v: &mut Value, map: fn(f64) -> f64) {
         for c in v["v"]["coefficients"].as_array_mut().unwrap() {
             *c = map(c.as_f64().unwrap()).into();

@@ -228,7 +228,11 @@ fn unsigned_funnel_in(dir: &Path) -> PathBuf {
 
 /// The public key file [`funnel_in`] wrote beside `funnel`.
 fn public_key_of(funnel: &Path) -> String {
-    funnel.with_extension("pub").to_str().expect("utf-8 path").to_owned()
+    funnel
+        .with_extension("pub")
+        .to_str()
+        .expect("utf-8 path")
+        .to_owned()
 }
 
 /// The centre of the test funnel (deg, deg/s): a state it surely contains.
@@ -325,7 +329,10 @@ fn campaigns_fly_only_funnels_their_trust_flags_accept() {
     let id = perch_shared::funnel::signature::KeyId::of(
         &perch_shared::funnel::signature::public_key_of(&TEST_SECRET),
     );
-    assert!(err.contains(&format!("signed by trusted key {id}")), "{err}");
+    assert!(
+        err.contains(&format!("signed by trusted key {id}")),
+        "{err}"
+    );
 }
 
 #[test]
@@ -811,7 +818,15 @@ fn a_foreign_pymavlink_style_tlog_replays_and_bad_records_are_reported_not_fatal
         .unwrap();
     let out = Proc::spawn(
         "replay",
-        &["replay", s(&junk), "--funnel", s(&f), "--public-key", &public_key_of(&f), "--fast"],
+        &[
+            "replay",
+            s(&junk),
+            "--funnel",
+            s(&f),
+            "--public-key",
+            &public_key_of(&f),
+            "--fast",
+        ],
         None,
     )
     .finish(Duration::from_secs(60));
@@ -849,11 +864,17 @@ fn killed_aircraft_is_no_go_stale_and_restarts_are_served() {
     // Dropped last: removes what iceoryx2 leaves of the private domain once all is stopped.
     let _domain = Domain(prefix.clone());
     let stats = dir.path().join("supervisor.json");
-    let supervisor = Proc::spawn(
+    let key = public_key_of(&f);
+    let supervisor_args = [
         "supervisor",
-        &["supervisor", "--funnel", s(&f), "--public-key", &public_key_of(&f), "--stats", s(&stats)],
-        Some(&prefix),
-    );
+        "--funnel",
+        s(&f),
+        "--public-key",
+        &key,
+        "--stats",
+        s(&stats),
+    ];
+    let supervisor = Proc::spawn("supervisor", &supervisor_args, Some(&prefix));
     let observer = Transport::open("sitl_test_observer", Some(&prefix)).unwrap();
     let sub = observer.decision_subscriber().unwrap();
     let mut seen = Vec::new();
@@ -926,11 +947,7 @@ fn killed_aircraft_is_no_go_stale_and_restarts_are_served() {
 
     // Crash the supervisor too: its stale shared memory must not block the next one.
     supervisor.crash();
-    let supervisor2 = Proc::spawn(
-        "supervisor",
-        &["supervisor", "--funnel", s(&f), "--public-key", &public_key_of(&f), "--stats", s(&stats)],
-        Some(&prefix),
-    );
+    let supervisor2 = Proc::spawn("supervisor", &supervisor_args, Some(&prefix));
     let decisions2 = dir.path().join("after-crash.jsonl");
     run_ok(
         &[
