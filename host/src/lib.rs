@@ -7,7 +7,6 @@
 pub mod airframe;
 pub mod cli;
 pub mod funnel;
-pub mod output_set;
 pub mod plot;
 pub mod poly;
 pub mod proof;

@@ -20,6 +20,8 @@ pub mod enclosure;
 pub mod funnel;
 pub mod interval;
 pub mod model;
+#[cfg(feature = "std")]
+pub mod output_set;
 pub mod poly;
 pub mod proof;
 pub mod scalar;

@@ -12,7 +12,7 @@ use perch_shared::model::RAD_PER_DEG;
 use super::CliError;
 use super::truth::{AirframeArgs, output_error, progress_bar};
 use crate::funnel::pipeline::{self, CoordinateChoice, FunnelSettings};
-use crate::output_set::OutputSet;
+use perch_shared::output_set::OutputSet;
 
 /// Arguments of `perch funnel`.
 #[derive(Debug, clap::Args)]

@@ -6,7 +6,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 use super::CliError;
 use crate::airframe;
-use crate::output_set::{OutputError, OutputSet};
+use perch_shared::output_set::{OutputError, OutputSet};
 use crate::truth::{self, TruthSettings};
 
 /// Which airframe: the built-in nominal one, a TOML file, and `--set` overrides.

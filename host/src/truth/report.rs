@@ -2,7 +2,7 @@
 //!
 //! Everything is rendered in memory first and each file is written atomically, into the
 //! paths the caller gives (the staging directory of an output set, published whole by
-//! `crate::output_set`), so a failed run leaves no partial output.
+//! `perch_shared::output_set`), so a failed run leaves no partial output.
 
 use std::fmt::Write as _;
 use std::path::PathBuf;

@@ -1,5 +1,7 @@
-//! Output sets: the files one command writes into one directory (`perch funnel`,
-//! `perch truth`), published whole or not at all, by one run at a time.
+//! Output sets (feature `std`): the files one command writes into one directory (`perch
+//! funnel`, `perch truth`, `perch-sitl campaign`), published whole or not at all, by one run at
+//! a time; and the exclusive [`RunLock`] behind it, also used for other resources one run owns
+//! (a `perch-sitl` service prefix).
 //!
 //! [`OutputSet::prepare`] runs before any work. It refuses an `--out` that is a file, that
 //! holds anything but files of this set, or whose parent is not writable; takes an exclusive
@@ -21,7 +23,11 @@
 //! directory that holds anything but files of its set, and never writes into the output
 //! directory itself.
 
+extern crate std;
+
+use std::format;
 use std::fs::{File, OpenOptions};
+use std::string::{String, ToString};
 use std::io::{Read as _, Seek as _, Write as _};
 use std::path::{Path, PathBuf};
 
@@ -87,15 +93,27 @@ pub struct OutputSet {
     staging: PathBuf,
     backup: PathBuf,
     names: &'static [&'static str],
+    optional: &'static [&'static str],
     published: bool,
-    /// Held open for the lock's lifetime (the lock goes with the descriptor).
-    _lock: File,
+    /// Held for the set's lifetime.
+    _lock: RunLock,
 }
 
 impl OutputSet {
     /// Validates `out`, takes its lock, recovers, and creates the staging directory; before
     /// any work. `names` are the files of the set (an existing `out` may hold only these).
     pub fn prepare(out: &Path, names: &'static [&'static str]) -> Result<OutputSet, OutputError> {
+        Self::prepare_with_optional(out, names, &[])
+    }
+
+    /// [`OutputSet::prepare`] for a set whose files `optional` may be missing (a run that skips
+    /// its picture): an existing `out` may hold them, and a published set has them only if
+    /// this run wrote them.
+    pub fn prepare_with_optional(
+        out: &Path,
+        names: &'static [&'static str],
+        optional: &'static [&'static str],
+    ) -> Result<OutputSet, OutputError> {
         let unusable = |reason: String| OutputError::Unusable {
             path: out.to_path_buf(),
             reason,
@@ -107,7 +125,7 @@ impl OutputSet {
             Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
             _ => PathBuf::from("."),
         };
-        check_out(out, names).map_err(unusable)?;
+        check_out(out, names, optional).map_err(unusable)?;
         std::fs::create_dir_all(&parent).map_err(|e| {
             unusable(format!(
                 "cannot create its parent {}: {e}",
@@ -121,12 +139,13 @@ impl OutputSet {
             staging: parent.join(format!(".{name}.new")),
             backup: parent.join(format!(".{name}.old")),
             names,
+            optional,
             published: false,
             _lock: lock,
         };
         set.recover()?;
         // recovery may have restored the output: check it again
-        check_out(out, names).map_err(unusable)?;
+        check_out(out, names, optional).map_err(unusable)?;
         std::fs::create_dir(&set.staging).map_err(|e| {
             unusable(format!(
                 "cannot write beside it ({}): {e}",
@@ -140,14 +159,14 @@ impl OutputSet {
     fn recover(&self) -> Result<(), OutputError> {
         if self.backup.exists() {
             if self.out.exists() {
-                remove_set(&self.backup, self.names)?;
+                remove_set(&self.backup, self.names, self.optional)?;
             } else {
                 std::fs::rename(&self.backup, &self.out)
                     .map_err(io("cannot restore", &self.backup))?;
             }
         }
         if self.staging.exists() {
-            remove_set(&self.staging, self.names)?;
+            remove_set(&self.staging, self.names, self.optional)?;
         }
         Ok(())
     }
@@ -189,7 +208,7 @@ impl OutputSet {
                     std::fs::rename(&self.staging, &self.out)
                         .map_err(io("cannot publish", &self.out))?;
                     self.published = true;
-                    remove_set(&self.backup, self.names)?;
+                    remove_set(&self.backup, self.names, self.optional)?;
                 }
                 Err(e) => return Err(io("cannot publish", &self.out)(e.into())),
             }
@@ -206,7 +225,7 @@ impl OutputSet {
         }
         // the previous set, now under the staging name
         if self.staging.exists() {
-            remove_set(&self.staging, self.names)?;
+            remove_set(&self.staging, self.names, self.optional)?;
         }
         Ok(())
     }
@@ -215,13 +234,13 @@ impl OutputSet {
 impl Drop for OutputSet {
     fn drop(&mut self) {
         if !self.published {
-            let _ = remove_set(&self.staging, self.names);
+            let _ = remove_set(&self.staging, self.names, self.optional);
         }
     }
 }
 
-/// `out` is absent, or a directory holding only files named in `names`.
-fn check_out(out: &Path, names: &[&str]) -> Result<(), String> {
+/// `out` is absent, or a directory holding only files named in `names` or `optional`.
+fn check_out(out: &Path, names: &[&str], optional: &[&str]) -> Result<(), String> {
     let meta = match std::fs::symlink_metadata(out) {
         Ok(m) => m,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
@@ -238,6 +257,7 @@ fn check_out(out: &Path, names: &[&str]) -> Result<(), String> {
         // an earlier version's atomic-write temporary of one of the files is ours too
         let ours = names
             .iter()
+            .chain(optional)
             .any(|n| name == **n || text.starts_with(&format!(".{n}.tmp-")));
         if !ours || !entry.file_type().is_ok_and(|t| t.is_file()) {
             return Err(format!(
@@ -252,7 +272,7 @@ fn check_out(out: &Path, names: &[&str]) -> Result<(), String> {
 
 /// Removes a directory of set files (and the hook's unwritable stand-ins); refuses anything
 /// else, so a stray name never costs a user's files.
-fn remove_set(dir: &Path, names: &[&str]) -> Result<(), OutputError> {
+fn remove_set(dir: &Path, names: &[&str], optional: &[&str]) -> Result<(), OutputError> {
     let entries = match std::fs::read_dir(dir) {
         Ok(e) => e,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
@@ -263,7 +283,7 @@ fn remove_set(dir: &Path, names: &[&str]) -> Result<(), OutputError> {
         let name = entry.file_name();
         let path = entry.path();
         let is_dir = entry.file_type().is_ok_and(|t| t.is_dir());
-        let ours = names.iter().any(|n| name == **n);
+        let ours = names.iter().chain(optional).any(|n| name == **n);
         let temporary = name.to_string_lossy().starts_with('.');
         // `ours` as a directory: the test hook's stand-in for an unwritable file
         if is_dir && ours {
@@ -281,44 +301,121 @@ fn remove_set(dir: &Path, names: &[&str]) -> Result<(), OutputError> {
     std::fs::remove_dir(dir).map_err(io("cannot remove", dir))
 }
 
-/// Takes the exclusive lock at `lock_path` without waiting and writes this PID into it.
-fn take_lock(out: &Path, lock_path: &Path) -> Result<File, OutputError> {
-    let mut file = OpenOptions::new()
-        .read(true)
-        .write(true)
-        .create(true)
-        .truncate(false)
-        .open(lock_path)
-        .map_err(|e| OutputError::Unusable {
-            path: out.to_path_buf(),
-            reason: format!("cannot create the lock {}: {e}", lock_path.display()),
-        })?;
-    if let Err(e) = flock(&file, FlockOperation::NonBlockingLockExclusive) {
-        if e == rustix::io::Errno::WOULDBLOCK {
-            let mut pid = String::new();
-            let _ = file.read_to_string(&mut pid);
-            let pid = pid.trim();
-            return Err(OutputError::Busy {
-                path: out.to_path_buf(),
-                lock: lock_path.to_path_buf(),
-                pid: if pid.is_empty() { "unknown" } else { pid }.to_string(),
-            });
+/// Why a [`RunLock`] could not be taken.
+#[derive(Debug, thiserror::Error)]
+pub enum LockError {
+    /// The lock file cannot be created or opened.
+    #[error("cannot create the lock {path}: {source}")]
+    Create {
+        /// The lock file.
+        path: PathBuf,
+        /// The operating system's error.
+        source: std::io::Error,
+    },
+    /// Another process holds it.
+    #[error("held by PID {pid} (lock {path})")]
+    Busy {
+        /// The lock file.
+        path: PathBuf,
+        /// The holder's PID as it wrote it ("unknown" if unreadable).
+        pid: String,
+    },
+    /// Locking or writing the PID failed.
+    #[error("cannot lock {path}: {source}")]
+    Io {
+        /// The lock file.
+        path: PathBuf,
+        /// The operating system's error.
+        source: std::io::Error,
+    },
+}
+
+/// An exclusive lock this process holds: a lock file, `flock`ed without waiting for as long as
+/// the value lives, holding the holder's PID so a refused run can name it. The file itself
+/// stays (removing it would race with a process that just opened it), except through
+/// [`RunLock::remove`] for a lock file no other process can know of.
+#[derive(Debug)]
+pub struct RunLock {
+    path: PathBuf,
+    /// Held open for the lock's lifetime (the lock goes with the descriptor).
+    _file: File,
+}
+
+impl RunLock {
+    /// Takes the lock at `path` without waiting and writes this PID into it.
+    pub fn take(path: &Path) -> Result<RunLock, LockError> {
+        let mut file = OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .open(path)
+            .map_err(|source| LockError::Create {
+                path: path.to_path_buf(),
+                source,
+            })?;
+        let failed = |source: std::io::Error| LockError::Io {
+            path: path.to_path_buf(),
+            source,
+        };
+        if let Err(e) = flock(&file, FlockOperation::NonBlockingLockExclusive) {
+            if e == rustix::io::Errno::WOULDBLOCK {
+                let mut pid = String::new();
+                let _ = file.read_to_string(&mut pid);
+                let pid = pid.trim();
+                return Err(LockError::Busy {
+                    path: path.to_path_buf(),
+                    pid: if pid.is_empty() { "unknown" } else { pid }.to_string(),
+                });
+            }
+            return Err(failed(e.into()));
         }
-        return Err(io("cannot lock", lock_path)(e.into()));
+        let written = (|| {
+            file.set_len(0)?;
+            file.rewind()?;
+            writeln!(file, "{}", std::process::id())?;
+            file.sync_all()
+        })();
+        written.map_err(failed)?;
+        Ok(RunLock {
+            path: path.to_path_buf(),
+            _file: file,
+        })
     }
-    let written = (|| {
-        file.set_len(0)?;
-        file.rewind()?;
-        writeln!(file, "{}", std::process::id())?;
-        file.sync_all()
-    })();
-    written.map_err(io("cannot write the lock", lock_path))?;
-    Ok(file)
+
+    /// The lock file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Removes the lock file, then releases the lock. Only for a lock file whose name no other
+    /// run can choose (a generated one), or one found unheld: a process that opened the old
+    /// file just before the removal would lock a file nobody else sees.
+    pub fn remove(self) {
+        let _ = std::fs::remove_file(&self.path);
+    }
+}
+
+/// Takes the output's lock at `lock_path` (see [`RunLock`]).
+fn take_lock(out: &Path, lock_path: &Path) -> Result<RunLock, OutputError> {
+    RunLock::take(lock_path).map_err(|e| match e {
+        LockError::Create { path, source } => OutputError::Unusable {
+            path: out.to_path_buf(),
+            reason: format!("cannot create the lock {}: {source}", path.display()),
+        },
+        LockError::Busy { path, pid } => OutputError::Busy {
+            path: out.to_path_buf(),
+            lock: path,
+            pid,
+        },
+        LockError::Io { path, source } => io("cannot lock", &path)(source),
+    })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::vec::Vec;
 
     const NAMES: &[&str] = &["a.txt", "b.txt"];
 
@@ -408,5 +505,21 @@ mod tests {
         drop(set);
         assert_eq!(std::fs::read_to_string(out.join("a.txt")).unwrap(), "old");
         assert_eq!(listing(tmp.path()), [".out.lock", "out"]);
+    }
+
+    #[test]
+    fn a_run_lock_names_its_holder_and_is_free_again_after_it() {
+        let tmp = tempfile::tempdir().unwrap();
+        let path = tmp.path().join("p.lock");
+        let held = RunLock::take(&path).unwrap();
+        match RunLock::take(&path) {
+            Err(LockError::Busy { pid, .. }) => assert_eq!(pid, std::process::id().to_string()),
+            other => panic!("{other:?}"),
+        }
+        drop(held);
+        let again = RunLock::take(&path).unwrap();
+        assert_eq!(again.path(), path);
+        again.remove();
+        assert!(!path.exists());
     }
 }
