@@ -1,10 +1,12 @@
 //! The error that ends a `perch-sitl` run: a subcommand, or one of the processes a campaign or
 //! a replay starts. Every room that runs something returns it and the command line reports it
-//! once (exit status 130 when interrupted, 1 otherwise). Nothing here panics or exits.
+//! once (exit status 130 when interrupted, 2 for bad input, 1 otherwise). Nothing here panics
+//! or exits.
 
 use std::path::Path;
 
 use perch_shared::funnel::file::FileError;
+use perch_shared::output_set::OutputError;
 
 use crate::aircraft::LinkError;
 use crate::campaign::CampaignError;
@@ -19,6 +21,21 @@ pub enum RunError {
     /// Bad input.
     #[error("{0}")]
     Input(String),
+    /// The output directory is unusable, held by another run, or could not be published.
+    #[error(transparent)]
+    Output(#[from] OutputError),
+    /// The service prefix is held by another run.
+    #[error(
+        "--service-prefix {prefix}: another perch-sitl run (PID {pid}) uses this prefix (lock {lock})"
+    )]
+    PrefixBusy {
+        /// The prefix.
+        prefix: String,
+        /// The holder's PID as it wrote it.
+        pid: String,
+        /// The lock file.
+        lock: String,
+    },
     /// Transport.
     #[error(transparent)]
     Transport(#[from] TransportError),
@@ -57,6 +74,21 @@ pub enum RunError {
 }
 
 impl RunError {
+    /// True for errors of the user's input (exit status 2): bad arguments, an unusable or busy
+    /// output or prefix, a funnel or log that cannot be used.
+    pub fn is_input(&self) -> bool {
+        match self {
+            RunError::Input(_)
+            | RunError::PrefixBusy { .. }
+            | RunError::Funnel(_)
+            | RunError::Tlog(TlogError::NoRecords { .. })
+            | RunError::Transport(TransportError::BadPrefix(_))
+            | RunError::Campaign(_) => true,
+            RunError::Output(e) => e.is_input(),
+            _ => false,
+        }
+    }
+
     /// True when the run ended on SIGINT/SIGTERM rather than on a failure.
     pub fn is_interrupt(&self) -> bool {
         matches!(

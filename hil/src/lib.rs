@@ -10,6 +10,7 @@ pub mod aircraft;
 pub mod campaign;
 pub mod cli;
 pub mod decision_frames;
+pub mod domain;
 pub mod error;
 pub mod funnel_io;
 pub mod link;

@@ -125,8 +125,28 @@ impl Link for LockstepLink {
     }
 }
 
+/// Slowest pace a paced link accepts (× real time): a second of log per 1000 s.
+pub const MIN_SPEED: f64 = 1e-3;
+/// Fastest pace a paced link accepts (× real time); beyond it use lockstep (`--fast`).
+pub const MAX_SPEED: f64 = 1e6;
+
+/// `speed` if it is a pace a paced link accepts ([`MIN_SPEED`] ..= [`MAX_SPEED`]), else why not.
+pub fn check_speed(speed: f64) -> Result<f64, String> {
+    if (MIN_SPEED..=MAX_SPEED).contains(&speed) {
+        Ok(speed)
+    } else {
+        Err(format!(
+            "--speed {speed}: must be between {MIN_SPEED} and {MAX_SPEED} (× real time; --fast for lockstep)"
+        ))
+    }
+}
+
+/// The longest single sleep of a paced wait, so a termination request ends it promptly.
+const PACED_SLEEP_SLICE: Duration = Duration::from_millis(20);
+
 /// Publish frames at the pace of their receive times (scaled by `speed`), returning whatever
-/// answers have arrived so far.
+/// answers have arrived so far. Every wait is cut into short sleeps that check for a
+/// termination request, however far off the next frame is due.
 #[derive(Debug)]
 pub struct PacedLink<'t> {
     transport: &'t Transport,
@@ -137,16 +157,17 @@ pub struct PacedLink<'t> {
 }
 
 impl<'t> PacedLink<'t> {
-    /// Ports on `transport`, paced at `speed` × real time (> 0).
+    /// Ports on `transport`, paced at `speed` × real time ([`check_speed`]; callers check it
+    /// first, an unchecked value is clamped into range).
     pub fn new(transport: &'t Transport, speed: f64) -> Result<Self, LinkError> {
         Ok(Self {
             transport,
             publisher: transport.telemetry_publisher()?,
             subscriber: transport.decision_subscriber()?,
-            speed: if speed.is_finite() && speed > 0.0 {
-                speed
-            } else {
+            speed: if speed.is_nan() {
                 1.0
+            } else {
+                speed.clamp(MIN_SPEED, MAX_SPEED)
             },
             origin: None,
         })
@@ -181,18 +202,19 @@ impl Link for PacedLink<'_> {
             .origin
             .get_or_insert((Instant::now(), frame.receive_time_us));
         let offset_us = frame.receive_time_us.saturating_sub(us0) as f64 / self.speed;
-        let due = t0 + Duration::from_micros(offset_us as u64);
+        // Past the clock's range the frame is never due: wait until interrupted.
+        let due = t0.checked_add(Duration::from_micros(offset_us as u64));
         loop {
             let now = Instant::now();
-            if now >= due {
+            if due.is_some_and(|due| now >= due) {
                 break;
             }
             if transport::shutdown_requested() {
                 return Err(LinkError::Interrupted);
             }
-            let left = due - now;
+            let left = due.map_or(PACED_SLEEP_SLICE, |due| due - now);
             if left > Duration::from_micros(300) {
-                std::thread::sleep(left - Duration::from_micros(200));
+                std::thread::sleep((left - Duration::from_micros(200)).min(PACED_SLEEP_SLICE));
             } else {
                 std::hint::spin_loop();
             }

@@ -2,7 +2,8 @@
 //! writes every frame with its injected receive time into a `.tlog` (see [`crate::tlog`] for
 //! the format), and every decision of the supervisor as the standard MAVLink frames of
 //! [`crate::decision_frames`] at its decision time. It only listens: it never publishes and
-//! never changes a frame.
+//! never changes a frame, and it never replaces an existing log with an empty one (a run that
+//! received nothing leaves the file as it was).
 
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -22,6 +23,17 @@ pub fn record(
     idle_exit_s: Option<f64>,
 ) -> Result<(), RunError> {
     let prefix = transport::checked_prefix(service_prefix)?;
+    if let Some(s) = idle_exit_s
+        && !(s.is_finite() && s > 0.0 && s < 1e9)
+    {
+        return Err(RunError::Input(format!(
+            "--idle-exit-s {s}: must be a positive number of seconds"
+        )));
+    }
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(io_err(dir))?;
+    }
+    crate::report::check_writable_file("--out", out)?;
     let node = format!("perch_recorder_{}", std::process::id());
     let t = Transport::open(&node, prefix.as_deref())?;
     let sub = t.telemetry_subscriber()?;
@@ -29,9 +41,6 @@ pub fn record(
     let decisions = t.decision_subscriber()?;
     let mut decision_sequence = 0u8;
     let mut decision_count = 0u64;
-    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(io_err(dir))?;
-    }
     let mut w = TlogWriter::create(out)?;
     let mut last: Option<(u32, u32)> = None;
     let mut lost = 0u64;
@@ -83,6 +92,14 @@ pub fn record(
             }
             break;
         }
+    }
+    if w.records() == 0 {
+        w.abandon();
+        eprintln!(
+            "record: no frame received; {} left as it was",
+            out.display()
+        );
+        return Err(RunError::Interrupted);
     }
     let n = w.finish()?;
     eprintln!(

@@ -16,8 +16,8 @@ use crate::campaign::children::{ChildGuard, path_arg, with_prefix};
 use crate::campaign::latency_summary;
 use crate::decision_frames;
 use crate::error::{RunError, io_err};
-use crate::link::{DEFAULT_ANSWER_TIMEOUT_MS, LockstepLink, PacedLink};
-use crate::report::{self, DecisionLine, ReplaySummary, is_decision};
+use crate::link::{DEFAULT_ANSWER_TIMEOUT_MS, LockstepLink, PacedLink, check_speed};
+use crate::report::{self, DecisionLine, ReplaySummary, check_writable_file, is_decision};
 use crate::supervisor::{self, SESSION_GAP_US};
 use crate::tlog::{self, TlogContents, TlogRecord};
 use crate::transport::{self, Transport};
@@ -69,8 +69,40 @@ pub fn replay_frames(records: &[TlogRecord]) -> Result<Vec<TelemetryFrame>, RunE
     Ok(out)
 }
 
+/// Checks every argument of a replay before any work: the pace, the repeat count, the funnel,
+/// and that every output can be written.
+fn check(r: &ReplayRun) -> Result<(), RunError> {
+    if !r.fast {
+        check_speed(r.speed.unwrap_or(1.0)).map_err(RunError::Input)?;
+        if r.repeat != 1 {
+            return Err(RunError::Input("--repeat needs --fast".into()));
+        }
+    }
+    if r.repeat == 0 {
+        return Err(RunError::Input("--repeat must be at least 1".into()));
+    }
+    if !r.tlog.is_file() {
+        return Err(RunError::Input(format!(
+            "{}: not a readable file",
+            r.tlog.display()
+        )));
+    }
+    file::load(&r.funnel)?;
+    for (flag, path) in [
+        ("--decisions", &r.decisions),
+        ("--summary", &r.summary),
+        ("--recorded-decisions", &r.recorded_decisions),
+    ] {
+        if let Some(p) = path {
+            check_writable_file(flag, p)?;
+        }
+    }
+    Ok(())
+}
+
 /// Replays a log and writes its decisions (and summary).
 pub fn run(r: &ReplayRun) -> Result<(), RunError> {
+    check(r)?;
     let mut contents = tlog::read_file(&r.tlog)?;
     for e in &contents.errors {
         eprintln!("replay: {}: {e}", r.tlog.display());
@@ -99,7 +131,7 @@ pub fn run(r: &ReplayRun) -> Result<(), RunError> {
     }
     let frames = replay_frames(&contents.records)?;
     let prefix = transport::checked_prefix(r.service_prefix.as_deref())?;
-    transport::in_domain(prefix, "replay", |prefix| {
+    crate::domain::own(prefix, "replay", |prefix| {
         replay_in(r, prefix, &contents, &frames)
     })
 }
@@ -110,8 +142,6 @@ fn replay_in(
     contents: &TlogContents,
     frames: &[TelemetryFrame],
 ) -> Result<(), RunError> {
-    // Validate the funnel before starting anything.
-    file::load(&r.funnel)?;
     let mut sup_args = vec![
         "supervisor".into(),
         "--funnel".into(),
@@ -136,9 +166,6 @@ fn replay_in(
             );
         }
     };
-    if r.repeat == 0 {
-        return Err(RunError::Input("--repeat must be at least 1".into()));
-    }
     let started = Instant::now();
     let mut published = 0u64;
     match (r.fast, r.speed) {
@@ -165,14 +192,6 @@ fn replay_in(
         }
         (false, speed) => {
             let speed = speed.unwrap_or(1.0);
-            if !(speed.is_finite() && speed > 0.0) {
-                return Err(RunError::Input(format!(
-                    "--speed must be positive, got {speed}"
-                )));
-            }
-            if r.repeat != 1 {
-                return Err(RunError::Input("--repeat needs --fast".into()));
-            }
             // Make sure the supervisor is listening before pacing starts.
             LockstepLink::connect(&t, 1, Duration::from_secs(10), answered)?;
             let mut link = PacedLink::new(&t, speed)?;

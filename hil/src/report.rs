@@ -3,7 +3,7 @@
 //! lines or pretty JSON, always atomically). Schemas and writing only: nothing here decides,
 //! scores or runs anything.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use perch_shared::funnel::file;
 use perch_shared::model::RAD_PER_DEG;
@@ -116,6 +116,31 @@ pub fn pretty_json<T: serde::Serialize>(value: &T) -> Result<Vec<u8>, RunError> 
 /// Writes `bytes` to `path` atomically (creating its directory).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), RunError> {
     file::write_atomic(path, bytes).map_err(io_err(path))
+}
+
+/// Refuses an output file that is a directory or whose directory cannot be written, before
+/// any work (a probe file is created and removed beside it).
+pub fn check_writable_file(flag: &str, path: &Path) -> Result<(), RunError> {
+    let bad = |why: String| RunError::Input(format!("{flag} {}: {why}", path.display()));
+    if path.is_dir() {
+        return Err(bad("is a directory".into()));
+    }
+    let Some(name) = path.file_name() else {
+        return Err(bad("not a file name".into()));
+    };
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let probe = dir.join(format!(
+        ".{}.probe-{}",
+        name.to_string_lossy(),
+        std::process::id()
+    ));
+    std::fs::File::create(&probe)
+        .map_err(|e| bad(format!("cannot write in {}: {e}", dir.display())))?;
+    let _ = std::fs::remove_file(&probe);
+    Ok(())
 }
 
 /// What an aircraft run did (its `--summary`).

@@ -11,7 +11,8 @@
 //! and drop it, exactly as in the live run.
 //!
 //! Writing goes to a temporary file beside the target and is renamed into place on `finish`, so a
-//! reader never sees a half-written log under the final name.
+//! reader never sees a half-written log under the final name; an abandoned log
+//! ([`TlogWriter::abandon`]) leaves the target as it was.
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -366,6 +367,13 @@ impl TlogWriter {
     /// Records written so far.
     pub fn records(&self) -> u64 {
         self.records
+    }
+
+    /// Gives the log up: the partial file is removed and the target is left as it was.
+    pub fn abandon(self) {
+        let Self { tmp, out, .. } = self;
+        drop(out);
+        let _ = std::fs::remove_file(&tmp);
     }
 
     /// Flushes, syncs and renames the log into place; returns the record count.

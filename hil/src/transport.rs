@@ -6,10 +6,13 @@
 //! can be isolated with a prefix: it goes in front of the service names *and* into the iceoryx2
 //! file prefix, so parallel test runs never see each other's services or nodes.
 //!
+//! A child process of a campaign or a replay also treats the death of its parent as a
+//! termination request ([`watch_parent`]).
+//!
 //! This module never blocks without a bound and never decides anything about telemetry.
 
 use core::time::Duration;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicI32, Ordering};
 
 use iceoryx2::node::NodeState;
 use iceoryx2::port::publisher::Publisher;
@@ -121,30 +124,57 @@ pub fn checked_prefix(explicit: Option<&str>) -> Result<Option<String>, Transpor
     Ok(p)
 }
 
-/// Runs `f` under `prefix`, or, without one, under a [`generated_prefix`] tagged `tag` whose
-/// leftovers are removed afterwards however `f` ended.
-pub fn in_domain<T, E>(
-    prefix: Option<String>,
-    tag: &str,
-    f: impl FnOnce(&str) -> Result<T, E>,
-) -> Result<T, E> {
-    let (prefix, generated) = match prefix {
-        Some(p) => (p, false),
-        None => (generated_prefix(tag), true),
-    };
-    let result = f(&prefix);
-    if generated {
-        let _ = remove_domain_leftovers(&prefix);
-    }
-    result
-}
-
 /// The full service name under an optional prefix.
 pub fn service_name(prefix: Option<&str>, base: &str) -> String {
     match prefix {
         Some(p) => format!("{p}/{base}"),
         None => base.to_owned(),
     }
+}
+
+/// The iceoryx2 configuration of a domain: the global one with the file prefix `iox2_<P>_`.
+pub fn config_for(prefix: Option<&str>) -> Result<Config, TransportError> {
+    set_log_level_from_env_or(LogLevel::Error);
+    let mut config = Config::global_config().clone();
+    if let Some(p) = prefix {
+        validate_prefix(p)?;
+        config.global.prefix =
+            FileName::new(format!("iox2_{p}_").as_bytes()).map_err(iox("file prefix"))?;
+    }
+    Ok(config)
+}
+
+/// The nodes of a domain after [`clean_dead_nodes_of`]: how many are alive, how many dead
+/// ones had their resources removed, and how many dead ones could not be removed.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct DomainNodes {
+    /// Nodes whose process is alive.
+    pub alive: usize,
+    /// Dead nodes whose resources were removed.
+    pub cleaned: usize,
+    /// Dead nodes that could not be removed (permissions, or another process is removing them).
+    pub failed: usize,
+}
+
+/// Removes the stale resources of every dead node of `prefix`'s domain (iceoryx2's own
+/// dead-node cleanup, `DeadNodeView::try_remove_stale_resources`); never touches a live node.
+pub fn clean_dead_nodes_of(prefix: Option<&str>) -> Result<DomainNodes, TransportError> {
+    let config = config_for(prefix)?;
+    let mut nodes = DomainNodes::default();
+    let listed = Node::<ipc::Service>::list(&config, |state| {
+        match state {
+            NodeState::Alive(_) => nodes.alive += 1,
+            NodeState::Dead(dead) => match dead.try_remove_stale_resources() {
+                Ok(()) => nodes.cleaned += 1,
+                Err(_) => nodes.failed += 1,
+            },
+            // Inaccessible or undefined: not ours to judge, count it as alive.
+            _ => nodes.alive += 1,
+        }
+        CallbackProgression::Continue
+    });
+    listed.map_err(iox("listing the nodes"))?;
+    Ok(nodes)
 }
 
 impl Transport {
@@ -155,12 +185,7 @@ impl Transport {
     pub fn open(node_name: &str, prefix: Option<&str>) -> Result<Self, TransportError> {
         install_signal_handler();
         set_log_level_from_env_or(LogLevel::Error);
-        let mut config = Config::global_config().clone();
-        if let Some(p) = prefix {
-            validate_prefix(p)?;
-            config.global.prefix =
-                FileName::new(format!("iox2_{p}_").as_bytes()).map_err(iox("file prefix"))?;
-        }
+        let mut config = config_for(prefix)?;
         // iceoryx2 cleans dead nodes on node creation and service open by default; we say so
         // explicitly because the supervisor's restart handling relies on it.
         config.global.node.cleanup_dead_nodes_on_creation = true;
@@ -322,12 +347,31 @@ pub fn install_signal_handler() {
     }
 }
 
-/// True once SIGINT or SIGTERM arrived (latched: the underlying handler reports a signal once).
+/// The parent process this one watches (0: none).
+static PARENT_PID: AtomicI32 = AtomicI32::new(0);
+
+/// Environment variable through which a campaign or replay tells its children its PID.
+pub const PARENT_PID_ENV: &str = "PERCH_SITL_PARENT_PID";
+
+/// From now on, [`shutdown_requested`] is also true once `parent` is no longer this process's
+/// parent (it died: the process was re-parented), in addition to the `PR_SET_PDEATHSIG` the
+/// parent asked for when it started this process.
+pub fn watch_parent(parent: i32) {
+    PARENT_PID.store(parent, Ordering::Relaxed);
+}
+
+/// True once SIGINT or SIGTERM arrived, or the watched parent died (latched: the underlying
+/// handler reports a signal once).
 pub fn shutdown_requested() -> bool {
     if SHUTDOWN.load(Ordering::Relaxed) {
         return true;
     }
     if SignalHandler::termination_requested() {
+        request_shutdown();
+        return true;
+    }
+    let parent = PARENT_PID.load(Ordering::Relaxed);
+    if parent != 0 && rustix::process::Pid::as_raw(rustix::process::getppid()) != parent {
         request_shutdown();
         return true;
     }
@@ -406,10 +450,7 @@ pub fn receive_decision(
 /// (nodes, services) must already be gone. Returns whether a file was removed.
 #[allow(unsafe_code)] // iceoryx2 marks the removal unsafe: no process may still use the domain.
 pub fn remove_domain_leftovers(prefix: &str) -> Result<bool, TransportError> {
-    validate_prefix(prefix)?;
-    let mut config = Config::global_config().clone();
-    config.global.prefix =
-        FileName::new(format!("iox2_{prefix}_").as_bytes()).map_err(iox("file prefix"))?;
+    let config = config_for(Some(prefix))?;
     let mut alive = 0;
     let _ = Node::<ipc::Service>::list(&config, |_| {
         alive += 1;

@@ -175,11 +175,7 @@ pub fn run(r: &AircraftRun) -> Result<(), RunError> {
             Duration::from_millis(DEFAULT_ANSWER_TIMEOUT_MS),
         )?),
         Some(speed) => {
-            if !(speed.is_finite() && speed > 0.0) {
-                return Err(RunError::Input(format!(
-                    "--speed must be positive, got {speed}"
-                )));
-            }
+            crate::link::check_speed(speed).map_err(RunError::Input)?;
             // wait for subscribers, then pace
             let start = Instant::now();
             while t.telemetry_subscribers() < r.wait_subscribers {

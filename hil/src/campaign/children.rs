@@ -1,7 +1,11 @@
 //! The child processes of a campaign or a replay: this executable started again with other
 //! arguments, each held by a guard that terminates it (SIGTERM, then SIGKILL after a grace
-//! period) however the parent's run ends. A guard never leaves its child running.
+//! period) however the parent's run ends. A guard never leaves its child running, and a child
+//! never outlives its parent: it is started with `PR_SET_PDEATHSIG` (SIGTERM when the parent
+//! dies, also by SIGKILL) and watches its parent's PID in its loops
+//! ([`transport::watch_parent`]), which covers a parent that died before the child started.
 
+use std::os::unix::process::CommandExt as _;
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -25,11 +29,33 @@ impl ChildGuard {
     pub fn spawn(name: &str, args: &[String], stdout: Stdio) -> Result<Self, RunError> {
         let exe = std::env::current_exe()
             .map_err(|e| RunError::Child(format!("cannot find own executable: {e}")))?;
-        let child = Command::new(exe)
+        let parent = rustix::process::getpid();
+        let mut command = Command::new(exe);
+        command
             .args(args)
+            .env(
+                transport::PARENT_PID_ENV,
+                rustix::process::Pid::as_raw(Some(parent)).to_string(),
+            )
             .stdin(Stdio::null())
             .stdout(stdout)
-            .stderr(Stdio::inherit())
+            .stderr(Stdio::inherit());
+        #[allow(unsafe_code)] // `pre_exec` is unsafe: the closure runs between fork and exec.
+        // SAFETY: the closure makes two system calls (prctl, getppid), both async-signal-safe,
+        // allocates nothing and touches no lock.
+        unsafe {
+            command.pre_exec(move || {
+                rustix::process::set_parent_process_death_signal(Some(
+                    rustix::process::Signal::TERM,
+                ))?;
+                // the parent may have died before the prctl: then nobody would signal us
+                if rustix::process::getppid() != Some(parent) {
+                    return Err(std::io::Error::other("the parent died before exec"));
+                }
+                Ok(())
+            });
+        }
+        let child = command
             .spawn()
             .map_err(|e| RunError::Child(format!("cannot start {name}: {e}")))?;
         Ok(Self {
@@ -50,7 +76,8 @@ impl ChildGuard {
             .is_some_and(|c| matches!(c.try_wait(), Ok(None)))
     }
 
-    /// Waits for it to exit by itself (up to `timeout`); its exit status.
+    /// Waits for it to exit by itself (up to `timeout`); its exit status. A termination request
+    /// ends the wait at once ([`RunError::Interrupted`]; the guard still ends the child).
     pub fn wait(&mut self, timeout: Duration) -> Result<std::process::ExitStatus, RunError> {
         let start = Instant::now();
         let Some(child) = self.child.as_mut() else {
@@ -63,6 +90,9 @@ impl ChildGuard {
             {
                 self.child = None;
                 return Ok(status);
+            }
+            if transport::shutdown_requested() {
+                return Err(RunError::Interrupted);
             }
             if start.elapsed() > timeout {
                 return Err(RunError::Child(format!(

@@ -2,12 +2,20 @@
 //! service prefix, follows the aircraft's progress, stops every child, and scores the flights
 //! into `campaign.json` (and `campaign.png`). The children are always terminated before this
 //! returns, and a soundness violation (GO & failed) is an error after the outputs are written.
+//!
+//! Every argument is checked before any work (exit status 2). The files of `--out` are one
+//! output set ([`perch_shared::output_set`]): locked for the run, written into a staging
+//! directory beside it (the children write there too) and published whole at the end, so an
+//! interrupted or failed campaign leaves the previous set as it was. The service prefix is
+//! locked too ([`crate::domain`]). This never writes into `--out` itself.
 
 use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
 use std::process::Stdio;
+use std::sync::mpsc;
 
 use perch_shared::funnel::file;
+use perch_shared::output_set::OutputSet;
 use std::time::Duration;
 
 use crate::aircraft::process::{AircraftRun, Flights, InProcess};
@@ -57,13 +65,68 @@ pub struct CampaignRun {
     pub no_plot: bool,
 }
 
-/// Runs a campaign.
-pub fn run(c: &CampaignRun) -> Result<(), RunError> {
+/// The files of a campaign's output set.
+pub const CAMPAIGN_FILES: &[&str] = &[
+    "campaign.json",
+    "sensors.toml",
+    "commands.json",
+    "flights.jsonl",
+    "decisions.jsonl",
+    "aircraft.json",
+];
+/// Files a campaign writes only in some modes: the picture (not with `--no-plot`) and the
+/// supervisor's statistics (not `--in-process`).
+pub const CAMPAIGN_OPTIONAL_FILES: &[&str] = &["campaign.png", "supervisor.json"];
+
+/// Everything a campaign needs, checked before any work.
+#[derive(Debug)]
+struct Checked {
+    funnel: perch_shared::funnel::Funnel,
+    window: Option<Window>,
+    sensors_text: String,
+    sensors: SensorFile,
+}
+
+fn check(c: &CampaignRun) -> Result<Checked, RunError> {
     if c.n == 0 {
         return Err(RunError::Input("--n must be at least 1".into()));
     }
+    if c.in_process == Some(0) {
+        return Err(RunError::Input("--threads must be at least 1".into()));
+    }
+    if !c.wall_heading_deg.is_finite() {
+        return Err(RunError::Input("--wall-heading-deg must be finite".into()));
+    }
+    let window = c.window.as_deref().map(parse_window).transpose()?;
+    let funnel = file::load(&c.funnel)?.funnel;
+    let sensors_text = match &c.sensors {
+        Some(p) => std::fs::read_to_string(p).map_err(|e| {
+            RunError::Input(format!("--sensors {}: {e}", p.display()))
+        })?,
+        None => crate::sensors::DEFAULT_TOML.to_owned(),
+    };
+    let sensors = SensorFile::parse(&sensors_text).map_err(RunError::Input)?;
+    if let Some(tlog) = &c.record {
+        report::check_writable_file("--record", tlog)?;
+    }
+    Ok(Checked {
+        funnel,
+        window,
+        sensors_text,
+        sensors,
+    })
+}
+
+/// Runs a campaign.
+pub fn run(c: &CampaignRun) -> Result<(), RunError> {
+    let checked = check(c)?;
     let prefix = transport::checked_prefix(c.service_prefix.as_deref())?;
-    transport::in_domain(prefix, "campaign", |prefix| campaign_in(c, prefix))
+    let set = OutputSet::prepare_with_optional(&c.out, CAMPAIGN_FILES, CAMPAIGN_OPTIONAL_FILES)?;
+    crate::domain::own(prefix, "campaign", |prefix| {
+        campaign_in(c, prefix, checked, &set)
+    })?;
+    set.publish()?;
+    Ok(())
 }
 
 /// Parses `--window QLO,QHI,QDLO,QDHI` (deg, deg/s).
@@ -84,32 +147,64 @@ pub fn parse_window(s: &str) -> Result<Window, RunError> {
     }
 }
 
-fn campaign_in(c: &CampaignRun, prefix: &str) -> Result<(), RunError> {
-    std::fs::create_dir_all(&c.out).map_err(io_err(&c.out))?;
-    let funnel = file::load(&c.funnel)?.funnel;
+/// Where a campaign writes its files: in the output set's staging directory.
+#[derive(Debug)]
+struct Paths {
+    commands: PathBuf,
+    sensors: PathBuf,
+    flights: PathBuf,
+    decisions: PathBuf,
+    summary: PathBuf,
+    sup_stats: PathBuf,
+    campaign: PathBuf,
+    picture: PathBuf,
+}
+
+impl Paths {
+    fn of(set: &OutputSet) -> Self {
+        Self {
+            commands: set.path("commands.json"),
+            sensors: set.path("sensors.toml"),
+            flights: set.path("flights.jsonl"),
+            decisions: set.path("decisions.jsonl"),
+            summary: set.path("aircraft.json"),
+            sup_stats: set.path("supervisor.json"),
+            campaign: set.path("campaign.json"),
+            picture: set.path("campaign.png"),
+        }
+    }
+}
+
+fn campaign_in(
+    c: &CampaignRun,
+    prefix: &str,
+    checked: Checked,
+    set: &OutputSet,
+) -> Result<(), RunError> {
+    let Checked {
+        funnel,
+        window,
+        sensors_text,
+        sensors,
+    } = checked;
+    let paths = Paths::of(set);
     let airframe = funnel.data().header.airframe;
     let truth = SharedSimTruth::new(airframe).map_err(RunError::Input)?;
-    let window = match &c.window {
-        Some(w) => parse_window(w)?,
+    let window = match window {
+        Some(w) => w,
         None => scoring::default_window(&funnel)?,
     };
     let commands = scoring::commands(&funnel, &truth, window, c.n, c.seed, 0)?;
-    let commands_path = c.out.join("commands.json");
+    let commands_path = paths.commands.clone();
     report::write_atomic(&commands_path, &report::pretty_json(&commands)?)?;
     // The sensor model both sides use, as a file next to the outputs.
-    let sensors_text = match &c.sensors {
-        Some(p) => std::fs::read_to_string(p).map_err(io_err(p))?,
-        None => crate::sensors::DEFAULT_TOML.to_owned(),
-    };
-    let sensors = SensorFile::parse(&sensors_text).map_err(RunError::Input)?;
-    let sensors_path = c.out.join("sensors.toml");
+    let sensors_path = paths.sensors.clone();
     report::write_atomic(&sensors_path, sensors_text.as_bytes())?;
     let faults = c.noise.unwrap_or_else(|| sensors.faults());
-    let flights_path = c.out.join("flights.jsonl");
-    let decisions_path = c.out.join("decisions.jsonl");
-    let summary_path = c.out.join("aircraft.json");
-    let sup_stats = c.out.join("supervisor.json");
-    let _ = std::fs::remove_file(&sup_stats);
+    let flights_path = paths.flights.clone();
+    let decisions_path = paths.decisions.clone();
+    let summary_path = paths.summary.clone();
+    let sup_stats = paths.sup_stats.clone();
     if let Some(threads) = c.in_process {
         let artifact = perch_shared::funnel::file::encode_binary(&funnel)
             .map_err(|e| RunError::Input(format!("funnel artifact: {e:?}")))?;
@@ -140,10 +235,11 @@ fn campaign_in(c: &CampaignRun, prefix: &str) -> Result<(), RunError> {
             airframe_of: Some(c.funnel.clone()),
         })?;
     } else {
-        fly_over_iceoryx2(c, prefix, &commands_path, &sensors_path, &sup_stats)?;
+        fly_over_iceoryx2(c, prefix, &paths)?;
     }
     finish(
         c,
+        &paths,
         &funnel,
         &truth,
         window,
@@ -158,16 +254,9 @@ fn campaign_in(c: &CampaignRun, prefix: &str) -> Result<(), RunError> {
 
 /// Flies the campaign's commands through a supervisor, an aircraft and (with `--record`) a
 /// recorder, each its own process under `prefix`; every child is stopped before this returns.
-fn fly_over_iceoryx2(
-    c: &CampaignRun,
-    prefix: &str,
-    commands_path: &std::path::Path,
-    sensors_path: &std::path::Path,
-    sup_stats: &std::path::Path,
-) -> Result<(), RunError> {
-    let flights_path = c.out.join("flights.jsonl");
-    let decisions_path = c.out.join("decisions.jsonl");
-    let summary_path = c.out.join("aircraft.json");
+fn fly_over_iceoryx2(c: &CampaignRun, prefix: &str, paths: &Paths) -> Result<(), RunError> {
+    let (commands_path, sensors_path, sup_stats) = (&paths.commands, &paths.sensors, &paths.sup_stats);
+    let (flights_path, decisions_path, summary_path) = (&paths.flights, &paths.decisions, &paths.summary);
 
     let mut sup_args = vec![
         "supervisor".into(),
@@ -202,11 +291,11 @@ fn fly_over_iceoryx2(
         "--wait-subscribers".into(),
         (1 + usize::from(recorder.is_some())).to_string(),
         "--report".into(),
-        path_arg(&flights_path),
+        path_arg(flights_path),
         "--decisions".into(),
-        path_arg(&decisions_path),
+        path_arg(decisions_path),
         "--summary".into(),
-        path_arg(&summary_path),
+        path_arg(summary_path),
         format!("--wall-heading-deg={}", c.wall_heading_deg),
         "--airframe-of".into(),
         path_arg(&c.funnel),
@@ -230,15 +319,27 @@ fn fly_over_iceoryx2(
         b
     };
     if let Some(out) = aircraft.take_stdout() {
-        for line in BufReader::new(out).lines() {
-            let Ok(line) = line else { break };
-            if let Some(rest) = line.strip_prefix("progress ")
-                && let Some(done) = rest
-                    .split_whitespace()
-                    .next()
-                    .and_then(|d| d.parse::<u64>().ok())
-            {
-                bar.set_position(done);
+        // Read on a thread, so a signal ends the wait at once whatever the aircraft does.
+        let (tx, rx) = mpsc::channel::<u64>();
+        std::thread::spawn(move || {
+            for line in BufReader::new(out).lines() {
+                let Ok(line) = line else { break };
+                if let Some(rest) = line.strip_prefix("progress ")
+                    && let Some(done) = rest
+                        .split_whitespace()
+                        .next()
+                        .and_then(|d| d.parse::<u64>().ok())
+                    && tx.send(done).is_err()
+                {
+                    break;
+                }
+            }
+        });
+        loop {
+            match rx.recv_timeout(Duration::from_millis(20)) {
+                Ok(done) => bar.set_position(done),
+                Err(mpsc::RecvTimeoutError::Timeout) => {}
+                Err(mpsc::RecvTimeoutError::Disconnected) => break,
             }
             if transport::shutdown_requested() {
                 break;
@@ -277,6 +378,7 @@ fn fly_over_iceoryx2(
 #[allow(clippy::too_many_arguments)]
 fn finish(
     c: &CampaignRun,
+    paths: &Paths,
     funnel: &perch_shared::funnel::Funnel,
     truth: &SharedSimTruth,
     window: Window,
@@ -320,10 +422,7 @@ fn finish(
         transport_lost_frames: sup.map(|s| s.lost_frames),
         wall_time_s: summary.wall_time_s,
     };
-    report::write_atomic(
-        &c.out.join("campaign.json"),
-        &report::pretty_json(&campaign)?,
-    )?;
+    report::write_atomic(&paths.campaign, &report::pretty_json(&campaign)?)?;
     if !c.no_plot {
         let title = format!(
             "perch SITL: {} touchdowns, seed {}, funnel {}",
@@ -332,7 +431,7 @@ fn finish(
             funnel.data().header.model_id.as_str()
         );
         crate::plot::campaign_png(
-            &c.out.join("campaign.png"),
+            &paths.picture,
             funnel,
             truth,
             window,

@@ -1,10 +1,12 @@
-//! The `perch-sitl` command line: `aircraft`, `supervisor`, `campaign`, `record`, `replay` and
-//! `test-funnel`, one module each with its arguments and a thin `run` that hands them to the
+//! The `perch-sitl` command line: `aircraft`, `supervisor`, `campaign`, `record`, `replay`,
+//! `test-funnel` and `clean`, one module each with its arguments and a thin `run` that hands them to the
 //! room doing the work. This module only dispatches and turns the outcome into an exit status.
 //!
-//! Every subcommand ends cleanly on SIGINT/SIGTERM (exit status 130), reports bad input as an
-//! error (never a panic; exit status 1) and writes its files atomically. Processes started by
-//! `campaign` and `replay` are always terminated before they return.
+//! Every subcommand validates its arguments before any work, ends cleanly on SIGINT/SIGTERM
+//! (exit status 130), reports bad input as an error (never a panic; exit status 2, other
+//! failures 1) and writes its files atomically. Processes started by `campaign` and `replay`
+//! are always terminated before they return, and die with their parent (see
+//! `crate::campaign::children`).
 
 use std::process::ExitCode;
 
@@ -15,6 +17,7 @@ use crate::transport;
 
 pub mod aircraft;
 pub mod campaign;
+pub mod clean;
 pub mod record;
 pub mod replay;
 pub mod supervisor;
@@ -44,6 +47,8 @@ pub enum Cmd {
     Replay(replay::ReplayArgs),
     /// Build the conservative, uncertified test funnel (for runs without a certified one).
     TestFunnel(test_funnel::TestFunnelArgs),
+    /// Remove what dead runs left in shared memory (nothing of live runs).
+    Clean(clean::CleanArgs),
 }
 
 /// Options every process shares.
@@ -58,6 +63,12 @@ pub struct Common {
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
     transport::install_signal_handler();
+    if let Some(parent) = std::env::var(transport::PARENT_PID_ENV)
+        .ok()
+        .and_then(|p| p.parse::<i32>().ok())
+    {
+        transport::watch_parent(parent);
+    }
     match run(cli.command) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) if e.is_interrupt() => {
@@ -66,7 +77,11 @@ pub fn main() -> ExitCode {
         }
         Err(e) => {
             eprintln!("perch-sitl: error: {e}");
-            ExitCode::FAILURE
+            if e.is_input() {
+                ExitCode::from(2)
+            } else {
+                ExitCode::FAILURE
+            }
         }
     }
 }
@@ -80,6 +95,7 @@ pub fn run(cmd: Cmd) -> Result<(), RunError> {
         Cmd::Record(r) => record::run(&r),
         Cmd::Replay(r) => replay::run(&r),
         Cmd::TestFunnel(t) => test_funnel::run(&t),
+        Cmd::Clean(c) => clean::run(&c),
     }
 }
 

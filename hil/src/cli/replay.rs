@@ -48,6 +48,7 @@ pub struct ReplayArgs {
 
 /// Runs `perch-sitl replay`.
 pub fn run(r: &ReplayArgs) -> Result<(), RunError> {
+    r.firmware.config()?;
     replay::run(&ReplayRun {
         service_prefix: r.common.service_prefix.clone(),
         tlog: r.tlog.clone(),

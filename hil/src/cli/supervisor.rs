@@ -32,16 +32,23 @@ pub struct FirmwareArgs {
 }
 
 impl FirmwareArgs {
-    /// The firmware configuration these options give (the sensor model from `--sensors`).
+    /// The firmware configuration these options give (the sensor model from `--sensors`),
+    /// validated as the firmware validates it: a bad value is bad input before any work.
     pub fn config(&self) -> Result<perch_firmware::SupervisorConfig, RunError> {
         let sensors = SensorFile::load(self.sensors.as_deref())?;
-        Ok(perch_firmware::SupervisorConfig {
+        let config = perch_firmware::SupervisorConfig {
             prediction_horizon_s: self.prediction_horizon_s,
             attitude_stale_us: self.attitude_stale_ms.saturating_mul(1000),
             wall_heading_rad: self.wall_heading_deg * RAD_PER_DEG,
             sensors: sensors.model(),
             ..supervisor::sitl_firmware_config()
-        })
+        };
+        config.validate().map_err(|e| {
+            RunError::Input(format!(
+                "firmware options (--prediction-horizon-s, --attitude-stale-ms, --wall-heading-deg, --sensors): {e}"
+            ))
+        })?;
+        Ok(config)
     }
 
     /// The options as `supervisor` flags (for the supervisor a campaign or replay starts).
