@@ -82,7 +82,7 @@ pub struct CleanReport {
 /// The prefix of an iceoryx2 file name `iox2_<P>_<rest>`, where `<rest>` starts with a 40-digit
 /// hex hash followed by `_` or `.`, or with decimal digits followed by `.` or `/` (node files):
 /// the shortest such `P` (prefixes may contain `_`). None for other files and the unprefixed
-/// default domain.
+/// default domain (whose files start with the hash; a 40-digit hex prefix is taken for one).
 pub fn prefix_of_file(name: &str) -> Option<String> {
     let body = name.strip_prefix("iox2_")?;
     for (i, _) in body.match_indices('_') {
@@ -93,7 +93,9 @@ pub fn prefix_of_file(name: &str) -> Option<String> {
         let digits = rest.bytes().take_while(u8::is_ascii_digit).count();
         let numbered = digits > 0 && matches!(rest.as_bytes().get(digits), Some(b'.'));
         let named = rest.starts_with("node.");
-        if (hashed || numbered || named) && transport::validate_prefix(p).is_ok() {
+        // a 40-digit hash first is the unprefixed default domain's file, not a prefix
+        let is_hash = p.len() == 40 && p.bytes().all(|b| b.is_ascii_hexdigit());
+        if (hashed || numbered || named) && !is_hash && transport::validate_prefix(p).is_ok() {
             return Some(p.to_owned());
         }
     }
@@ -129,7 +131,6 @@ fn iceoryx2_dirs() -> Result<Vec<PathBuf>, TransportError> {
 
 /// Removes everything of dead runs (see the module documentation); nothing of live ones.
 pub fn clean() -> Result<CleanReport, RunError> {
-    let mut report = CleanReport::default();
     let mut prefixes = prefixes_in(&iceoryx2_dirs()?);
     // lock files of runs that left no iceoryx2 file
     if let Ok(entries) = std::fs::read_dir(std::env::temp_dir()) {
@@ -144,6 +145,14 @@ pub fn clean() -> Result<CleanReport, RunError> {
             }
         }
     }
+    clean_prefixes(prefixes)
+}
+
+/// [`clean`] for the domains of `prefixes` only.
+pub fn clean_prefixes(
+    prefixes: impl IntoIterator<Item = String>,
+) -> Result<CleanReport, RunError> {
+    let mut report = CleanReport::default();
     for prefix in prefixes {
         let lock = match RunLock::take(&lock_path(&prefix)) {
             Ok(lock) => lock,
@@ -203,7 +212,7 @@ mod tests {
         drop(lock_prefix(&dead).unwrap());
         let held = lock_prefix(&live).unwrap();
         let t = transport::Transport::open("clean_live", Some(&live)).unwrap();
-        let report = clean().unwrap();
+        let report = clean_prefixes([dead.clone(), live.clone()]).unwrap();
         assert!(report.removed.contains(&dead), "{report:?}");
         assert!(report.live.contains(&live), "{report:?}");
         assert!(!has_files_in(Path::new("/dev/shm"), &dead));
@@ -211,7 +220,9 @@ mod tests {
         assert!(has_files_in(Path::new("/dev/shm"), &live));
         drop(t);
         drop(held);
-        assert!(clean().unwrap().removed.contains(&live));
+        assert!(clean_prefixes([live.clone()]).unwrap().removed.contains(&live));
+        // the whole machine's scan finds prefixes; this test only checks it runs
+        assert!(prefixes_in(&iceoryx2_dirs().unwrap()).iter().all(|p| transport::validate_prefix(p).is_ok()));
         assert!(!has_files_in(Path::new("/dev/shm"), &live));
     }
 }

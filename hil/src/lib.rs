@@ -14,6 +14,7 @@ pub mod domain;
 pub mod error;
 pub mod funnel_io;
 pub mod link;
+pub mod log_census;
 pub mod plot;
 pub mod reason;
 pub mod record;

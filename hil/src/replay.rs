@@ -3,6 +3,11 @@
 //! supervisor's own session rule ([`supervisor::starts_session_after`]), so a replay of a live
 //! run's log decides as the live run did. A damaged log is not fatal: every good record is
 //! replayed. The supervisor started here is always terminated before a replay returns.
+//!
+//! The log is streamed, never held: a first pass counts it ([`LogCensus`]; a log on which no
+//! decision is possible is refused with the counts, exit status 2) and reads back its recorded
+//! decisions, and each replay pass reads it again record by record. Memory is bounded by the
+//! decisions kept (a few per flight) and a fixed reservoir of latency samples, not by the log.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -19,7 +24,8 @@ use crate::error::{RunError, io_err};
 use crate::link::{DEFAULT_ANSWER_TIMEOUT_MS, LockstepLink, PacedLink, check_speed};
 use crate::report::{self, DecisionLine, ReplaySummary, check_writable_file, is_decision};
 use crate::supervisor::{self, SESSION_GAP_US};
-use crate::tlog::{self, TlogContents, TlogRecord};
+use crate::log_census::LogCensus;
+use crate::tlog::{self, TlogError, TlogItem, TlogReader, TlogRecord};
 use crate::transport::{self, Transport};
 use crate::wire::{DecisionRecord, TelemetryFrame, Verdict};
 
@@ -50,23 +56,39 @@ pub struct ReplayRun {
 
 /// Assigns flight ids and frame indices to log records by the supervisor's session rule: the
 /// first record opens flight 0, and every record that starts a session opens the next flight.
-pub fn replay_frames(records: &[TlogRecord]) -> Result<Vec<TelemetryFrame>, RunError> {
-    let mut out: Vec<TelemetryFrame> = Vec::with_capacity(records.len());
-    for r in records {
+#[derive(Debug, Clone, Copy, Default)]
+pub struct SessionAssigner {
+    /// The previous frame's flight id, frame index and receive time.
+    last: Option<(u32, u32, u64)>,
+}
+
+impl SessionAssigner {
+    /// The telemetry frame of the next record.
+    pub fn assign(&mut self, r: &TlogRecord) -> Result<TelemetryFrame, RunError> {
         let mut f = TelemetryFrame::new(r.timestamp_us, 0, 0, &r.frame)
             .map_err(|e| RunError::Input(format!("record at byte {}: {e}", r.offset)))?;
-        if let Some(previous) = out.last() {
-            f.flight_id = previous.flight_id;
-            f.frame_index = previous.frame_index + 1;
-            let current = Some((previous.flight_id, previous.receive_time_us));
-            if supervisor::starts_session_after(current, &f) {
+        if let Some((flight_id, frame_index, receive_time_us)) = self.last {
+            f.flight_id = flight_id;
+            f.frame_index = frame_index + 1;
+            if supervisor::starts_session_after(Some((flight_id, receive_time_us)), &f) {
                 f.flight_id += 1;
                 f.frame_index = 0;
             }
         }
-        out.push(f);
+        self.last = Some((f.flight_id, f.frame_index, f.receive_time_us));
+        Ok(f)
     }
-    Ok(out)
+
+    /// Sessions assigned so far.
+    pub fn sessions(&self) -> u32 {
+        self.last.map_or(0, |(f, _, _)| f + 1)
+    }
+}
+
+/// [`SessionAssigner`] over a list of records.
+pub fn replay_frames(records: &[TlogRecord]) -> Result<Vec<TelemetryFrame>, RunError> {
+    let mut sessions = SessionAssigner::default();
+    records.iter().map(|r| sessions.assign(r)).collect()
 }
 
 /// Checks every argument of a replay before any work: the pace, the repeat count, the funnel,
@@ -100,25 +122,57 @@ fn check(r: &ReplayRun) -> Result<(), RunError> {
     Ok(())
 }
 
+/// The next item of a log being read from `path`.
+fn next_item(
+    reader: &mut TlogReader<std::io::BufReader<std::fs::File>>,
+    path: &Path,
+) -> Result<Option<TlogItem>, RunError> {
+    reader.next_item().map_err(|source| {
+        RunError::Tlog(TlogError::Io {
+            path: path.to_owned(),
+            source,
+        })
+    })
+}
+
 /// Replays a log and writes its decisions (and summary).
 pub fn run(r: &ReplayRun) -> Result<(), RunError> {
     check(r)?;
-    let mut contents = tlog::read_file(&r.tlog)?;
-    for e in &contents.errors {
-        eprintln!("replay: {}: {e}", r.tlog.display());
-    }
+    // First pass: count the log and read back its recorded decisions.
+    let mut census = LogCensus::default();
+    let mut first_error: Option<String> = None;
     // Recorded decisions are read back, not replayed: the supervisor never saw them live.
-    let (decision_records, telemetry): (Vec<TlogRecord>, Vec<TlogRecord>) = contents
-        .records
-        .drain(..)
-        .partition(|rec| decision_frames::is_decision_frame(&rec.frame));
-    contents.records = telemetry;
-    let recorded = decision_frames::read_back(
-        &decision_records
-            .into_iter()
-            .map(|rec| (rec.timestamp_us, rec.frame))
-            .collect::<Vec<_>>(),
-    );
+    let mut decision_records: Vec<(u64, Vec<u8>)> = Vec::new();
+    let mut reader = tlog::open(&r.tlog)?;
+    while let Some(item) = next_item(&mut reader, &r.tlog)? {
+        match &item {
+            TlogItem::Bad(e) => {
+                eprintln!("replay: {}: {e}", r.tlog.display());
+                first_error.get_or_insert_with(|| e.to_string());
+            }
+            TlogItem::Record(rec) if decision_frames::is_decision_frame(&rec.frame) => {
+                decision_records.push((rec.timestamp_us, rec.frame.clone()));
+            }
+            TlogItem::Record(_) => {}
+        }
+        census.count(&item);
+    }
+    if census.records == 0 {
+        return Err(TlogError::NoRecords {
+            path: r.tlog.clone(),
+            len: std::fs::metadata(&r.tlog).map_or(0, |m| m.len() as usize),
+            first: first_error.unwrap_or_else(|| "empty file".to_owned()),
+        }
+        .into());
+    }
+    if let Some(why) = census.refusal() {
+        return Err(RunError::Input(format!(
+            "{}: refused: {why}",
+            r.tlog.display()
+        )));
+    }
+    let recorded = decision_frames::read_back(&decision_records);
+    drop(decision_records);
     if let Some(p) = &r.recorded_decisions {
         report::write_atomic(p, &report::jsonl(recorded.iter())?)?;
     }
@@ -129,19 +183,74 @@ pub fn run(r: &ReplayRun) -> Result<(), RunError> {
             recorded.iter().filter(|d| d.verdict_value == 1).count()
         );
     }
-    let frames = replay_frames(&contents.records)?;
     let prefix = transport::checked_prefix(r.service_prefix.as_deref())?;
-    crate::domain::own(prefix, "replay", |prefix| {
-        replay_in(r, prefix, &contents, &frames)
-    })
+    crate::domain::own(prefix, "replay", |prefix| replay_in(r, prefix, &census))
 }
 
-fn replay_in(
-    r: &ReplayRun,
-    prefix: &str,
-    contents: &TlogContents,
-    frames: &[TelemetryFrame],
-) -> Result<(), RunError> {
+/// Latency samples kept at most: beyond, a uniform reservoir of them (Algorithm R), so the
+/// percentiles are estimates from 2²⁰ samples and memory stays fixed; the maximum is exact.
+const LATENCY_RESERVOIR: usize = 1 << 20;
+
+/// Frame-to-decision latencies: all of them up to [`LATENCY_RESERVOIR`], then a reservoir.
+#[derive(Debug)]
+struct Latencies {
+    kept: Vec<u64>,
+    seen: u64,
+    max: u64,
+    rng: rand_chacha::ChaCha8Rng,
+}
+
+impl Latencies {
+    fn new() -> Self {
+        use rand::SeedableRng as _;
+        Self {
+            kept: Vec::new(),
+            seen: 0,
+            max: 0,
+            rng: rand_chacha::ChaCha8Rng::seed_from_u64(0),
+        }
+    }
+
+    fn push(&mut self, ns: u64) {
+        use rand::RngExt as _;
+        self.seen += 1;
+        self.max = self.max.max(ns);
+        if self.kept.len() < LATENCY_RESERVOIR {
+            self.kept.push(ns);
+        } else {
+            let k = self.rng.random_range(0..self.seen);
+            if let Some(slot) = usize::try_from(k).ok().and_then(|k| self.kept.get_mut(k)) {
+                *slot = ns;
+            }
+        }
+    }
+
+    fn summary(mut self) -> crate::campaign::LatencySummary {
+        let mut s = latency_summary(&mut self.kept);
+        s.samples = self.seen;
+        s.max_us = self.max as f64 / 1000.0;
+        s
+    }
+}
+
+/// Streams the telemetry records of the log at `path` into `send` (every pass reads it again).
+fn for_each_frame(
+    path: &Path,
+    mut send: impl FnMut(TelemetryFrame) -> Result<(), RunError>,
+) -> Result<u32, RunError> {
+    let mut reader = tlog::open(path)?;
+    let mut sessions = SessionAssigner::default();
+    while let Some(item) = next_item(&mut reader, path)? {
+        if let TlogItem::Record(rec) = item
+            && !decision_frames::is_decision_frame(&rec.frame)
+        {
+            send(sessions.assign(&rec)?)?;
+        }
+    }
+    Ok(sessions.sessions())
+}
+
+fn replay_in(r: &ReplayRun, prefix: &str, census: &LogCensus) -> Result<(), RunError> {
     let mut sup_args = vec![
         "supervisor".into(),
         "--funnel".into(),
@@ -153,10 +262,14 @@ fn replay_in(
         ChildGuard::spawn("supervisor", &with_prefix(sup_args, prefix), Stdio::null())?;
     let node = format!("perch_replay_{}", std::process::id());
     let t = Transport::open(&node, Some(prefix))?;
-    let mut records: Vec<DecisionRecord> = Vec::new();
+    // Only decisions are kept (a status record per frame would grow with the log).
+    let mut lines: Vec<DecisionLine> = Vec::new();
+    let keep = |recs: &[DecisionRecord], lines: &mut Vec<DecisionLine>| {
+        lines.extend(recs.iter().filter(|d| is_decision(d)).map(DecisionLine::from_record));
+    };
     let answered = Duration::from_millis(DEFAULT_ANSWER_TIMEOUT_MS);
-    let mut latencies: Vec<u64> = Vec::new();
-    let mut measure = |recs: &[DecisionRecord]| {
+    let mut latencies = Latencies::new();
+    let measure = |recs: &[DecisionRecord], latencies: &mut Latencies| {
         if let Some(last) = recs
             .iter()
             .find(|r| r.frame_last == 1 && r.frame_published_mono_ns > 0)
@@ -168,49 +281,51 @@ fn replay_in(
     };
     let started = Instant::now();
     let mut published = 0u64;
+    let sessions;
     match (r.fast, r.speed) {
         (true, _) => {
             let mut link = LockstepLink::connect(&t, 1, Duration::from_secs(10), answered)?;
             // Later passes are shifted in time and flight id, so each is a fresh session.
-            let span_us = frames.iter().map(|f| f.receive_time_us).max().unwrap_or(0)
-                - frames.iter().map(|f| f.receive_time_us).min().unwrap_or(0);
+            let span_us = census.span_us.map_or(0, |(lo, hi)| hi - lo);
             let pass_shift_us = span_us + 2 * SESSION_GAP_US;
-            let pass_flights = frames.last().map_or(1, |l| l.flight_id + 1);
+            let mut pass_flights = 1;
+            let mut first_sessions = 0;
             for pass in 0..r.repeat {
-                for f in frames {
-                    let mut f = *f;
+                let n = for_each_frame(&r.tlog, |mut f| {
                     f.receive_time_us += u64::from(pass) * pass_shift_us;
                     f.flight_id += pass * pass_flights;
                     let answer = link.send(f)?;
-                    measure(&answer);
+                    measure(&answer, &mut latencies);
                     published += 1;
                     if pass == 0 {
-                        records.extend(answer);
+                        keep(&answer, &mut lines);
                     }
+                    Ok(())
+                })?;
+                if pass == 0 {
+                    pass_flights = n.max(1);
+                    first_sessions = n;
                 }
             }
+            sessions = first_sessions;
         }
         (false, speed) => {
             let speed = speed.unwrap_or(1.0);
             // Make sure the supervisor is listening before pacing starts.
             LockstepLink::connect(&t, 1, Duration::from_secs(10), answered)?;
             let mut link = PacedLink::new(&t, speed)?;
-            for f in frames {
-                let answer = link.send(*f)?;
-                measure(&answer);
+            sessions = for_each_frame(&r.tlog, |f| {
+                let answer = link.send(f)?;
+                measure(&answer, &mut latencies);
                 published += 1;
-                records.extend(answer);
-            }
-            records.extend(link.linger(Duration::from_millis(500))?);
+                keep(&answer, &mut lines);
+                Ok(())
+            })?;
+            keep(&link.linger(Duration::from_millis(500))?, &mut lines);
         }
     }
     let wall = started.elapsed().as_secs_f64();
     supervisor.terminate();
-    let lines: Vec<DecisionLine> = records
-        .iter()
-        .filter(|d| is_decision(d))
-        .map(DecisionLine::from_record)
-        .collect();
     let bytes = report::jsonl(lines.iter())?;
     match &r.decisions {
         Some(p) => report::write_atomic(p, &bytes)?,
@@ -220,12 +335,12 @@ fn replay_in(
     }
     let go = lines.iter().filter(|l| l.verdict == Verdict::Go).count();
     let summary = ReplaySummary {
-        records: frames.len() as u64,
-        bad_stretches: contents.errors.len() as u64,
-        sessions: frames.last().map_or(0, |f| u64::from(f.flight_id) + 1),
+        records: census.telemetry,
+        bad_stretches: census.bad_stretches,
+        sessions: u64::from(sessions),
         decisions: lines.len() as u64,
         go: go as u64,
-        latency: latency_summary(&mut latencies),
+        latency: latencies.summary(),
         frames_per_second: if wall > 0.0 {
             published as f64 / wall
         } else {

@@ -238,53 +238,165 @@ fn record_at(
     })
 }
 
-/// Reads all records of a log held in memory.
-pub fn parse(bytes: &[u8]) -> TlogContents {
-    let mut out = TlogContents::default();
-    let mut offset = 0;
-    let mut prev_ts = None;
-    while offset < bytes.len() {
-        match record_at(bytes, offset, prev_ts) {
-            Ok(rec) => {
-                offset += TIMESTAMP_BYTES + rec.frame.len();
-                prev_ts = Some(rec.timestamp_us);
-                out.records.push(rec);
-            }
-            Err(TlogRecordError::Garbage { reason, .. }) => {
-                // Resynchronise: the next offset where a record with a valid CRC starts.
-                let resync = (offset + 1..bytes.len())
-                    .find(|&o| record_at(bytes, o, prev_ts).is_ok_and(|r| frame_crc_ok(&r.frame)))
-                    .unwrap_or(bytes.len());
-                out.errors.push(TlogRecordError::Garbage {
-                    offset,
-                    resync_at: resync,
-                    reason,
-                });
-                offset = resync;
-            }
-            Err(truncated @ TlogRecordError::Truncated { .. }) => {
-                // A cut-short record may still hide good records behind it if it was garbage
-                // that only looked like a long frame: look for one before giving up.
-                let resync = (offset + 1..bytes.len())
-                    .find(|&o| record_at(bytes, o, prev_ts).is_ok_and(|r| frame_crc_ok(&r.frame)));
-                match resync {
-                    Some(at) => {
-                        out.errors.push(TlogRecordError::Garbage {
-                            offset,
-                            resync_at: at,
-                            reason: truncated.to_string(),
-                        });
-                        offset = at;
-                    }
-                    None => {
-                        out.errors.push(truncated);
-                        offset = bytes.len();
-                    }
+/// Bytes a reader keeps ahead of its position, so that any record (timestamp and the longest
+/// frame, with room to spare) fits: below that only the end of the file may cut a record short.
+const LOOKAHEAD_BYTES: usize = TIMESTAMP_BYTES + MAX_FRAME_BYTES + 16;
+/// How much a reader reads from its source at a time.
+const READ_CHUNK_BYTES: usize = 64 * 1024;
+
+/// One item of a log, in file order: a good record or a bad stretch.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum TlogItem {
+    /// A good record.
+    Record(TlogRecord),
+    /// A bad stretch (skipped).
+    Bad(TlogRecordError),
+}
+
+/// Reads a log from any byte source as a stream of [`TlogItem`]s, holding only a small window
+/// of it (a read chunk plus one record), so memory does not grow with the log. The one log
+/// parser: [`parse`] and [`read_file`] are built on it.
+#[derive(Debug)]
+pub struct TlogReader<R> {
+    src: R,
+    buf: Vec<u8>,
+    /// Index in `buf` of the next unread byte.
+    pos: usize,
+    /// File offset of `buf[0]`.
+    base: usize,
+    eof: bool,
+    prev_ts: Option<u64>,
+}
+
+impl<R: std::io::Read> TlogReader<R> {
+    /// A reader at the start of `src`.
+    pub fn new(src: R) -> Self {
+        Self {
+            src,
+            buf: Vec::with_capacity(READ_CHUNK_BYTES + LOOKAHEAD_BYTES),
+            pos: 0,
+            base: 0,
+            eof: false,
+            prev_ts: None,
+        }
+    }
+
+    /// Makes at least [`LOOKAHEAD_BYTES`] available from `pos`, or everything up to the end.
+    fn fill(&mut self) -> std::io::Result<()> {
+        if self.buf.len() - self.pos >= LOOKAHEAD_BYTES || self.eof {
+            return Ok(());
+        }
+        self.buf.drain(..self.pos);
+        self.base += self.pos;
+        self.pos = 0;
+        while self.buf.len() < LOOKAHEAD_BYTES && !self.eof {
+            let old = self.buf.len();
+            self.buf.resize(old + READ_CHUNK_BYTES, 0);
+            let got = self.src.read(&mut self.buf[old..]);
+            match got {
+                Ok(0) => {
+                    self.buf.truncate(old);
+                    self.eof = true;
+                }
+                Ok(n) => self.buf.truncate(old + n),
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => self.buf.truncate(old),
+                Err(e) => {
+                    self.buf.truncate(old);
+                    return Err(e);
                 }
             }
         }
+        Ok(())
+    }
+
+    /// Moves past the current position to the next offset where a record with a valid CRC
+    /// starts; its file offset, or None at the end (then the position is the end).
+    fn resync(&mut self) -> std::io::Result<Option<usize>> {
+        loop {
+            self.pos += 1;
+            self.fill()?;
+            if self.pos >= self.buf.len() {
+                self.pos = self.buf.len();
+                return Ok(None);
+            }
+            if record_at(&self.buf[self.pos..], 0, self.prev_ts).is_ok_and(|r| frame_crc_ok(&r.frame)) {
+                return Ok(Some(self.base + self.pos));
+            }
+        }
+    }
+
+    /// The next item, None at the end of the log.
+    pub fn next_item(&mut self) -> std::io::Result<Option<TlogItem>> {
+        self.fill()?;
+        if self.pos >= self.buf.len() {
+            return Ok(None);
+        }
+        let offset = self.base + self.pos;
+        match record_at(&self.buf[self.pos..], 0, self.prev_ts) {
+            Ok(mut rec) => {
+                self.pos += TIMESTAMP_BYTES + rec.frame.len();
+                self.prev_ts = Some(rec.timestamp_us);
+                rec.offset = offset;
+                Ok(Some(TlogItem::Record(rec)))
+            }
+            Err(TlogRecordError::Garbage { reason, .. }) => {
+                let resync_at = match self.resync()? {
+                    Some(at) => at,
+                    None => self.base + self.buf.len(),
+                };
+                Ok(Some(TlogItem::Bad(TlogRecordError::Garbage {
+                    offset,
+                    resync_at,
+                    reason,
+                })))
+            }
+            Err(TlogRecordError::Truncated { needed, .. }) => {
+                // Only the end of the file cuts a record short (the window holds a whole one),
+                // so everything left is buffered.
+                let truncated = TlogRecordError::Truncated {
+                    offset,
+                    needed,
+                    available: self.buf.len() - self.pos,
+                };
+                // A cut-short record may still hide good records behind it if it was garbage
+                // that only looked like a long frame: look for one before giving up.
+                Ok(Some(TlogItem::Bad(match self.resync()? {
+                    Some(at) => TlogRecordError::Garbage {
+                        offset,
+                        resync_at: at,
+                        reason: truncated.to_string(),
+                    },
+                    None => truncated,
+                })))
+            }
+        }
+    }
+}
+
+/// Reads all records of a log held in memory.
+pub fn parse(bytes: &[u8]) -> TlogContents {
+    let mut out = TlogContents::default();
+    let mut reader = TlogReader::new(bytes);
+    // reading from memory cannot fail
+    while let Ok(Some(item)) = reader.next_item() {
+        match item {
+            TlogItem::Record(r) => out.records.push(r),
+            TlogItem::Bad(e) => out.errors.push(e),
+        }
     }
     out
+}
+
+/// Opens a log for streaming ([`TlogReader`]).
+pub fn open(path: &Path) -> Result<TlogReader<std::io::BufReader<File>>, TlogError> {
+    let file = File::open(path).map_err(|source| TlogError::Io {
+        path: path.to_owned(),
+        source,
+    })?;
+    Ok(TlogReader::new(std::io::BufReader::with_capacity(
+        READ_CHUNK_BYTES,
+        file,
+    )))
 }
 
 /// Reads a log file. A file with no good record at all is an error; otherwise the good records
