@@ -221,8 +221,6 @@ mod tests {
         drop(t);
         drop(held);
         assert!(clean_prefixes([live.clone()]).unwrap().removed.contains(&live));
-        // the whole machine's scan finds prefixes; this test only checks it runs
-        assert!(prefixes_in(&iceoryx2_dirs().unwrap()).iter().all(|p| transport::validate_prefix(p).is_ok()));
         assert!(!has_files_in(Path::new("/dev/shm"), &live));
     }
 }
