@@ -491,7 +491,7 @@ mod foreign {
 
     pub const T0_US: u64 = 1_700_000_000_000_000;
 
-    fn v2(sys: u8, comp: u8, seq: u8, msg: &MavMessage) -> Vec<u8> {
+    pub fn v2(sys: u8, comp: u8, seq: u8, msg: &MavMessage) -> Vec<u8> {
         let mut raw = MAVLinkV2MessageRaw::new();
         raw.serialize_message(
             MavHeader {
@@ -504,7 +504,7 @@ mod foreign {
         raw.raw_bytes().to_vec()
     }
 
-    fn v1(sys: u8, comp: u8, seq: u8, msg: &MavMessage) -> Vec<u8> {
+    pub fn v1(sys: u8, comp: u8, seq: u8, msg: &MavMessage) -> Vec<u8> {
         let mut raw = MAVLinkV1MessageRaw::new();
         raw.serialize_message(
             MavHeader {
@@ -535,7 +535,7 @@ mod foreign {
         })
     }
 
-    fn attitude(t_ms: u32, pitch_deg: f64, rate_deg_s: f64) -> MavMessage {
+    pub fn attitude(t_ms: u32, pitch_deg: f64, rate_deg_s: f64) -> MavMessage {
         let h = 0.5 * pitch_deg.to_radians();
         MavMessage::ATTITUDE_QUATERNION(ATTITUDE_QUATERNION_DATA {
             time_boot_ms: t_ms,
@@ -1031,4 +1031,393 @@ fn check_decisions_in_the_log(dir: &Path, f: &Path, tlog: &Path, decisions: &[Va
         assert!(p["text"].as_str().unwrap().starts_with("PERCH "));
         assert!(p["v"].is_number());
     }
+}
+
+// --- hardening (issue 11): whole output sets, one run per directory and prefix, signals and
+// children, no silent success, arguments checked before any work.
+
+/// PIDs of the processes whose command line holds `needle` (an argument such as a prefix).
+fn processes_with(needle: &str) -> Vec<u32> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir("/proc").into_iter().flatten().flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        if let Ok(cmd) = std::fs::read(e.path().join("cmdline"))
+            && cmd.split(|b| *b == 0).any(|a| a == needle.as_bytes())
+        {
+            out.push(pid);
+        }
+    }
+    out
+}
+
+/// Waits up to `limit` until no process holds `needle` on its command line; those left.
+fn wait_gone(needle: &str, limit: Duration) -> Vec<u32> {
+    let start = Instant::now();
+    loop {
+        let left = processes_with(needle);
+        if left.is_empty() || start.elapsed() > limit {
+            return left;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// Sends SIGINT to a process we started.
+fn interrupt(pid: u32) {
+    let status = Command::new("kill")
+        .args(["-INT", &pid.to_string()])
+        .status()
+        .expect("run kill");
+    assert!(status.success());
+}
+
+/// Names in a directory, sorted.
+fn names_in(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    v.sort();
+    v
+}
+
+/// Asserts that `out` holds one complete campaign set of `n` touchdowns (`--no-plot`, over
+/// iceoryx2) and returns its `commands.json` (deterministic for a seed).
+fn assert_complete_set(out: &Path, n: usize) -> Vec<u8> {
+    let names = names_in(out);
+    assert_eq!(
+        names,
+        [
+            "aircraft.json",
+            "campaign.json",
+            "commands.json",
+            "decisions.jsonl",
+            "flights.jsonl",
+            "sensors.toml",
+            "supervisor.json"
+        ],
+        "{}",
+        out.display()
+    );
+    assert_eq!(read_json(&out.join("campaign.json"))["n"], n as u64);
+    assert_eq!(read_lines(&out.join("flights.jsonl")).len(), n);
+    std::fs::read(out.join("commands.json")).unwrap()
+}
+
+/// `campaign --n N --no-plot --quiet --out OUT --funnel F` and `extra` arguments.
+fn campaign_args<'a>(f: &'a Path, out: &'a Path, n: &'a str, extra: &[&'a str]) -> Vec<&'a str> {
+    let mut a = vec![
+        "campaign", "--funnel", s(f), "--n", n, "--seed", "3", "--out", s(out), "--quiet",
+        "--no-plot",
+    ];
+    a.extend_from_slice(extra);
+    a
+}
+
+#[test]
+fn an_interrupted_or_refused_campaign_leaves_the_previous_set_whole() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = funnel_in(dir.path());
+    let out = dir.path().join("set");
+    run_ok(&campaign_args(&f, &out, "3", &[]), None, Duration::from_secs(300));
+    let old = assert_complete_set(&out, 3);
+    let old_report = std::fs::read(out.join("campaign.json")).unwrap();
+    // A bigger campaign into the same directory, interrupted while it flies: before the fix
+    // its commands.json (20 touchdowns) replaced the old one beside the old flights.
+    let p = Proc::spawn("campaign", &campaign_args(&f, &out, "400", &[]), None);
+    std::thread::sleep(Duration::from_millis(2500));
+    interrupt(p.pid());
+    let o = p.finish(Duration::from_secs(30));
+    assert_eq!(o.status.code(), Some(130), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(assert_complete_set(&out, 3), old);
+    assert_eq!(std::fs::read(out.join("campaign.json")).unwrap(), old_report);
+    // no stray temporaries beside it: only the set and its lock
+    assert_eq!(names_in(dir.path()), [".set.lock", "set", "sitl-test-funnel.json"]);
+}
+
+#[test]
+fn two_campaigns_into_one_directory_or_one_prefix_exactly_one_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = funnel_in(dir.path());
+    let check_pair = |a: Proc, b: Proc, what: &str| {
+        let (pa, pb) = (a.pid(), b.pid());
+        let (oa, ob) = (a.finish(Duration::from_secs(300)), b.finish(Duration::from_secs(300)));
+        let codes = (oa.status.code(), ob.status.code());
+        let (refused, holder) = match codes {
+            (Some(0), Some(2)) => (&ob, pa),
+            (Some(2), Some(0)) => (&oa, pb),
+            _ => panic!(
+                "{what}: exit codes {codes:?}\n{}\n{}",
+                String::from_utf8_lossy(&oa.stderr),
+                String::from_utf8_lossy(&ob.stderr)
+            ),
+        };
+        let err = String::from_utf8_lossy(&refused.stderr);
+        assert!(err.contains(&format!("PID {holder}")) && err.contains("lock"), "{what}: {err}");
+    };
+    // one --out, two prefixes (generated)
+    let out = dir.path().join("shared-out");
+    let a = Proc::spawn("campaign a", &campaign_args(&f, &out, "20", &[]), None);
+    let b = Proc::spawn("campaign b", &campaign_args(&f, &out, "20", &[]), None);
+    check_pair(a, b, "one --out");
+    assert_complete_set(&out, 20);
+    // one prefix, two outputs
+    let prefix = generated_prefix("oneprefix");
+    let _domain = Domain(prefix.clone());
+    let (o1, o2) = (dir.path().join("o1"), dir.path().join("o2"));
+    let a = Proc::spawn("campaign a", &campaign_args(&f, &o1, "20", &[]), Some(&prefix));
+    let b = Proc::spawn("campaign b", &campaign_args(&f, &o2, "20", &[]), Some(&prefix));
+    check_pair(a, b, "one --service-prefix");
+    let done = if o1.exists() { &o1 } else { &o2 };
+    assert_complete_set(done, 20);
+    assert!(!(o1.exists() && o2.exists()), "the refused run wrote its output");
+}
+
+/// SIGINT must end a command within this (the issue's bound), children included.
+const SIGNAL_BOUND: Duration = Duration::from_millis(200);
+
+/// Time from SIGINT to the process's exit, and its exit code.
+fn time_to_exit(p: Proc) -> (Duration, Option<i32>) {
+    let pid = p.pid();
+    interrupt(pid);
+    let t = Instant::now();
+    let o = p.finish(Duration::from_secs(30));
+    (t.elapsed(), o.status.code())
+}
+
+#[test]
+fn signals_end_paced_replays_and_campaigns_at_once_and_children_follow() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = funnel_in(dir.path());
+    // A log whose second flight is due an hour after the first (paced at real time).
+    let mut bytes = Vec::new();
+    let (cq, cqd) = centre();
+    foreign::flight(&mut bytes, foreign::T0_US, cq, cqd);
+    foreign::flight(&mut bytes, foreign::T0_US + 3_600_000_000, cq, cqd);
+    let tlog = dir.path().join("far.tlog");
+    std::fs::write(&tlog, &bytes).unwrap();
+    let prefix = generated_prefix("paced");
+    let _domain = Domain(prefix.clone());
+    let p = Proc::spawn(
+        "paced replay",
+        &["replay", s(&tlog), "--funnel", s(&f), "--speed", "1"],
+        Some(&prefix),
+    );
+    std::thread::sleep(Duration::from_secs(4)); // the first flight is replayed (1.6 s of log)
+    let (t, code) = time_to_exit(p);
+    assert_eq!(code, Some(130));
+    assert!(t < SIGNAL_BOUND, "paced replay took {t:?} to end");
+    assert_eq!(wait_gone(&prefix, Duration::from_secs(2)), Vec::<u32>::new());
+    // an absurd pace is refused at once instead of waiting forever
+    let o = Proc::spawn(
+        "replay",
+        &["replay", s(&tlog), "--funnel", s(&f), "--speed", "1e-300"],
+        None,
+    )
+    .finish(Duration::from_secs(5));
+    assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
+    // a campaign, its aircraft and supervisor busy flying
+    let prefix = generated_prefix("sigcamp");
+    let _domain2 = Domain(prefix.clone());
+    let out = dir.path().join("c");
+    let p = Proc::spawn("campaign", &campaign_args(&f, &out, "400", &[]), Some(&prefix));
+    std::thread::sleep(Duration::from_millis(2500));
+    let (t, code) = time_to_exit(p);
+    assert_eq!(code, Some(130));
+    assert!(t < SIGNAL_BOUND, "campaign took {t:?} to end");
+    assert_eq!(wait_gone(&prefix, Duration::from_secs(2)), Vec::<u32>::new());
+    assert!(!out.exists(), "an interrupted first campaign published a set");
+}
+
+/// SIGKILLs a campaign `kills` times at pseudo-random moments (seeded, so a failure repeats)
+/// of its run into one directory, each under its own prefix. After every kill: the directory
+/// holds the complete previous set; within 2 s no process of the run is left (its children
+/// got SIGTERM from PR_SET_PDEATHSIG); and after `perch-sitl clean`, neither `/dev/shm` nor
+/// iceoryx2's directories hold a file of its prefix. Finally a run publishes a new set and
+/// removes what the kills left beside the directory.
+fn kill_campaigns(kills: u32) {
+    let dir = tempfile::tempdir().unwrap();
+    let f = funnel_in(dir.path());
+    let out = dir.path().join("killed");
+    run_ok(&campaign_args(&f, &out, "5", &[]), None, Duration::from_secs(300));
+    let old = assert_complete_set(&out, 5);
+    let mut state: u64 = 0x9E37_79B9_7F4A_7C15;
+    let iox = perch_hil::transport::config_for(None).unwrap();
+    let iox_dirs = [
+        PathBuf::from("/dev/shm"),
+        PathBuf::from(iox.global.node_dir().to_string()),
+        PathBuf::from(iox.global.service_dir().to_string()),
+    ];
+    for k in 0..kills {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        // a run of --n 5 takes about 2 to 5 s here: kill anywhere in its first 4 s
+        let after = Duration::from_millis(state % 4000);
+        let prefix = generated_prefix(&format!("kill{k}"));
+        let p = Proc::spawn("campaign", &campaign_args(&f, &out, "5", &[]), Some(&prefix));
+        std::thread::sleep(after);
+        p.crash();
+        let left = wait_gone(&prefix, Duration::from_secs(2));
+        assert!(left.is_empty(), "kill {k} at {after:?}: processes {left:?} left over");
+        // the old set (a run that finished before the kill published an equal new one)
+        assert_eq!(assert_complete_set(&out, 5), old, "kill {k} at {after:?}");
+        run_ok(&["clean"], None, Duration::from_secs(30));
+        for d in &iox_dirs {
+            assert!(
+                !perch_hil::domain::has_files_in(d, &prefix),
+                "kill {k} at {after:?}: {} holds files of {prefix}",
+                d.display()
+            );
+        }
+        assert!(!perch_hil::domain::lock_path(&prefix).exists());
+    }
+    run_ok(&campaign_args(&f, &out, "5", &[]), None, Duration::from_secs(300));
+    assert_eq!(assert_complete_set(&out, 5), old);
+    assert_eq!(names_in(dir.path()), [".killed.lock", "killed", "sitl-test-funnel.json"]);
+}
+
+#[test]
+fn killed_campaigns_leave_a_whole_set_no_process_and_nothing_in_shared_memory() {
+    kill_campaigns(8);
+}
+
+/// The issue's acceptance run: 50 kills (about two minutes).
+#[test]
+#[ignore = "50 kills take minutes: cargo test --release -p perch-tests --test sitl_e2e -- --ignored"]
+fn fifty_killed_campaigns_leave_a_whole_set_no_process_and_nothing_in_shared_memory() {
+    kill_campaigns(50);
+}
+
+#[test]
+fn an_interrupted_record_without_traffic_keeps_the_old_log() {
+    let dir = tempfile::tempdir().unwrap();
+    let tlog = dir.path().join("old.tlog");
+    std::fs::write(&tlog, b"an earlier recording").unwrap();
+    let prefix = generated_prefix("recnone");
+    let _domain = Domain(prefix.clone());
+    let p = Proc::spawn("record", &["record", "--out", s(&tlog)], Some(&prefix));
+    std::thread::sleep(Duration::from_millis(1500));
+    let (_, code) = time_to_exit(p);
+    assert_eq!(code, Some(130));
+    assert_eq!(std::fs::read(&tlog).unwrap(), b"an earlier recording");
+    assert_eq!(names_in(dir.path()), ["old.tlog"]);
+}
+
+/// Replays `bytes` as a log; exit code and stderr.
+fn replay_bytes(dir: &Path, f: &Path, name: &str, bytes: &[u8]) -> (Option<i32>, String) {
+    let tlog = dir.join(name);
+    std::fs::write(&tlog, bytes).unwrap();
+    let o = Proc::spawn("replay", &["replay", s(&tlog), "--funnel", s(f), "--fast"], None)
+        .finish(Duration::from_secs(120));
+    (o.status.code(), String::from_utf8_lossy(&o.stderr).into_owned())
+}
+
+#[test]
+fn a_replay_that_cannot_decide_fails_with_the_counts() {
+    use mavlink::dialects::common::MavMessage;
+    let dir = tempfile::tempdir().unwrap();
+    let f = funnel_in(dir.path());
+    let (cq, cqd) = centre();
+    let mut good = Vec::new();
+    foreign::flight(&mut good, foreign::T0_US, cq, cqd);
+    let records = perch_hil::tlog::parse(&good).records;
+    let encode = |recs: &[(u64, Vec<u8>)]| {
+        let mut out = Vec::new();
+        for (t, frame) in recs {
+            perch_hil::tlog::encode_record(&mut out, *t, frame).unwrap();
+        }
+        out
+    };
+    // only MAVLink v1 frames: the attitude of a whole approach
+    let v1: Vec<(u64, Vec<u8>)> = (0..150u64)
+        .map(|k| {
+            let t = foreign::T0_US + k * 10_000;
+            let msg = foreign::attitude((k * 10) as u32, cq, cqd);
+            (t, foreign::v1(1, 1, k as u8, &msg))
+        })
+        .collect();
+    let (code, err) = replay_bytes(dir.path(), &f, "v1.tlog", &encode(&v1));
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("150 MAVLink v1 frames") && err.contains("0 attitude"), "{err}");
+    // every CRC fails
+    let broken: Vec<(u64, Vec<u8>)> = records
+        .iter()
+        .map(|r| {
+            let mut frame = r.frame.clone();
+            let n = frame.len();
+            frame[n - 1] ^= 0x5A;
+            (r.timestamp_us, frame)
+        })
+        .collect();
+    let (code, err) = replay_bytes(dir.path(), &f, "crc.tlog", &encode(&broken));
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains(&format!("{} CRC failures", records.len())), "{err}");
+    // only a foreign system's frames (a ground station), no attitude
+    let gcs: Vec<(u64, Vec<u8>)> = (0..20u64)
+        .map(|k| {
+            let msg = MavMessage::SYS_STATUS(Default::default());
+            (foreign::T0_US + k * 1000, foreign::v2(255, 190, k as u8, &msg))
+        })
+        .collect();
+    let (code, err) = replay_bytes(dir.path(), &f, "gcs.tlog", &encode(&gcs));
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("20 decodable of which 0 attitude"), "{err}");
+    // 20 flights whose timestamps are all one: refused, not merged into one session
+    let mut twenty = Vec::new();
+    for k in 0..20 {
+        foreign::flight(&mut twenty, foreign::T0_US + k * 10_000_000, cq, cqd);
+    }
+    let frozen: Vec<(u64, Vec<u8>)> = perch_hil::tlog::parse(&twenty)
+        .records
+        .into_iter()
+        .map(|r| (foreign::T0_US, r.frame))
+        .collect();
+    let (code, err) = replay_bytes(dir.path(), &f, "frozen.tlog", &encode(&frozen));
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("timestamps do not advance"), "{err}");
+    // the same flights with their own timestamps replay
+    let (code, err) = replay_bytes(dir.path(), &f, "twenty.tlog", &twenty);
+    assert_eq!(code, Some(0), "{err}");
+    assert!(err.contains("20 sessions"), "{err}");
+}
+
+#[test]
+fn arguments_and_outputs_are_checked_before_any_work() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = funnel_in(dir.path());
+    let a_file = dir.path().join("a-file");
+    std::fs::write(&a_file, "x").unwrap();
+    let out = dir.path().join("never");
+    let tlog = dir.path().join("x.tlog");
+    let mut bytes = Vec::new();
+    let (cq, cqd) = centre();
+    foreign::flight(&mut bytes, foreign::T0_US, cq, cqd);
+    std::fs::write(&tlog, &bytes).unwrap();
+    let missing_dir = dir.path().join("no-such-dir").join("d.jsonl");
+    let cases: Vec<Vec<&str>> = vec![
+        campaign_args(&f, &out, "5", &["--prediction-horizon-s", "NaN"]),
+        campaign_args(&f, &out, "5", &["--wall-heading-deg", "inf"]),
+        campaign_args(&f, &out, "5", &["--window", "1,2,3"]),
+        campaign_args(&f, &out, "5", &["--record", s(dir.path())]),
+        campaign_args(&f, &a_file, "5", &[]),
+        vec!["replay", s(&tlog), "--funnel", s(&f), "--prediction-horizon-s", "NaN"],
+        vec!["replay", s(&tlog), "--funnel", s(&f), "--fast", "--decisions", s(&missing_dir)],
+        vec!["replay", s(&tlog), "--funnel", s(&a_file), "--fast"],
+        vec!["replay", s(&tlog), "--funnel", s(&f), "--speed", "0"],
+        vec!["record", "--out", s(dir.path())],
+    ];
+    for args in cases {
+        let t = Instant::now();
+        let o = Proc::spawn("bad arguments", &args, None).finish(Duration::from_secs(30));
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        // before any work: no 10 s wait for a supervisor that refused its options
+        assert!(t.elapsed() < Duration::from_secs(2), "{args:?} took {:?}", t.elapsed());
+        assert!(!err.contains("panicked"), "{err}");
+    }
+    assert!(!out.exists());
+    assert_eq!(std::fs::read(&a_file).unwrap(), b"x");
 }

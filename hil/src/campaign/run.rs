@@ -121,12 +121,16 @@ fn check(c: &CampaignRun) -> Result<Checked, RunError> {
 pub fn run(c: &CampaignRun) -> Result<(), RunError> {
     let checked = check(c)?;
     let prefix = transport::checked_prefix(c.service_prefix.as_deref())?;
-    let set = OutputSet::prepare_with_optional(&c.out, CAMPAIGN_FILES, CAMPAIGN_OPTIONAL_FILES)?;
     crate::domain::own(prefix, "campaign", |prefix| {
-        campaign_in(c, prefix, checked, &set)
-    })?;
-    set.publish()?;
-    Ok(())
+        let set =
+            OutputSet::prepare_with_optional(&c.out, CAMPAIGN_FILES, CAMPAIGN_OPTIONAL_FILES)?;
+        let result = campaign_in(c, prefix, checked, &set);
+        // a soundness violation is reported with its outputs published
+        if matches!(result, Ok(()) | Err(RunError::Soundness(_))) {
+            set.publish()?;
+        }
+        result
+    })
 }
 
 /// Parses `--window QLO,QHI,QDLO,QDHI` (deg, deg/s).
