@@ -360,8 +360,17 @@ impl RunLock {
         };
         if let Err(e) = flock(&file, FlockOperation::NonBlockingLockExclusive) {
             if e == rustix::io::Errno::WOULDBLOCK {
+                // The holder writes its PID right after locking: give it a moment to.
                 let mut pid = String::new();
-                let _ = file.read_to_string(&mut pid);
+                for _ in 0..50 {
+                    pid.clear();
+                    let _ = file.rewind();
+                    let _ = file.read_to_string(&mut pid);
+                    if pid.ends_with('\n') {
+                        break;
+                    }
+                    std::thread::sleep(core::time::Duration::from_millis(2));
+                }
                 let pid = pid.trim();
                 return Err(LockError::Busy {
                     path: path.to_path_buf(),

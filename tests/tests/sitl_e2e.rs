@@ -1354,7 +1354,8 @@ fn a_replay_that_cannot_decide_fails_with_the_counts() {
         .collect();
     let (code, err) = replay_bytes(dir.path(), &f, "crc.tlog", &encode(&broken));
     assert_eq!(code, Some(2), "{err}");
-    assert!(err.contains(&format!("{} CRC failures", records.len())), "{err}");
+    let v2 = records.iter().filter(|r| r.frame[0] == 0xFD).count();
+    assert!(err.contains(&format!("{v2} CRC failures")), "{err}");
     // only a foreign system's frames (a ground station), no attitude
     let gcs: Vec<(u64, Vec<u8>)> = (0..20u64)
         .map(|k| {
