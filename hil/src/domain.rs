@@ -149,9 +149,7 @@ pub fn clean() -> Result<CleanReport, RunError> {
 }
 
 /// [`clean`] for the domains of `prefixes` only.
-pub fn clean_prefixes(
-    prefixes: impl IntoIterator<Item = String>,
-) -> Result<CleanReport, RunError> {
+pub fn clean_prefixes(prefixes: impl IntoIterator<Item = String>) -> Result<CleanReport, RunError> {
     let mut report = CleanReport::default();
     for prefix in prefixes {
         let lock = match RunLock::take(&lock_path(&prefix)) {
@@ -220,7 +218,12 @@ mod tests {
         assert!(has_files_in(Path::new("/dev/shm"), &live));
         drop(t);
         drop(held);
-        assert!(clean_prefixes([live.clone()]).unwrap().removed.contains(&live));
+        assert!(
+            clean_prefixes([live.clone()])
+                .unwrap()
+                .removed
+                .contains(&live)
+        );
         assert!(!has_files_in(Path::new("/dev/shm"), &live));
     }
 }

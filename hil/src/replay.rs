@@ -22,9 +22,9 @@ use crate::campaign::latency_summary;
 use crate::decision_frames;
 use crate::error::{RunError, io_err};
 use crate::link::{DEFAULT_ANSWER_TIMEOUT_MS, LockstepLink, PacedLink, check_speed};
+use crate::log_census::LogCensus;
 use crate::report::{self, DecisionLine, ReplaySummary, check_writable_file, is_decision};
 use crate::supervisor::{self, SESSION_GAP_US};
-use crate::log_census::LogCensus;
 use crate::tlog::{self, TlogError, TlogItem, TlogReader, TlogRecord};
 use crate::transport::{self, Transport};
 use crate::wire::{DecisionRecord, TelemetryFrame, Verdict};
@@ -265,7 +265,11 @@ fn replay_in(r: &ReplayRun, prefix: &str, census: &LogCensus) -> Result<(), RunE
     // Only decisions are kept (a status record per frame would grow with the log).
     let mut lines: Vec<DecisionLine> = Vec::new();
     let keep = |recs: &[DecisionRecord], lines: &mut Vec<DecisionLine>| {
-        lines.extend(recs.iter().filter(|d| is_decision(d)).map(DecisionLine::from_record));
+        lines.extend(
+            recs.iter()
+                .filter(|d| is_decision(d))
+                .map(DecisionLine::from_record),
+        );
     };
     let answered = Duration::from_millis(DEFAULT_ANSWER_TIMEOUT_MS);
     let mut latencies = Latencies::new();

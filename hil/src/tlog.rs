@@ -319,7 +319,9 @@ impl<R: std::io::Read> TlogReader<R> {
                 self.pos = self.buf.len();
                 return Ok(None);
             }
-            if record_at(&self.buf[self.pos..], 0, self.prev_ts).is_ok_and(|r| frame_crc_ok(&r.frame)) {
+            if record_at(&self.buf[self.pos..], 0, self.prev_ts)
+                .is_ok_and(|r| frame_crc_ok(&r.frame))
+            {
                 return Ok(Some(self.base + self.pos));
             }
         }

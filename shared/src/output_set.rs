@@ -27,9 +27,9 @@ extern crate std;
 
 use std::format;
 use std::fs::{File, OpenOptions};
-use std::string::{String, ToString};
 use std::io::{Read as _, Seek as _, Write as _};
 use std::path::{Path, PathBuf};
+use std::string::{String, ToString};
 
 use rustix::fs::{CWD, FlockOperation, RenameFlags, flock, renameat_with};
 

@@ -149,7 +149,8 @@ struct Domain(String);
 
 impl Drop for Domain {
     fn drop(&mut self) {
-        let _ = transport::remove_domain_leftovers(&self.0);
+        // its leftovers in shared memory and its prefix lock file
+        let _ = perch_hil::domain::clean_prefixes([self.0.clone()]);
     }
 }
 
@@ -1109,7 +1110,16 @@ fn assert_complete_set(out: &Path, n: usize) -> Vec<u8> {
 /// `campaign --n N --no-plot --quiet --out OUT --funnel F` and `extra` arguments.
 fn campaign_args<'a>(f: &'a Path, out: &'a Path, n: &'a str, extra: &[&'a str]) -> Vec<&'a str> {
     let mut a = vec![
-        "campaign", "--funnel", s(f), "--n", n, "--seed", "3", "--out", s(out), "--quiet",
+        "campaign",
+        "--funnel",
+        s(f),
+        "--n",
+        n,
+        "--seed",
+        "3",
+        "--out",
+        s(out),
+        "--quiet",
         "--no-plot",
     ];
     a.extend_from_slice(extra);
@@ -1121,20 +1131,35 @@ fn an_interrupted_or_refused_campaign_leaves_the_previous_set_whole() {
     let dir = tempfile::tempdir().unwrap();
     let f = funnel_in(dir.path());
     let out = dir.path().join("set");
-    run_ok(&campaign_args(&f, &out, "3", &[]), None, Duration::from_secs(300));
+    run_ok(
+        &campaign_args(&f, &out, "3", &[]),
+        None,
+        Duration::from_secs(300),
+    );
     let old = assert_complete_set(&out, 3);
     let old_report = std::fs::read(out.join("campaign.json")).unwrap();
-    // A bigger campaign into the same directory, interrupted while it flies: before the fix
-    // its commands.json (20 touchdowns) replaced the old one beside the old flights.
-    let p = Proc::spawn("campaign", &campaign_args(&f, &out, "400", &[]), None);
+    // A bigger campaign into the same directory (longer than the wait below), interrupted: before
+    // its commands.json (5000 touchdowns) replaced the old one beside the old flights.
+    let p = Proc::spawn("campaign", &campaign_args(&f, &out, "5000", &[]), None);
     std::thread::sleep(Duration::from_millis(2500));
     interrupt(p.pid());
     let o = p.finish(Duration::from_secs(30));
-    assert_eq!(o.status.code(), Some(130), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        o.status.code(),
+        Some(130),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     assert_eq!(assert_complete_set(&out, 3), old);
-    assert_eq!(std::fs::read(out.join("campaign.json")).unwrap(), old_report);
+    assert_eq!(
+        std::fs::read(out.join("campaign.json")).unwrap(),
+        old_report
+    );
     // no stray temporaries beside it: only the set and its lock
-    assert_eq!(names_in(dir.path()), [".set.lock", "set", "sitl-test-funnel.json"]);
+    assert_eq!(
+        names_in(dir.path()),
+        [".set.lock", "set", "sitl-test-funnel.json"]
+    );
 }
 
 #[test]
@@ -1143,7 +1168,10 @@ fn two_campaigns_into_one_directory_or_one_prefix_exactly_one_runs() {
     let f = funnel_in(dir.path());
     let check_pair = |a: Proc, b: Proc, what: &str| {
         let (pa, pb) = (a.pid(), b.pid());
-        let (oa, ob) = (a.finish(Duration::from_secs(300)), b.finish(Duration::from_secs(300)));
+        let (oa, ob) = (
+            a.finish(Duration::from_secs(300)),
+            b.finish(Duration::from_secs(300)),
+        );
         let codes = (oa.status.code(), ob.status.code());
         let (refused, holder) = match codes {
             (Some(0), Some(2)) => (&ob, pa),
@@ -1155,7 +1183,10 @@ fn two_campaigns_into_one_directory_or_one_prefix_exactly_one_runs() {
             ),
         };
         let err = String::from_utf8_lossy(&refused.stderr);
-        assert!(err.contains(&format!("PID {holder}")) && err.contains("lock"), "{what}: {err}");
+        assert!(
+            err.contains(&format!("PID {holder}")) && err.contains("lock"),
+            "{what}: {err}"
+        );
     };
     // one --out, two prefixes (generated)
     let out = dir.path().join("shared-out");
@@ -1167,12 +1198,23 @@ fn two_campaigns_into_one_directory_or_one_prefix_exactly_one_runs() {
     let prefix = generated_prefix("oneprefix");
     let _domain = Domain(prefix.clone());
     let (o1, o2) = (dir.path().join("o1"), dir.path().join("o2"));
-    let a = Proc::spawn("campaign a", &campaign_args(&f, &o1, "20", &[]), Some(&prefix));
-    let b = Proc::spawn("campaign b", &campaign_args(&f, &o2, "20", &[]), Some(&prefix));
+    let a = Proc::spawn(
+        "campaign a",
+        &campaign_args(&f, &o1, "20", &[]),
+        Some(&prefix),
+    );
+    let b = Proc::spawn(
+        "campaign b",
+        &campaign_args(&f, &o2, "20", &[]),
+        Some(&prefix),
+    );
     check_pair(a, b, "one --service-prefix");
     let done = if o1.exists() { &o1 } else { &o2 };
     assert_complete_set(done, 20);
-    assert!(!(o1.exists() && o2.exists()), "the refused run wrote its output");
+    assert!(
+        !(o1.exists() && o2.exists()),
+        "the refused run wrote its output"
+    );
 }
 
 /// SIGINT must end a command within this (the bound), children included.
@@ -1209,7 +1251,10 @@ fn signals_end_paced_replays_and_campaigns_at_once_and_children_follow() {
     let (t, code) = time_to_exit(p);
     assert_eq!(code, Some(130));
     assert!(t < SIGNAL_BOUND, "paced replay took {t:?} to end");
-    assert_eq!(wait_gone(&prefix, Duration::from_secs(2)), Vec::<u32>::new());
+    assert_eq!(
+        wait_gone(&prefix, Duration::from_secs(2)),
+        Vec::<u32>::new()
+    );
     // an absurd pace is refused at once instead of waiting forever
     let o = Proc::spawn(
         "replay",
@@ -1217,18 +1262,33 @@ fn signals_end_paced_replays_and_campaigns_at_once_and_children_follow() {
         None,
     )
     .finish(Duration::from_secs(5));
-    assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     // a campaign, its aircraft and supervisor busy flying
     let prefix = generated_prefix("sigcamp");
     let _domain2 = Domain(prefix.clone());
     let out = dir.path().join("c");
-    let p = Proc::spawn("campaign", &campaign_args(&f, &out, "400", &[]), Some(&prefix));
+    let p = Proc::spawn(
+        "campaign",
+        &campaign_args(&f, &out, "5000", &[]),
+        Some(&prefix),
+    );
     std::thread::sleep(Duration::from_millis(2500));
     let (t, code) = time_to_exit(p);
     assert_eq!(code, Some(130));
     assert!(t < SIGNAL_BOUND, "campaign took {t:?} to end");
-    assert_eq!(wait_gone(&prefix, Duration::from_secs(2)), Vec::<u32>::new());
-    assert!(!out.exists(), "an interrupted first campaign published a set");
+    assert_eq!(
+        wait_gone(&prefix, Duration::from_secs(2)),
+        Vec::<u32>::new()
+    );
+    assert!(
+        !out.exists(),
+        "an interrupted first campaign published a set"
+    );
 }
 
 /// SIGKILLs a campaign `kills` times at pseudo-random moments (seeded, so a failure repeats)
@@ -1241,7 +1301,11 @@ fn kill_campaigns(kills: u32) {
     let dir = tempfile::tempdir().unwrap();
     let f = funnel_in(dir.path());
     let out = dir.path().join("killed");
-    run_ok(&campaign_args(&f, &out, "5", &[]), None, Duration::from_secs(300));
+    run_ok(
+        &campaign_args(&f, &out, "5", &[]),
+        None,
+        Duration::from_secs(300),
+    );
     let old = assert_complete_set(&out, 5);
     let mut state: u64 = 0x9E37_79B9_7F4A_7C15;
     let iox = perch_hil::transport::config_for(None).unwrap();
@@ -1257,11 +1321,18 @@ fn kill_campaigns(kills: u32) {
         // a run of --n 5 takes about 2 to 5 s here: kill anywhere in its first 4 s
         let after = Duration::from_millis(state % 4000);
         let prefix = generated_prefix(&format!("kill{k}"));
-        let p = Proc::spawn("campaign", &campaign_args(&f, &out, "5", &[]), Some(&prefix));
+        let p = Proc::spawn(
+            "campaign",
+            &campaign_args(&f, &out, "5", &[]),
+            Some(&prefix),
+        );
         std::thread::sleep(after);
         p.crash();
         let left = wait_gone(&prefix, Duration::from_secs(2));
-        assert!(left.is_empty(), "kill {k} at {after:?}: processes {left:?} left over");
+        assert!(
+            left.is_empty(),
+            "kill {k} at {after:?}: processes {left:?} left over"
+        );
         // the old set (a run that finished before the kill published an equal new one)
         assert_eq!(assert_complete_set(&out, 5), old, "kill {k} at {after:?}");
         run_ok(&["clean"], None, Duration::from_secs(30));
@@ -1274,9 +1345,16 @@ fn kill_campaigns(kills: u32) {
         }
         assert!(!perch_hil::domain::lock_path(&prefix).exists());
     }
-    run_ok(&campaign_args(&f, &out, "5", &[]), None, Duration::from_secs(300));
+    run_ok(
+        &campaign_args(&f, &out, "5", &[]),
+        None,
+        Duration::from_secs(300),
+    );
     assert_eq!(assert_complete_set(&out, 5), old);
-    assert_eq!(names_in(dir.path()), [".killed.lock", "killed", "sitl-test-funnel.json"]);
+    assert_eq!(
+        names_in(dir.path()),
+        [".killed.lock", "killed", "sitl-test-funnel.json"]
+    );
 }
 
 #[test]
@@ -1310,9 +1388,16 @@ fn an_interrupted_record_without_traffic_keeps_the_old_log() {
 fn replay_bytes(dir: &Path, f: &Path, name: &str, bytes: &[u8]) -> (Option<i32>, String) {
     let tlog = dir.join(name);
     std::fs::write(&tlog, bytes).unwrap();
-    let o = Proc::spawn("replay", &["replay", s(&tlog), "--funnel", s(f), "--fast"], None)
-        .finish(Duration::from_secs(120));
-    (o.status.code(), String::from_utf8_lossy(&o.stderr).into_owned())
+    let o = Proc::spawn(
+        "replay",
+        &["replay", s(&tlog), "--funnel", s(f), "--fast"],
+        None,
+    )
+    .finish(Duration::from_secs(120));
+    (
+        o.status.code(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
 }
 
 #[test]
@@ -1341,7 +1426,10 @@ fn a_replay_that_cannot_decide_fails_with_the_counts() {
         .collect();
     let (code, err) = replay_bytes(dir.path(), &f, "v1.tlog", &encode(&v1));
     assert_eq!(code, Some(2), "{err}");
-    assert!(err.contains("150 MAVLink v1 frames") && err.contains("0 attitude"), "{err}");
+    assert!(
+        err.contains("150 MAVLink v1 frames") && err.contains("0 attitude"),
+        "{err}"
+    );
     // every CRC fails
     let broken: Vec<(u64, Vec<u8>)> = records
         .iter()
@@ -1360,7 +1448,10 @@ fn a_replay_that_cannot_decide_fails_with_the_counts() {
     let gcs: Vec<(u64, Vec<u8>)> = (0..20u64)
         .map(|k| {
             let msg = MavMessage::SYS_STATUS(Default::default());
-            (foreign::T0_US + k * 1000, foreign::v2(255, 190, k as u8, &msg))
+            (
+                foreign::T0_US + k * 1000,
+                foreign::v2(255, 190, k as u8, &msg),
+            )
         })
         .collect();
     let (code, err) = replay_bytes(dir.path(), &f, "gcs.tlog", &encode(&gcs));
@@ -1404,8 +1495,23 @@ fn arguments_and_outputs_are_checked_before_any_work() {
         campaign_args(&f, &out, "5", &["--window", "1,2,3"]),
         campaign_args(&f, &out, "5", &["--record", s(dir.path())]),
         campaign_args(&f, &a_file, "5", &[]),
-        vec!["replay", s(&tlog), "--funnel", s(&f), "--prediction-horizon-s", "NaN"],
-        vec!["replay", s(&tlog), "--funnel", s(&f), "--fast", "--decisions", s(&missing_dir)],
+        vec![
+            "replay",
+            s(&tlog),
+            "--funnel",
+            s(&f),
+            "--prediction-horizon-s",
+            "NaN",
+        ],
+        vec![
+            "replay",
+            s(&tlog),
+            "--funnel",
+            s(&f),
+            "--fast",
+            "--decisions",
+            s(&missing_dir),
+        ],
         vec!["replay", s(&tlog), "--funnel", s(&a_file), "--fast"],
         vec!["replay", s(&tlog), "--funnel", s(&f), "--speed", "0"],
         vec!["record", "--out", s(dir.path())],
@@ -1416,7 +1522,11 @@ fn arguments_and_outputs_are_checked_before_any_work() {
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
         // before any work: no 10 s wait for a supervisor that refused its options
-        assert!(t.elapsed() < Duration::from_secs(2), "{args:?} took {:?}", t.elapsed());
+        assert!(
+            t.elapsed() < Duration::from_secs(2),
+            "{args:?} took {:?}",
+            t.elapsed()
+        );
         assert!(!err.contains("panicked"), "{err}");
     }
     assert!(!out.exists());

@@ -100,9 +100,8 @@ fn check(c: &CampaignRun) -> Result<Checked, RunError> {
     let window = c.window.as_deref().map(parse_window).transpose()?;
     let funnel = file::load(&c.funnel)?.funnel;
     let sensors_text = match &c.sensors {
-        Some(p) => std::fs::read_to_string(p).map_err(|e| {
-            RunError::Input(format!("--sensors {}: {e}", p.display()))
-        })?,
+        Some(p) => std::fs::read_to_string(p)
+            .map_err(|e| RunError::Input(format!("--sensors {}: {e}", p.display())))?,
         None => crate::sensors::DEFAULT_TOML.to_owned(),
     };
     let sensors = SensorFile::parse(&sensors_text).map_err(RunError::Input)?;
@@ -259,8 +258,10 @@ fn campaign_in(
 /// Flies the campaign's commands through a supervisor, an aircraft and (with `--record`) a
 /// recorder, each its own process under `prefix`; every child is stopped before this returns.
 fn fly_over_iceoryx2(c: &CampaignRun, prefix: &str, paths: &Paths) -> Result<(), RunError> {
-    let (commands_path, sensors_path, sup_stats) = (&paths.commands, &paths.sensors, &paths.sup_stats);
-    let (flights_path, decisions_path, summary_path) = (&paths.flights, &paths.decisions, &paths.summary);
+    let (commands_path, sensors_path, sup_stats) =
+        (&paths.commands, &paths.sensors, &paths.sup_stats);
+    let (flights_path, decisions_path, summary_path) =
+        (&paths.flights, &paths.decisions, &paths.summary);
 
     let mut sup_args = vec![
         "supervisor".into(),

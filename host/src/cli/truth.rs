@@ -6,8 +6,8 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 use super::CliError;
 use crate::airframe;
-use perch_shared::output_set::{OutputError, OutputSet};
 use crate::truth::{self, TruthSettings};
+use perch_shared::output_set::{OutputError, OutputSet};
 
 /// Which airframe: the built-in nominal one, a TOML file, and `--set` overrides.
 #[derive(Debug, Clone, clap::Args)]
