@@ -1126,17 +1126,23 @@ fn campaign_args<'a>(f: &'a Path, out: &'a Path, n: &'a str, extra: &[&'a str]) 
     a
 }
 
+/// Runs a campaign of `n` touchdowns into `out` and checks its set ([`assert_complete_set`]).
+fn published_set(f: &Path, out: &Path, n: usize) -> Vec<u8> {
+    let n_arg = n.to_string();
+    run_ok(
+        &campaign_args(f, out, &n_arg, &[]),
+        None,
+        Duration::from_secs(300),
+    );
+    assert_complete_set(out, n)
+}
+
 #[test]
 fn an_interrupted_or_refused_campaign_leaves_the_previous_set_whole() {
     let dir = tempfile::tempdir().unwrap();
     let f = funnel_in(dir.path());
     let out = dir.path().join("set");
-    run_ok(
-        &campaign_args(&f, &out, "3", &[]),
-        None,
-        Duration::from_secs(300),
-    );
-    let old = assert_complete_set(&out, 3);
+    let old = published_set(&f, &out, 3);
     let old_report = std::fs::read(out.join("campaign.json")).unwrap();
     // A bigger campaign into the same directory (longer than the wait below), interrupted: before
     // its commands.json (5000 touchdowns) replaced the old one beside the old flights.
@@ -1301,12 +1307,7 @@ fn kill_campaigns(kills: u32) {
     let dir = tempfile::tempdir().unwrap();
     let f = funnel_in(dir.path());
     let out = dir.path().join("killed");
-    run_ok(
-        &campaign_args(&f, &out, "5", &[]),
-        None,
-        Duration::from_secs(300),
-    );
-    let old = assert_complete_set(&out, 5);
+    let old = published_set(&f, &out, 5);
     let mut state: u64 = 0x9E37_79B9_7F4A_7C15;
     let iox = perch_hil::transport::config_for(None).unwrap();
     let iox_dirs = [
@@ -1345,12 +1346,7 @@ fn kill_campaigns(kills: u32) {
         }
         assert!(!perch_hil::domain::lock_path(&prefix).exists());
     }
-    run_ok(
-        &campaign_args(&f, &out, "5", &[]),
-        None,
-        Duration::from_secs(300),
-    );
-    assert_eq!(assert_complete_set(&out, 5), old);
+    assert_eq!(published_set(&f, &out, 5), old);
     assert_eq!(
         names_in(dir.path()),
         [".killed.lock", "killed", "sitl-test-funnel.json"]
