@@ -104,6 +104,16 @@ impl ChildGuard {
         }
     }
 
+    /// Sends SIGTERM without waiting (several children then end at once; [`Self::terminate`]
+    /// still waits for each).
+    pub fn signal_terminate(&mut self) {
+        if let Some(child) = self.child.as_mut()
+            && matches!(child.try_wait(), Ok(None))
+        {
+            transport::send_terminate(child.id());
+        }
+    }
+
     /// SIGTERM, wait up to the grace period, then SIGKILL; the exit status if it ended.
     pub fn terminate(&mut self) -> Option<std::process::ExitStatus> {
         let child = self.child.as_mut()?;
@@ -118,7 +128,7 @@ impl ChildGuard {
                 self.child = None;
                 return Some(status);
             }
-            std::thread::sleep(Duration::from_millis(10));
+            std::thread::sleep(Duration::from_millis(2));
         }
         eprintln!("perch-sitl: {} ignored SIGTERM; killing it", self.name);
         let _ = child.kill();

@@ -353,6 +353,11 @@ fn fly_over_iceoryx2(c: &CampaignRun, prefix: &str, paths: &Paths) -> Result<(),
     }
     bar.finish_and_clear();
     let status = if transport::shutdown_requested() {
+        // all children end at once: a signal ends the campaign within 200 ms
+        supervisor.signal_terminate();
+        if let Some(r) = recorder.as_mut() {
+            r.signal_terminate();
+        }
         aircraft.terminate();
         return Err(RunError::Interrupted);
     } else {
