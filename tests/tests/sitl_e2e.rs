@@ -1309,7 +1309,12 @@ fn an_interrupted_or_refused_campaign_leaves_the_previous_set_whole() {
     // no stray temporaries beside it: only the set and its lock
     assert_eq!(
         names_in(dir.path()),
-        [".set.lock", "set", "sitl-test-funnel.json"]
+        [
+            ".set.lock",
+            "set",
+            "sitl-test-funnel.json",
+            "sitl-test-funnel.pub"
+        ]
     );
 }
 
@@ -1512,7 +1517,12 @@ fn kill_campaigns(kills: u32) {
     assert_eq!(published_set(&f, &out, 5), old);
     assert_eq!(
         names_in(dir.path()),
-        [".killed.lock", "killed", "sitl-test-funnel.json"]
+        [
+            ".killed.lock",
+            "killed",
+            "sitl-test-funnel.json",
+            "sitl-test-funnel.pub"
+        ]
     );
 }
 
