@@ -178,6 +178,10 @@ pub struct SensorModel {
     /// Attitude samples the estimator fits, the newest ones within this span, µs. Default
     /// 50 000.
     pub estimator_window_us: u64,
+    /// The contact verdict's q_A axis comes from a fit over the newest samples within this
+    /// span, µs (longer: more attitude samples average the pitch noise, and the jerk term of
+    /// q_A stays small; the q̇_A axis keeps `estimator_window_us`). Default 100 000.
+    pub pitch_window_us: u64,
     /// Fewest trusted attitude samples in the window for an estimate. Default 6.
     pub min_samples: u8,
     /// Attitude samples received less than this before the ON_GROUND report may have been
@@ -208,6 +212,7 @@ impl Default for SensorModel {
             miss_probability: 1e-7,
             residual_false_alarm: 1e-6,
             estimator_window_us: 50_000,
+            pitch_window_us: 100_000,
             min_samples: 6,
             contact_guard_us: 1_000,
             contact_latency_us: 11_000,
@@ -244,7 +249,7 @@ pub fn two_sided_normal_quantile(p: f64) -> f64 {
 impl SensorModel {
     /// Check every field (σ > 0, bounds ≥ 0, probabilities in (0, 1), spans positive).
     pub fn validate(&self) -> Result<(), ConfigError> {
-        let checks: [(&'static str, bool); 16] = [
+        let checks: [(&'static str, bool); 17] = [
             ("sensors.pitch_noise_rad", positive(self.pitch_noise_rad)),
             (
                 "sensors.pitch_bias_bound_rad",
@@ -287,6 +292,10 @@ impl SensorModel {
             (
                 "sensors.estimator_window_us",
                 self.estimator_window_us > 0 && self.estimator_window_us <= 1_000_000,
+            ),
+            (
+                "sensors.pitch_window_us",
+                self.pitch_window_us > 0 && self.pitch_window_us <= 1_000_000,
             ),
             (
                 "sensors.min_samples",

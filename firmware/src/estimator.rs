@@ -36,6 +36,18 @@ use crate::config::SensorModel;
 /// Capacity of the sample ring (the window uses at most this many of the newest samples).
 pub const MAX_SAMPLES: usize = 32;
 
+/// The span of possible contact times is cut into this many pieces, each judged as its own
+/// box with its own half-widths: the state moves along a curve over the span (by q̇·τ in
+/// q_A), one box around the whole curve would be needlessly wide, and the half-widths grow
+/// toward the span's ends.
+pub const TIME_PIECES: usize = 8;
+
+/// Offset τ (s) of the start of piece `i` (or the end of piece `i − 1`) of a span ±`h_s`:
+/// the pieces are equal, from −h to +h.
+pub fn piece_end(h_s: f64, i: usize) -> f64 {
+    -h_s + 2.0 * h_s * (i as f64) / (TIME_PIECES as f64)
+}
+
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Sample {
     time_us: u64,
@@ -74,14 +86,21 @@ impl fmt::Display for EstimateError {
 /// within ±`span_s` of it (SI).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PitchEstimate {
-    /// q_A, q̇_A, q̈_A at the reference time (rad, rad/s, rad/s²).
+    /// q_A, q̇_A, q̈_A at the reference time (rad, rad/s, rad/s²): the fit that gives the q̇_A
+    /// axis of the box.
     pub state: [f64; 3],
+    /// The fit that gives the q_A axis of the box (the same as `state`, unless the axes were
+    /// fitted over different windows: [`PitchEstimate::with_q_axis_of`]).
+    pub q_axis: [f64; 3],
     /// Half-width span of the time the box holds for (s): τ ∈ [−span_s, span_s].
     pub span_s: f64,
     /// Half-width in q_A of the box at any τ in the span, around `q_a_at(τ)` (rad).
     pub q_a_half_width_rad: f64,
     /// Half-width in q̇_A of the box at any τ in the span, around `q_a_dot_at(τ)` (rad/s).
     pub q_a_dot_half_width_rad_s: f64,
+    /// Half-widths (q_A rad, q̇_A rad/s) at any τ within each time piece of the span
+    /// ([`piece_end`]); the largest of them are the two fields above.
+    pub piece_half_widths: [[f64; 2]; TIME_PIECES],
     /// 1σ of q_A and q̇_A at the reference time (noise only).
     pub sigma: [f64; 2],
     /// Weighted residual sum of squares of the fit and its degrees of freedom.
@@ -256,9 +275,10 @@ impl PitchEstimator {
             .find(|t| *t <= until_us)
     }
 
-    /// Fit the samples of the window ending at the newest sample at or before `until_us`,
-    /// and bound the state at `reference_us + offset` for every offset in ±`span_s`, where
-    /// `reference_us` ≥ that newest sample (µs, fractional). `k_sigma` is the box's k.
+    /// Fit the samples of the window (`model.estimator_window_us`) ending at the newest sample
+    /// at or before `until_us`, and bound the state at `reference_us + offset` for every
+    /// offset in ±`span_s`, where `reference_us` ≥ that newest sample (µs, fractional).
+    /// `k_sigma` is the box's k.
     pub fn estimate(
         &self,
         model: &SensorModel,
@@ -267,6 +287,52 @@ impl PitchEstimator {
         reference_us: f64,
         span_s: f64,
     ) -> Result<PitchEstimate, EstimateError> {
+        self.fit(
+            model,
+            k_sigma,
+            until_us,
+            reference_us,
+            span_s,
+            model.estimator_window_us,
+        )
+    }
+
+    /// As [`PitchEstimator::estimate`], with the q_A axis of the box from a fit over the
+    /// longer `model.pitch_window_us` (its noise term shrinks with more attitude samples,
+    /// while its jerk term stays small) and the q̇_A axis from the `estimator_window_us` fit
+    /// (whose jerk term grows fast with the window). Both fits must pass the residual test.
+    pub fn estimate_axes(
+        &self,
+        model: &SensorModel,
+        k_sigma: f64,
+        until_us: u64,
+        reference_us: f64,
+        span_s: f64,
+    ) -> Result<PitchEstimate, EstimateError> {
+        let rate = self.estimate(model, k_sigma, until_us, reference_us, span_s)?;
+        if model.pitch_window_us == model.estimator_window_us {
+            return Ok(rate);
+        }
+        let pitch = self.fit(
+            model,
+            k_sigma,
+            until_us,
+            reference_us,
+            span_s,
+            model.pitch_window_us,
+        )?;
+        Ok(rate.with_q_axis_of(&pitch))
+    }
+
+    fn fit(
+        &self,
+        model: &SensorModel,
+        k_sigma: f64,
+        until_us: u64,
+        reference_us: f64,
+        span_s: f64,
+        window_us: u64,
+    ) -> Result<PitchEstimate, EstimateError> {
         let Some(newest) = self.newest(until_us) else {
             return Err(EstimateError::TooFewSamples);
         };
@@ -274,7 +340,7 @@ impl PitchEstimator {
         if !(t_ref >= newest as f64 && span_s >= 0.0 && span_s.is_finite()) {
             return Err(EstimateError::Degenerate);
         }
-        let oldest_allowed = newest.saturating_sub(model.estimator_window_us);
+        let oldest_allowed = newest.saturating_sub(window_us);
         // Samples of the window, oldest first.
         let mut rows = [Rows {
             tau: 0.0,
@@ -284,7 +350,7 @@ impl PitchEstimator {
             r_z: 0.0,
         }; MAX_SAMPLES];
         let mut n = 0usize;
-        let window_s = (model.estimator_window_us as f64 * 1e-6).max(1e-6);
+        let window_s = (window_us as f64 * 1e-6).max(1e-6);
         let (sq, sr) = (model.pitch_noise_rad, model.rate_noise_rad_s);
         // Newest first, then reversed into time order.
         for k in 0..self.len {
@@ -398,10 +464,28 @@ impl PitchEstimator {
             k_sigma * s + b + m
         };
         let accel = width([0.0, 0.0, 1.0]);
-        let q_w = width([1.0, h, 0.0]).max(width([1.0, -h, 0.0]))
-            + 0.5 * h * h * accel
-            + j * h * h * h / 6.0;
-        let qd_w = width([0.0, 1.0, h]).max(width([0.0, 1.0, -h])) + 0.5 * j * h * h;
+        // Each time piece [a, b] of the span gets its own half-widths: the terms are convex
+        // in τ, so their worst over the piece is at an end; the remainders grow with |τ|.
+        let mut pieces = [[0.0; 2]; TIME_PIECES];
+        let mut q_w = 0.0f64;
+        let mut qd_w = 0.0f64;
+        let mut prev: Option<(f64, f64, f64)> = None;
+        for i in 0..=TIME_PIECES {
+            let tau = piece_end(h, i);
+            let here = (tau, width([1.0, tau, 0.0]), width([0.0, 1.0, tau]));
+            if let (Some((ta, qa, qda)), Some(slot)) =
+                (prev, i.checked_sub(1).and_then(|p| pieces.get_mut(p)))
+            {
+                let m = ta.abs().max(tau.abs());
+                let q = qa.max(here.1) + 0.5 * m * m * accel + j * m * m * m / 6.0;
+                let qd = qda.max(here.2) + 0.5 * j * m * m;
+                let up = 1.0 + 1e-9;
+                *slot = [(q * up).next_up(), (qd * up).next_up()];
+                q_w = q_w.max(slot[0]);
+                qd_w = qd_w.max(slot[1]);
+            }
+            prev = Some(here);
+        }
         let (sigma_q, _, _) = terms([1.0, 0.0, 0.0]);
         let (sigma_qd, _, _) = terms([0.0, 1.0, 0.0]);
         // Residual test (Wilson–Hilferty quantile of χ²(dof)) and the acceleration bound.
@@ -412,13 +496,14 @@ impl PitchEstimator {
         if !(rss <= threshold) || !(state[2].abs() <= model.pitch_accel_bound_rad_s2 + accel) {
             return Err(EstimateError::ModelMismatch);
         }
-        // Round the widths up a little for the floating-point arithmetic above.
-        let up = 1.0 + 1e-9;
+        // The widths were rounded up a little for the floating-point arithmetic above.
         Ok(PitchEstimate {
             state,
+            q_axis: state,
             span_s: h,
-            q_a_half_width_rad: (q_w * up).next_up(),
-            q_a_dot_half_width_rad_s: (qd_w * up).next_up(),
+            q_a_half_width_rad: q_w,
+            q_a_dot_half_width_rad_s: qd_w,
+            piece_half_widths: pieces,
             sigma: [sigma_q, sigma_qd],
             residual: (rss, dof),
             samples: n as u32,
@@ -431,9 +516,28 @@ fn model_residual_z(model: &SensorModel) -> f64 {
 }
 
 impl PitchEstimate {
+    /// This estimate with its q_A axis (centre, half-widths, σ) taken from `pitch`, a fit of
+    /// the same reference time and span over another window. Each axis misses with at most
+    /// its own share of the miss probability whatever the other's window (Bonferroni needs
+    /// no independence), so the box keeps its confidence.
+    fn with_q_axis_of(&self, pitch: &PitchEstimate) -> Self {
+        let mut out = *self;
+        out.q_axis = pitch.q_axis;
+        out.q_a_half_width_rad = pitch.q_a_half_width_rad;
+        out.sigma[0] = pitch.sigma[0];
+        for (mine, theirs) in out
+            .piece_half_widths
+            .iter_mut()
+            .zip(pitch.piece_half_widths)
+        {
+            mine[0] = theirs[0];
+        }
+        out
+    }
+
     /// Centre q_A at reference + τ (rad).
     pub fn q_a_at(&self, tau_s: f64) -> f64 {
-        let [q, qd, qdd] = self.state;
+        let [q, qd, qdd] = self.q_axis;
         q + qd * tau_s + 0.5 * qdd * tau_s * tau_s
     }
 
@@ -524,6 +628,66 @@ mod tests {
                 "tau {tau}"
             );
         }
+    }
+
+    #[test]
+    fn each_time_piece_covers_a_worst_case_cubic_with_its_own_widths() {
+        // Constant jerk at the bound, no noise, k = 0: within each piece of the span the
+        // state is within that piece's half-widths, for both the one-window estimate and the
+        // two-window one (q_A over `pitch_window_us`).
+        let mut m = model();
+        m.pitch_noise_rad = 1.0;
+        m.rate_noise_rad_s = 1.0;
+        m.pitch_bias_bound_rad = 0.0;
+        m.rate_bias_bound_rad_s = 0.0;
+        m.pitch_accel_bound_rad_s2 = 100.0; // q̈ = J t reaches 6 rad/s² here
+        let jb = m.pitch_jerk_bound_rad_s3;
+        let mut e = PitchEstimator::new();
+        for k in 0..30u64 {
+            let t = k as f64 * 0.005;
+            e.push(k * 5_000, jb * t * t * t / 6.0, jb * t * t / 2.0);
+        }
+        let (t_ref, h) = (0.1475, 0.0025);
+        let one = e.estimate(&m, 0.0, u64::MAX, t_ref * 1e6, h).unwrap();
+        let two = e.estimate_axes(&m, 0.0, u64::MAX, t_ref * 1e6, h).unwrap();
+        for est in [one, two] {
+            for (i, [wq, wqd]) in est.piece_half_widths.iter().copied().enumerate() {
+                assert!(wq <= est.q_a_half_width_rad && wqd <= est.q_a_dot_half_width_rad_s);
+                let (a, b) = (piece_end(h, i), piece_end(h, i + 1));
+                for tau in [a, 0.5 * (a + b), b] {
+                    let t = t_ref + tau;
+                    let (q, qd) = (jb * t * t * t / 6.0, jb * t * t / 2.0);
+                    assert!((est.q_a_at(tau) - q).abs() <= wq, "piece {i} tau {tau}");
+                    assert!(
+                        (est.q_a_dot_at(tau) - qd).abs() <= wqd,
+                        "piece {i} tau {tau}"
+                    );
+                }
+            }
+            // The rate half-width grows toward the end of the span (extrapolation).
+            let first = est.piece_half_widths[0][1];
+            let last = est.piece_half_widths[TIME_PIECES - 1][1];
+            assert!(first < last, "{first} {last}");
+        }
+    }
+
+    #[test]
+    fn the_longer_pitch_window_narrows_the_q_axis_only() {
+        // Default model, a still aircraft, 150 ms of samples: the two-window box has the same
+        // q̇_A axis as the one-window box and a narrower q_A axis (more attitude samples; the
+        // noise term falls faster than the jerk term grows at 100 ms).
+        let m = model();
+        let mut e = PitchEstimator::new();
+        for k in 0..30u64 {
+            e.push(k * 5_000, 1.6, 0.0);
+        }
+        let (r, h) = (145_000.0 + 2_500.0, 0.0025);
+        let one = e.estimate(&m, m.box_sigmas(), u64::MAX, r, h).unwrap();
+        let two = e.estimate_axes(&m, m.box_sigmas(), u64::MAX, r, h).unwrap();
+        assert_eq!(one.q_a_dot_half_width_rad_s, two.q_a_dot_half_width_rad_s);
+        assert_eq!(one.state, two.state);
+        assert!(two.q_a_half_width_rad < 0.9 * one.q_a_half_width_rad);
+        assert!(two.sigma[0] < one.sigma[0]);
     }
 
     #[test]

@@ -17,7 +17,7 @@ use perch_shared::funnel::{BoxEvaluation, Funnel, MAX_BARRIERS, Membership};
 use perch_shared::interval::Interval;
 
 use crate::estimator::PitchEstimate;
-use crate::prediction::{TIME_PIECES, state_box, time_piece};
+use crate::prediction::{TIME_PIECES, state_box};
 
 /// Deepest bisection (a box is split at most this many times along its way down).
 pub const MAX_DEPTH: usize = 12;
@@ -185,7 +185,7 @@ pub fn judge_span(
     };
     let mut decided = false;
     for i in 0..TIME_PIECES {
-        let bx = state_box(est, time_piece(est, i));
+        let bx = state_box(est, i);
         hull = Some(match hull {
             None => bx,
             Some([a, b]) => [hull_of(a, bx[0]), hull_of(b, bx[1])],

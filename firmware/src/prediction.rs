@@ -9,12 +9,9 @@
 use perch_shared::interval::Interval;
 
 use crate::config::SupervisorConfig;
-use crate::estimator::PitchEstimate;
+use crate::estimator::{PitchEstimate, piece_end};
 
-/// The span of possible contact times is cut into this many pieces, each judged as its own
-/// box: the state moves along a curve over the span (by q̇·τ in q_A), and one box around the
-/// whole curve would be needlessly wide.
-pub const TIME_PIECES: u32 = 4;
+pub use crate::estimator::TIME_PIECES;
 
 /// Age at `now_us` of something that happened at `since_us`, µs (0 if `now_us` is earlier).
 pub fn age_us(since_us: u64, now_us: u64) -> u64 {
@@ -65,24 +62,29 @@ pub fn time_to_contact(
 }
 
 /// Piece `i` of [`TIME_PIECES`] of the estimate's span: offsets τ (s) from its reference.
-pub fn time_piece(est: &PitchEstimate, i: u32) -> Interval {
+pub fn time_piece(est: &PitchEstimate, i: usize) -> Interval {
     let h = est.span_s;
-    let n = f64::from(TIME_PIECES);
-    let lo = -h + 2.0 * h * f64::from(i) / n;
-    let hi = -h + 2.0 * h * f64::from(i + 1) / n;
+    let (lo, hi) = (piece_end(h, i), piece_end(h, i + 1));
     Interval::new(lo.next_down(), hi.next_up()).unwrap_or(Interval::around(0.0, h.next_up()))
 }
 
-/// The box of the state at any offset τ in `tau` (within the estimate's span): the estimated
-/// polynomial over `tau`, widened by the estimate's half-widths.
-pub fn state_box(est: &PitchEstimate, tau: Interval) -> [Interval; 2] {
-    let [q, qd, qdd] = est.state;
+/// The box of the state at any offset τ within time piece `i` of the estimate's span: the
+/// estimated polynomials over the piece, widened by that piece's half-widths.
+pub fn state_box(est: &PitchEstimate, i: usize) -> [Interval; 2] {
+    let tau = time_piece(est, i);
+    let [q, qd, qdd] = est.q_axis;
     let centre_q = Interval::point(q)
         + Interval::point(qd) * tau
         + (Interval::point(qdd) * tau.powi(2)).scale(0.5);
-    let centre_qd = Interval::point(qd) + Interval::point(qdd) * tau;
+    let [_, rd, rdd] = est.state;
+    let centre_qd = Interval::point(rd) + Interval::point(rdd) * tau;
+    let [wq, wqd] = est
+        .piece_half_widths
+        .get(i)
+        .copied()
+        .unwrap_or([est.q_a_half_width_rad, est.q_a_dot_half_width_rad_s]);
     [
-        centre_q + Interval::around(0.0, est.q_a_half_width_rad),
-        centre_qd + Interval::around(0.0, est.q_a_dot_half_width_rad_s),
+        centre_q + Interval::around(0.0, wq),
+        centre_qd + Interval::around(0.0, wqd),
     ]
 }

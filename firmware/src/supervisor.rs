@@ -497,7 +497,7 @@ impl Supervisor {
         let reference = 0.5 * from as f64 + 0.5 * now_us as f64;
         let span_s = (now_us - from) as f64 * 0.5e-6;
         self.estimator
-            .estimate(m, self.k_sigma, until, reference, span_s)
+            .estimate_axes(m, self.k_sigma, until, reference, span_s)
             .map_err(estimate_reason)
     }
 

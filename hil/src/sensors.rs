@@ -83,8 +83,10 @@ pub struct Approach {
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Estimator {
-    /// Window of newest samples fitted (ms).
+    /// Window of newest samples fitted (ms); the contact verdict's q̇_A axis.
     pub window_ms: f64,
+    /// Window of the contact verdict's q_A axis (ms).
+    pub pitch_window_ms: f64,
     /// Fewest samples for an estimate.
     pub min_samples: u8,
     /// Residual test false-alarm rate per check.
@@ -177,6 +179,7 @@ impl SensorFile {
             miss_probability: self.miss_probability,
             residual_false_alarm: self.estimator.residual_false_alarm,
             estimator_window_us: ms_to_us(self.estimator.window_ms),
+            pitch_window_us: ms_to_us(self.estimator.pitch_window_ms),
             min_samples: self.estimator.min_samples,
             contact_guard_us: ms_to_us(self.estimator.contact_guard_ms),
             contact_latency_us: ms_to_us(self.estimator.contact_latency_ms),
