@@ -341,52 +341,51 @@ impl PitchEstimator {
             return Err(EstimateError::Degenerate);
         }
         let oldest_allowed = newest.saturating_sub(window_us);
-        // Samples of the window, oldest first.
-        let mut rows = [Rows {
-            tau: 0.0,
-            q_row: [0.0; 3],
-            q_z: 0.0,
-            r_row: [0.0; 3],
-            r_z: 0.0,
-        }; MAX_SAMPLES];
-        let mut n = 0usize;
+        // The samples of the window are the ring's `skip`-th to `skip + n − 1`-th newest; their
+        // whitened rows are computed when needed (no copy of the window on the stack).
         let window_s = (window_us as f64 * 1e-6).max(1e-6);
         let (sq, sr) = (model.pitch_noise_rad, model.rate_noise_rad_s);
-        // Newest first, then reversed into time order.
+        let mut skip = 0usize;
+        let mut n = 0usize;
         for k in 0..self.len {
             let Some(s) = self.nth_newest(k) else { break };
             if s.time_us > until_us {
+                skip = k + 1;
                 continue;
             }
             if s.time_us < oldest_allowed {
                 break;
-            }
-            let tau = (s.time_us as f64 - t_ref) * 1e-6;
-            let u = tau / window_s;
-            // Scaled parameters θ' = (q, q̇·T, q̈·T²).
-            if let Some(r) = rows.get_mut(n) {
-                *r = Rows {
-                    tau,
-                    q_row: [1.0 / sq, u / sq, 0.5 * u * u / sq],
-                    q_z: s.q_a_rad / sq,
-                    r_row: [0.0, 1.0 / (window_s * sr), u / (window_s * sr)],
-                    r_z: s.q_a_dot_rad_s / sr,
-                };
             }
             n += 1;
         }
         if n < usize::from(model.min_samples).max(3) {
             return Err(EstimateError::TooFewSamples);
         }
-        let rows = rows.get_mut(..n).ok_or(EstimateError::Degenerate)?;
-        rows.reverse();
-        let rows = &*rows;
+        let row_of = |s: &Sample| {
+            let tau = (s.time_us as f64 - t_ref) * 1e-6;
+            let u = tau / window_s;
+            // Scaled parameters θ' = (q, q̇·T, q̈·T²).
+            Rows {
+                tau,
+                q_row: [1.0 / sq, u / sq, 0.5 * u * u / sq],
+                q_z: s.q_a_rad / sq,
+                r_row: [0.0, 1.0 / (window_s * sr), u / (window_s * sr)],
+                r_z: s.q_a_dot_rad_s / sr,
+            }
+        };
+        // Oldest first.
+        let rows = || {
+            (0..n)
+                .rev()
+                .filter_map(move |k| self.nth_newest(skip + k))
+                .map(row_of)
+        };
         // Normal equations.
         let mut normal: M3 = [[0.0; 3]; 3];
         let mut rhs = [0.0; 3];
         let mut rate_bias = [0.0; 3];
         let mut pitch_bias = [0.0; 3];
-        for r in rows {
+        for r in rows() {
             for (i, row) in normal.iter_mut().enumerate() {
                 let (qi, ri) = (r.q_row.get(i).copied(), r.r_row.get(i).copied());
                 let (qi, ri) = (qi.unwrap_or(0.0), ri.unwrap_or(0.0));
@@ -418,7 +417,7 @@ impl PitchEstimator {
         let beta_r = mat_vec(&cov, rate_bias);
         // Residual.
         let mut rss = 0.0;
-        for r in rows {
+        for r in rows() {
             let eq = r.q_z - dot(r.q_row, theta);
             let er = r.r_z - dot(r.r_row, theta);
             rss += eq * eq + er * er;
@@ -441,20 +440,30 @@ impl PitchEstimator {
             // κ(σ) = Σ_{τᵢ ≤ σ} [−w_qi (σ−τᵢ)²/2 + w_ri (σ−τᵢ)], raw weights wᵢ = v·rowᵢ/σᵢ.
             let (mut c2, mut c1, mut c0) = (0.0, 0.0, 0.0);
             let mut integral = 0.0;
-            for (i, r) in rows.iter().enumerate() {
+            // ∫ over [tᵢ, tᵢ₊₁] (the last piece ends at the reference, σ = 0) of |κ|, κ the
+            // sum over the samples up to i; shifted to x = σ − tᵢ.
+            let mut piece = |c2: f64, c1: f64, c0: f64, t: f64, end: f64| {
+                let len = end - t;
+                if len > 0.0 {
+                    let (l2, l1, l0) = (c2, c1 + 2.0 * c2 * t, c0 + c1 * t + c2 * t * t);
+                    integral += abs_quadratic_integral(l2, l1, l0, len);
+                }
+            };
+            let mut last_tau: Option<f64> = None;
+            for r in rows() {
+                if let Some(t) = last_tau {
+                    piece(c2, c1, c0, t, r.tau);
+                }
                 let wq = dot(v, r.q_row) / sq;
                 let wr = dot(v, r.r_row) / sr;
                 let t = r.tau;
                 c2 += -0.5 * wq;
                 c1 += wq * t + wr;
                 c0 += -0.5 * wq * t * t - wr * t;
-                let end = rows.get(i + 1).map_or(0.0, |next| next.tau);
-                let len = end - t;
-                if len > 0.0 {
-                    // shift to x = σ − t
-                    let (l2, l1, l0) = (c2, c1 + 2.0 * c2 * t, c0 + c1 * t + c2 * t * t);
-                    integral += abs_quadratic_integral(l2, l1, l0, len);
-                }
+                last_tau = Some(t);
+            }
+            if let Some(t) = last_tau {
+                piece(c2, c1, c0, t, 0.0);
             }
             (sigma, bias, j * integral)
         };

@@ -82,6 +82,9 @@ pub enum Question {
 }
 
 /// Judge `bx` against `funnel` with at most `budget` interval evaluations (≥ 1).
+///
+/// Not inlined: one frame for its leaf stack, shared by every time piece (stack budget).
+#[inline(never)]
 pub fn judge(funnel: &Funnel, bx: [Interval; 2], budget: u32, question: Question) -> Judgement {
     let n = funnel.n_barriers().min(MAX_BARRIERS);
     let scaling = funnel.data().scaling;

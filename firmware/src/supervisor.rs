@@ -482,7 +482,9 @@ impl Supervisor {
 
     /// The estimate of the touchdown state: the window of samples received at least the
     /// contact guard before the earliest possible report, bounded over every contact instant
-    /// from the newest of them to `now_us`.
+    /// from the newest of them to `now_us`. Not inlined: the two fits' estimates stay in its
+    /// own frame, off the stack of the judgement that follows.
+    #[inline(never)]
     fn contact_estimate(&self, now_us: u64) -> Result<PitchEstimate, Reason> {
         let m = &self.config.sensors;
         let until = self

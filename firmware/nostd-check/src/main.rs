@@ -9,7 +9,7 @@ use core::hint::black_box;
 use core::panic::PanicInfo;
 
 use perch_firmware::perch_shared::funnel::{MAX_ENCODED_LEN, example};
-use perch_firmware::{Input, LandedState, Supervisor, SupervisorConfig, Verdict};
+use perch_firmware::{Decision, Input, LandedState, Supervisor, SupervisorConfig, Verdict};
 
 #[panic_handler]
 fn panic(_: &PanicInfo) -> ! {
@@ -23,11 +23,30 @@ fn panic(_: &PanicInfo) -> ! {
 #[unsafe(no_mangle)]
 pub extern "C" fn rust_eh_personality() {}
 
+/// Boot: decode the artifact into a supervisor (measured as its own root by
+/// scripts/stack-sizes.sh: the boot path's stack).
+#[inline(never)]
+fn boot(sup: &mut Supervisor, artifact: &[u8]) {
+    *sup = Supervisor::new(SupervisorConfig::default(), black_box(artifact));
+}
+
+/// One frame through the supervisor (raw bytes, then the contact verdict): measured as its own
+/// root by scripts/stack-sizes.sh (the decision path's stack).
+#[inline(never)]
+fn decide(sup: &mut Supervisor, bytes: &[u8], now_us: u64) -> Option<Decision> {
+    let mut last = None;
+    sup.push_bytes_with(black_box(bytes), now_us, |d| last = Some(d));
+    last.or_else(|| sup.step(Input::Landed(LandedState::OnGround), now_us))
+}
+
 fn run() -> i32 {
     let mut artifact = [0u8; MAX_ENCODED_LEN];
     let Ok(funnel) = example::ellipse_with_nose_barrier() else { return 2 };
     let Ok(n) = funnel.encode(&mut artifact) else { return 3 };
-    let mut sup = Supervisor::new(SupervisorConfig::default(), black_box(&artifact[..n]));
+    // The supervisor lives where the application places it (here: this frame); boot decodes
+    // the artifact into it in place.
+    let mut sup = Supervisor::new(SupervisorConfig::default(), &[]);
+    boot(&mut sup, &artifact[..n]);
     if sup.funnel_error().is_some() {
         return 4;
     }
@@ -40,9 +59,9 @@ fn run() -> i32 {
     for k in 1..=20u64 {
         let _ = sup.step(Input::Attitude { quaternion: q, body_rates_rad_s: [0.0; 3] }, k * 5_000);
     }
-    // Raw bytes too (garbage here, only to link the decoder).
-    let _ = sup.push_bytes(black_box(&[0xFD, 0x09, 0x00, 0x00, 0x00, 0x01, 0x01, 0x00, 0x00, 0x00]), 101_000);
-    let Some(d) = sup.step(Input::Landed(LandedState::OnGround), 105_000) else { return 5 };
+    // Raw bytes (garbage here, only to link the decoder), then ON_GROUND.
+    let garbage = [0xFD, 0x09, 0x00, 0x00, 0x00, 0x01, 0x01, 0x00, 0x00, 0x00];
+    let Some(d) = decide(&mut sup, &garbage, 105_000) else { return 5 };
     let mut out = [0u8; perch_firmware::decision::MAX_DECISION_BYTES];
     let header = perch_firmware::mavlink::MavHeader { system_id: 1, component_id: 191, sequence: 0 };
     if d.write_mavlink(header, 12, 1, 1, &mut out).is_err() {
