@@ -127,6 +127,13 @@ pub struct Supervisor {
     config: SupervisorConfig,
     config_error: Option<ConfigError>,
     funnel: Result<Funnel, FunnelError>,
+    /// Everything that changes in flight (small: rebuilt by value at [`Supervisor::init`]).
+    rt: Runtime,
+}
+
+/// The supervisor's in-flight state.
+#[derive(Debug, Clone)]
+struct Runtime {
     decoder: FrameDecoder,
     counters: Counters,
     phase: Phase,
@@ -155,21 +162,9 @@ pub struct Supervisor {
 /// Sequence gaps remembered.
 const GAPS_KEPT: usize = 4;
 
-impl Supervisor {
-    /// A supervisor for `config` and the binary funnel artifact `artifact` (e.g.
-    /// `include_bytes!` of a built-in artifact, or a slice supplied at boot). Never fails: a
-    /// refused artifact or configuration leaves it in a permanent NO-GO naming the reason
-    /// ([`Supervisor::funnel_error`], [`Supervisor::config_error`]).
-    pub fn new(config: SupervisorConfig, artifact: &[u8]) -> Self {
-        Self::with_funnel(config, Funnel::decode(artifact))
-    }
-
-    /// As [`Supervisor::new`] with an already loaded funnel (or the error loading it).
-    pub fn with_funnel(config: SupervisorConfig, funnel: Result<Funnel, FunnelError>) -> Self {
+impl Runtime {
+    fn new(config: &SupervisorConfig) -> Self {
         Self {
-            config_error: config.validate().err(),
-            config,
-            funnel,
             decoder: FrameDecoder::new(),
             counters: Counters::default(),
             phase: Phase::NoData,
@@ -190,6 +185,36 @@ impl Supervisor {
             gaps_us: [0; GAPS_KEPT],
             gaps_head: 0,
         }
+    }
+}
+
+impl Supervisor {
+    /// A supervisor for `config` and the binary funnel artifact `artifact` (e.g.
+    /// `include_bytes!` of a built-in artifact, or a slice supplied at boot). Never fails: a
+    /// refused artifact or configuration leaves it in a permanent NO-GO naming the reason
+    /// ([`Supervisor::funnel_error`], [`Supervisor::config_error`]).
+    pub fn new(config: SupervisorConfig, artifact: &[u8]) -> Self {
+        Self::with_funnel(config, Funnel::decode(artifact))
+    }
+
+    /// As [`Supervisor::new`] with an already loaded funnel (or the error loading it).
+    pub fn with_funnel(config: SupervisorConfig, funnel: Result<Funnel, FunnelError>) -> Self {
+        Self {
+            config_error: config.validate().err(),
+            config,
+            funnel,
+            rt: Runtime::new(&config),
+        }
+    }
+
+    /// Boot in place: decode `artifact` and take `config`, as [`Supervisor::new`] does, into
+    /// this supervisor wherever the application placed it (a static, say), so no second
+    /// supervisor is built on the stack. Everything learned in flight is forgotten.
+    pub fn init(&mut self, config: SupervisorConfig, artifact: &[u8]) {
+        self.funnel = Funnel::decode(artifact);
+        self.config_error = config.validate().err();
+        self.config = config;
+        self.rt = Runtime::new(&config);
     }
 
     /// The configuration.
@@ -214,18 +239,18 @@ impl Supervisor {
 
     /// Current phase.
     pub fn phase(&self) -> Phase {
-        self.phase
+        self.rt.phase
     }
 
     /// The latched contact verdict, if contact happened.
     pub fn latched(&self) -> Option<&Decision> {
-        self.latched.as_ref()
+        self.rt.latched.as_ref()
     }
 
     /// GO only while a GO contact verdict is latched; NO-GO otherwise (including "no
     /// decision yet").
     pub fn verdict(&self) -> Verdict {
-        match &self.latched {
+        match &self.rt.latched {
             Some(d) if d.verdict == Verdict::Go => Verdict::Go,
             _ => Verdict::NoGo,
         }
@@ -233,26 +258,26 @@ impl Supervisor {
 
     /// Counters since boot (decoder counters included).
     pub fn counters(&self) -> Counters {
-        let mut c = self.counters;
-        c.decoder = self.decoder.counters();
+        let mut c = self.rt.counters;
+        c.decoder = self.rt.decoder.counters();
         c
     }
 
     /// The measured touchdown state of the latest attitude sample, if it was trusted.
     pub fn touchdown_state(&self) -> Option<TouchdownState> {
-        self.attitude.and_then(|a| a.state.ok())
+        self.rt.attitude.and_then(|a| a.state.ok())
     }
 
     /// Feed raw bytes (any chunking) received at `now_us`; `emit` receives every decision in
     /// order. Staleness is checked after the chunk is processed.
     pub fn push_bytes_with(&mut self, bytes: &[u8], now_us: u64, mut emit: impl FnMut(Decision)) {
-        let mut decoder = core::mem::take(&mut self.decoder);
+        let mut decoder = core::mem::take(&mut self.rt.decoder);
         decoder.push(bytes, |frame| {
             if let Some(d) = self.handle_frame(&frame, now_us) {
                 emit(d);
             }
         });
-        self.decoder = decoder;
+        self.rt.decoder = decoder;
         if let Some(d) = self.step(Input::Tick, now_us) {
             emit(d);
         }
@@ -273,18 +298,18 @@ impl Supervisor {
         let sender = (frame.system_id, frame.component_id);
         let is_attitude = frame.message_id
             == <mavlink::dialects::common::ATTITUDE_QUATERNION_DATA as mavlink::MessageData>::ID;
-        match self.last_sequence {
+        match self.rt.last_sequence {
             Some((s, last, before_us)) if s == sender && frame.sequence != last.wrapping_add(1) => {
-                if let Some(slot) = self.gaps_us.get_mut(self.gaps_head) {
+                if let Some(slot) = self.rt.gaps_us.get_mut(self.rt.gaps_head) {
                     *slot = before_us;
                 }
-                self.gaps_head = (self.gaps_head + 1) % GAPS_KEPT;
+                self.rt.gaps_head = (self.rt.gaps_head + 1) % GAPS_KEPT;
             }
             Some((s, _, _)) if s == sender => {}
             Some(_) if !is_attitude => return,
             _ => {}
         }
-        self.last_sequence = Some((sender, frame.sequence, now_us));
+        self.rt.last_sequence = Some((sender, frame.sequence, now_us));
     }
 
     /// Map one CRC-valid frame to an input and step.
@@ -292,21 +317,21 @@ impl Supervisor {
         if let Some(sys) = self.config.source_system
             && frame.system_id != sys
         {
-            self.counters.foreign_system = self.counters.foreign_system.saturating_add(1);
+            self.rt.counters.foreign_system = self.rt.counters.foreign_system.saturating_add(1);
             return None;
         }
         self.track_sequence(frame, now_us);
         let input = match input_from_frame(frame) {
             Ok(i) => i,
             Err(_) => {
-                self.counters.malformed = self.counters.malformed.saturating_add(1);
+                self.rt.counters.malformed = self.rt.counters.malformed.saturating_add(1);
                 return None;
             }
         };
         match input {
             Some(i) => self.step(i, now_us),
             None => {
-                self.counters.ignored = self.counters.ignored.saturating_add(1);
+                self.rt.counters.ignored = self.rt.counters.ignored.saturating_add(1);
                 None
             }
         }
@@ -314,12 +339,12 @@ impl Supervisor {
 
     /// One input at `now_us`: update the state and return a decision if one is due.
     pub fn step(&mut self, input: Input, now_us: u64) -> Option<Decision> {
-        if let Some(last) = self.last_now_us
+        if let Some(last) = self.rt.last_now_us
             && now_us < last
         {
-            self.timing_fault = true;
+            self.rt.timing_fault = true;
         }
-        self.last_now_us = Some(self.last_now_us.map_or(now_us, |l| l.max(now_us)));
+        self.rt.last_now_us = Some(self.rt.last_now_us.map_or(now_us, |l| l.max(now_us)));
         let mut contact = false;
         let mut new_attitude = false;
         match input {
@@ -332,47 +357,47 @@ impl Supervisor {
                 let state =
                     touchdown_state(q, w, self.config.wall_heading_rad, &self.config.limits());
                 match state {
-                    Ok(s) => self.estimator.push(now_us, s.q_a_rad, s.q_a_dot_rad_s),
+                    Ok(s) => self.rt.estimator.push(now_us, s.q_a_rad, s.q_a_dot_rad_s),
                     Err(_) => {
-                        self.counters.attitude_rejected =
-                            self.counters.attitude_rejected.saturating_add(1)
+                        self.rt.counters.attitude_rejected =
+                            self.rt.counters.attitude_rejected.saturating_add(1)
                     }
                 }
-                self.attitude = Some(AttitudeSample {
+                self.rt.attitude = Some(AttitudeSample {
                     time_us: now_us,
                     state,
                 });
-                if self.phase == Phase::NoData {
-                    self.phase = Phase::Approach;
+                if self.rt.phase == Phase::NoData {
+                    self.rt.phase = Phase::Approach;
                 }
                 new_attitude = true;
             }
             Input::Landed(s) => {
-                let previous = self.landed;
-                self.landed = Some(s);
+                let previous = self.rt.landed;
+                self.rt.landed = Some(s);
                 if s == LandedState::Landing && previous != Some(LandedState::Landing) {
                     // A new final approach (also after a go-around): its own early decision.
-                    self.landing_since_us = Some(now_us);
-                    self.early_issued = false;
+                    self.rt.landing_since_us = Some(now_us);
+                    self.rt.early_issued = false;
                 }
                 if s != LandedState::Landing {
-                    self.landing_since_us = None;
+                    self.rt.landing_since_us = None;
                 }
                 if s.airborne() {
-                    if self.phase == Phase::Contact {
+                    if self.rt.phase == Phase::Contact {
                         // Airborne again: a new approach, new verdict at the next contact.
-                        self.phase = if self.attitude.is_some() {
+                        self.rt.phase = if self.rt.attitude.is_some() {
                             Phase::Approach
                         } else {
                             Phase::NoData
                         };
-                        self.latched = None;
-                        self.early_issued = false;
+                        self.rt.latched = None;
+                        self.rt.early_issued = false;
                     }
-                    self.airborne_seen = true;
+                    self.rt.airborne_seen = true;
                 } else if s == LandedState::OnGround
-                    && self.airborne_seen
-                    && self.phase != Phase::Contact
+                    && self.rt.airborne_seen
+                    && self.rt.phase != Phase::Contact
                 {
                     contact = true;
                 }
@@ -384,7 +409,7 @@ impl Supervisor {
             } => {
                 let valid =
                     current_cm > 0 && current_cm >= min_cm && (max_cm == 0 || current_cm <= max_cm);
-                self.range = valid.then_some((now_us, f64::from(current_cm) / 100.0));
+                self.rt.range = valid.then_some((now_us, f64::from(current_cm) / 100.0));
             }
             Input::Velocity {
                 north_mps,
@@ -394,31 +419,31 @@ impl Supervisor {
                 let (n, e) = (f64::from(north_mps), f64::from(east_mps));
                 let valid = n.is_finite() && e.is_finite() && down_mps.is_finite();
                 let heading = self.config.wall_heading_rad;
-                self.closing_speed =
+                self.rt.closing_speed =
                     valid.then(|| (now_us, n * libm::cos(heading) + e * libm::sin(heading)));
             }
-            Input::Heartbeat => self.heartbeat_us = Some(now_us),
+            Input::Heartbeat => self.rt.heartbeat_us = Some(now_us),
             Input::Tick => {}
         }
         let decision = if contact {
             let d = self.contact_verdict(now_us);
-            self.phase = Phase::Contact;
-            self.latched = Some(d);
+            self.rt.phase = Phase::Contact;
+            self.rt.latched = Some(d);
             Some(d)
-        } else if self.phase != Phase::Contact
-            && self.landed == Some(LandedState::Landing)
-            && !self.early_issued
+        } else if self.rt.phase != Phase::Contact
+            && self.rt.landed == Some(LandedState::Landing)
+            && !self.rt.early_issued
         {
             let d = self.early_check(now_us, new_attitude);
             if d.is_some() {
-                self.early_issued = true;
+                self.rt.early_issued = true;
             }
             d
         } else {
             None
         };
         if decision.is_some() {
-            self.counters.decisions = self.counters.decisions.saturating_add(1);
+            self.rt.counters.decisions = self.rt.counters.decisions.saturating_add(1);
         }
         decision
     }
@@ -436,7 +461,7 @@ impl Supervisor {
         let Ok(funnel) = &self.funnel else {
             return Err(Reason::NoValidFunnel);
         };
-        if self.timing_fault {
+        if self.rt.timing_fault {
             return Err(Reason::InvalidTiming);
         }
         let stale = |t: Option<u64>, bound: u64| {
@@ -448,14 +473,14 @@ impl Supervisor {
             };
             age_us(since, now_us) > bound
         };
-        if stale(self.heartbeat_us, self.config.heartbeat_stale_us) {
+        if stale(self.rt.heartbeat_us, self.config.heartbeat_stale_us) {
             return Err(Reason::StaleHeartbeat);
         }
-        let attitude_time = self.attitude.map(|a| a.time_us);
+        let attitude_time = self.rt.attitude.map(|a| a.time_us);
         if stale(attitude_time, self.config.attitude_stale_us) {
             return Err(Reason::StaleAttitude);
         }
-        let Some(sample) = self.attitude else {
+        let Some(sample) = self.rt.attitude else {
             // Within the grace period of LANDING with no sample yet: nothing to judge, but
             // not (yet) stale; the caller treats this as "no decision".
             return Err(Reason::StaleAttitude);
@@ -473,7 +498,8 @@ impl Supervisor {
     /// on measured after contact).
     fn earliest_report_us(&self, now_us: u64) -> u64 {
         let lookback = now_us.saturating_sub(self.config.sensors.contact_latency_us);
-        self.gaps_us
+        self.rt
+            .gaps_us
             .iter()
             .copied()
             .filter(|g| *g >= lookback && *g <= now_us && *g > 0)
@@ -490,7 +516,7 @@ impl Supervisor {
         let until = self
             .earliest_report_us(now_us)
             .saturating_sub(m.contact_guard_us);
-        let Some(from) = self.estimator.newest(until) else {
+        let Some(from) = self.rt.estimator.newest(until) else {
             return Err(Reason::StaleAttitude);
         };
         if age_us(from, now_us) > self.config.attitude_stale_us {
@@ -498,8 +524,9 @@ impl Supervisor {
         }
         let reference = 0.5 * from as f64 + 0.5 * now_us as f64;
         let span_s = (now_us - from) as f64 * 0.5e-6;
-        self.estimator
-            .estimate_axes(m, self.k_sigma, until, reference, span_s)
+        self.rt
+            .estimator
+            .estimate_axes(m, self.rt.k_sigma, until, reference, span_s)
             .map_err(estimate_reason)
     }
 
@@ -520,11 +547,11 @@ impl Supervisor {
 
     fn early_check(&self, now_us: u64, new_attitude: bool) -> Option<Decision> {
         let kind = DecisionKind::EarlyGoAround;
-        let grace = self.landing_since_us;
+        let grace = self.rt.landing_since_us;
         let funnel = match self.preconditions(now_us, grace) {
             Ok((funnel, _, _)) => funnel,
             Err(Reason::StaleAttitude)
-                if self.attitude.is_none() && !self.grace_expired(now_us) =>
+                if self.rt.attitude.is_none() && !self.grace_expired(now_us) =>
             {
                 return None;
             }
@@ -535,9 +562,9 @@ impl Supervisor {
         }
         let t = time_to_contact(
             &self.config,
-            self.k_sigma,
-            self.range?,
-            self.closing_speed?,
+            self.rt.k_sigma,
+            self.rt.range?,
+            self.rt.closing_speed?,
             now_us,
         )?;
         if !(t.hi() <= self.config.prediction_horizon_s) {
@@ -548,8 +575,9 @@ impl Supervisor {
         let span_s = (0.5 * t.hi() - 0.5 * t.lo()).next_up();
         let m = &self.config.sensors;
         let est = match self
+            .rt
             .estimator
-            .estimate(m, self.k_sigma, now_us, reference, span_s)
+            .estimate(m, self.rt.k_sigma, now_us, reference, span_s)
         {
             Ok(e) => e,
             // Not enough samples yet, or samples that do not (yet) follow the approach model:
@@ -572,7 +600,7 @@ impl Supervisor {
     }
 
     fn grace_expired(&self, now_us: u64) -> bool {
-        match self.landing_since_us {
+        match self.rt.landing_since_us {
             Some(g) => age_us(g, now_us) > self.config.attitude_stale_us,
             None => true,
         }

@@ -463,6 +463,30 @@ fn refused_artifact_is_a_permanent_no_go() {
 }
 
 #[test]
+fn init_in_place_boots_like_new_and_forgets_the_flight() {
+    // A supervisor booted on a refused artifact, flown into a NO-GO contact verdict, then
+    // re-initialised in place with a good artifact: it decides exactly as a new one does.
+    let mut bytes = artifact();
+    let mid = bytes.len() / 2;
+    bytes[mid] ^= 0x40;
+    let mut s = Supervisor::new(SupervisorConfig::default(), &bytes);
+    approach(&mut s, 97.0, 0.0);
+    assert_eq!(contact(&mut s, 105_000).reason, Reason::NoValidFunnel);
+    s.init(SupervisorConfig::default(), &artifact());
+    assert!(s.funnel_error().is_none() && s.latched().is_none());
+    assert_eq!(s.phase(), perch_firmware::Phase::NoData);
+    let mut fresh = supervisor();
+    assert_eq!(approach(&mut s, 97.0, 0.0), approach(&mut fresh, 97.0, 0.0));
+    let (a, b) = (contact(&mut s, 105_000), contact(&mut fresh, 105_000));
+    // Debug text: the unused margins are NaN, which `==` never equates.
+    assert_eq!(format!("{a:?}"), format!("{b:?}"));
+    assert_eq!((a.verdict, a.reason), (Verdict::Go, Reason::InsideFunnel));
+    // ... and a refused artifact at init is a permanent NO-GO again.
+    s.init(SupervisorConfig::default(), &bytes);
+    assert!(matches!(s.funnel_error(), Some(FunnelError::BadCrc { .. })));
+}
+
+#[test]
 fn invalid_config() {
     let mut cfg = SupervisorConfig::default();
     cfg.sensors.pitch_noise_rad = f64::NAN;

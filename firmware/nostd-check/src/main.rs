@@ -27,7 +27,7 @@ pub extern "C" fn rust_eh_personality() {}
 /// scripts/stack-sizes.sh: the boot path's stack).
 #[inline(never)]
 fn boot(sup: &mut Supervisor, artifact: &[u8]) {
-    *sup = Supervisor::new(SupervisorConfig::default(), black_box(artifact));
+    sup.init(SupervisorConfig::default(), black_box(artifact));
 }
 
 /// One frame through the supervisor (raw bytes, then the contact verdict): measured as its own
@@ -43,8 +43,8 @@ fn run() -> i32 {
     let mut artifact = [0u8; MAX_ENCODED_LEN];
     let Ok(funnel) = example::ellipse_with_nose_barrier() else { return 2 };
     let Ok(n) = funnel.encode(&mut artifact) else { return 3 };
-    // The supervisor lives where the application places it (here: this frame); boot decodes
-    // the artifact into it in place.
+    // The supervisor lives where the application places it (here: this frame, built on an
+    // empty artifact, a permanent NO-GO); boot decodes the artifact into it in place.
     let mut sup = Supervisor::new(SupervisorConfig::default(), &[]);
     boot(&mut sup, &artifact[..n]);
     if sup.funnel_error().is_some() {
