@@ -40,7 +40,7 @@ pub const MAX_SAMPLES: usize = 32;
 /// box with its own half-widths: the state moves along a curve over the span (by q̇·τ in
 /// q_A), one box around the whole curve would be needlessly wide, and the half-widths grow
 /// toward the span's ends.
-pub const TIME_PIECES: usize = 8;
+pub const TIME_PIECES: usize = 4;
 
 /// Offset τ (s) of the start of piece `i` (or the end of piece `i − 1`) of a span ±`h_s`:
 /// the pieces are equal, from −h to +h.
@@ -107,6 +107,16 @@ pub struct PitchEstimate {
     pub residual: (f64, u32),
     /// Samples used.
     pub samples: u32,
+}
+
+/// Which axes of the box a fit computes (the others are left 0 for the caller to fill).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Axes {
+    Both,
+    /// Only q̇_A (the q_A axis comes from another fit).
+    Rate,
+    /// Only q_A.
+    Pitch,
 }
 
 /// Sliding store of trusted attitude samples and the window fit (see module docs).
@@ -294,6 +304,7 @@ impl PitchEstimator {
             reference_us,
             span_s,
             model.estimator_window_us,
+            Axes::Both,
         )
     }
 
@@ -309,17 +320,27 @@ impl PitchEstimator {
         reference_us: f64,
         span_s: f64,
     ) -> Result<PitchEstimate, EstimateError> {
-        let rate = self.estimate(model, k_sigma, until_us, reference_us, span_s)?;
         if model.pitch_window_us == model.estimator_window_us {
-            return Ok(rate);
+            return self.estimate(model, k_sigma, until_us, reference_us, span_s);
         }
+        let (rate_window, pitch_window) = (model.estimator_window_us, model.pitch_window_us);
+        let rate = self.fit(
+            model,
+            k_sigma,
+            until_us,
+            reference_us,
+            span_s,
+            rate_window,
+            Axes::Rate,
+        )?;
         let pitch = self.fit(
             model,
             k_sigma,
             until_us,
             reference_us,
             span_s,
-            model.pitch_window_us,
+            pitch_window,
+            Axes::Pitch,
         )?;
         Ok(rate.with_q_axis_of(&pitch))
     }
@@ -332,6 +353,7 @@ impl PitchEstimator {
         reference_us: f64,
         span_s: f64,
         window_us: u64,
+        axes: Axes,
     ) -> Result<PitchEstimate, EstimateError> {
         let Some(newest) = self.newest(until_us) else {
             return Err(EstimateError::TooFewSamples);
@@ -481,7 +503,18 @@ impl PitchEstimator {
         let mut prev: Option<(f64, f64, f64)> = None;
         for i in 0..=TIME_PIECES {
             let tau = piece_end(h, i);
-            let here = (tau, width([1.0, tau, 0.0]), width([0.0, 1.0, tau]));
+            // An axis the caller takes from another fit is not computed (left 0).
+            let q_here = if axes == Axes::Rate {
+                0.0
+            } else {
+                width([1.0, tau, 0.0])
+            };
+            let qd_here = if axes == Axes::Pitch {
+                0.0
+            } else {
+                width([0.0, 1.0, tau])
+            };
+            let here = (tau, q_here, qd_here);
             if let (Some((ta, qa, qda)), Some(slot)) =
                 (prev, i.checked_sub(1).and_then(|p| pieces.get_mut(p)))
             {
@@ -495,8 +528,11 @@ impl PitchEstimator {
             }
             prev = Some(here);
         }
-        let (sigma_q, _, _) = terms([1.0, 0.0, 0.0]);
-        let (sigma_qd, _, _) = terms([0.0, 1.0, 0.0]);
+        let sigma_of = |g: [f64; 3]| {
+            let gs = [g[0] * d[0], g[1] * d[1], g[2] * d[2]];
+            libm::sqrt(dot(gs, mat_vec(&cov, gs)).max(0.0))
+        };
+        let (sigma_q, sigma_qd) = (sigma_of([1.0, 0.0, 0.0]), sigma_of([0.0, 1.0, 0.0]));
         // Residual test (Wilson–Hilferty quantile of χ²(dof)) and the acceleration bound.
         let nu = f64::from(dof);
         let a = 2.0 / (9.0 * nu);
