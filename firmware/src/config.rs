@@ -46,6 +46,10 @@ pub struct SupervisorConfig {
 
 const DEG: f64 = core::f64::consts::PI / 180.0;
 
+/// Capacity of the estimator's sample ring (its window uses at most this many of the newest
+/// samples; `min_samples` may not exceed it).
+pub const MAX_SAMPLES: usize = 32;
+
 impl Default for SupervisorConfig {
     fn default() -> Self {
         Self {
@@ -299,8 +303,7 @@ impl SensorModel {
             ),
             (
                 "sensors.min_samples",
-                self.min_samples >= 3
-                    && usize::from(self.min_samples) <= crate::estimator::MAX_SAMPLES,
+                self.min_samples >= 3 && usize::from(self.min_samples) <= MAX_SAMPLES,
             ),
             ("sensors.contact_guard_us", self.contact_guard_us < 100_000),
             (

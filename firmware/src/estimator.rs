@@ -33,8 +33,7 @@ use core::fmt;
 
 use crate::config::SensorModel;
 
-/// Capacity of the sample ring (the window uses at most this many of the newest samples).
-pub const MAX_SAMPLES: usize = 32;
+pub use crate::config::MAX_SAMPLES;
 
 /// The span of possible contact times is cut into this many pieces, each judged as its own
 /// box with its own half-widths: the state moves along a curve over the span (by q̇·τ in
@@ -320,28 +319,22 @@ impl PitchEstimator {
         reference_us: f64,
         span_s: f64,
     ) -> Result<PitchEstimate, EstimateError> {
+        let fit = |window_us, axes| {
+            self.fit(
+                model,
+                k_sigma,
+                until_us,
+                reference_us,
+                span_s,
+                window_us,
+                axes,
+            )
+        };
         if model.pitch_window_us == model.estimator_window_us {
-            return self.estimate(model, k_sigma, until_us, reference_us, span_s);
+            return fit(model.estimator_window_us, Axes::Both);
         }
-        let (rate_window, pitch_window) = (model.estimator_window_us, model.pitch_window_us);
-        let rate = self.fit(
-            model,
-            k_sigma,
-            until_us,
-            reference_us,
-            span_s,
-            rate_window,
-            Axes::Rate,
-        )?;
-        let pitch = self.fit(
-            model,
-            k_sigma,
-            until_us,
-            reference_us,
-            span_s,
-            pitch_window,
-            Axes::Pitch,
-        )?;
+        let rate = fit(model.estimator_window_us, Axes::Rate)?;
+        let pitch = fit(model.pitch_window_us, Axes::Pitch)?;
         Ok(rate.with_q_axis_of(&pitch))
     }
 
@@ -644,21 +637,43 @@ mod tests {
         assert_eq!(est.samples, 11); // 50 ms window at 200 Hz
     }
 
-    #[test]
-    fn jerk_bound_covers_a_worst_case_cubic() {
-        // Constant jerk at the bound: the error of the estimate must be within its jerk term
-        // (no noise in the samples; wide declared σ so the residual test passes; k = 0).
+    /// Wide declared σ (so the residual test passes on exact samples) and no bias.
+    fn noiseless_model() -> SensorModel {
         let mut m = model();
         m.pitch_noise_rad = 1.0;
         m.rate_noise_rad_s = 1.0;
         m.pitch_bias_bound_rad = 0.0;
         m.rate_bias_bound_rad_s = 0.0;
+        m
+    }
+
+    /// `n` samples at 200 Hz of an aircraft holding 1.6 rad, no rate.
+    fn still(n: u64) -> PitchEstimator {
+        let mut e = PitchEstimator::new();
+        for k in 0..n {
+            e.push(k * 5_000, 1.6, 0.0);
+        }
+        e
+    }
+
+    /// `n` exact samples at 200 Hz of a constant jerk at the declared bound.
+    fn worst_cubic(m: &SensorModel, n: u64) -> PitchEstimator {
         let jb = m.pitch_jerk_bound_rad_s3;
         let mut e = PitchEstimator::new();
-        for k in 0..11u64 {
+        for k in 0..n {
             let t = k as f64 * 0.005;
             e.push(k * 5_000, jb * t * t * t / 6.0, jb * t * t / 2.0);
         }
+        e
+    }
+
+    #[test]
+    fn jerk_bound_covers_a_worst_case_cubic() {
+        // Constant jerk at the bound: the error of the estimate must be within its jerk term
+        // (no noise in the samples; wide declared σ so the residual test passes; k = 0).
+        let m = noiseless_model();
+        let jb = m.pitch_jerk_bound_rad_s3;
+        let e = worst_cubic(&m, 11);
         let t_ref = 0.053;
         let est = e.estimate(&m, 0.0, u64::MAX, t_ref * 1e6, 0.002).unwrap();
         for tau in [-0.002, 0.0, 0.002] {
@@ -680,18 +695,10 @@ mod tests {
         // Constant jerk at the bound, no noise, k = 0: within each piece of the span the
         // state is within that piece's half-widths, for both the one-window estimate and the
         // two-window one (q_A over `pitch_window_us`).
-        let mut m = model();
-        m.pitch_noise_rad = 1.0;
-        m.rate_noise_rad_s = 1.0;
-        m.pitch_bias_bound_rad = 0.0;
-        m.rate_bias_bound_rad_s = 0.0;
+        let mut m = noiseless_model();
         m.pitch_accel_bound_rad_s2 = 100.0; // q̈ = J t reaches 6 rad/s² here
         let jb = m.pitch_jerk_bound_rad_s3;
-        let mut e = PitchEstimator::new();
-        for k in 0..30u64 {
-            let t = k as f64 * 0.005;
-            e.push(k * 5_000, jb * t * t * t / 6.0, jb * t * t / 2.0);
-        }
+        let e = worst_cubic(&m, 30);
         let (t_ref, h) = (0.1475, 0.0025);
         let one = e.estimate(&m, 0.0, u64::MAX, t_ref * 1e6, h).unwrap();
         let two = e.estimate_axes(&m, 0.0, u64::MAX, t_ref * 1e6, h).unwrap();
@@ -722,10 +729,7 @@ mod tests {
         // q̇_A axis as the one-window box and a narrower q_A axis (more attitude samples; the
         // noise term falls faster than the jerk term grows at 100 ms).
         let m = model();
-        let mut e = PitchEstimator::new();
-        for k in 0..30u64 {
-            e.push(k * 5_000, 1.6, 0.0);
-        }
+        let e = still(30);
         let (r, h) = (145_000.0 + 2_500.0, 0.0025);
         let one = e.estimate(&m, m.box_sigmas(), u64::MAX, r, h).unwrap();
         let two = e.estimate_axes(&m, m.box_sigmas(), u64::MAX, r, h).unwrap();
@@ -738,10 +742,7 @@ mod tests {
     #[test]
     fn too_few_samples_and_mismatch_are_refused() {
         let m = model();
-        let mut e = PitchEstimator::new();
-        for k in 0..3u64 {
-            e.push(k * 5_000, 1.6, 0.0);
-        }
+        let e = still(3);
         assert_eq!(
             e.estimate(&m, 5.0, u64::MAX, 10_000.0, 0.0),
             Err(EstimateError::TooFewSamples)

@@ -27,6 +27,14 @@ fn artifact() -> Vec<u8> {
     buf
 }
 
+/// The artifact with one bit flipped in the middle (its CRC fails).
+fn corrupted_artifact() -> Vec<u8> {
+    let mut bytes = artifact();
+    let mid = bytes.len() / 2;
+    bytes[mid] ^= 0x40;
+    bytes
+}
+
 fn supervisor() -> Supervisor {
     Supervisor::new(SupervisorConfig::default(), &artifact())
 }
@@ -443,9 +451,7 @@ fn time_going_backwards() {
 
 #[test]
 fn refused_artifact_is_a_permanent_no_go() {
-    let mut bytes = artifact();
-    let mid = bytes.len() / 2;
-    bytes[mid] ^= 0x40;
+    let bytes = corrupted_artifact();
     let mut s = Supervisor::new(SupervisorConfig::default(), &bytes);
     assert!(matches!(s.funnel_error(), Some(FunnelError::BadCrc { .. })));
     let d = approach(&mut s, 97.0, 0.0);
@@ -466,9 +472,7 @@ fn refused_artifact_is_a_permanent_no_go() {
 fn init_in_place_boots_like_new_and_forgets_the_flight() {
     // A supervisor booted on a refused artifact, flown into a NO-GO contact verdict, then
     // re-initialised in place with a good artifact: it decides exactly as a new one does.
-    let mut bytes = artifact();
-    let mid = bytes.len() / 2;
-    bytes[mid] ^= 0x40;
+    let bytes = corrupted_artifact();
     let mut s = Supervisor::new(SupervisorConfig::default(), &bytes);
     approach(&mut s, 97.0, 0.0);
     assert_eq!(contact(&mut s, 105_000).reason, Reason::NoValidFunnel);
