@@ -170,8 +170,8 @@ pub struct SensorModel {
     /// measured over 10⁴ approaches).
     pub pitch_accel_bound_rad_s2: f64,
     /// Bound on the pitch jerk |d³q_A/dt³| over the estimator window before contact, rad/s³.
-    /// Default 40 (the SITL gust: at most 22.7 measured over 10⁴ approaches, in the last 60 ms
-    /// before contact).
+    /// Default 40 (the SITL gust's worst case is 38.2: three sinusoids of at most 6.41 mrad at
+    /// up to 2 Hz; at most 22.7 measured over 10⁴ approaches, in the last 60 ms before contact).
     pub pitch_jerk_bound_rad_s3: f64,
     /// Probability per touchdown that the judged box misses the true state (1 − confidence).
     /// Default 1e-7.

@@ -89,7 +89,7 @@ pub struct PitchEstimate {
     /// axis of the box.
     pub state: [f64; 3],
     /// The fit that gives the q_A axis of the box (the same as `state`, unless the axes were
-    /// fitted over different windows: [`PitchEstimate::with_q_axis_of`]).
+    /// fitted over different windows: [`PitchEstimator::estimate_axes`]).
     pub q_axis: [f64; 3],
     /// Half-width span of the time the box holds for (s): τ ∈ [−span_s, span_s].
     pub span_s: f64,

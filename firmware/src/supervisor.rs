@@ -16,7 +16,8 @@
 //!   (the latest sample, not an older good one) are fresh, the estimator ([`crate::estimator`])
 //!   has enough samples that follow the declared sensor model (else `SensorMismatch`), and
 //!   the touchdown box is inside the funnel. The touchdown box holds the true state at the
-//!   contact instant with the declared confidence: the window fit of the samples received at
+//!   contact instant with the declared confidence: the window fits (q̇_A over
+//!   `estimator_window_us`, q_A over `pitch_window_us`) of the samples received at
 //!   least `contact_guard_us` before the ON_GROUND report (later ones may be after contact;
 //!   when a frame was lost — a MAVLink sequence gap — within `contact_latency_us` before the
 //!   report, the lost frame may have been the first report, so `contact_guard_us` before the
