@@ -302,8 +302,7 @@ impl PitchEstimator {
             until_us,
             reference_us,
             span_s,
-            model.estimator_window_us,
-            Axes::Both,
+            (model.estimator_window_us, Axes::Both),
         )
     }
 
@@ -326,8 +325,7 @@ impl PitchEstimator {
                 until_us,
                 reference_us,
                 span_s,
-                window_us,
-                axes,
+                (window_us, axes),
             )
         };
         if model.pitch_window_us == model.estimator_window_us {
@@ -345,8 +343,7 @@ impl PitchEstimator {
         until_us: u64,
         reference_us: f64,
         span_s: f64,
-        window_us: u64,
-        axes: Axes,
+        (window_us, axes): (u64, Axes),
     ) -> Result<PitchEstimate, EstimateError> {
         let Some(newest) = self.newest(until_us) else {
             return Err(EstimateError::TooFewSamples);
