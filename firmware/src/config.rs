@@ -53,6 +53,10 @@ pub struct SupervisorConfig {
 
 const DEG: f64 = core::f64::consts::PI / 180.0;
 
+/// Capacity of the estimator's sample ring (its window uses at most this many of the newest
+/// samples; `min_samples` may not exceed it).
+pub const MAX_SAMPLES: usize = 32;
+
 impl Default for SupervisorConfig {
     fn default() -> Self {
         Self {
@@ -174,8 +178,8 @@ pub struct SensorModel {
     /// measured over 10⁴ approaches).
     pub pitch_accel_bound_rad_s2: f64,
     /// Bound on the pitch jerk |d³q_A/dt³| over the estimator window before contact, rad/s³.
-    /// Default 40 (the SITL gust: at most 22.7 measured over 10⁴ approaches, in the last 60 ms
-    /// before contact).
+    /// Default 40 (the SITL gust's worst case is 38.2: three sinusoids of at most 6.41 mrad at
+    /// up to 2 Hz; at most 22.7 measured over 10⁴ approaches, in the last 60 ms before contact).
     pub pitch_jerk_bound_rad_s3: f64,
     /// Probability per touchdown that the judged box misses the true state (1 − confidence).
     /// Default 1e-7.
@@ -186,6 +190,10 @@ pub struct SensorModel {
     /// Attitude samples the estimator fits, the newest ones within this span, µs. Default
     /// 50 000.
     pub estimator_window_us: u64,
+    /// The contact verdict's q_A axis comes from a fit over the newest samples within this
+    /// span, µs (longer: more attitude samples average the pitch noise, and the jerk term of
+    /// q_A stays small; the q̇_A axis keeps `estimator_window_us`). Default 100 000.
+    pub pitch_window_us: u64,
     /// Fewest trusted attitude samples in the window for an estimate. Default 6.
     pub min_samples: u8,
     /// Attitude samples received less than this before the ON_GROUND report may have been
@@ -216,6 +224,7 @@ impl Default for SensorModel {
             miss_probability: 1e-7,
             residual_false_alarm: 1e-6,
             estimator_window_us: 50_000,
+            pitch_window_us: 100_000,
             min_samples: 6,
             contact_guard_us: 1_000,
             contact_latency_us: 11_000,
@@ -252,7 +261,7 @@ pub fn two_sided_normal_quantile(p: f64) -> f64 {
 impl SensorModel {
     /// Check every field (σ > 0, bounds ≥ 0, probabilities in (0, 1), spans positive).
     pub fn validate(&self) -> Result<(), ConfigError> {
-        let checks: [(&'static str, bool); 16] = [
+        let checks: [(&'static str, bool); 17] = [
             ("sensors.pitch_noise_rad", positive(self.pitch_noise_rad)),
             (
                 "sensors.pitch_bias_bound_rad",
@@ -297,9 +306,12 @@ impl SensorModel {
                 self.estimator_window_us > 0 && self.estimator_window_us <= 1_000_000,
             ),
             (
+                "sensors.pitch_window_us",
+                self.pitch_window_us > 0 && self.pitch_window_us <= 1_000_000,
+            ),
+            (
                 "sensors.min_samples",
-                self.min_samples >= 3
-                    && usize::from(self.min_samples) <= crate::estimator::MAX_SAMPLES,
+                self.min_samples >= 3 && usize::from(self.min_samples) <= MAX_SAMPLES,
             ),
             ("sensors.contact_guard_us", self.contact_guard_us < 100_000),
             (

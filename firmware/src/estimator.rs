@@ -33,8 +33,19 @@ use core::fmt;
 
 use crate::config::SensorModel;
 
-/// Capacity of the sample ring (the window uses at most this many of the newest samples).
-pub const MAX_SAMPLES: usize = 32;
+pub use crate::config::MAX_SAMPLES;
+
+/// The span of possible contact times is cut into this many pieces, each judged as its own
+/// box with its own half-widths: the state moves along a curve over the span (by q̇·τ in
+/// q_A), one box around the whole curve would be needlessly wide, and the half-widths grow
+/// toward the span's ends.
+pub const TIME_PIECES: usize = 4;
+
+/// Offset τ (s) of the start of piece `i` (or the end of piece `i − 1`) of a span ±`h_s`:
+/// the pieces are equal, from −h to +h.
+pub fn piece_end(h_s: f64, i: usize) -> f64 {
+    -h_s + 2.0 * h_s * (i as f64) / (TIME_PIECES as f64)
+}
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Sample {
@@ -74,20 +85,37 @@ impl fmt::Display for EstimateError {
 /// within ±`span_s` of it (SI).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PitchEstimate {
-    /// q_A, q̇_A, q̈_A at the reference time (rad, rad/s, rad/s²).
+    /// q_A, q̇_A, q̈_A at the reference time (rad, rad/s, rad/s²): the fit that gives the q̇_A
+    /// axis of the box.
     pub state: [f64; 3],
+    /// The fit that gives the q_A axis of the box (the same as `state`, unless the axes were
+    /// fitted over different windows: [`PitchEstimator::estimate_axes`]).
+    pub q_axis: [f64; 3],
     /// Half-width span of the time the box holds for (s): τ ∈ [−span_s, span_s].
     pub span_s: f64,
     /// Half-width in q_A of the box at any τ in the span, around `q_a_at(τ)` (rad).
     pub q_a_half_width_rad: f64,
     /// Half-width in q̇_A of the box at any τ in the span, around `q_a_dot_at(τ)` (rad/s).
     pub q_a_dot_half_width_rad_s: f64,
+    /// Half-widths (q_A rad, q̇_A rad/s) at any τ within each time piece of the span
+    /// ([`piece_end`]); the largest of them are the two fields above.
+    pub piece_half_widths: [[f64; 2]; TIME_PIECES],
     /// 1σ of q_A and q̇_A at the reference time (noise only).
     pub sigma: [f64; 2],
     /// Weighted residual sum of squares of the fit and its degrees of freedom.
     pub residual: (f64, u32),
     /// Samples used.
     pub samples: u32,
+}
+
+/// Which axes of the box a fit computes (the others are left 0 for the caller to fill).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Axes {
+    Both,
+    /// Only q̇_A (the q_A axis comes from another fit).
+    Rate,
+    /// Only q_A.
+    Pitch,
 }
 
 /// Sliding store of trusted attitude samples and the window fit (see module docs).
@@ -256,9 +284,10 @@ impl PitchEstimator {
             .find(|t| *t <= until_us)
     }
 
-    /// Fit the samples of the window ending at the newest sample at or before `until_us`,
-    /// and bound the state at `reference_us + offset` for every offset in ±`span_s`, where
-    /// `reference_us` ≥ that newest sample (µs, fractional). `k_sigma` is the box's k.
+    /// Fit the samples of the window (`model.estimator_window_us`) ending at the newest sample
+    /// at or before `until_us`, and bound the state at `reference_us + offset` for every
+    /// offset in ±`span_s`, where `reference_us` ≥ that newest sample (µs, fractional).
+    /// `k_sigma` is the box's k.
     pub fn estimate(
         &self,
         model: &SensorModel,
@@ -267,6 +296,55 @@ impl PitchEstimator {
         reference_us: f64,
         span_s: f64,
     ) -> Result<PitchEstimate, EstimateError> {
+        self.fit(
+            model,
+            k_sigma,
+            until_us,
+            reference_us,
+            span_s,
+            (model.estimator_window_us, Axes::Both),
+        )
+    }
+
+    /// As [`PitchEstimator::estimate`], with the q_A axis of the box from a fit over the
+    /// longer `model.pitch_window_us` (its noise term shrinks with more attitude samples,
+    /// while its jerk term stays small) and the q̇_A axis from the `estimator_window_us` fit
+    /// (whose jerk term grows fast with the window). Both fits must pass the residual test.
+    pub fn estimate_axes(
+        &self,
+        model: &SensorModel,
+        k_sigma: f64,
+        until_us: u64,
+        reference_us: f64,
+        span_s: f64,
+    ) -> Result<PitchEstimate, EstimateError> {
+        let fit = |window_us, axes| {
+            self.fit(
+                model,
+                k_sigma,
+                until_us,
+                reference_us,
+                span_s,
+                (window_us, axes),
+            )
+        };
+        if model.pitch_window_us == model.estimator_window_us {
+            return fit(model.estimator_window_us, Axes::Both);
+        }
+        let rate = fit(model.estimator_window_us, Axes::Rate)?;
+        let pitch = fit(model.pitch_window_us, Axes::Pitch)?;
+        Ok(rate.with_q_axis_of(&pitch))
+    }
+
+    fn fit(
+        &self,
+        model: &SensorModel,
+        k_sigma: f64,
+        until_us: u64,
+        reference_us: f64,
+        span_s: f64,
+        (window_us, axes): (u64, Axes),
+    ) -> Result<PitchEstimate, EstimateError> {
         let Some(newest) = self.newest(until_us) else {
             return Err(EstimateError::TooFewSamples);
         };
@@ -274,53 +352,52 @@ impl PitchEstimator {
         if !(t_ref >= newest as f64 && span_s >= 0.0 && span_s.is_finite()) {
             return Err(EstimateError::Degenerate);
         }
-        let oldest_allowed = newest.saturating_sub(model.estimator_window_us);
-        // Samples of the window, oldest first.
-        let mut rows = [Rows {
-            tau: 0.0,
-            q_row: [0.0; 3],
-            q_z: 0.0,
-            r_row: [0.0; 3],
-            r_z: 0.0,
-        }; MAX_SAMPLES];
-        let mut n = 0usize;
-        let window_s = (model.estimator_window_us as f64 * 1e-6).max(1e-6);
+        let oldest_allowed = newest.saturating_sub(window_us);
+        // The samples of the window are the ring's `skip`-th to `skip + n − 1`-th newest; their
+        // whitened rows are computed when needed (no copy of the window on the stack).
+        let window_s = (window_us as f64 * 1e-6).max(1e-6);
         let (sq, sr) = (model.pitch_noise_rad, model.rate_noise_rad_s);
-        // Newest first, then reversed into time order.
+        let mut skip = 0usize;
+        let mut n = 0usize;
         for k in 0..self.len {
             let Some(s) = self.nth_newest(k) else { break };
             if s.time_us > until_us {
+                skip = k + 1;
                 continue;
             }
             if s.time_us < oldest_allowed {
                 break;
-            }
-            let tau = (s.time_us as f64 - t_ref) * 1e-6;
-            let u = tau / window_s;
-            // Scaled parameters θ' = (q, q̇·T, q̈·T²).
-            if let Some(r) = rows.get_mut(n) {
-                *r = Rows {
-                    tau,
-                    q_row: [1.0 / sq, u / sq, 0.5 * u * u / sq],
-                    q_z: s.q_a_rad / sq,
-                    r_row: [0.0, 1.0 / (window_s * sr), u / (window_s * sr)],
-                    r_z: s.q_a_dot_rad_s / sr,
-                };
             }
             n += 1;
         }
         if n < usize::from(model.min_samples).max(3) {
             return Err(EstimateError::TooFewSamples);
         }
-        let rows = rows.get_mut(..n).ok_or(EstimateError::Degenerate)?;
-        rows.reverse();
-        let rows = &*rows;
+        let row_of = |s: &Sample| {
+            let tau = (s.time_us as f64 - t_ref) * 1e-6;
+            let u = tau / window_s;
+            // Scaled parameters θ' = (q, q̇·T, q̈·T²).
+            Rows {
+                tau,
+                q_row: [1.0 / sq, u / sq, 0.5 * u * u / sq],
+                q_z: s.q_a_rad / sq,
+                r_row: [0.0, 1.0 / (window_s * sr), u / (window_s * sr)],
+                r_z: s.q_a_dot_rad_s / sr,
+            }
+        };
+        // Oldest first.
+        let rows = || {
+            (0..n)
+                .rev()
+                .filter_map(move |k| self.nth_newest(skip + k))
+                .map(row_of)
+        };
         // Normal equations.
         let mut normal: M3 = [[0.0; 3]; 3];
         let mut rhs = [0.0; 3];
         let mut rate_bias = [0.0; 3];
         let mut pitch_bias = [0.0; 3];
-        for r in rows {
+        for r in rows() {
             for (i, row) in normal.iter_mut().enumerate() {
                 let (qi, ri) = (r.q_row.get(i).copied(), r.r_row.get(i).copied());
                 let (qi, ri) = (qi.unwrap_or(0.0), ri.unwrap_or(0.0));
@@ -352,7 +429,7 @@ impl PitchEstimator {
         let beta_r = mat_vec(&cov, rate_bias);
         // Residual.
         let mut rss = 0.0;
-        for r in rows {
+        for r in rows() {
             let eq = r.q_z - dot(r.q_row, theta);
             let er = r.r_z - dot(r.r_row, theta);
             rss += eq * eq + er * er;
@@ -375,20 +452,30 @@ impl PitchEstimator {
             // κ(σ) = Σ_{τᵢ ≤ σ} [−w_qi (σ−τᵢ)²/2 + w_ri (σ−τᵢ)], raw weights wᵢ = v·rowᵢ/σᵢ.
             let (mut c2, mut c1, mut c0) = (0.0, 0.0, 0.0);
             let mut integral = 0.0;
-            for (i, r) in rows.iter().enumerate() {
+            // ∫ over [tᵢ, tᵢ₊₁] (the last piece ends at the reference, σ = 0) of |κ|, κ the
+            // sum over the samples up to i; shifted to x = σ − tᵢ.
+            let mut piece = |c2: f64, c1: f64, c0: f64, t: f64, end: f64| {
+                let len = end - t;
+                if len > 0.0 {
+                    let (l2, l1, l0) = (c2, c1 + 2.0 * c2 * t, c0 + c1 * t + c2 * t * t);
+                    integral += abs_quadratic_integral(l2, l1, l0, len);
+                }
+            };
+            let mut last_tau: Option<f64> = None;
+            for r in rows() {
+                if let Some(t) = last_tau {
+                    piece(c2, c1, c0, t, r.tau);
+                }
                 let wq = dot(v, r.q_row) / sq;
                 let wr = dot(v, r.r_row) / sr;
                 let t = r.tau;
                 c2 += -0.5 * wq;
                 c1 += wq * t + wr;
                 c0 += -0.5 * wq * t * t - wr * t;
-                let end = rows.get(i + 1).map_or(0.0, |next| next.tau);
-                let len = end - t;
-                if len > 0.0 {
-                    // shift to x = σ − t
-                    let (l2, l1, l0) = (c2, c1 + 2.0 * c2 * t, c0 + c1 * t + c2 * t * t);
-                    integral += abs_quadratic_integral(l2, l1, l0, len);
-                }
+                last_tau = Some(t);
+            }
+            if let Some(t) = last_tau {
+                piece(c2, c1, c0, t, 0.0);
             }
             (sigma, bias, j * integral)
         };
@@ -398,12 +485,44 @@ impl PitchEstimator {
             k_sigma * s + b + m
         };
         let accel = width([0.0, 0.0, 1.0]);
-        let q_w = width([1.0, h, 0.0]).max(width([1.0, -h, 0.0]))
-            + 0.5 * h * h * accel
-            + j * h * h * h / 6.0;
-        let qd_w = width([0.0, 1.0, h]).max(width([0.0, 1.0, -h])) + 0.5 * j * h * h;
-        let (sigma_q, _, _) = terms([1.0, 0.0, 0.0]);
-        let (sigma_qd, _, _) = terms([0.0, 1.0, 0.0]);
+        // Each time piece [a, b] of the span gets its own half-widths: the terms are convex
+        // in τ, so their worst over the piece is at an end; the remainders grow with |τ|.
+        let mut pieces = [[0.0; 2]; TIME_PIECES];
+        let mut q_w = 0.0f64;
+        let mut qd_w = 0.0f64;
+        let mut prev: Option<(f64, f64, f64)> = None;
+        for i in 0..=TIME_PIECES {
+            let tau = piece_end(h, i);
+            // An axis the caller takes from another fit is not computed (left 0).
+            let q_here = if axes == Axes::Rate {
+                0.0
+            } else {
+                width([1.0, tau, 0.0])
+            };
+            let qd_here = if axes == Axes::Pitch {
+                0.0
+            } else {
+                width([0.0, 1.0, tau])
+            };
+            let here = (tau, q_here, qd_here);
+            if let (Some((ta, qa, qda)), Some(slot)) =
+                (prev, i.checked_sub(1).and_then(|p| pieces.get_mut(p)))
+            {
+                let m = ta.abs().max(tau.abs());
+                let q = qa.max(here.1) + 0.5 * m * m * accel + j * m * m * m / 6.0;
+                let qd = qda.max(here.2) + 0.5 * j * m * m;
+                let up = 1.0 + 1e-9;
+                *slot = [(q * up).next_up(), (qd * up).next_up()];
+                q_w = q_w.max(slot[0]);
+                qd_w = qd_w.max(slot[1]);
+            }
+            prev = Some(here);
+        }
+        let sigma_of = |g: [f64; 3]| {
+            let gs = [g[0] * d[0], g[1] * d[1], g[2] * d[2]];
+            libm::sqrt(dot(gs, mat_vec(&cov, gs)).max(0.0))
+        };
+        let (sigma_q, sigma_qd) = (sigma_of([1.0, 0.0, 0.0]), sigma_of([0.0, 1.0, 0.0]));
         // Residual test (Wilson–Hilferty quantile of χ²(dof)) and the acceleration bound.
         let nu = f64::from(dof);
         let a = 2.0 / (9.0 * nu);
@@ -412,13 +531,14 @@ impl PitchEstimator {
         if !(rss <= threshold) || !(state[2].abs() <= model.pitch_accel_bound_rad_s2 + accel) {
             return Err(EstimateError::ModelMismatch);
         }
-        // Round the widths up a little for the floating-point arithmetic above.
-        let up = 1.0 + 1e-9;
+        // The widths were rounded up a little for the floating-point arithmetic above.
         Ok(PitchEstimate {
             state,
+            q_axis: state,
             span_s: h,
-            q_a_half_width_rad: (q_w * up).next_up(),
-            q_a_dot_half_width_rad_s: (qd_w * up).next_up(),
+            q_a_half_width_rad: q_w,
+            q_a_dot_half_width_rad_s: qd_w,
+            piece_half_widths: pieces,
             sigma: [sigma_q, sigma_qd],
             residual: (rss, dof),
             samples: n as u32,
@@ -431,9 +551,28 @@ fn model_residual_z(model: &SensorModel) -> f64 {
 }
 
 impl PitchEstimate {
+    /// This estimate with its q_A axis (centre, half-widths, σ) taken from `pitch`, a fit of
+    /// the same reference time and span over another window. Each axis misses with at most
+    /// its own share of the miss probability whatever the other's window (Bonferroni needs
+    /// no independence), so the box keeps its confidence.
+    fn with_q_axis_of(&self, pitch: &PitchEstimate) -> Self {
+        let mut out = *self;
+        out.q_axis = pitch.q_axis;
+        out.q_a_half_width_rad = pitch.q_a_half_width_rad;
+        out.sigma[0] = pitch.sigma[0];
+        for (mine, theirs) in out
+            .piece_half_widths
+            .iter_mut()
+            .zip(pitch.piece_half_widths)
+        {
+            mine[0] = theirs[0];
+        }
+        out
+    }
+
     /// Centre q_A at reference + τ (rad).
     pub fn q_a_at(&self, tau_s: f64) -> f64 {
-        let [q, qd, qdd] = self.state;
+        let [q, qd, qdd] = self.q_axis;
         q + qd * tau_s + 0.5 * qdd * tau_s * tau_s
     }
 
@@ -495,21 +634,43 @@ mod tests {
         assert_eq!(est.samples, 11); // 50 ms window at 200 Hz
     }
 
-    #[test]
-    fn jerk_bound_covers_a_worst_case_cubic() {
-        // Constant jerk at the bound: the error of the estimate must be within its jerk term
-        // (no noise in the samples; wide declared σ so the residual test passes; k = 0).
+    /// Wide declared σ (so the residual test passes on exact samples) and no bias.
+    fn noiseless_model() -> SensorModel {
         let mut m = model();
         m.pitch_noise_rad = 1.0;
         m.rate_noise_rad_s = 1.0;
         m.pitch_bias_bound_rad = 0.0;
         m.rate_bias_bound_rad_s = 0.0;
+        m
+    }
+
+    /// `n` samples at 200 Hz of an aircraft holding 1.6 rad, no rate.
+    fn still(n: u64) -> PitchEstimator {
+        let mut e = PitchEstimator::new();
+        for k in 0..n {
+            e.push(k * 5_000, 1.6, 0.0);
+        }
+        e
+    }
+
+    /// `n` exact samples at 200 Hz of a constant jerk at the declared bound.
+    fn worst_cubic(m: &SensorModel, n: u64) -> PitchEstimator {
         let jb = m.pitch_jerk_bound_rad_s3;
         let mut e = PitchEstimator::new();
-        for k in 0..11u64 {
+        for k in 0..n {
             let t = k as f64 * 0.005;
             e.push(k * 5_000, jb * t * t * t / 6.0, jb * t * t / 2.0);
         }
+        e
+    }
+
+    #[test]
+    fn jerk_bound_covers_a_worst_case_cubic() {
+        // Constant jerk at the bound: the error of the estimate must be within its jerk term
+        // (no noise in the samples; wide declared σ so the residual test passes; k = 0).
+        let m = noiseless_model();
+        let jb = m.pitch_jerk_bound_rad_s3;
+        let e = worst_cubic(&m, 11);
         let t_ref = 0.053;
         let est = e.estimate(&m, 0.0, u64::MAX, t_ref * 1e6, 0.002).unwrap();
         for tau in [-0.002, 0.0, 0.002] {
@@ -527,12 +688,58 @@ mod tests {
     }
 
     #[test]
+    fn each_time_piece_covers_a_worst_case_cubic_with_its_own_widths() {
+        // Constant jerk at the bound, no noise, k = 0: within each piece of the span the
+        // state is within that piece's half-widths, for both the one-window estimate and the
+        // two-window one (q_A over `pitch_window_us`).
+        let mut m = noiseless_model();
+        m.pitch_accel_bound_rad_s2 = 100.0; // q̈ = J t reaches 6 rad/s² here
+        let jb = m.pitch_jerk_bound_rad_s3;
+        let e = worst_cubic(&m, 30);
+        let (t_ref, h) = (0.1475, 0.0025);
+        let one = e.estimate(&m, 0.0, u64::MAX, t_ref * 1e6, h).unwrap();
+        let two = e.estimate_axes(&m, 0.0, u64::MAX, t_ref * 1e6, h).unwrap();
+        for est in [one, two] {
+            for (i, [wq, wqd]) in est.piece_half_widths.iter().copied().enumerate() {
+                assert!(wq <= est.q_a_half_width_rad && wqd <= est.q_a_dot_half_width_rad_s);
+                let (a, b) = (piece_end(h, i), piece_end(h, i + 1));
+                for tau in [a, 0.5 * (a + b), b] {
+                    let t = t_ref + tau;
+                    let (q, qd) = (jb * t * t * t / 6.0, jb * t * t / 2.0);
+                    assert!((est.q_a_at(tau) - q).abs() <= wq, "piece {i} tau {tau}");
+                    assert!(
+                        (est.q_a_dot_at(tau) - qd).abs() <= wqd,
+                        "piece {i} tau {tau}"
+                    );
+                }
+            }
+            // The rate half-width grows toward the end of the span (extrapolation).
+            let first = est.piece_half_widths[0][1];
+            let last = est.piece_half_widths[TIME_PIECES - 1][1];
+            assert!(first < last, "{first} {last}");
+        }
+    }
+
+    #[test]
+    fn the_longer_pitch_window_narrows_the_q_axis_only() {
+        // Default model, a still aircraft, 150 ms of samples: the two-window box has the same
+        // q̇_A axis as the one-window box and a narrower q_A axis (more attitude samples; the
+        // noise term falls faster than the jerk term grows at 100 ms).
+        let m = model();
+        let e = still(30);
+        let (r, h) = (145_000.0 + 2_500.0, 0.0025);
+        let one = e.estimate(&m, m.box_sigmas(), u64::MAX, r, h).unwrap();
+        let two = e.estimate_axes(&m, m.box_sigmas(), u64::MAX, r, h).unwrap();
+        assert_eq!(one.q_a_dot_half_width_rad_s, two.q_a_dot_half_width_rad_s);
+        assert_eq!(one.state, two.state);
+        assert!(two.q_a_half_width_rad < 0.9 * one.q_a_half_width_rad);
+        assert!(two.sigma[0] < one.sigma[0]);
+    }
+
+    #[test]
     fn too_few_samples_and_mismatch_are_refused() {
         let m = model();
-        let mut e = PitchEstimator::new();
-        for k in 0..3u64 {
-            e.push(k * 5_000, 1.6, 0.0);
-        }
+        let e = still(3);
         assert_eq!(
             e.estimate(&m, 5.0, u64::MAX, 10_000.0, 0.0),
             Err(EstimateError::TooFewSamples)

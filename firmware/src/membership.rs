@@ -17,7 +17,7 @@ use perch_shared::funnel::{BoxEvaluation, Funnel, MAX_BARRIERS, Membership};
 use perch_shared::interval::Interval;
 
 use crate::estimator::PitchEstimate;
-use crate::prediction::{TIME_PIECES, state_box, time_piece};
+use crate::prediction::{TIME_PIECES, state_box};
 
 /// Deepest bisection (a box is split at most this many times along its way down).
 pub const MAX_DEPTH: usize = 12;
@@ -82,6 +82,9 @@ pub enum Question {
 }
 
 /// Judge `bx` against `funnel` with at most `budget` interval evaluations (≥ 1).
+///
+/// Not inlined: one frame for its leaf stack, shared by every time piece (stack budget).
+#[inline(never)]
 pub fn judge(funnel: &Funnel, bx: [Interval; 2], budget: u32, question: Question) -> Judgement {
     let n = funnel.n_barriers().min(MAX_BARRIERS);
     let scaling = funnel.data().scaling;
@@ -185,7 +188,7 @@ pub fn judge_span(
     };
     let mut decided = false;
     for i in 0..TIME_PIECES {
-        let bx = state_box(est, time_piece(est, i));
+        let bx = state_box(est, i);
         hull = Some(match hull {
             None => bx,
             Some([a, b]) => [hull_of(a, bx[0]), hull_of(b, bx[1])],

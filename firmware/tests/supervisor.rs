@@ -53,6 +53,14 @@ fn config() -> SupervisorConfig {
     }
 }
 
+/// The unsigned artifact with one bit flipped in the middle (its CRC fails).
+fn corrupted_artifact() -> Vec<u8> {
+    let mut bytes = unsigned_artifact();
+    let mid = bytes.len() / 2;
+    bytes[mid] ^= 0x40;
+    bytes
+}
+
 fn supervisor() -> Supervisor {
     Supervisor::new(config(), &artifact())
 }
@@ -474,9 +482,7 @@ fn refused_artifact_is_a_permanent_no_go() {
         artifact_trust: Trust::none().allowing_unsigned(),
         ..config()
     };
-    let mut bytes = unsigned_artifact();
-    let mid = bytes.len() / 2;
-    bytes[mid] ^= 0x40;
+    let bytes = corrupted_artifact();
     let mut s = Supervisor::new(dev, &bytes);
     assert!(matches!(s.funnel_error(), Some(FunnelError::BadCrc { .. })));
     let d = approach(&mut s, 97.0, 0.0);
@@ -568,6 +574,33 @@ fn unsigned_wrongly_signed_and_tampered_artifacts_are_refused_before_decoding() 
     assert!(s.funnel_error().is_none());
     approach(&mut s, 97.0, 0.0);
     assert_eq!(contact(&mut s, 105_000).verdict, Verdict::Go);
+}
+
+#[test]
+fn init_in_place_boots_like_new_and_forgets_the_flight() {
+    // A supervisor booted on a refused artifact, flown into a NO-GO contact verdict, then
+    // re-initialised in place with a good artifact: it decides exactly as a new one does.
+    // Development trust (unsigned allowed), so the corruption reaches the decoder's CRC.
+    let dev = SupervisorConfig {
+        artifact_trust: Trust::none().allowing_unsigned(),
+        ..config()
+    };
+    let bytes = corrupted_artifact();
+    let mut s = Supervisor::new(dev, &bytes);
+    approach(&mut s, 97.0, 0.0);
+    assert_eq!(contact(&mut s, 105_000).reason, Reason::NoValidFunnel);
+    s.init(config(), &artifact());
+    assert!(s.funnel_error().is_none() && s.latched().is_none());
+    assert_eq!(s.phase(), perch_firmware::Phase::NoData);
+    let mut fresh = supervisor();
+    assert_eq!(approach(&mut s, 97.0, 0.0), approach(&mut fresh, 97.0, 0.0));
+    let (a, b) = (contact(&mut s, 105_000), contact(&mut fresh, 105_000));
+    // Debug text: the unused margins are NaN, which `==` never equates.
+    assert_eq!(format!("{a:?}"), format!("{b:?}"));
+    assert_eq!((a.verdict, a.reason), (Verdict::Go, Reason::InsideFunnel));
+    // ... and a refused artifact at init is a permanent NO-GO again.
+    s.init(dev, &bytes);
+    assert!(matches!(s.funnel_error(), Some(FunnelError::BadCrc { .. })));
 }
 
 #[test]
