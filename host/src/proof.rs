@@ -5,11 +5,12 @@
 //! `perch verify` audits an artifact independently of how it was made. Decides nothing
 //! itself: every "proved" comes from the shared prover.
 
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
 use perch_shared::funnel::Funnel;
 use perch_shared::model::RAD_PER_DEG;
-use perch_shared::proof::{Outcome, ProofReport, Prover, Settings};
+use perch_shared::proof::{CellResult, Outcome, ProofReport, Prover, Settings};
 use rayon::prelude::*;
 
 /// A proof and its wall time.
@@ -28,9 +29,26 @@ pub fn prove(funnel: &Funnel) -> TimedProof {
     let report = match Prover::new(funnel, settings) {
         Err(report) => report,
         Ok(prover) => {
+            // The report names the first failing cell in index order; once a cell fails, the
+            // cells after it cannot change that, so they are skipped (the outcome stays the
+            // same whatever the threads' timing).
+            let first_failed = AtomicUsize::new(usize::MAX);
             let results: Vec<_> = (0..prover.n_cells())
                 .into_par_iter()
-                .map(|i| prover.prove_cell(i, settings.max_boxes))
+                .map(|i| {
+                    if i > first_failed.load(Ordering::Relaxed) {
+                        return CellResult {
+                            boxes: 0,
+                            smallest_box: f64::INFINITY,
+                            end: Outcome::Proved,
+                        };
+                    }
+                    let r = prover.prove_cell(i, settings.max_boxes);
+                    if !r.end.is_proved() {
+                        first_failed.fetch_min(i, Ordering::Relaxed);
+                    }
+                    r
+                })
                 .collect();
             prover.report(results)
         }

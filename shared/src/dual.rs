@@ -22,6 +22,8 @@
 use core::ops::{Add, Div, Mul, Neg, Sub};
 
 use crate::Scalar;
+use crate::interval::Interval;
+use crate::model::WithParameter;
 
 /// A value with its gradient with respect to N variables: `value + Σ grad[i] ε_i`, ε_i ε_j = 0.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -223,6 +225,31 @@ impl<S: Scalar, const N: usize> Div<f64> for Dual<S, N> {
         }
     }
 }
+
+/// A dual number combined with an interval constant (an uncertain airframe parameter, whose
+/// derivative with respect to the state is 0): the value and every gradient entry meet the
+/// interval through the scalar's own (outward-rounded) operation.
+macro_rules! with_interval {
+    ($tr:ident, $method:ident, $grad:expr) => {
+        impl<S: WithParameter<Interval>, const N: usize> $tr<Interval> for Dual<S, N> {
+            type Output = Self;
+            #[inline]
+            fn $method(self, rhs: Interval) -> Self {
+                Self {
+                    value: $tr::$method(self.value, rhs),
+                    grad: self.grad.map(|g| $grad(g, rhs)),
+                }
+            }
+        }
+    };
+}
+
+with_interval!(Add, add, |g, _| g);
+with_interval!(Sub, sub, |g, _| g);
+with_interval!(Mul, mul, |g: S, p| g * p);
+with_interval!(Div, div, |g: S, p| g / p);
+
+impl<S: WithParameter<Interval>, const N: usize> WithParameter<Interval> for Dual<S, N> {}
 
 impl<S: Scalar, const N: usize> Scalar for Dual<S, N> {
     #[inline]

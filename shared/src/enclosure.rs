@@ -27,11 +27,40 @@
 
 use core::f64::consts::FRAC_PI_2;
 
-use crate::Scalar;
 use crate::coords::Coordinates;
 use crate::dual::{Dual, Dual2};
 use crate::interval::Interval;
-use crate::model::{self, Airframe, Constraint, ModelError};
+use crate::model::{
+    self, Airframe, AirframeOf, Constraint, ModelError, Parameter, ParameterBox, WithParameter,
+};
+
+/// An airframe whose parameters are intervals: every value in each interval at once.
+impl Parameter for Interval {
+    /// Each field's range rule is an interval of values (the tail's is checked on the
+    /// enclosure of l_t − l_h − l_f), so both ends of every field decide it.
+    fn validate_airframe(af: &AirframeOf<Interval>) -> Result<(), ModelError> {
+        af.map_fields(|_, p| p.lo()).validate()?;
+        af.map_fields(|_, p| p.hi()).validate()?;
+        if !((af.hip_to_tail_m() - af.leg_length_m).lo() > 0.0) {
+            return Err(ModelError::InvalidParameter("tail_length_m"));
+        }
+        Ok(())
+    }
+}
+
+impl WithParameter<Interval> for Interval {}
+
+/// The airframe of intervals of a parameter box around `nominal`: the box's interval for each
+/// uncertain field, the point value of `nominal` for every other one. A malformed interval
+/// (lo > hi, NaN) becomes `ENTIRE`, which [`Parameter::validate_airframe`] refuses.
+pub fn parameter_intervals(nominal: &Airframe, parameters: &ParameterBox) -> AirframeOf<Interval> {
+    nominal.map_fields(|i, _| {
+        parameters
+            .interval(nominal, i)
+            .and_then(|(lo, hi)| Interval::new(lo, hi))
+            .unwrap_or(Interval::ENTIRE)
+    })
+}
 
 /// A box of states in certificate coordinates y = (angle, rate): (q_A, q̇_A) in the pitch,
 /// (φ, φ̇) in the leg angle; rad and rad/s.
@@ -160,8 +189,8 @@ impl<S: Copy> Outputs<S> {
 
 /// The outputs at the pitch state (q_A, q̇_A): q̈_A and the forces from
 /// `model::contact_forces`, the margins with the formulas of `model::Margins::from_forces`.
-pub fn pitch_outputs<S: Scalar>(
-    af: &Airframe,
+pub fn pitch_outputs<P: Parameter, S: WithParameter<P>>(
+    af: &AirframeOf<P>,
     q_a: S,
     q_a_dot: S,
 ) -> Result<Outputs<S>, ModelError> {
@@ -171,7 +200,11 @@ pub fn pitch_outputs<S: Scalar>(
 /// The outputs at the leg-angle state (φ, φ̇): φ̈ from `model::leg_rate_coefficients`, the
 /// margins at the pitch state q_A = acos(cos φ / κ), q̇_A = φ̇ sin φ / (κ sin q_A) (the
 /// inverse of `coords::StateMap::LegAngle`).
-pub fn leg_outputs<S: Scalar>(af: &Airframe, phi: S, phi_dot: S) -> Result<Outputs<S>, ModelError> {
+pub fn leg_outputs<P: Parameter, S: WithParameter<P>>(
+    af: &AirframeOf<P>,
+    phi: S,
+    phi_dot: S,
+) -> Result<Outputs<S>, ModelError> {
     let r = model::leg_rate_coefficients(af, phi)?;
     let accel = r.a + r.b * phi_dot + r.c * phi_dot.square();
     let kappa = af.leg_ratio();
@@ -182,8 +215,8 @@ pub fn leg_outputs<S: Scalar>(af: &Airframe, phi: S, phi_dot: S) -> Result<Outpu
 
 /// The Table II margins at (q_A, q̇_A), with `accel` as the acceleration field (q̈_A when
 /// `None`).
-fn margins<S: Scalar>(
-    af: &Airframe,
+fn margins<P: Parameter, S: WithParameter<P>>(
+    af: &AirframeOf<P>,
     q_a: S,
     q_a_dot: S,
     accel: Option<S>,
@@ -203,8 +236,8 @@ fn margins<S: Scalar>(
 }
 
 /// The outputs in `coordinates` at (angle, rate).
-fn outputs_in<S: Scalar>(
-    af: &Airframe,
+fn outputs_in<P: Parameter, S: WithParameter<P>>(
+    af: &AirframeOf<P>,
     coordinates: Coordinates,
     angle: S,
     rate: S,
@@ -217,11 +250,14 @@ fn outputs_in<S: Scalar>(
 
 /// Checks that the box is bounded and strictly inside the kinematic range; returns the
 /// enclosure of cos φ over it.
-pub fn check_box(
-    af: &Airframe,
+pub fn check_box<P: Parameter>(
+    af: &AirframeOf<P>,
     coordinates: Coordinates,
     b: &StateBox,
-) -> Result<Interval, EnclosureError> {
+) -> Result<Interval, EnclosureError>
+where
+    Interval: WithParameter<P>,
+{
     if !b.angle.is_bounded() || !b.rate.is_bounded() {
         return Err(EnclosureError::UnboundedBox);
     }
@@ -246,13 +282,18 @@ pub fn check_box(
 /// Every state of the box has its outputs inside the result. The nose margin also covers
 /// the gap between π/2 and the double `FRAC_PI_2` the f64 model subtracts, so it encloses
 /// both the exact margin and the f64 model's.
-pub fn enclose(
-    af: &Airframe,
+pub fn enclose<P: Parameter>(
+    af: &AirframeOf<P>,
     coordinates: Coordinates,
     b: &StateBox,
     form: Form,
-) -> Result<Outputs<Interval>, EnclosureError> {
-    af.validate()?;
+) -> Result<Outputs<Interval>, EnclosureError>
+where
+    Interval: WithParameter<P>,
+    Dual<Interval, 2>: WithParameter<P>,
+    Dual2<Interval, 2>: WithParameter<P>,
+{
+    P::validate_airframe(af)?;
     check_box(af, coordinates, b)?;
     let out = match form {
         Form::Natural => outputs_in(af, coordinates, b.angle, b.rate)?,

@@ -11,14 +11,44 @@
 //! in the leaf `model/airframe.rs`, re-exported here; their range check is
 //! [`Airframe::validate`] below.
 
+use core::ops::{Add, Div, Mul, Sub};
+
 use serde::{Deserialize, Serialize};
 
 use crate::Scalar;
 
+/// The scalar of an airframe's parameters: f64 for an exact airframe, an interval for a box
+/// of uncertain parameters (`uncertain`), where the model's value is an enclosure over every
+/// parameter value of the box.
+pub trait Parameter: Scalar {
+    /// Checks that every airframe with parameters in `af` is finite and physical.
+    fn validate_airframe(af: &AirframeOf<Self>) -> Result<(), ModelError>;
+}
+
+impl Parameter for f64 {
+    fn validate_airframe(af: &Airframe) -> Result<(), ModelError> {
+        af.validate()
+    }
+}
+
+/// A state scalar that combines with parameters of type `P`. Every [`Scalar`] does with f64
+/// (the exact airframe: the same operations as always, so the f64 model is bit-identical);
+/// intervals and duals over intervals do with intervals.
+pub trait WithParameter<P>:
+    Scalar
+    + Add<P, Output = Self>
+    + Sub<P, Output = Self>
+    + Mul<P, Output = Self>
+    + Div<P, Output = Self>
+{
+}
+
+impl<S: Scalar> WithParameter<f64> for S {}
+
 mod airframe;
 pub mod uncertain;
 pub use airframe::{
-    AIRFRAME_FIELDS, Airframe, AirframeField, PhysicalRange, RAD_PER_DEG, UserUnit,
+    AIRFRAME_FIELDS, Airframe, AirframeField, AirframeOf, PhysicalRange, RAD_PER_DEG, UserUnit,
 };
 pub use uncertain::{ParameterBox, UncertainParameter};
 
@@ -63,12 +93,6 @@ impl Airframe {
         Ok(())
     }
 
-    /// κ = −(l_t − l_h)/l_f in the tail constraint `cos φ = κ cos q_A` (−4 for Table I; below
-    /// −1 for every valid airframe).
-    pub fn leg_ratio(&self) -> f64 {
-        -self.hip_to_tail_m() / self.leg_length_m
-    }
-
     /// The straight-leg limit (rad): the largest pitch at which the tail still reaches the
     /// wall, where the leg is perpendicular to the wall. `cos q = −l_f / (l_t − l_h)`;
     /// 104.48° for Table I.
@@ -109,7 +133,10 @@ pub struct Kinematics<S> {
 /// Wall at x = 0, foot at the origin. Hip = −l_f x̂_F; COM = hip + l_h x̂_A (eq. 1);
 /// tail = COM − l_t x̂_A. The tail on the wall, tail_x = 0, gives
 /// `cos φ = −(l_t − l_h) cos q_A / l_f`, on the branch φ ∈ (0, π) (foot above the hip).
-pub fn kinematics<S: Scalar>(af: &Airframe, q_a: S) -> Result<Kinematics<S>, ModelError> {
+pub fn kinematics<P: Parameter, S: WithParameter<P>>(
+    af: &AirframeOf<P>,
+    q_a: S,
+) -> Result<Kinematics<S>, ModelError> {
     let l_f = af.leg_length_m;
     let l_h = af.hip_offset_m;
     let kappa = af.leg_ratio();
@@ -164,8 +191,8 @@ pub struct RateCoefficients<S> {
 
 /// The coefficients of q̈ in powers of q̇ at pitch `q_a`, from Lagrange's equation with the
 /// single coordinate q_A (the tail slider and the pinned foot do no work).
-pub fn rate_coefficients<S: Scalar>(
-    af: &Airframe,
+pub fn rate_coefficients<P: Parameter, S: WithParameter<P>>(
+    af: &AirframeOf<P>,
     q_a: S,
 ) -> Result<RateCoefficients<S>, ModelError> {
     let k = kinematics(af, q_a)?;
@@ -193,8 +220,8 @@ pub fn rate_coefficients<S: Scalar>(
 /// generalised mass M_φ = M Q′². Evaluated here through the pitch form, so defined for
 /// φ ∈ (0, π) (the modelled branch); the jets of the host expand it exactly about the
 /// equilibrium, where nothing is singular.
-pub fn leg_rate_coefficients<S: Scalar>(
-    af: &Airframe,
+pub fn leg_rate_coefficients<P: Parameter, S: WithParameter<P>>(
+    af: &AirframeOf<P>,
     phi: S,
 ) -> Result<RateCoefficients<S>, ModelError> {
     let kappa = af.leg_ratio();
@@ -223,7 +250,11 @@ pub fn leg_vector_field(af: &Airframe, y: &[f64; 2]) -> Result<[f64; 2], ModelEr
 }
 
 /// Pitch acceleration q̈_A (rad/s²) at the state `(q_a, q_a_dot)`.
-pub fn pitch_acceleration<S: Scalar>(af: &Airframe, q_a: S, q_a_dot: S) -> Result<S, ModelError> {
+pub fn pitch_acceleration<P: Parameter, S: WithParameter<P>>(
+    af: &AirframeOf<P>,
+    q_a: S,
+    q_a_dot: S,
+) -> Result<S, ModelError> {
     let r = rate_coefficients(af, q_a)?;
     Ok(r.a + r.b * q_a_dot + r.c * q_a_dot * q_a_dot)
 }
@@ -248,8 +279,8 @@ pub struct ContactForces<S> {
 ///
 /// Eq. 2 (dotted with ŷ_W): f_s − m g = m a_y. Eq. 4: l_f (x̂_F × f) · ẑ = τ_h, i.e.
 /// l_f (cos φ f_s + sin φ f_n) = τ_h. Eq. 2 (dotted with x̂_W): −f_n − f_n_tail = m a_x.
-pub fn contact_forces<S: Scalar>(
-    af: &Airframe,
+pub fn contact_forces<P: Parameter, S: WithParameter<P>>(
+    af: &AirframeOf<P>,
     q_a: S,
     q_a_dot: S,
 ) -> Result<ContactForces<S>, ModelError> {

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use perch_shared::funnel::file::{self, Encoding, FileError, write_atomic};
 use perch_shared::funnel::{Coordinates, Funnel};
-use perch_shared::model::RAD_PER_DEG;
+use perch_shared::model::{Airframe, ParameterBox, RAD_PER_DEG, UncertainParameter};
 
 use super::CliError;
 use super::truth::{AirframeArgs, output_error, progress_bar};
@@ -33,9 +33,26 @@ pub struct FunnelArgs {
     /// straight leg), or both in parallel, keeping the larger validated funnel.
     #[arg(long, value_enum, default_value_t = CoordinateChoice::Both)]
     pub coordinates: CoordinateChoice,
+    /// An uncertain parameter, `KEY=LO:HI` in the key's unit (repeatable; the keys of
+    /// --set): one funnel is proved for every parameter value in the box, synthesised for
+    /// its centre.
+    #[arg(long = "uncertain", value_name = "KEY=LO:HI")]
+    pub uncertain: Vec<String>,
     /// Output directory.
     #[arg(long, default_value = "out/funnel")]
     pub out: PathBuf,
+}
+
+/// The parameter box of `--uncertain` around `af`, or an input error naming the problem.
+fn parameter_box(af: &Airframe, texts: &[String]) -> Result<ParameterBox, CliError> {
+    let parsed = texts
+        .iter()
+        .map(|t| {
+            UncertainParameter::parse(t)
+                .map_err(|e| CliError::Input(format!("--uncertain {t}: {e}")))
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    ParameterBox::new(af, &parsed).map_err(|e| CliError::Input(format!("--uncertain: {e}")))
 }
 
 /// The files of `perch funnel`'s output set.
@@ -56,9 +73,18 @@ pub fn run(args: &FunnelArgs) -> Result<(), CliError> {
             args.taylor_order
         )));
     }
+    let parameter_box = parameter_box(&af, &args.uncertain)?;
+    if let Some(key) = perch_shared::proof::geometry_parameter(&parameter_box)
+        && args.coordinates == CoordinateChoice::Leg
+    {
+        return Err(CliError::Input(format!(
+            "--uncertain {key} needs --coordinates pitch or both: the leg angle's coordinate map depends on it"
+        )));
+    }
     let mut settings = FunnelSettings {
         taylor_order: args.taylor_order,
         coordinates: args.coordinates,
+        parameter_box,
         ..FunnelSettings::default()
     };
     settings.algorithm.v_degree = args.v_degree;

@@ -155,6 +155,7 @@ pub fn build_artifact(
             boxes: 0,
             smallest_box: 0.0,
             time_s: 0.0,
+            parameter_box: perch_shared::model::ParameterBox::exact(),
         },
     };
     Funnel::new(data).map_err(|e| err(e.to_string()))

@@ -13,7 +13,7 @@ use std::time::Instant;
 
 use perch_shared::coords::{Coordinates, StateMap};
 use perch_shared::funnel::Funnel;
-use perch_shared::model::{Airframe, Constraint, RAD_PER_DEG};
+use perch_shared::model::{Airframe, Constraint, ParameterBox, RAD_PER_DEG};
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -45,6 +45,9 @@ pub struct FunnelSettings {
     /// The coordinates the certificate is computed in (default: both, keeping the larger
     /// validated funnel; see [`CoordinateChoice`]).
     pub coordinates: CoordinateChoice,
+    /// Uncertain parameters around the airframe (default: none). With a box, the funnel is
+    /// synthesised for the box's centre and proved for every parameter value of the box.
+    pub parameter_box: ParameterBox,
 }
 
 /// The coordinates to certify in.
@@ -89,6 +92,7 @@ impl Default for FunnelSettings {
             validation_grid: 300,
             region_padding: 0.15,
             coordinates: CoordinateChoice::Both,
+            parameter_box: ParameterBox::exact(),
         }
     }
 }
@@ -120,6 +124,11 @@ pub enum PipelineError {
     /// The proof on the true dynamics failed at every level tried.
     #[error("{0}")]
     NotProved(#[from] NotProved),
+    /// The parameter box cannot be certified in the coordinates asked for.
+    #[error(
+        "{0} is uncertain: the leg angle's coordinate map depends on it, so a box of it can be certified only in the pitch (--coordinates pitch)"
+    )]
+    GeometryInLegAngle(&'static str),
 }
 
 /// Wall-clock time per phase (s).
@@ -253,6 +262,16 @@ pub fn generate(
     settings: &FunnelSettings,
     progress: truth::Progress<'_>,
 ) -> Result<FunnelOutcome, PipelineError> {
+    let parameter_box = &settings.parameter_box;
+    // A robust funnel is synthesised for the box's centre, which the artifact's header names.
+    let centre;
+    let af = if parameter_box.is_exact() {
+        af
+    } else {
+        centre = parameter_box.centre(af);
+        &centre
+    };
+    let candidates = coordinate_candidates(settings.coordinates, parameter_box)?;
     let t0 = Instant::now();
     let t = truth::compute(af, &settings.truth, progress)?;
     let truth_s = t0.elapsed().as_secs_f64();
@@ -261,14 +280,13 @@ pub fn generate(
         let map = StateMap::new(c, af).map_err(PipelineError::Coordinates)?;
         certify(af, &t, map, settings)
     };
-    let runs: Vec<(Coordinates, Result<Certified, PipelineError>)> =
-        match settings.coordinates.candidates() {
-            [a, b] => {
-                let (ra, rb) = rayon::join(|| run(*a), || run(*b));
-                vec![(*a, ra), (*b, rb)]
-            }
-            cs => cs.iter().map(|c| (*c, run(*c))).collect(),
-        };
+    let runs: Vec<(Coordinates, Result<Certified, PipelineError>)> = match candidates {
+        [a, b] => {
+            let (ra, rb) = rayon::join(|| run(*a), || run(*b));
+            vec![(*a, ra), (*b, rb)]
+        }
+        cs => cs.iter().map(|c| (*c, run(*c))).collect(),
+    };
     let tried = runs
         .iter()
         .map(|(c, r)| {
@@ -301,8 +319,12 @@ pub fn generate(
     let Some(c) = best else {
         return Err(first_error.unwrap_or(PipelineError::NoValidIterate));
     };
-    // The sampled validation was the pre-filter; the proof decides what is written.
-    let (funnel, proof) = proved::prove_and_shrink(&c.funnel, &c.region)?;
+    // The sampled validation was the pre-filter; the proof decides what is written, over the
+    // whole parameter box.
+    let mut with_box = c.funnel.data().clone();
+    with_box.proof.parameter_box = parameter_box.clone();
+    let with_box = Funnel::new(with_box).map_err(|e| ArtifactError::from_message(e.to_string()))?;
+    let (funnel, proof) = proved::prove_and_shrink(&with_box, &c.region)?;
     let mut data = funnel.data().clone();
     data.summary.certified_area_deg2_s = proof.area_after_deg2_s;
     data.summary.coverage = Some((proof.area_after_deg2_s / t.area_deg2_per_s).clamp(0.0, 1.0));
@@ -322,6 +344,22 @@ pub fn generate(
         times: PhaseTimes { truth_s, ..c.times },
         tried,
     })
+}
+
+/// The coordinates to try: `choice`'s, without the leg angle when a parameter that enters
+/// the leg angle's coordinate map (the geometry: leg length, hip offset, tail length) is
+/// uncertain; asking for the leg angle alone with such a box is an error.
+fn coordinate_candidates(
+    choice: CoordinateChoice,
+    parameter_box: &ParameterBox,
+) -> Result<&'static [Coordinates], PipelineError> {
+    let Some(geometric) = perch_shared::proof::geometry_parameter(parameter_box) else {
+        return Ok(choice.candidates());
+    };
+    match choice {
+        CoordinateChoice::Leg => Err(PipelineError::GeometryInLegAngle(geometric)),
+        _ => Ok(CoordinateChoice::Pitch.candidates()),
+    }
 }
 
 /// Certifies in the coordinates of `map`: barriers → Taylor model → Algorithms 1 and 2 →

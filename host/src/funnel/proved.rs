@@ -49,13 +49,15 @@ fn at_level(funnel: &Funnel, level: f64, record: ProofRecord) -> Option<Funnel> 
     Funnel::new(d).ok()
 }
 
-fn unproved() -> ProofRecord {
+/// The record of a funnel not yet proved, over `funnel`'s parameter box.
+fn unproved(funnel: &Funnel) -> ProofRecord {
     ProofRecord {
         method: heapless::String::try_from("none").unwrap_or_default(),
         proved: false,
         boxes: 0,
         smallest_box: 0.0,
         time_s: 0.0,
+        parameter_box: funnel.data().proof.parameter_box.clone(),
     }
 }
 
@@ -121,7 +123,7 @@ pub fn prove_and_shrink(
     let mut proved: Option<(f64, TimedProof)> = None;
     let mut last = String::from("no attempt");
     let try_level = |level: f64, attempts: &mut Vec<(f64, String)>, total: &mut f64| {
-        let f = at_level(funnel, level, unproved())?;
+        let f = at_level(funnel, level, unproved(funnel))?;
         let p = proof::prove(&f);
         *total += p.time_s;
         attempts.push((level, proof::describe(&f, &p.report.outcome)));
@@ -172,6 +174,7 @@ pub fn prove_and_shrink(
             0.0
         },
         time_s: good_proof.time_s,
+        parameter_box: funnel.data().proof.parameter_box.clone(),
     };
     let out = at_level(funnel, good, record).ok_or_else(|| NotProved(last.clone()))?;
     let area_after = area_deg2_s(&out, region);

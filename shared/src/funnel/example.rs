@@ -158,6 +158,7 @@ pub fn ellipse(shape: &Ellipse<'_>) -> Result<FunnelData, FunnelError> {
             boxes: 0,
             smallest_box: 0.0,
             time_s: 0.0,
+            parameter_box: crate::model::ParameterBox::exact(),
         },
     })
 }

@@ -58,7 +58,7 @@ use serde::{Deserialize, Serialize};
 
 pub use crate::coords::Coordinates;
 use crate::coords::StateMap;
-use crate::model::{AIRFRAME_FIELDS, Airframe, ModelError};
+use crate::model::{AIRFRAME_FIELDS, Airframe, ModelError, ParameterBox};
 use crate::poly::Poly2;
 
 pub mod codec;
@@ -74,8 +74,9 @@ use membership::Packed;
 pub use membership::{BoxEvaluation, Evaluation, Membership};
 
 /// Binary and JSON format version this build writes and reads (2: the `coordinates` field;
-/// 3: the `proof` record). Every other version is refused by name.
-pub const FORMAT_VERSION: u16 = 3;
+/// 3: the `proof` record; 4: the proof's parameter box). Every other version is refused by
+/// name.
+pub const FORMAT_VERSION: u16 = 4;
 
 /// The magic string in the schema header (JSON and binary body).
 pub const MAGIC_STRING: &str = "perch-funnel";
@@ -275,6 +276,9 @@ pub struct ProofRecord {
     pub smallest_box: f64,
     /// Wall time of the proof (s, finite, ≥ 0).
     pub time_s: f64,
+    /// The uncertain parameters the proof covers, around the header's airframe (which lies
+    /// in the box; for `perch funnel --uncertain`, its centre). Empty: the airframe is exact.
+    pub parameter_box: ParameterBox,
 }
 
 /// The artifact schema, field for field (both encodings serialise exactly this).
@@ -390,6 +394,20 @@ impl FunnelData {
         if !finite_nonneg(self.proof.smallest_box) {
             return Err(FunnelError::BadCertificateValue {
                 field: "proof.smallest_box",
+            });
+        }
+        // The box: checked as `ParameterBox::new` checks it (keys once, in field order, finite
+        // lo ≤ hi, every vertex physical), with the header's airframe inside it.
+        let pb = &self.proof.parameter_box;
+        let well_formed = pb
+            .parameters
+            .windows(2)
+            .all(|w| matches!(w, [a, b] if a.key < b.key))
+            && ParameterBox::new(&h.airframe, &pb.parameters).is_ok_and(|b| b == *pb)
+            && pb.contains(&h.airframe, &h.airframe);
+        if !well_formed {
+            return Err(FunnelError::BadCertificateValue {
+                field: "proof.parameter_box",
             });
         }
         if !finite_nonneg(self.proof.time_s) {

@@ -4,6 +4,11 @@
 //! accessors. The host's airframe keys, [`Airframe::validate`] and the funnel artifact's
 //! airframe hash and header checks all read this table; none keeps a list of its own.
 //!
+//! The struct is generic over the parameter's scalar ([`AirframeOf`]): [`Airframe`] is the
+//! exact airframe (f64, what every file and user sees); an airframe of intervals is a box of
+//! uncertain parameters (`model::uncertain`), on which the generic model gives enclosures
+//! valid for every parameter value in the box.
+//!
 //! A leaf of the model: uses nothing of it. Never allocates, never panics.
 
 use serde::{Deserialize, Serialize};
@@ -17,34 +22,37 @@ pub const RAD_PER_DEG: f64 = core::f64::consts::PI / 180.0;
 /// every conversion between those user units and SI is [`UserUnit`]'s, through
 /// [`AIRFRAME_FIELDS`], and nowhere else.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Airframe {
+pub struct AirframeOf<P> {
     /// Airplane mass m_A (kg).
-    pub mass_kg: f64,
+    pub mass_kg: P,
     /// Moment of inertia about the centre of mass, I_Azz (kg m²).
-    pub inertia_kgm2: f64,
+    pub inertia_kgm2: P,
     /// Hip damping b_h (N m s / rad).
-    pub damping_nms_per_rad: f64,
+    pub damping_nms_per_rad: P,
     /// Hip stiffness k_h (N m / rad).
-    pub stiffness_nm_per_rad: f64,
+    pub stiffness_nm_per_rad: P,
     /// Leg length l_f, hip to foot (m).
-    pub leg_length_m: f64,
+    pub leg_length_m: P,
     /// Signed hip-to-centre-of-mass offset l_h along x_A (m): COM = hip + l_h x̂_A (eq. 1).
-    pub hip_offset_m: f64,
+    pub hip_offset_m: P,
     /// Distance l_t from the centre of mass to the tail along −x̂_A (m).
-    pub tail_length_m: f64,
+    pub tail_length_m: P,
     /// Gravitational acceleration g (m/s²).
-    pub gravity_mps2: f64,
+    pub gravity_mps2: P,
     /// Natural (unloaded) hip angle q_h0 (rad).
-    pub hip_rest_rad: f64,
+    pub hip_rest_rad: P,
     /// Spine adhesion limit α (dimensionless): −f_n ≤ α f_s.
-    pub adhesion_alpha: f64,
+    pub adhesion_alpha: P,
     /// Static friction coefficient μ: −f_s ≤ μ f_n.
-    pub friction_mu: f64,
+    pub friction_mu: P,
     /// Max-force ellipse axis ratio c: √((f_n/c)² + f_s²) ≤ f_max.
-    pub max_force_c: f64,
+    pub max_force_c: P,
     /// Max-force ellipse bound f_max (N).
-    pub max_force_n: f64,
+    pub max_force_n: P,
 }
+
+/// The exact airframe: every parameter one f64.
+pub type Airframe = AirframeOf<f64>;
 
 impl Airframe {
     /// Table I of the paper: the 400 g baseline airframe.
@@ -65,10 +73,51 @@ impl Airframe {
             max_force_n: 100.0,
         }
     }
+}
 
+impl<P: crate::Scalar> AirframeOf<P> {
     /// Distance from the hip to the tail along −x̂_A (m): `l_t − l_h` (0.60 m for Table I).
-    pub fn hip_to_tail_m(&self) -> f64 {
+    pub fn hip_to_tail_m(&self) -> P {
         self.tail_length_m - self.hip_offset_m
+    }
+
+    /// κ = −(l_t − l_h)/l_f in the tail constraint `cos φ = κ cos q_A` (−4 for Table I; below
+    /// −1 for every valid airframe).
+    pub fn leg_ratio(&self) -> P {
+        -self.hip_to_tail_m() / self.leg_length_m
+    }
+}
+
+impl<P: Copy> AirframeOf<P> {
+    /// Field `index` of [`AIRFRAME_FIELDS`] (declaration order), `None` past the table.
+    pub fn field_at(&self, index: usize) -> Option<P> {
+        let mut out = None;
+        self.map_fields(|i, v| {
+            if i == index {
+                out = Some(v);
+            }
+        });
+        out
+    }
+
+    /// The airframe with `f(index, value)` applied to every field, `index` the field's place
+    /// in [`AIRFRAME_FIELDS`] (declaration order).
+    pub fn map_fields<Q>(&self, mut f: impl FnMut(usize, P) -> Q) -> AirframeOf<Q> {
+        AirframeOf {
+            mass_kg: f(0, self.mass_kg),
+            inertia_kgm2: f(1, self.inertia_kgm2),
+            damping_nms_per_rad: f(2, self.damping_nms_per_rad),
+            stiffness_nm_per_rad: f(3, self.stiffness_nm_per_rad),
+            leg_length_m: f(4, self.leg_length_m),
+            hip_offset_m: f(5, self.hip_offset_m),
+            tail_length_m: f(6, self.tail_length_m),
+            gravity_mps2: f(7, self.gravity_mps2),
+            hip_rest_rad: f(8, self.hip_rest_rad),
+            adhesion_alpha: f(9, self.adhesion_alpha),
+            friction_mu: f(10, self.friction_mu),
+            max_force_c: f(11, self.max_force_c),
+            max_force_n: f(12, self.max_force_n),
+        }
     }
 }
 
@@ -277,6 +326,11 @@ mod tests {
             }
         }
         assert!(AirframeField::by_key("damping_nms_per_rad").is_none());
+        // `map_fields` numbers the fields as the table does.
+        let numbered = Airframe::nominal().map_fields(|i, _| i as f64);
+        for (i, field) in AIRFRAME_FIELDS.iter().enumerate() {
+            assert_eq!(field.get(&numbered), i as f64, "{}", field.key);
+        }
     }
 
     /// User units convert by exactly one division or multiplication by `RAD_PER_DEG`, the

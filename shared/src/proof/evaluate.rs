@@ -21,16 +21,31 @@ use crate::dual::{Dual, Dual2};
 use crate::enclosure::{self, Outputs, StateBox};
 use crate::funnel::{Funnel, MAX_BARRIERS};
 use crate::interval::Interval;
-use crate::model::{Airframe, Constraint};
+use crate::model::{Airframe, AirframeOf, Constraint, ParameterBox, WithParameter};
 use crate::poly::{IntervalMonomials, MAX_DEGREE, MAX_TERMS, Poly2, n_monomials};
 
 /// A box of normalised states z = D⁻¹(y − y0): `[z₁, z₂]`.
 pub type ZBox = [Interval; 2];
 
-/// The artifact's geometry: airframe, coordinates, y0, D, the polynomials and the level.
+/// The airframe the model runs on: exact, or a box of uncertain parameters as intervals
+/// (every enclosure then holds for every parameter value of the box).
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum Params<'a> {
+    /// One airframe.
+    Exact(&'a Airframe),
+    /// The box's intervals around the header's airframe.
+    Uncertain(AirframeOf<Interval>),
+}
+
+/// The artifact's geometry: airframe (or parameter box), coordinates, y0, D, the polynomials
+/// and the level.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Geometry<'a> {
-    pub(crate) af: &'a Airframe,
+    pub(crate) params: Params<'a>,
+    /// The header's airframe (the box's centre for a robust funnel).
+    pub(crate) nominal: &'a Airframe,
+    /// The artifact's parameter box (empty: exact).
+    pub(crate) parameter_box: &'a ParameterBox,
     pub(crate) coordinates: Coordinates,
     pub(crate) y0: [f64; 2],
     pub(crate) d: [f64; 2],
@@ -47,13 +62,95 @@ impl<'a> Geometry<'a> {
             .map(|b| b.poly.degree())
             .fold(data.v.degree(), u8::max)
             .min(MAX_DEGREE);
+        let nominal = &data.header.airframe;
+        let parameter_box = &data.proof.parameter_box;
+        let params = if parameter_box.is_exact() {
+            Params::Exact(nominal)
+        } else {
+            Params::Uncertain(enclosure::parameter_intervals(nominal, parameter_box))
+        };
         Self {
-            af: &data.header.airframe,
+            params,
+            nominal,
+            parameter_box,
             coordinates: data.coordinates,
             y0: data.equilibrium,
             d: data.scaling,
             funnel,
             degree,
+        }
+    }
+
+    /// The same geometry on one exact airframe (a parameter sample, for refutations).
+    pub(crate) fn on<'b>(&'b self, af: &'b Airframe) -> Geometry<'b> {
+        Geometry {
+            params: Params::Exact(af),
+            ..*self
+        }
+    }
+
+    /// Whether the parameters are uncertain.
+    pub(crate) fn is_uncertain(&self) -> bool {
+        matches!(self.params, Params::Uncertain(_))
+    }
+
+    /// Parameter sample `i` of [`Self::n_samples`]: the box's vertices, then its centre
+    /// (the header's airframe when exact).
+    pub(crate) fn sample(&self, i: usize) -> Airframe {
+        let b = self.parameter_box;
+        if b.is_exact() {
+            *self.nominal
+        } else if i < b.vertex_count() {
+            b.vertex(self.nominal, i)
+        } else {
+            b.centre(self.nominal)
+        }
+    }
+
+    /// The geometry with its parameter intervals cut in two across the one that is widest
+    /// relative to its width in the artifact's box (`None` when exact): every parameter
+    /// value of this geometry's box lies in one of the halves.
+    pub(crate) fn split_parameters(&self) -> Option<[Geometry<'a>; 2]> {
+        let Params::Uncertain(af) = self.params else {
+            return None;
+        };
+        let mut widest: Option<(usize, f64)> = None;
+        for p in self.parameter_box.parameters.iter() {
+            let i = p.key.index();
+            let full = p.hi - p.lo;
+            let own = af.field_at(i).map_or(0.0, Interval::width);
+            let ratio = if full > 0.0 { own / full } else { 0.0 };
+            if ratio > 0.0 && widest.is_none_or(|(_, r)| ratio > r) {
+                widest = Some((i, ratio));
+            }
+        }
+        let (index, _) = widest?;
+        let half = |upper: bool| {
+            af.map_fields(|k, p| {
+                if k != index {
+                    return p;
+                }
+                let m = p.midpoint();
+                let cut = if upper {
+                    Interval::new(m, p.hi())
+                } else {
+                    Interval::new(p.lo(), m)
+                };
+                cut.unwrap_or(p)
+            })
+        };
+        Some([false, true].map(|upper| Geometry {
+            params: Params::Uncertain(half(upper)),
+            ..*self
+        }))
+    }
+
+    /// The number of parameter samples a refutation tries.
+    pub(crate) fn n_samples(&self) -> usize {
+        if self.is_uncertain() {
+            self.parameter_box.vertex_count() + 1
+        } else {
+            1
         }
     }
 
@@ -135,7 +232,11 @@ pub(crate) fn dynamics(g: &Geometry<'_>, z: &ZBox) -> Result<Dynamics, OutsideRa
             cos_leg: Interval::ENTIRE,
         },
     };
-    enclosure::check_box(g.af, g.coordinates, &g.y_box(z)).map_err(refuse)?;
+    match &g.params {
+        Params::Exact(af) => enclosure::check_box(*af, g.coordinates, &g.y_box(z)),
+        Params::Uncertain(af) => enclosure::check_box(af, g.coordinates, &g.y_box(z)),
+    }
+    .map_err(refuse)?;
     let centre = [z[0].midpoint(), z[1].midpoint()];
     let offset = [z[0] - centre[0], z[1] - centre[1]];
     // The point centre is inside the box, so inside the range too.
@@ -196,11 +297,13 @@ struct Field<S> {
     z_dot: [S; 2],
 }
 
-fn field<S: Scalar>(g: &Geometry<'_>, z: [S; 2]) -> Option<Field<S>> {
+fn field<S: WithParameter<Interval>>(g: &Geometry<'_>, z: [S; 2]) -> Option<Field<S>> {
     let [angle, rate] = g.y_of(z);
-    let out = match g.coordinates {
-        Coordinates::Pitch => enclosure::pitch_outputs(g.af, angle, rate),
-        Coordinates::LegAngle => enclosure::leg_outputs(g.af, angle, rate),
+    let out = match (&g.params, g.coordinates) {
+        (Params::Exact(af), Coordinates::Pitch) => enclosure::pitch_outputs(*af, angle, rate),
+        (Params::Exact(af), Coordinates::LegAngle) => enclosure::leg_outputs(*af, angle, rate),
+        (Params::Uncertain(af), Coordinates::Pitch) => enclosure::pitch_outputs(af, angle, rate),
+        (Params::Uncertain(af), Coordinates::LegAngle) => enclosure::leg_outputs(af, angle, rate),
     }
     .ok()?;
     Some(Field {

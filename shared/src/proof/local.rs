@@ -18,12 +18,23 @@ use crate::interval::Interval;
 
 /// Half-widths b of B tried, largest first (z units).
 const HALF_WIDTHS: [f64; 7] = [0.4, 0.3, 0.2, 0.12, 0.07, 0.04, 0.02];
+/// Over a parameter box, larger half-widths first: the equilibria of the box's airframes lie
+/// around z = 0, and E must hold every state where some airframe's V̇ may be ≥ 0.
+const UNCERTAIN_HALF_WIDTHS: [f64; 11] =
+    [1.0, 0.8, 0.6, 0.5, 0.4, 0.3, 0.2, 0.12, 0.07, 0.04, 0.02];
+/// Over a parameter box: how many times a failing sub-box of B may be bisected.
+const STATE_SPLITS: u32 = 3;
 /// Sub-boxes per axis over which the Jacobian and the margins are enclosed.
 const SUBDIVISIONS: usize = 16;
 /// The decay margin μ in M + μI ≺ 0 (P solves AᵀP + PA = −I, so M(0) ≈ −I).
 const MU: f64 = 0.05;
 /// Samples of ∂E on which V is measured to choose δ.
 const ELLIPSE_SAMPLES: usize = 360;
+/// Over a parameter box: how many times a failing sub-box's parameter box may be halved.
+const PARAMETER_SPLITS: u32 = 8;
+/// Over a parameter box: how many bisections (of the state box, then of the parameters) the
+/// proof of Ẇ < 0 on ∂E may use below each sub-box of B.
+const BOUNDARY_DEPTH: u32 = 14;
 
 /// The proved local region: W(z) = zᵀPz ≤ `w` lies in B = [−b, b]², and the argument holds.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -107,6 +118,151 @@ fn contracts(p: [f64; 3], j: [[Interval; 2]; 2]) -> (bool, f64) {
     (m11.hi() < 0.0 && det.lo() > 0.0, m11.hi().max(-det.lo()))
 }
 
+/// How far [`sub_box_holds`] may go: bisections of the state box, halvings of the parameter
+/// box, and the ellipse E = {W ≤ w} outside which nothing is needed (`None`: all of B, the
+/// exact airframe's argument, unchanged).
+#[derive(Clone, Copy)]
+struct Reach {
+    state_splits: u32,
+    parameter_splits: u32,
+    ellipse: Option<([f64; 3], f64)>,
+}
+
+/// On the sub-box `zb` of B, for every parameter value of `g`: in range, every margin ≥ 0, and
+/// the contraction test. Over a parameter box only E matters (every argument below runs in
+/// the convex E: segments from 0 and between two points of E stay in E), so a sub-box
+/// outside E is done, and a failure bisects the state box, then halves the parameter box.
+/// Each condition is pointwise in state and parameters, so it holds on a box when it holds
+/// on both halves. `Err` carries what failed (NaN: out of range).
+fn sub_box_holds(g: &Geometry<'_>, p: [f64; 3], zb: &ZBox, reach: Reach) -> Result<(), f64> {
+    if let Some((pw, w)) = reach.ellipse {
+        let [p11, p12, p22] = pw;
+        let wz = zb[0].square() * p11 + (zb[0] * zb[1]) * (2.0 * p12) + zb[1].square() * p22;
+        if wz.lo() > w {
+            return Ok(());
+        }
+    }
+    let first = match evaluate::dynamics(g, zb) {
+        Err(_) => Err(f64::NAN),
+        Ok(dy) => match dy.margins.iter().find(|m| !(m.lo() >= 0.0)) {
+            Some(m) => Err(m.lo()),
+            None => match contracts(p, dy.jacobian) {
+                (true, _) => Ok(()),
+                (false, worst) => Err(worst),
+            },
+        },
+    };
+    let Err(e) = first else {
+        return Ok(());
+    };
+    if reach.state_splits > 0 {
+        let axis = usize::from(zb[1].width() > zb[0].width());
+        let m = zb[axis].midpoint();
+        let next = Reach {
+            state_splits: reach.state_splits - 1,
+            ..reach
+        };
+        for half in [
+            Interval::new(zb[axis].lo(), m),
+            Interval::new(m, zb[axis].hi()),
+        ] {
+            let mut h = *zb;
+            h[axis] = half.ok_or(e)?;
+            sub_box_holds(g, p, &h, next).map_err(|_| e)?;
+        }
+        return Ok(());
+    }
+    match g.split_parameters() {
+        Some(halves) if reach.parameter_splits > 0 => {
+            let next = Reach {
+                parameter_splits: reach.parameter_splits - 1,
+                ..reach
+            };
+            for h in &halves {
+                sub_box_holds(h, p, zb, next).map_err(|_| e)?;
+            }
+            Ok(())
+        }
+        _ => Err(e),
+    }
+}
+
+/// Ẇ = 2 zᵀ P ż < 0 on every point of ∂E = {W = w} in `zb`, for every parameter value of `g`:
+/// Ẇ in its mean-value form (∇Ẇ = 2 P ż + 2 Jᵀ P z over the box, Ẇ(c) at the centre) ∩ the
+/// natural one; a failure bisects the state box while it is wider than `b`/64, then the
+/// parameters, `depth` times at most. This replaces the r_ε ball over a parameter box, where
+/// ż(0) ≠ 0 because the equilibrium moves with the parameters.
+fn boundary_flows_in(g: &Geometry<'_>, local: &Local, zb: &ZBox, depth: u32) -> bool {
+    let wz = local.w_of(zb);
+    if wz.hi() < local.w || wz.lo() > local.w {
+        return true;
+    }
+    let [p11, p12, p22] = local.p;
+    let pv = |v: [Interval; 2]| [v[0] * p11 + v[1] * p12, v[0] * p12 + v[1] * p22];
+    let centre = [zb[0].midpoint(), zb[1].midpoint()];
+    let decided = (|| {
+        let at_c = evaluate::dynamics(g, &[Interval::point(centre[0]), Interval::point(centre[1])])
+            .ok()?;
+        let over = evaluate::dynamics(g, zb).ok()?;
+        let pf_c = pv(at_c.z_dot);
+        let w_dot_c = (pf_c[0] * centre[0] + pf_c[1] * centre[1]) * 2.0;
+        let pf = pv(over.z_dot);
+        let pz = pv(*zb);
+        let j = over.jacobian;
+        let grad = [0, 1].map(|i| {
+            let ji = [j[0][i], j[1][i]];
+            (pf[i] + pz[0] * ji[0] + pz[1] * ji[1]) * 2.0
+        });
+        let offset = [zb[0] - centre[0], zb[1] - centre[1]];
+        let natural = (zb[0] * pf[0] + zb[1] * pf[1]) * 2.0;
+        let w_dot = (w_dot_c + (grad[0] * offset[0] + grad[1] * offset[1])).intersect(natural);
+        Some(w_dot.hi() < 0.0)
+    })()
+    .unwrap_or(false);
+    if decided || depth == 0 {
+        return decided;
+    }
+    let width = zb[0].width().max(zb[1].width());
+    if width > local.half_width / 64.0 {
+        let axis = usize::from(zb[1].width() > zb[0].width());
+        let m = zb[axis].midpoint();
+        let (Some(lo), Some(hi)) = (
+            Interval::new(zb[axis].lo(), m),
+            Interval::new(m, zb[axis].hi()),
+        ) else {
+            return false;
+        };
+        return [lo, hi].iter().all(|half| {
+            let mut h = *zb;
+            h[axis] = *half;
+            boundary_flows_in(g, local, &h, depth - 1)
+        });
+    }
+    match g.split_parameters() {
+        Some(halves) => halves
+            .iter()
+            .all(|h| boundary_flows_in(h, local, zb, depth - 1)),
+        None => false,
+    }
+}
+
+/// The `SUBDIVISIONS`² sub-boxes of B = [−b, b]², row by row. Each edge is computed once, by
+/// the same expression, for both sub-boxes that share it (see `Prover::cell`): no gaps in B.
+fn sub_boxes(b: f64) -> impl Iterator<Item = ZBox> {
+    let step = 2.0 * b / SUBDIVISIONS as f64;
+    let edge = move |j: usize| {
+        if j == 0 {
+            -b
+        } else if j >= SUBDIVISIONS {
+            b
+        } else {
+            -b + step * j as f64
+        }
+    };
+    let side = move |j: usize| Interval::new(edge(j), edge(j + 1)).unwrap_or(Interval::ENTIRE);
+    (0..SUBDIVISIONS).flat_map(move |i| (0..SUBDIVISIONS).map(move |k| [side(i), side(k)]))
+}
+
 /// Proves (e)'s box part: P, B, E and δ.
 pub(crate) fn local(g: &Geometry<'_>) -> Result<Local, LocalFailure> {
     let zero = [Interval::point(0.0), Interval::point(0.0)];
@@ -125,61 +281,60 @@ pub(crate) fn local(g: &Geometry<'_>) -> Result<Local, LocalFailure> {
         return Err(LocalFailure::NoLyapunovMatrix);
     }
     let mut last = LocalFailure::NotAnEquilibrium { r_eps };
-    'sizes: for b in HALF_WIDTHS {
-        // Every sub-box of B: in range, margins ≥ 0, contraction.
-        let step = 2.0 * b / SUBDIVISIONS as f64;
-        for i in 0..SUBDIVISIONS {
-            for k in 0..SUBDIVISIONS {
-                // Shared edges, computed once per edge (see `Prover::cell`): no gaps in B.
-                let edge = |j: usize| {
-                    if j == 0 {
-                        -b
-                    } else if j >= SUBDIVISIONS {
-                        b
-                    } else {
-                        -b + step * j as f64
-                    }
-                };
-                let (Some(z0), Some(z1)) = (
-                    Interval::new(edge(i), edge(i + 1)),
-                    Interval::new(edge(k), edge(k + 1)),
-                ) else {
-                    continue 'sizes;
-                };
-                let zb = [z0, z1];
-                let Ok(dy) = evaluate::dynamics(g, &zb) else {
-                    last = LocalFailure::NoBox {
-                        zbox: zb,
-                        value: f64::NAN,
-                    };
-                    continue 'sizes;
-                };
-                if let Some(m) = dy.margins.iter().find(|m| !(m.lo() >= 0.0)) {
-                    last = LocalFailure::NoBox {
-                        zbox: zb,
-                        value: m.lo(),
-                    };
-                    continue 'sizes;
-                }
-                let (ok, worst) = contracts(p, dy.jacobian);
-                if !ok {
-                    last = LocalFailure::NoBox {
-                        zbox: zb,
-                        value: worst,
-                    };
-                    continue 'sizes;
-                }
-            }
-        }
+    let half_widths: &[f64] = if g.is_uncertain() {
+        &UNCERTAIN_HALF_WIDTHS
+    } else {
+        &HALF_WIDTHS
+    };
+    'sizes: for &b in half_widths {
         // E = {W ≤ w} ⊂ B: max |z_i| on E is √(w (P⁻¹)_ii), (P⁻¹)₁₁ = p₂₂/det, (P⁻¹)₂₂ = p₁₁/det.
         let inv_max = if p22 > p11 { p22 } else { p11 };
         let w = b * b * det_p.lo() / inv_max * (1.0 - 1e-6);
+        // Every sub-box of B (over a parameter box: every one that meets E): in range,
+        // margins ≥ 0, contraction.
+        let reach = if g.is_uncertain() {
+            Reach {
+                state_splits: STATE_SPLITS,
+                parameter_splits: PARAMETER_SPLITS,
+                ellipse: Some((p, w)),
+            }
+        } else {
+            Reach {
+                state_splits: 0,
+                parameter_splits: 0,
+                ellipse: None,
+            }
+        };
+        if let Some((zb, value)) =
+            sub_boxes(b).find_map(|zb| sub_box_holds(g, p, &zb, reach).err().map(|v| (zb, v)))
+        {
+            last = LocalFailure::NoBox { zbox: zb, value };
+            continue 'sizes;
+        }
         let reach = (Interval::point(w) * Interval::point(inv_max) / det_p).sqrt();
         if !(reach.hi() < b && w > 0.0) {
             continue;
         }
-        // ∂E lies outside |z| ≤ r_ε: W ≤ λ_max(P) |z|² ≤ tr(P) |z|² there.
-        if !((trace * Interval::point(r_eps).square()).hi() < w) {
+        // ∂E lies outside |z| ≤ r_ε: W ≤ λ_max(P) |z|² ≤ tr(P) |z|² there. Over a parameter
+        // box, Ẇ < 0 is proved on ∂E itself instead, sub-box by sub-box of B.
+        if g.is_uncertain() {
+            let candidate = Local {
+                p,
+                w,
+                half_width: b,
+                delta: 0.0,
+                r_eps,
+            };
+            if let Some(zb) =
+                sub_boxes(b).find(|zb| !boundary_flows_in(g, &candidate, zb, BOUNDARY_DEPTH))
+            {
+                last = LocalFailure::NoBox {
+                    zbox: zb,
+                    value: f64::NAN,
+                };
+                continue;
+            }
+        } else if !((trace * Interval::point(r_eps).square()).hi() < w) {
             last = LocalFailure::NotAnEquilibrium { r_eps };
             continue;
         }

@@ -15,9 +15,10 @@
 
 use core::fmt;
 
+use crate::coords::Coordinates;
 use crate::funnel::Funnel;
 use crate::interval::Interval;
-use crate::model::Constraint;
+use crate::model::{Constraint, ParameterBox};
 
 mod bound;
 mod evaluate;
@@ -50,6 +51,23 @@ pub enum Condition {
     Local,
     /// (e) the contraction argument on the box B near the equilibrium.
     LocalArgument,
+    /// The parameter box names a geometric parameter (leg length, hip offset, tail length)
+    /// and the funnel is in the leg angle, whose coordinate map depends on it: not proved.
+    UnsupportedParameters,
+}
+
+/// The airframe keys that enter the kinematics, and so the leg angle's coordinate map
+/// φ = acos(κ cos q_A), κ = −(l_t − l_h)/l_f. In the pitch they are ordinary interval
+/// parameters; in the leg angle the funnel's coordinates would depend on them.
+pub const GEOMETRY_KEYS: [&str; 3] = ["leg_length_m", "hip_offset_m", "tail_length_m"];
+
+/// The first geometric parameter ([`GEOMETRY_KEYS`]) the box makes uncertain, if any.
+pub fn geometry_parameter(parameter_box: &ParameterBox) -> Option<&'static str> {
+    parameter_box
+        .parameters
+        .iter()
+        .map(|p| p.key.field().key)
+        .find(|k| GEOMETRY_KEYS.contains(k))
 }
 
 impl fmt::Display for Condition {
@@ -71,6 +89,9 @@ impl fmt::Display for Condition {
             Self::LocalArgument => {
                 f.write_str("(e) local argument: P J + J'P negative definite near the equilibrium")
             }
+            Self::UnsupportedParameters => f.write_str(
+                "parameters: a geometric parameter is uncertain in the leg angle, whose coordinate map depends on it (prove it in the pitch)",
+            ),
         }
     }
 }
@@ -169,6 +190,14 @@ impl<'a> Prover<'a> {
             delta: f64::NAN,
             local_half_width: f64::NAN,
         };
+        if funnel.data().coordinates == Coordinates::LegAngle
+            && geometry_parameter(&funnel.data().proof.parameter_box).is_some()
+        {
+            return Err(report(Outcome::Undecided {
+                condition: Condition::UnsupportedParameters,
+                zbox: [[0.0; 2]; 2],
+            }));
+        }
         let radius = match bound::bound(&funnel.data().v, geometry.level()) {
             bound::Bound::Radius(r) => r,
             bound::Bound::Unbounded { point, value } => {
@@ -189,6 +218,13 @@ impl<'a> Prover<'a> {
         let local = local::local(&geometry).map_err(|e| {
             let zero = [[0.0; 2]; 2];
             report(match e {
+                // Over a parameter box the equilibrium moves: ż(0) ≠ 0 is no refutation.
+                local::LocalFailure::NotAnEquilibrium { .. } if geometry.is_uncertain() => {
+                    Outcome::Undecided {
+                        condition: Condition::LocalArgument,
+                        zbox: zero,
+                    }
+                }
                 local::LocalFailure::NotAnEquilibrium { r_eps } => Outcome::Refuted {
                     condition: Condition::LocalArgument,
                     zbox: zero,

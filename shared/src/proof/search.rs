@@ -16,6 +16,11 @@ use crate::model::Constraint;
 
 /// Depth of the fixed stack (each bisection adds one entry; 2 × the deepest bisection).
 const STACK: usize = 200;
+/// Over a parameter box: below this width (z), an undecided box is retried on halves of the
+/// parameter box (the overestimate over the parameters does not shrink with the state box).
+const PARAMETER_SPLIT_WIDTH: f64 = 1e-3;
+/// Over a parameter box: how many times it may be halved for one state box.
+const PARAMETER_SPLITS: u32 = 4;
 
 /// What one cell gave.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -69,6 +74,21 @@ pub(crate) fn classify(g: &Geometry<'_>, local: &Local, z: &ZBox) -> Option<Cond
     None
 }
 
+/// [`classify`], and over a parameter box, when a condition is undecided, again on both halves
+/// of the parameter box (up to `splits` times): every condition is pointwise in the
+/// parameters, so the box is done when it is done on both halves. The condition reported is
+/// the first half's that stays undecided.
+fn classify_split(g: &Geometry<'_>, local: &Local, z: &ZBox, splits: u32) -> Option<Condition> {
+    let first = classify(g, local, z)?;
+    // Exact parameters (or no split left): the undecided condition stands.
+    let Some(halves) = g.split_parameters().filter(|_| splits > 0) else {
+        return Some(first);
+    };
+    halves
+        .iter()
+        .find_map(|h| classify_split(h, local, z, splits - 1))
+}
+
 /// The box cut to {B ≥ 0} for every barrier of degree ≤ 1, B = c + a z₁ + b z₂: z₁ ≥ (−c − b z₂)/a
 /// for a > 0, ≤ for a < 0, and the same for z₂, in interval arithmetic. `None` when the cut
 /// box is empty (the box lies outside F).
@@ -114,8 +134,21 @@ fn point_box(p: [f64; 2]) -> ZBox {
     [Interval::point(p[0]), Interval::point(p[1])]
 }
 
-/// A certain violation of `condition` at the point p, with the violating value.
+/// A certain violation of `condition` at the point p for some parameter sample (the one
+/// airframe when exact; the box's vertices and centre when uncertain: a violation at one
+/// parameter value of the box is a true counterexample), with the violating value.
 fn violates(g: &Geometry<'_>, local: &Local, condition: Condition, p: [f64; 2]) -> Option<f64> {
+    if !g.is_uncertain() {
+        return violates_at(g, local, condition, p);
+    }
+    (0..g.n_samples()).find_map(|i| {
+        let af = g.sample(i);
+        violates_at(&g.on(&af), local, condition, p)
+    })
+}
+
+/// A certain violation of `condition` at the point p, on the geometry's parameters.
+fn violates_at(g: &Geometry<'_>, local: &Local, condition: Condition, p: [f64; 2]) -> Option<f64> {
     let z = point_box(p);
     let shape = Shape::of(g, &z);
     let inside_except = |skip: Option<usize>| {
@@ -155,7 +188,7 @@ fn violates(g: &Geometry<'_>, local: &Local, condition: Condition, p: [f64; 2]) 
             let w = local.w_of(&z);
             (shape.v.hi() <= local.delta && w.lo() > local.w).then_some(w.lo())
         }
-        Condition::Bounded | Condition::LocalArgument => None,
+        Condition::Bounded | Condition::LocalArgument | Condition::UnsupportedParameters => None,
     }
 }
 
@@ -252,7 +285,12 @@ pub(crate) fn prove_cell(
         let Some(&z) = stack.get(top) else { break };
         boxes += 1;
         let width = z[0].width().max(z[1].width());
-        let Some(condition) = classify(g, local, &z) else {
+        let splits = if width < PARAMETER_SPLIT_WIDTH {
+            PARAMETER_SPLITS
+        } else {
+            0
+        };
+        let Some(condition) = classify_split(g, local, &z, splits) else {
             smallest = smallest.min(width);
             continue;
         };
