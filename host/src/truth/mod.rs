@@ -339,12 +339,53 @@ fn area(cells: &[Cell], grid: &GridSpec) -> f64 {
         .sum()
 }
 
+/// A grid range fixed in advance (deg, deg/s), shared by several truths so that their cells
+/// coincide: the pitch-rate range does not grow.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FixedGrid {
+    /// Pitch range (deg).
+    pub q_a_deg: (f64, f64),
+    /// Pitch-rate range (deg/s).
+    pub q_a_dot_deg_s: (f64, f64),
+}
+
+impl FixedGrid {
+    /// The range of an existing truth's grid (after its growth).
+    pub fn of(truth: &Truth) -> Self {
+        Self {
+            q_a_deg: truth.grid.q_a_deg,
+            q_a_dot_deg_s: truth.grid.q_a_dot_deg_s,
+        }
+    }
+}
+
 /// Computes the true ROA of `af`.
 pub fn compute(
     af: &Airframe,
     settings: &TruthSettings,
     progress: Progress<'_>,
 ) -> Result<Truth, TruthError> {
+    compute_on(af, settings, None, progress)
+}
+
+/// Computes the true ROA of `af`, on the grid range `fixed` when given (then the pitch-rate
+/// range never grows; a state beyond `af`'s straight-leg limit fails at once), else on the
+/// range [`compute`] chooses. The same airframe on its own truth's [`FixedGrid`] gives that
+/// truth's cells exactly.
+pub fn compute_on(
+    af: &Airframe,
+    settings: &TruthSettings,
+    fixed: Option<FixedGrid>,
+    progress: Progress<'_>,
+) -> Result<Truth, TruthError> {
+    if let Some(f) = fixed {
+        let ordered = |(lo, hi): (f64, f64)| lo.is_finite() && hi.is_finite() && lo < hi;
+        if !(ordered(f.q_a_deg) && ordered(f.q_a_dot_deg_s)) {
+            return Err(TruthError::Settings(
+                "a fixed grid range must be finite with lo < hi".into(),
+            ));
+        }
+    }
     if settings.base_cells < 4 || settings.base_cells > 1024 || settings.max_levels > 10 {
         return Err(TruthError::Settings(
             "base_cells must be 4..=1024 and max_levels ≤ 10".into(),
@@ -374,8 +415,8 @@ pub fn compute(
     let base = settings.base_cells;
     let limit_deg = af.kinematic_limit_rad() / RAD_PER_DEG;
     let mut grid = GridSpec {
-        q_a_deg: (90.0, limit_deg),
-        q_a_dot_deg_s: settings.q_a_dot_range_deg_s,
+        q_a_deg: fixed.map_or((90.0, limit_deg), |f| f.q_a_deg),
+        q_a_dot_deg_s: fixed.map_or(settings.q_a_dot_range_deg_s, |f| f.q_a_dot_deg_s),
         base_cells: base,
         levels: 0,
         finest_cell: (0.0, 0.0),
@@ -396,7 +437,12 @@ pub fn compute(
         let bottom = cells
             .iter()
             .any(|c| c.j == 0 && c.label == CellLabel::Success);
-        if !(top || bottom) || expansions >= settings.max_expansions {
+        let max_expansions = if fixed.is_some() {
+            0
+        } else {
+            settings.max_expansions
+        };
+        if !(top || bottom) || expansions >= max_expansions {
             break;
         }
         let span = grid.q_a_dot_deg_s.1 - grid.q_a_dot_deg_s.0;
