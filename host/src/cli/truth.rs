@@ -1,4 +1,5 @@
-//! `perch truth`: the true region of attraction of an airframe, by simulation.
+//! `perch truth`: the true region of attraction of an airframe, by simulation; with
+//! `--uncertain`, the robust one over a box of parameters.
 
 use std::path::PathBuf;
 
@@ -7,7 +8,10 @@ use indicatif::{ProgressBar, ProgressStyle};
 use super::CliError;
 use crate::airframe;
 use crate::output_set::{OutputError, OutputSet};
-use crate::truth::{self, TruthSettings};
+use crate::truth::robust::{self, RobustSettings, RobustTruth};
+use crate::truth::{self, Truth, TruthSettings};
+use perch_shared::model::Airframe;
+use perch_shared::model::uncertain::{ParameterBox, UncertainParameter};
 
 /// Which airframe: the built-in nominal one, a TOML file, and `--set` overrides.
 #[derive(Debug, Clone, clap::Args)]
@@ -28,12 +32,46 @@ impl AirframeArgs {
     }
 }
 
+/// Uncertain airframe parameters, a box around the airframe.
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct UncertainArgs {
+    /// An uncertain parameter, LO and HI in the key's unit (repeatable; the keys of --set).
+    #[arg(long = "uncertain", value_name = "KEY=LO:HI")]
+    pub uncertain: Vec<String>,
+}
+
+impl UncertainArgs {
+    /// The box these arguments describe around `nominal` (empty: exact), or an input error
+    /// naming the text and the problem.
+    pub fn resolve(&self, nominal: &Airframe) -> Result<ParameterBox, CliError> {
+        let parameters = self
+            .uncertain
+            .iter()
+            .map(|text| {
+                UncertainParameter::parse(text)
+                    .map_err(|e| CliError::Input(format!("--uncertain {text}: {e}")))
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        ParameterBox::new(nominal, &parameters)
+            .map_err(|e| CliError::Input(format!("--uncertain: {e}")))
+    }
+}
+
 /// Arguments of `perch truth`.
 #[derive(Debug, clap::Args)]
 pub struct TruthArgs {
     /// The airframe.
     #[command(flatten)]
     pub airframe: AirframeArgs,
+    /// Uncertain parameters: the robust true ROA, states that perch at every parameter sample.
+    #[command(flatten)]
+    pub uncertain: UncertainArgs,
+    /// Random interior parameter samples after the box's vertices and centre.
+    #[arg(long, default_value_t = 32, requires = "uncertain")]
+    pub param_samples: usize,
+    /// Seed of the random interior parameter samples.
+    #[arg(long, default_value_t = 0, requires = "uncertain")]
+    pub seed: u64,
     /// Output directory.
     #[arg(long, default_value = "out/truth")]
     pub out: PathBuf,
@@ -70,8 +108,20 @@ pub fn run(args: &TruthArgs) -> Result<(), CliError> {
     if !(args.tolerance.is_finite() && args.tolerance > 0.0 && args.tolerance < 1.0) {
         return Err(CliError::Input("--tolerance must be in (0, 1)".into()));
     }
+    let parameter_box = args.uncertain.resolve(&af)?;
+    if args.param_samples > robust::MAX_INTERIOR_SAMPLES {
+        return Err(CliError::Input(format!(
+            "--param-samples must be at most {}",
+            robust::MAX_INTERIOR_SAMPLES
+        )));
+    }
+    let files = if args.uncertain.uncertain.is_empty() {
+        truth::report::FILES
+    } else {
+        truth::report::ROBUST_FILES
+    };
     // the output directory is checked and locked before any work
-    let set = OutputSet::prepare(&args.out, truth::report::FILES).map_err(output_error)?;
+    let set = OutputSet::prepare(&args.out, files).map_err(output_error)?;
     let settings = TruthSettings {
         base_cells: args.base_cells,
         rel_tolerance: args.tolerance,
@@ -91,6 +141,30 @@ pub fn run(args: &TruthArgs) -> Result<(), CliError> {
         other => CliError::Failed(other.to_string()),
     })?;
     let compute_s = started.elapsed().as_secs_f64();
+    if !args.uncertain.uncertain.is_empty() {
+        let settings = RobustSettings {
+            truth: settings,
+            interior_samples: args.param_samples,
+            seed: args.seed,
+        };
+        let bar = progress_bar();
+        let on_progress = |done: usize, total: usize| {
+            bar.set_length(total as u64);
+            bar.set_position(done as u64);
+            bar.set_message("samples");
+        };
+        let result = robust::compute(&t, &parameter_box, &settings, &on_progress);
+        bar.finish_and_clear();
+        let r = result.map_err(|e| match e {
+            robust::RobustError::Settings(m) => CliError::Input(m),
+            other => CliError::Failed(other.to_string()),
+        })?;
+        truth::report::write_all_robust(&t, &r, &settings.truth.sim, &|name| set.path(name))
+            .map_err(CliError::Failed)?;
+        set.publish().map_err(output_error)?;
+        print_robust(args, &t, compute_s, &r);
+        return Ok(());
+    }
     truth::report::write_all(&t, &settings.sim, &|name| set.path(name))
         .map_err(CliError::Failed)?;
     set.publish().map_err(output_error)?;
@@ -144,4 +218,103 @@ pub fn run(args: &TruthArgs) -> Result<(), CliError> {
         args.out.display()
     );
     Ok(())
+}
+
+/// The rows of the convergence table worth printing: after the first sample, after the
+/// vertices, after the centre, after 1, 2, 4, 8, … random points, and the last.
+fn milestones(r: &RobustTruth) -> Vec<usize> {
+    let vertices = r.parameter_box.vertex_count();
+    let total = r.convergence.len();
+    let mut rows = vec![1, vertices, vertices + 1];
+    let mut extra = 1;
+    while vertices + 1 + extra < total {
+        rows.push(vertices + 1 + extra);
+        extra *= 2;
+    }
+    rows.push(total);
+    rows.retain(|&k| k >= 1 && k <= total);
+    rows.dedup();
+    rows
+}
+
+fn print_robust(args: &TruthArgs, nominal: &Truth, nominal_s: f64, r: &RobustTruth) {
+    let keys: Vec<&str> = args
+        .uncertain
+        .uncertain
+        .iter()
+        .map(String::as_str)
+        .collect();
+    println!("robust true ROA over {}", keys.join(", "));
+    println!(
+        "  nominal area    {:.1} deg²/s ({}, {:.2} s)",
+        nominal.area_deg2_per_s,
+        if nominal.converged {
+            "converged"
+        } else {
+            "NOT converged"
+        },
+        nominal_s
+    );
+    println!(
+        "  robust area     {:.1} deg²/s = {:.1} % of nominal, over {} parameter samples ({} vertices, centre, {} random, seed {})",
+        r.area(),
+        100.0 * r.area() / r.nominal_area_deg2_per_s.max(f64::MIN_POSITIVE),
+        r.samples.len(),
+        r.parameter_box.vertex_count(),
+        args.param_samples,
+        r.seed
+    );
+    println!("  convergence     samples  last added   robust area (deg²/s)  % of nominal");
+    for k in milestones(r) {
+        let Some(row) = r.convergence.get(k - 1) else {
+            continue;
+        };
+        println!(
+            "                  {:>6}  {:<11}  {:>20.1}  {:>11.1}",
+            row.samples,
+            row.added.to_string(),
+            row.area_deg2_per_s,
+            100.0 * row.area_deg2_per_s / r.nominal_area_deg2_per_s.max(f64::MIN_POSITIVE)
+        );
+    }
+    if let Some(last) = r.convergence.last().filter(|l| l.samples > 1) {
+        println!(
+            "  last sample     removed {:.3} % of the robust area",
+            100.0 * last.removed_fraction
+        );
+    }
+    let smallest = r
+        .samples
+        .iter()
+        .min_by(|a, b| a.area_deg2_per_s.total_cmp(&b.area_deg2_per_s));
+    if let Some(s) = smallest {
+        println!(
+            "  smallest sample {} at {:.1} deg²/s",
+            s.kind, s.area_deg2_per_s
+        );
+    }
+    let bounds: Vec<String> = r
+        .truth()
+        .boundary
+        .iter()
+        .map(|b| format!("{} {:.0} %", b.constraint, 100.0 * b.share))
+        .collect();
+    println!("  bounded by      {}", bounds.join(", "));
+    if !r.truth().converged {
+        println!("  warning         a parameter sample's truth did not converge");
+    }
+    if r.reaches_rate_edge {
+        println!(
+            "  warning         the robust ROA touches the pitch-rate edge of the grid: its area is a lower bound"
+        );
+    }
+    println!(
+        "  time            {:.2} s for {} trajectories",
+        r.time_s,
+        r.truth().simulated
+    );
+    println!(
+        "  wrote           {}/{{truth.json,labels.csv,phase.png,phase.svg}} (robust), nominal_{{truth.json,labels.csv}}",
+        args.out.display()
+    );
 }

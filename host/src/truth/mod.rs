@@ -19,6 +19,7 @@ use serde::Serialize;
 
 pub mod plot;
 pub mod report;
+pub mod robust;
 
 /// Settings of the truth computation; every field has a documented default.
 #[derive(Debug, Clone)]

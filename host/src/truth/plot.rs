@@ -1,6 +1,7 @@
 //! The phase portrait of the true ROA in the style of the paper's Fig. 5 (left): vector
 //! field, every constraint boundary labelled, the ROA shaded with its area in the legend,
-//! the equilibrium and the backward trajectory from (90°, 0).
+//! the equilibrium and the backward trajectory from (90°, 0). With uncertain parameters the
+//! robust true ROA is drawn over it ([`draw_robust_roa`], which the funnel picture uses too).
 //!
 //! Rendering only; it computes nothing the truth does not already hold except the constraint
 //! contours, which it samples from the model. What every picture shares (font, writer,
@@ -12,6 +13,7 @@ use perch_shared::model::{self, Airframe, Constraint, Margins, RAD_PER_DEG};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
+use super::robust::RobustTruth;
 use super::{CellLabel, Painted, Truth};
 use crate::plot::{
     Chart, Picture, PlotError, TRUE_ROA_GREEN, constraint_colour, draw_legend, flow_arrows,
@@ -150,21 +152,104 @@ pub fn draw_truth_layers<DB: DrawingBackend>(
     Ok(())
 }
 
+/// The colour of the robust true ROA (its outline; its fill, lighter).
+pub const ROBUST_ROA_CYAN: RGBColor = RGBColor(0, 130, 160);
+
+/// The outline of the successful cells at the finest resolution: every edge between a
+/// successful cell and one that is not (or the grid's edge), as segments (deg, deg/s).
+pub(crate) fn success_outline(truth: &Truth) -> Vec<[(f64, f64); 2]> {
+    let p = Painted::new(&truth.cells, truth.grid.base_cells, truth.grid.levels);
+    let (dq, dr) = truth.grid.finest_cell;
+    let (q0, r0) = (truth.grid.q_a_deg.0, truth.grid.q_a_dot_deg_s.0);
+    let inside = |i: i64, j: i64| p.get(i, j) == Some(CellLabel::Success);
+    let at = |i: i64, j: i64| (q0 + i as f64 * dq, r0 + j as f64 * dr);
+    let mut edges = Vec::new();
+    for i in 0..p.n as i64 {
+        for j in 0..p.n as i64 {
+            if !inside(i, j) {
+                continue;
+            }
+            if !inside(i - 1, j) {
+                edges.push([at(i, j), at(i, j + 1)]);
+            }
+            if !inside(i + 1, j) {
+                edges.push([at(i + 1, j), at(i + 1, j + 1)]);
+            }
+            if !inside(i, j - 1) {
+                edges.push([at(i, j), at(i + 1, j)]);
+            }
+            if !inside(i, j + 1) {
+                edges.push([at(i, j + 1), at(i + 1, j + 1)]);
+            }
+        }
+    }
+    edges
+}
+
+/// Draws the robust true ROA onto a chart drawn over the nominal one: its outline, and its
+/// region lightly filled when `fill`, with one legend entry naming its area, the nominal area
+/// and the number of parameter samples.
+pub fn draw_robust_roa<DB: DrawingBackend>(
+    chart: &mut Chart<'_, DB>,
+    robust: &RobustTruth,
+    fill: bool,
+) -> Result<(), PlotError> {
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| PlotError::new("robust true ROA", e);
+    let truth = robust.truth();
+    if fill {
+        let light = ROBUST_ROA_CYAN.mix(0.35);
+        chart
+            .draw_series(
+                success_runs(truth)
+                    .into_iter()
+                    .map(|r| Rectangle::new(r, light.filled())),
+            )
+            .map_err(err)?;
+    }
+    let line = ROBUST_ROA_CYAN.stroke_width(3);
+    chart
+        .draw_series(
+            success_outline(truth)
+                .into_iter()
+                .map(move |s| PathElement::new(s.to_vec(), line)),
+        )
+        .map_err(err)?
+        .label(format!(
+            "robust true ROA: {:.0} deg²/s ({:.0} % of nominal, {} parameter samples)",
+            robust.area(),
+            100.0 * robust.area() / robust.nominal_area_deg2_per_s.max(f64::MIN_POSITIVE),
+            robust.samples.len()
+        ))
+        .legend(move |(a, b)| {
+            Rectangle::new(
+                [(a, b - 6), (a + 18, b + 6)],
+                ROBUST_ROA_CYAN.stroke_width(3),
+            )
+        });
+    Ok(())
+}
+
 fn draw_phase<DB: DrawingBackend>(
     root: DrawingArea<DB, Shift>,
     truth: &Truth,
+    robust: Option<&RobustTruth>,
 ) -> Result<(), PlotError> {
     let err = |e: DrawingAreaErrorKind<DB::ErrorType>| PlotError::new("phase portrait", e);
     root.fill(&WHITE).map_err(err)?;
     let view = view_box(truth);
+    let caption = match robust {
+        None => format!(
+            "True region of attraction, m_A = {:.3} kg",
+            truth.airframe.mass_kg
+        ),
+        Some(r) => format!(
+            "Robust true ROA over {} parameter samples, nominal m_A = {:.3} kg",
+            r.samples.len(),
+            truth.airframe.mass_kg
+        ),
+    };
     let mut chart = ChartBuilder::on(&root)
-        .caption(
-            format!(
-                "True region of attraction, m_A = {:.3} kg",
-                truth.airframe.mass_kg
-            ),
-            ("sans-serif", 24),
-        )
+        .caption(caption, ("sans-serif", 24))
         .margin(12)
         .x_label_area_size(45)
         .y_label_area_size(65)
@@ -179,20 +264,33 @@ fn draw_phase<DB: DrawingBackend>(
         .draw()
         .map_err(err)?;
     draw_truth_layers(&mut chart, truth, view, true)?;
+    if let Some(r) = robust {
+        draw_robust_roa(&mut chart, r, true)?;
+    }
     draw_legend(&mut chart, "phase portrait")?;
     root.present().map_err(err)?;
     Ok(())
 }
 
-struct PhasePicture<'a>(&'a Truth);
+struct PhasePicture<'a>(&'a Truth, Option<&'a RobustTruth>);
 
 impl Picture for PhasePicture<'_> {
     fn draw<DB: DrawingBackend>(&self, root: DrawingArea<DB, Shift>) -> Result<(), PlotError> {
-        draw_phase(root, self.0)
+        draw_phase(root, self.0, self.1)
     }
 }
 
 /// Writes `phase.png` and `phase.svg` for a truth.
 pub fn write_phase(truth: &Truth, png: &Path, svg: &Path) -> Result<(), PlotError> {
-    write_picture(&PhasePicture(truth), png, svg)
+    write_picture(&PhasePicture(truth, None), png, svg)
+}
+
+/// Writes `phase.png` and `phase.svg` for the nominal truth with the robust ROA over it.
+pub fn write_phase_robust(
+    nominal: &Truth,
+    robust: &RobustTruth,
+    png: &Path,
+    svg: &Path,
+) -> Result<(), PlotError> {
+    write_picture(&PhasePicture(nominal, Some(robust)), png, svg)
 }

@@ -1,4 +1,5 @@
-//! The files of `perch truth`: `truth.json`, `labels.csv` and the phase portrait.
+//! The files of `perch truth`: `truth.json`, `labels.csv` and the phase portrait; with
+//! `--uncertain`, those of the robust set plus the nominal truth's beside them.
 //!
 //! Everything is rendered in memory first and each file is written atomically, into the
 //! paths the caller gives (the staging directory of an output set, published whole by
@@ -12,7 +13,9 @@ use perch_shared::model::{Airframe, RAD_PER_DEG};
 use perch_shared::sim::SimSettings;
 use serde::Serialize;
 
+use super::robust::{ConvergenceRow, RobustTruth, SampleReport};
 use super::{BackwardCheck, BoundaryStretch, GridSpec, LevelReport, Timings, Truth};
+use perch_shared::model::uncertain::ParameterBox;
 
 /// The schema of `truth.json`.
 #[derive(Debug, Serialize)]
@@ -49,6 +52,33 @@ pub struct TruthReport<'a> {
     pub timings: &'a Timings,
     /// All parameters in SI.
     pub airframe_si: &'a Airframe,
+    /// With `--uncertain`: this report is of the robust set, and how it was found.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub robust: Option<RobustReport<'a>>,
+}
+
+/// The robust part of `truth.json`.
+#[derive(Debug, Serialize)]
+pub struct RobustReport<'a> {
+    /// What the area is: the states that perched at every parameter sample.
+    pub meaning: &'static str,
+    /// The uncertain parameters (SI), around `airframe_si`.
+    pub parameter_box: &'a ParameterBox,
+    /// Seed of the random interior points.
+    pub seed: u64,
+    /// Area of the nominal truth (deg²/s), written beside as `nominal_truth.json`.
+    pub nominal_area_deg2_per_s: f64,
+    /// The robust area as a fraction of the nominal one.
+    pub fraction_of_nominal: f64,
+    /// True when the robust set touches the pitch-rate edge of the grid (its area is then a
+    /// lower bound).
+    pub reaches_rate_edge: bool,
+    /// The robust area after 1, 2, … samples (vertices, centre, random).
+    pub convergence: &'a [ConvergenceRow],
+    /// Every sample's own truth.
+    pub samples: &'a [SampleReport],
+    /// Wall-clock time of the robust computation (s).
+    pub time_s: f64,
 }
 
 /// The equilibrium in degrees.
@@ -92,8 +122,32 @@ impl IntegratorReport {
 
 /// The JSON report of a truth.
 pub fn to_json(truth: &Truth, sim: &SimSettings) -> String {
-    let eq = &truth.equilibrium;
+    // Serialising plain numbers and strings cannot fail.
+    serde_json::to_string_pretty(&report_of(truth, sim)).unwrap_or_default()
+}
+
+/// The JSON report of a robust truth: the robust set's report with its `robust` part.
+pub fn to_json_robust(r: &RobustTruth, sim: &SimSettings) -> String {
     let report = TruthReport {
+        robust: Some(RobustReport {
+            meaning: "states that perch at every parameter sample (vertices, centre, seeded interior points); exact at the samples only",
+            parameter_box: &r.parameter_box,
+            seed: r.seed,
+            nominal_area_deg2_per_s: r.nominal_area_deg2_per_s,
+            fraction_of_nominal: r.area() / r.nominal_area_deg2_per_s.max(f64::MIN_POSITIVE),
+            reaches_rate_edge: r.reaches_rate_edge,
+            convergence: &r.convergence,
+            samples: &r.samples,
+            time_s: r.time_s,
+        }),
+        ..report_of(r.truth(), sim)
+    };
+    serde_json::to_string_pretty(&report).unwrap_or_default()
+}
+
+fn report_of<'a>(truth: &'a Truth, sim: &SimSettings) -> TruthReport<'a> {
+    let eq = &truth.equilibrium;
+    TruthReport {
         schema: "perch.truth.v1",
         area_deg2_per_s: truth.area_deg2_per_s,
         converged: truth.converged,
@@ -113,9 +167,8 @@ pub fn to_json(truth: &Truth, sim: &SimSettings) -> String {
         integrator: IntegratorReport::new(sim),
         timings: &truth.timings,
         airframe_si: &truth.airframe,
-    };
-    // Serialising plain numbers and strings cannot fail.
-    serde_json::to_string_pretty(&report).unwrap_or_default()
+        robust: None,
+    }
 }
 
 /// `labels.csv`: every quadtree leaf's centre and label.
@@ -132,6 +185,17 @@ pub fn to_csv(truth: &Truth) -> String {
 /// The files of `perch truth`, in the order [`write_all`] writes them.
 pub const FILES: &[&str] = &["phase.png", "phase.svg", "labels.csv", "truth.json"];
 
+/// The files of `perch truth --uncertain`, in the order [`write_all_robust`] writes them:
+/// [`FILES`] of the robust set, then the nominal truth's `labels.csv` and `truth.json`.
+pub const ROBUST_FILES: &[&str] = &[
+    "phase.png",
+    "phase.svg",
+    "labels.csv",
+    "truth.json",
+    "nominal_labels.csv",
+    "nominal_truth.json",
+];
+
 /// Writes all outputs, each file `name` of [`FILES`] to `path_of(name)`.
 pub fn write_all(
     truth: &Truth,
@@ -145,5 +209,32 @@ pub fn write_all(
     write_atomic(&path_of("labels.csv"), csv.as_bytes()).map_err(|e| format!("labels.csv: {e}"))?;
     write_atomic(&path_of("truth.json"), json.as_bytes())
         .map_err(|e| format!("truth.json: {e}"))?;
+    Ok(())
+}
+
+/// Writes all outputs of a robust truth, each file `name` of [`ROBUST_FILES`] to
+/// `path_of(name)`: the phase portrait shows the nominal and the robust ROA.
+pub fn write_all_robust(
+    nominal: &Truth,
+    robust: &RobustTruth,
+    sim: &SimSettings,
+    path_of: &dyn Fn(&str) -> PathBuf,
+) -> Result<(), String> {
+    super::plot::write_phase_robust(
+        nominal,
+        robust,
+        &path_of("phase.png"),
+        &path_of("phase.svg"),
+    )
+    .map_err(|e| e.to_string())?;
+    let files = [
+        ("labels.csv", to_csv(robust.truth())),
+        ("truth.json", to_json_robust(robust, sim)),
+        ("nominal_labels.csv", to_csv(nominal)),
+        ("nominal_truth.json", to_json(nominal, sim)),
+    ];
+    for (name, text) in files {
+        write_atomic(&path_of(name), text.as_bytes()).map_err(|e| format!("{name}: {e}"))?;
+    }
     Ok(())
 }
