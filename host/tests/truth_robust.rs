@@ -65,6 +65,35 @@ fn bad_uncertain_text_exits_2_naming_the_problem_and_writes_nothing() {
 }
 
 #[test]
+fn a_sample_whose_truth_fails_exits_1_naming_it_and_writes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("truth");
+    // Spines that hold 5 % of Table I's adhesion cannot keep even the perched state safe.
+    let o = perch()
+        .args([
+            "truth",
+            "--uncertain",
+            "adhesion_alpha=0.05:1.0",
+            "--param-samples",
+            "0",
+            "--base-cells",
+            "16",
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("vertex 0 (adhesion_alpha=0.05)"),
+        "{stderr}"
+    );
+    assert!(stderr.contains("robust true ROA is empty"), "{stderr}");
+    assert!(!out.exists());
+}
+
+#[test]
 fn a_small_robust_run_writes_the_robust_and_the_nominal_files() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("robust");

@@ -220,12 +220,18 @@ pub fn run(args: &TruthArgs) -> Result<(), CliError> {
     Ok(())
 }
 
-/// The rows of the convergence table worth printing: after the first sample, after the
-/// vertices, after the centre, after 1, 2, 4, 8, … random points, and the last.
+/// The rows of the convergence table worth printing: after each vertex (after the first and
+/// the last when there are more than 16), after the centre, after 1, 2, 4, 8, … random
+/// points, and the last.
 fn milestones(r: &RobustTruth) -> Vec<usize> {
     let vertices = r.parameter_box.vertex_count();
     let total = r.convergence.len();
-    let mut rows = vec![1, vertices, vertices + 1];
+    let mut rows = if vertices <= 16 {
+        (1..=vertices).collect()
+    } else {
+        vec![1, vertices]
+    };
+    rows.push(vertices + 1);
     let mut extra = 1;
     while vertices + 1 + extra < total {
         rows.push(vertices + 1 + extra);
@@ -300,6 +306,12 @@ fn print_robust(args: &TruthArgs, nominal: &Truth, nominal_s: f64, r: &RobustTru
         .map(|b| format!("{} {:.0} %", b.constraint, 100.0 * b.share))
         .collect();
     println!("  bounded by      {}", bounds.join(", "));
+    let undecided: usize = r.samples.iter().map(|s| s.undecided).sum();
+    if undecided > 0 {
+        println!(
+            "  warning         {undecided} sample leaves were undecided within the time budget (counted as failures)"
+        );
+    }
     if !r.truth().converged {
         println!("  warning         a parameter sample's truth did not converge");
     }

@@ -178,7 +178,7 @@ pub enum RobustError {
     Settings(String),
     /// A sample's truth failed (an empty ROA or an unsafe equilibrium there makes the robust
     /// ROA empty).
-    #[error("at parameter sample {kind} ({values}): {source}")]
+    #[error("at parameter sample {kind} ({values}): {source} (so the robust true ROA is empty)")]
     Sample {
         /// Which sample.
         kind: SampleKind,
@@ -683,6 +683,25 @@ mod tests {
             Some(label(true))
         );
         assert_eq!(covering(&by_position(&a), 0, 0, 0, true), None);
+    }
+
+    #[test]
+    fn a_robust_set_cut_by_the_grid_is_flagged() {
+        let af = Airframe::nominal();
+        let whole = nominal_truth(&af);
+        assert!(!robust(&whole, &ParameterBox::exact(), 0).reaches_rate_edge);
+        // The ROA spans about −85 to 30 deg/s: a range of −40 to 10 cuts it on both sides.
+        let cut = super::super::compute_on(
+            &af,
+            &quick(),
+            Some(FixedGrid {
+                q_a_deg: whole.grid.q_a_deg,
+                q_a_dot_deg_s: (-40.0, 10.0),
+            }),
+            &|_, _, _| {},
+        )
+        .unwrap();
+        assert!(robust(&cut, &ParameterBox::exact(), 0).reaches_rate_edge);
     }
 
     #[test]
