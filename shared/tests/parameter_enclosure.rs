@@ -3,7 +3,7 @@
 //! over every airframe key, in the pitch and (for the non-geometric keys) in the leg angle,
 //! the f64 model at sampled parameter values AND sampled states of a state box lies in the
 //! box's natural, mean-value and second-order enclosures. An exact box (no uncertain key)
-//! gives bit for bit the enclosures of the exact airframe.
+//! gives enclosures that contain the exact airframe's and exceed them only by rounding.
 
 use perch_shared::Interval;
 use perch_shared::coords::{Coordinates, StateMap};
@@ -172,11 +172,13 @@ proptest! {
     }
 }
 
-/// With no uncertain key the airframe of intervals is the exact airframe's points, and every
-/// form gives the same enclosure as the exact airframe (the interval parameter path adds no
-/// width of its own).
+/// With no uncertain key the airframe of intervals is the exact airframe's points. Every form
+/// then contains the exact airframe's enclosure, wider only by rounding: the products of
+/// parameters alone (m g, κ) are enclosed outward instead of rounded once, a few ulps.
+/// Tolerance: 1e-12 relative to the enclosure's magnitude, plus 1e-15 absolute (the widths
+/// compared are ≥ 1e-3; a parameter entering wrongly would be off by far more).
 #[test]
-fn an_exact_box_encloses_exactly_as_the_exact_airframe() {
+fn an_exact_box_encloses_as_the_exact_airframe_up_to_rounding() {
     let nominal = Airframe::nominal();
     let params = enclosure::parameter_intervals(&nominal, &ParameterBox::exact());
     for (q, r) in [(93.4, 0.0), (98.0, 0.5), (101.0, -1.5)] {
@@ -187,7 +189,22 @@ fn an_exact_box_encloses_exactly_as_the_exact_airframe() {
         for form in [Form::Natural, Form::MeanValue, Form::SecondOrder] {
             let exact = enclosure::enclose(&nominal, Coordinates::Pitch, &b, form).unwrap();
             let boxed = enclosure::enclose(&params, Coordinates::Pitch, &b, form).unwrap();
-            assert_eq!(exact.to_array(), boxed.to_array(), "{form:?} at {q}°");
+            for (k, (e, x)) in exact
+                .to_array()
+                .into_iter()
+                .zip(boxed.to_array())
+                .enumerate()
+            {
+                let slack = 1e-12 * e.mag() + 1e-15;
+                assert!(
+                    x.lo() <= e.lo() && e.hi() <= x.hi(),
+                    "{form:?} at {q}°, output {k}: {x:?} misses {e:?}"
+                );
+                assert!(
+                    e.lo() - x.lo() <= slack && x.hi() - e.hi() <= slack,
+                    "{form:?} at {q}°, output {k}: {x:?} much wider than {e:?}"
+                );
+            }
         }
     }
 }

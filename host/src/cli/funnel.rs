@@ -138,10 +138,46 @@ pub fn run(args: &FunnelArgs) -> Result<(), CliError> {
         tried.join(", ")
     );
     println!("  true area        {:.1} deg²/s", o.truth.area_deg2_per_s);
-    println!(
-        "  coverage         {:.1} %",
-        100.0 * s.coverage.unwrap_or(0.0)
-    );
+    match &o.robust {
+        None => println!(
+            "  coverage         {:.1} %",
+            100.0 * s.coverage.unwrap_or(0.0)
+        ),
+        Some(r) => {
+            let keys: Vec<String> = o
+                .funnel
+                .data()
+                .proof
+                .parameter_box
+                .parameters
+                .iter()
+                .map(|p| {
+                    let f = p.key.field();
+                    format!(
+                        "{}={}:{}",
+                        f.key,
+                        f.unit.from_si(p.lo),
+                        f.unit.from_si(p.hi)
+                    )
+                })
+                .collect();
+            println!(
+                "  parameter box    {} (proved for every value; synthesised at the centre)",
+                keys.join(" ")
+            );
+            println!(
+                "  robust true area {:.1} deg²/s ({} parameter samples)",
+                r.truth.area(),
+                r.truth.samples.len()
+            );
+            println!(
+                "  coverage         {:.1} % of the robust true ROA ({:.1} deg²/s of the funnel inside it); {:.1} % of the centre's true area",
+                100.0 * r.coverage,
+                r.inside_deg2_s,
+                100.0 * o.proof.area_after_deg2_s / o.truth.area_deg2_per_s
+            );
+        }
+    }
     println!(
         "  unsound states   {} (of {} truth cells inside the funnel)",
         o.validation.unsound_cells, o.validation.truth_cells_inside

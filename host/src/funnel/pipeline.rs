@@ -24,6 +24,7 @@ use super::taylor::{self, Scaling};
 use super::validation::{self, Validation, ValidationGrid};
 use crate::poly::Poly;
 use crate::roa::{self, AlgorithmError, AlgorithmResult, AlgorithmSettings, PolyProblem, StepKind};
+use crate::truth::robust::{self, RobustSettings, RobustTruth};
 use crate::truth::{self, CellLabel, Truth, TruthSettings};
 
 /// Settings of the whole pipeline.
@@ -124,6 +125,9 @@ pub enum PipelineError {
     /// The proof on the true dynamics failed at every level tried.
     #[error("{0}")]
     NotProved(#[from] NotProved),
+    /// The robust true ROA could not be computed.
+    #[error("robust truth: {0}")]
+    RobustTruth(String),
     /// The parameter box cannot be certified in the coordinates asked for.
     #[error(
         "{0} is uncertain: the leg angle's coordinate map depends on it, so a box of it can be certified only in the pitch (--coordinates pitch)"
@@ -176,6 +180,20 @@ pub struct FunnelOutcome {
     pub tried: Vec<(Coordinates, Result<f64, String>)>,
     /// The proof on the true dynamics of the written funnel.
     pub proof: ProofSummary,
+    /// With a parameter box: the robust true ROA (states that perch at every sampled
+    /// parameter value) and the funnel's coverage of it.
+    pub robust: Option<RobustCoverage>,
+}
+
+/// A robust funnel against the robust true ROA.
+#[derive(Debug, Clone)]
+pub struct RobustCoverage {
+    /// The robust true ROA.
+    pub truth: RobustTruth,
+    /// Area of the funnel ∩ the robust true ROA (deg²/s, the proof's membership grid).
+    pub inside_deg2_s: f64,
+    /// `inside_deg2_s` over the robust true area.
+    pub coverage: f64,
 }
 
 /// One coordinate system's certification (everything of [`FunnelOutcome`] but the truth).
@@ -328,6 +346,30 @@ pub fn generate(
     let mut data = funnel.data().clone();
     data.summary.certified_area_deg2_s = proof.area_after_deg2_s;
     data.summary.coverage = Some((proof.area_after_deg2_s / t.area_deg2_per_s).clamp(0.0, 1.0));
+    // A robust funnel is measured against the robust true ROA, which its summary then names.
+    let robust = if parameter_box.is_exact() {
+        None
+    } else {
+        let rs = RobustSettings {
+            truth: settings.truth.clone(),
+            ..RobustSettings::default()
+        };
+        let r = robust::compute(&t, parameter_box, &rs, &|_, _| {})
+            .map_err(|e| PipelineError::RobustTruth(e.to_string()))?;
+        let inside = proved::area_inside_deg2_s(&funnel, &c.region, &|q, r_| r.contains(q, r_));
+        let coverage = if r.area() > 0.0 {
+            (inside / r.area()).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        data.summary.true_area_deg2_s = Some(r.area());
+        data.summary.coverage = Some(coverage);
+        Some(RobustCoverage {
+            truth: r,
+            inside_deg2_s: inside,
+            coverage,
+        })
+    };
     let funnel = Funnel::new(data).map_err(|e| ArtifactError::from_message(e.to_string()))?;
     Ok(FunnelOutcome {
         funnel,
@@ -343,6 +385,7 @@ pub fn generate(
         iterate_areas: c.iterate_areas,
         times: PhaseTimes { truth_s, ..c.times },
         tried,
+        robust,
     })
 }
 
@@ -362,6 +405,29 @@ fn coordinate_candidates(
     }
 }
 
+/// The airframe the barriers are fitted for: `af` with the parameters that enter only the
+/// margins (α, μ, the max-force c and f_max) at the low end of their box interval, where each
+/// margin is smallest in the stretch its barrier bounds (α f_s with f_s > 0 holding the
+/// airframe up, μ f_n with f_n > 0 pressing in, the ellipse shrinking with c and f_max). The
+/// proof covers the whole box whatever the barriers were fitted for; this only keeps it from
+/// cutting the level at the barrier.
+fn margin_worst_airframe(af: &Airframe, parameter_box: &ParameterBox) -> Airframe {
+    const MARGIN_ONLY: [&str; 4] = [
+        "adhesion_alpha",
+        "friction_mu",
+        "max_force_c",
+        "max_force_n",
+    ];
+    let mut out = *af;
+    for p in parameter_box.parameters.iter() {
+        let field = p.key.field();
+        if MARGIN_ONLY.contains(&field.key) {
+            field.set(&mut out, p.lo);
+        }
+    }
+    out
+}
+
 /// Certifies in the coordinates of `map`: barriers → Taylor model → Algorithms 1 and 2 →
 /// validation on the true dynamics → the artifact.
 fn certify(
@@ -373,9 +439,10 @@ fn certify(
     let mut times = PhaseTimes::default();
     let t1 = Instant::now();
     let (region, scaling) = region_and_scaling(t, settings.region_padding, map);
+    let barrier_af = margin_worst_airframe(af, &settings.parameter_box);
     let fitted: Result<Vec<Barrier>, _> = bounding_constraints(t)
         .par_iter()
-        .map(|&c| barrier::fit_barrier(af, c, &scaling, &region, &settings.barriers))
+        .map(|&c| barrier::fit_barrier(&barrier_af, c, &scaling, &region, &settings.barriers))
         .collect();
     let mut barriers = vec![barrier::nose_barrier(&scaling)];
     barriers.extend(fitted?);

@@ -15,7 +15,7 @@ use crate::plot::{
     Picture, PlotError, TRUE_ROA_GREEN, constraint_colour, draw_legend, flow_arrows, write_picture,
     zero_contour,
 };
-use crate::truth::plot::{success_runs, view_box};
+use crate::truth::plot::{draw_robust_roa, success_runs, view_box};
 
 fn draw<DB: DrawingBackend>(
     root: DrawingArea<DB, Shift>,
@@ -35,11 +35,16 @@ fn draw<DB: DrawingBackend>(
     let mut chart = ChartBuilder::on(&root)
         .caption(
             format!(
-                "Funnel proved on the true dynamics, m_A = {:.3} kg: {:.0} of {:.0} deg²/s ({:.0} %)",
+                "Proved funnel, m_A = {:.3} kg{}: {:.0} deg²/s, {:.0} % of the {}true ROA",
                 o.truth.airframe.mass_kg,
+                if o.robust.is_some() {
+                    " (box centre)"
+                } else {
+                    ""
+                },
                 summary.certified_area_deg2_s,
-                o.truth.area_deg2_per_s,
-                100.0 * summary.coverage.unwrap_or(0.0)
+                100.0 * summary.coverage.unwrap_or(0.0),
+                if o.robust.is_some() { "robust " } else { "" }
             ),
             ("sans-serif", 22),
         )
@@ -67,6 +72,10 @@ fn draw<DB: DrawingBackend>(
         .map_err(err)?
         .label(format!("true ROA: {:.0} deg²/s", o.truth.area_deg2_per_s))
         .legend(move |(a, b)| Rectangle::new([(a, b - 6), (a + 18, b + 6)], light.filled()));
+    // A robust funnel: the robust true ROA beside the nominal one.
+    if let Some(r) = &o.robust {
+        draw_robust_roa(&mut chart, &r.truth, true)?;
+    }
     // The polynomial vector field.
     let arrows = flow_arrows((x, y), &|q, r| {
         let z = to_z(q, r)?;

@@ -63,6 +63,16 @@ fn unproved(funnel: &Funnel) -> ProofRecord {
 
 /// Area (deg²/s) of the funnel's points on an `AREA_GRID`² grid over `region`.
 pub fn area_deg2_s(funnel: &Funnel, region: &Region) -> f64 {
+    area_inside_deg2_s(funnel, region, &|_, _| true)
+}
+
+/// Area (deg²/s) of the funnel's points on an `AREA_GRID`² grid over `region` for which
+/// `also(q_A °, q̇_A °/s)` holds (e.g. inside the robust true ROA).
+pub fn area_inside_deg2_s(
+    funnel: &Funnel,
+    region: &Region,
+    also: &(dyn Fn(f64, f64) -> bool + Sync),
+) -> f64 {
     let (q0, q1) = region.q_a_deg;
     let (r0, r1) = region.q_a_dot_deg_s;
     let (dq, dr) = ((q1 - q0) / AREA_GRID as f64, (r1 - r0) / AREA_GRID as f64);
@@ -72,7 +82,7 @@ pub fn area_deg2_s(funnel: &Funnel, region: &Region) -> f64 {
         .filter(|&(i, k)| {
             let q = q0 + (i as f64 + 0.5) * dq;
             let r = r0 + (k as f64 + 0.5) * dr;
-            funnel.inside([q * deg, r * deg])
+            funnel.inside([q * deg, r * deg]) && also(q, r)
         })
         .count();
     inside as f64 * dq * dr
