@@ -10,7 +10,7 @@ use perch_shared::model;
 use perch_shared::proof::{self, Outcome, Prover, Settings};
 use perch_shared::sim::{self, SimSettings};
 
-/// The real funnels `perch funnel` and `perch funnel --set mass_kg=0.2` wrote (format 3), kept
+/// The real funnels `perch funnel` and `perch funnel --set mass_kg=0.2` wrote (format 4), kept
 /// under `tests/data/` so these tests always run. A format change refuses them loudly: then
 /// regenerate them with those two commands. `PERCH_RV_DIR` points at other artifacts
 /// (`<dir>/<name>/funnel.json`).

@@ -399,12 +399,13 @@ impl FunnelData {
         // The box: checked as `ParameterBox::new` checks it (keys once, in field order, finite
         // lo ≤ hi, every vertex physical), with the header's airframe inside it.
         let pb = &self.proof.parameter_box;
-        let well_formed = pb
-            .parameters
-            .windows(2)
-            .all(|w| matches!(w, [a, b] if a.key < b.key))
-            && ParameterBox::new(&h.airframe, &pb.parameters).is_ok_and(|b| b == *pb)
-            && pb.contains(&h.airframe, &h.airframe);
+        let well_formed = pb.is_exact()
+            || pb
+                .parameters
+                .windows(2)
+                .all(|w| matches!(w, [a, b] if a.key < b.key))
+                && ParameterBox::new(&h.airframe, &pb.parameters).is_ok_and(|b| b == *pb)
+                && pb.contains(&h.airframe, &h.airframe);
         if !well_formed {
             return Err(FunnelError::BadCertificateValue {
                 field: "proof.parameter_box",

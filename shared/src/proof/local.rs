@@ -156,19 +156,12 @@ fn sub_box_holds(g: &Geometry<'_>, p: [f64; 3], zb: &ZBox, reach: Reach) -> Resu
         return Ok(());
     };
     if reach.state_splits > 0 {
-        let axis = usize::from(zb[1].width() > zb[0].width());
-        let m = zb[axis].midpoint();
         let next = Reach {
             state_splits: reach.state_splits - 1,
             ..reach
         };
-        for half in [
-            Interval::new(zb[axis].lo(), m),
-            Interval::new(m, zb[axis].hi()),
-        ] {
-            let mut h = *zb;
-            h[axis] = half.ok_or(e)?;
-            sub_box_holds(g, p, &h, next).map_err(|_| e)?;
+        for h in &halves(zb).ok_or(e)? {
+            sub_box_holds(g, p, h, next).map_err(|_| e)?;
         }
         return Ok(());
     }
@@ -208,11 +201,12 @@ fn boundary_flows_in(g: &Geometry<'_>, local: &Local, zb: &ZBox, depth: u32) -> 
         let w_dot_c = (pf_c[0] * centre[0] + pf_c[1] * centre[1]) * 2.0;
         let pf = pv(over.z_dot);
         let pz = pv(*zb);
-        let j = over.jacobian;
-        let grad = [0, 1].map(|i| {
-            let ji = [j[0][i], j[1][i]];
-            (pf[i] + pz[0] * ji[0] + pz[1] * ji[1]) * 2.0
-        });
+        // ∂Ẇ/∂z_i = 2 (P ż)_i + 2 Σ_k (P z)_k ∂ż_k/∂z_i.
+        let [[j00, j01], [j10, j11]] = over.jacobian;
+        let grad = [
+            (pf[0] + pz[0] * j00 + pz[1] * j10) * 2.0,
+            (pf[1] + pz[0] * j01 + pz[1] * j11) * 2.0,
+        ];
         let offset = [zb[0] - centre[0], zb[1] - centre[1]];
         let natural = (zb[0] * pf[0] + zb[1] * pf[1]) * 2.0;
         let w_dot = (w_dot_c + (grad[0] * offset[0] + grad[1] * offset[1])).intersect(natural);
@@ -224,25 +218,30 @@ fn boundary_flows_in(g: &Geometry<'_>, local: &Local, zb: &ZBox, depth: u32) -> 
     }
     let width = zb[0].width().max(zb[1].width());
     if width > local.half_width / 64.0 {
-        let axis = usize::from(zb[1].width() > zb[0].width());
-        let m = zb[axis].midpoint();
-        let (Some(lo), Some(hi)) = (
-            Interval::new(zb[axis].lo(), m),
-            Interval::new(m, zb[axis].hi()),
-        ) else {
-            return false;
-        };
-        return [lo, hi].iter().all(|half| {
-            let mut h = *zb;
-            h[axis] = *half;
-            boundary_flows_in(g, local, &h, depth - 1)
-        });
+        return halves(zb)
+            .is_some_and(|hs| hs.iter().all(|h| boundary_flows_in(g, local, h, depth - 1)));
     }
     match g.split_parameters() {
         Some(halves) => halves
             .iter()
             .all(|h| boundary_flows_in(h, local, zb, depth - 1)),
         None => false,
+    }
+}
+
+/// The box cut in two across its wider side (`None` if an end is NaN).
+fn halves(zb: &ZBox) -> Option<[ZBox; 2]> {
+    let [a, r] = *zb;
+    let cut = |x: Interval| {
+        let m = x.midpoint();
+        Some((Interval::new(x.lo(), m)?, Interval::new(m, x.hi())?))
+    };
+    if r.width() > a.width() {
+        let (lo, hi) = cut(r)?;
+        Some([[a, lo], [a, hi]])
+    } else {
+        let (lo, hi) = cut(a)?;
+        Some([[lo, r], [hi, r]])
     }
 }
 
