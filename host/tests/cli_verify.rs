@@ -61,7 +61,7 @@ fn funnels_are_proved_and_edited_ones_refuted() {
         let json: serde_json::Value =
             serde_json::from_slice(&std::fs::read(out.join("funnel.json")).unwrap()).unwrap();
         assert_eq!(json["proof"]["proved"], true);
-        assert_eq!(json["header"]["format_version"], 3);
+        assert_eq!(json["header"]["format_version"], 4);
     }
 
     let good: serde_json::Value =

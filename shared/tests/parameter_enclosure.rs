@@ -6,10 +6,10 @@
 //! gives enclosures that contain the exact airframe's and exceed them only by rounding.
 
 use perch_shared::Interval;
-use perch_shared::coords::{Coordinates, StateMap};
-use perch_shared::enclosure::{self, Form, StateBox};
+use perch_shared::coords::Coordinates;
+use perch_shared::enclosure::{self, Form, Outputs, StateBox};
 use perch_shared::model::{
-    self, AIRFRAME_FIELDS, Airframe, Margins, ParameterBox, RAD_PER_DEG, UncertainParameter,
+    AIRFRAME_FIELDS, Airframe, ParameterBox, RAD_PER_DEG, UncertainParameter,
 };
 use proptest::prelude::*;
 
@@ -44,21 +44,13 @@ fn parameter_box(keys: &[usize], rel: f64, allow_geometry: bool) -> Option<Param
     ParameterBox::new(&nominal, &ps).ok()
 }
 
-/// The f64 outputs of one exact airframe at the state y of `coordinates`: (acceleration,
-/// margins at the pitch state); `None` where the f64 model refuses the state.
-fn reference(af: &Airframe, coordinates: Coordinates, y: [f64; 2]) -> Option<(f64, Margins)> {
+/// The f64 outputs of one exact airframe at the state y of `coordinates` (the generic
+/// outputs on f64, which `model_enclosure.rs` checks against `Margins::at`); `None` where the
+/// f64 model refuses the state.
+fn reference(af: &Airframe, coordinates: Coordinates, y: [f64; 2]) -> Option<Outputs<f64>> {
     match coordinates {
-        Coordinates::Pitch => Some((
-            model::pitch_acceleration(af, y[0], y[1]).ok()?,
-            Margins::at(af, y[0], y[1]).ok()?,
-        )),
-        Coordinates::LegAngle => {
-            let x = StateMap::new(coordinates, af).ok()?.inverse(y)?;
-            Some((
-                model::leg_vector_field(af, &y).ok()?[1],
-                Margins::at(af, x[0], x[1]).ok()?,
-            ))
-        }
+        Coordinates::Pitch => enclosure::pitch_outputs(af, y[0], y[1]).ok(),
+        Coordinates::LegAngle => enclosure::leg_outputs(af, y[0], y[1]).ok(),
     }
 }
 
@@ -82,13 +74,13 @@ fn check(
                 (b.angle.lo() + t[0] * b.angle.width()).clamp(b.angle.lo(), b.angle.hi()),
                 (b.rate.lo() + t[1] * b.rate.width()).clamp(b.rate.lo(), b.rate.hi()),
             ];
-            let Some((accel, m)) = reference(&af, coordinates, y) else {
+            let Some(m) = reference(&af, coordinates, y) else {
                 return Err(format!(
                     "{form:?}: enclosed, but the f64 model refuses {y:?}"
                 ));
             };
             let pairs = [
-                ("accel", e.accel, accel),
+                ("accel", e.accel, m.accel),
                 ("tail", e.tail_n, m.tail_n),
                 ("adhesion", e.adhesion_n, m.adhesion_n),
                 ("sliding", e.sliding_n, m.sliding_n),
