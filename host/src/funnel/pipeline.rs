@@ -13,7 +13,7 @@ use std::time::Instant;
 
 use perch_shared::coords::{Coordinates, StateMap};
 use perch_shared::funnel::Funnel;
-use perch_shared::model::{Airframe, Constraint, RAD_PER_DEG};
+use perch_shared::model::{Airframe, Constraint, ParameterBox, RAD_PER_DEG};
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -24,6 +24,7 @@ use super::taylor::{self, Scaling};
 use super::validation::{self, Validation, ValidationGrid};
 use crate::poly::Poly;
 use crate::roa::{self, AlgorithmError, AlgorithmResult, AlgorithmSettings, PolyProblem, StepKind};
+use crate::truth::robust::{self, RobustSettings, RobustTruth};
 use crate::truth::{self, CellLabel, Truth, TruthSettings};
 
 /// Settings of the whole pipeline.
@@ -45,6 +46,9 @@ pub struct FunnelSettings {
     /// The coordinates the certificate is computed in (default: both, keeping the larger
     /// validated funnel; see [`CoordinateChoice`]).
     pub coordinates: CoordinateChoice,
+    /// Uncertain parameters around the airframe (default: none). With a box, the funnel is
+    /// synthesised for the box's centre and proved for every parameter value of the box.
+    pub parameter_box: ParameterBox,
 }
 
 /// The coordinates to certify in.
@@ -89,6 +93,7 @@ impl Default for FunnelSettings {
             validation_grid: 300,
             region_padding: 0.15,
             coordinates: CoordinateChoice::Both,
+            parameter_box: ParameterBox::exact(),
         }
     }
 }
@@ -120,6 +125,14 @@ pub enum PipelineError {
     /// The proof on the true dynamics failed at every level tried.
     #[error("{0}")]
     NotProved(#[from] NotProved),
+    /// The robust true ROA could not be computed.
+    #[error("robust truth: {0}")]
+    RobustTruth(String),
+    /// The parameter box cannot be certified in the coordinates asked for.
+    #[error(
+        "{0} is uncertain: the leg angle's coordinate map depends on it, so a box of it can be certified only in the pitch (--coordinates pitch)"
+    )]
+    GeometryInLegAngle(&'static str),
 }
 
 /// Wall-clock time per phase (s).
@@ -167,6 +180,20 @@ pub struct FunnelOutcome {
     pub tried: Vec<(Coordinates, Result<f64, String>)>,
     /// The proof on the true dynamics of the written funnel.
     pub proof: ProofSummary,
+    /// With a parameter box: the robust true ROA (states that perch at every sampled
+    /// parameter value) and the funnel's coverage of it.
+    pub robust: Option<RobustCoverage>,
+}
+
+/// A robust funnel against the robust true ROA.
+#[derive(Debug, Clone)]
+pub struct RobustCoverage {
+    /// The robust true ROA.
+    pub truth: RobustTruth,
+    /// Area of the funnel ∩ the robust true ROA (deg²/s, the proof's membership grid).
+    pub inside_deg2_s: f64,
+    /// `inside_deg2_s` over the robust true area.
+    pub coverage: f64,
 }
 
 /// One coordinate system's certification (everything of [`FunnelOutcome`] but the truth).
@@ -253,6 +280,16 @@ pub fn generate(
     settings: &FunnelSettings,
     progress: truth::Progress<'_>,
 ) -> Result<FunnelOutcome, PipelineError> {
+    let parameter_box = &settings.parameter_box;
+    // A robust funnel is synthesised for the box's centre, which the artifact's header names.
+    let centre;
+    let af = if parameter_box.is_exact() {
+        af
+    } else {
+        centre = parameter_box.centre(af);
+        &centre
+    };
+    let candidates = coordinate_candidates(settings.coordinates, parameter_box)?;
     let t0 = Instant::now();
     let t = truth::compute(af, &settings.truth, progress)?;
     let truth_s = t0.elapsed().as_secs_f64();
@@ -261,14 +298,13 @@ pub fn generate(
         let map = StateMap::new(c, af).map_err(PipelineError::Coordinates)?;
         certify(af, &t, map, settings)
     };
-    let runs: Vec<(Coordinates, Result<Certified, PipelineError>)> =
-        match settings.coordinates.candidates() {
-            [a, b] => {
-                let (ra, rb) = rayon::join(|| run(*a), || run(*b));
-                vec![(*a, ra), (*b, rb)]
-            }
-            cs => cs.iter().map(|c| (*c, run(*c))).collect(),
-        };
+    let runs: Vec<(Coordinates, Result<Certified, PipelineError>)> = match candidates {
+        [a, b] => {
+            let (ra, rb) = rayon::join(|| run(*a), || run(*b));
+            vec![(*a, ra), (*b, rb)]
+        }
+        cs => cs.iter().map(|c| (*c, run(*c))).collect(),
+    };
     let tried = runs
         .iter()
         .map(|(c, r)| {
@@ -301,11 +337,39 @@ pub fn generate(
     let Some(c) = best else {
         return Err(first_error.unwrap_or(PipelineError::NoValidIterate));
     };
-    // The sampled validation was the pre-filter; the proof decides what is written.
-    let (funnel, proof) = proved::prove_and_shrink(&c.funnel, &c.region)?;
+    // The sampled validation was the pre-filter; the proof decides what is written, over the
+    // whole parameter box.
+    let mut with_box = c.funnel.data().clone();
+    with_box.proof.parameter_box = parameter_box.clone();
+    let with_box = Funnel::new(with_box).map_err(|e| ArtifactError::from_message(e.to_string()))?;
+    let (funnel, proof) = proved::prove_and_shrink(&with_box, &c.region)?;
     let mut data = funnel.data().clone();
     data.summary.certified_area_deg2_s = proof.area_after_deg2_s;
     data.summary.coverage = Some((proof.area_after_deg2_s / t.area_deg2_per_s).clamp(0.0, 1.0));
+    // A robust funnel is measured against the robust true ROA, which its summary then names.
+    let robust = if parameter_box.is_exact() {
+        None
+    } else {
+        let rs = RobustSettings {
+            truth: settings.truth.clone(),
+            ..RobustSettings::default()
+        };
+        let r = robust::compute(&t, parameter_box, &rs, &|_, _| {})
+            .map_err(|e| PipelineError::RobustTruth(e.to_string()))?;
+        let inside = proved::area_inside_deg2_s(&funnel, &c.region, &|q, r_| r.contains(q, r_));
+        let coverage = if r.area() > 0.0 {
+            (inside / r.area()).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        data.summary.true_area_deg2_s = Some(r.area());
+        data.summary.coverage = Some(coverage);
+        Some(RobustCoverage {
+            truth: r,
+            inside_deg2_s: inside,
+            coverage,
+        })
+    };
     let funnel = Funnel::new(data).map_err(|e| ArtifactError::from_message(e.to_string()))?;
     Ok(FunnelOutcome {
         funnel,
@@ -321,7 +385,47 @@ pub fn generate(
         iterate_areas: c.iterate_areas,
         times: PhaseTimes { truth_s, ..c.times },
         tried,
+        robust,
     })
+}
+
+/// The coordinates to try: `choice`'s, without the leg angle when a parameter that enters
+/// the leg angle's coordinate map (the geometry: leg length, hip offset, tail length) is
+/// uncertain; asking for the leg angle alone with such a box is an error.
+fn coordinate_candidates(
+    choice: CoordinateChoice,
+    parameter_box: &ParameterBox,
+) -> Result<&'static [Coordinates], PipelineError> {
+    let Some(geometric) = perch_shared::proof::geometry_parameter(parameter_box) else {
+        return Ok(choice.candidates());
+    };
+    match choice {
+        CoordinateChoice::Leg => Err(PipelineError::GeometryInLegAngle(geometric)),
+        _ => Ok(CoordinateChoice::Pitch.candidates()),
+    }
+}
+
+/// The airframe the barriers are fitted for: `af` with the parameters that enter only the
+/// margins (α, μ, the max-force c and f_max) at the low end of their box interval, where each
+/// margin is smallest in the stretch its barrier bounds (α f_s with f_s > 0 holding the
+/// airframe up, μ f_n with f_n > 0 pressing in, the ellipse shrinking with c and f_max). The
+/// proof covers the whole box whatever the barriers were fitted for; this only keeps it from
+/// cutting the level at the barrier.
+fn margin_worst_airframe(af: &Airframe, parameter_box: &ParameterBox) -> Airframe {
+    const MARGIN_ONLY: [&str; 4] = [
+        "adhesion_alpha",
+        "friction_mu",
+        "max_force_c",
+        "max_force_n",
+    ];
+    let mut out = *af;
+    for p in parameter_box.parameters.iter() {
+        let field = p.key.field();
+        if MARGIN_ONLY.contains(&field.key) {
+            field.set(&mut out, p.lo);
+        }
+    }
+    out
 }
 
 /// Certifies in the coordinates of `map`: barriers → Taylor model → Algorithms 1 and 2 →
@@ -335,9 +439,10 @@ fn certify(
     let mut times = PhaseTimes::default();
     let t1 = Instant::now();
     let (region, scaling) = region_and_scaling(t, settings.region_padding, map);
+    let barrier_af = margin_worst_airframe(af, &settings.parameter_box);
     let fitted: Result<Vec<Barrier>, _> = bounding_constraints(t)
         .par_iter()
-        .map(|&c| barrier::fit_barrier(af, c, &scaling, &region, &settings.barriers))
+        .map(|&c| barrier::fit_barrier(&barrier_af, c, &scaling, &region, &settings.barriers))
         .collect();
     let mut barriers = vec![barrier::nose_barrier(&scaling)];
     barriers.extend(fitted?);

@@ -49,18 +49,30 @@ fn at_level(funnel: &Funnel, level: f64, record: ProofRecord) -> Option<Funnel> 
     Funnel::new(d).ok()
 }
 
-fn unproved() -> ProofRecord {
+/// The record of a funnel not yet proved, over `funnel`'s parameter box.
+fn unproved(funnel: &Funnel) -> ProofRecord {
     ProofRecord {
         method: heapless::String::try_from("none").unwrap_or_default(),
         proved: false,
         boxes: 0,
         smallest_box: 0.0,
         time_s: 0.0,
+        parameter_box: funnel.data().proof.parameter_box.clone(),
     }
 }
 
 /// Area (deg²/s) of the funnel's points on an `AREA_GRID`² grid over `region`.
 pub fn area_deg2_s(funnel: &Funnel, region: &Region) -> f64 {
+    area_inside_deg2_s(funnel, region, &|_, _| true)
+}
+
+/// Area (deg²/s) of the funnel's points on an `AREA_GRID`² grid over `region` for which
+/// `also(q_A °, q̇_A °/s)` holds (e.g. inside the robust true ROA).
+pub fn area_inside_deg2_s(
+    funnel: &Funnel,
+    region: &Region,
+    also: &(dyn Fn(f64, f64) -> bool + Sync),
+) -> f64 {
     let (q0, q1) = region.q_a_deg;
     let (r0, r1) = region.q_a_dot_deg_s;
     let (dq, dr) = ((q1 - q0) / AREA_GRID as f64, (r1 - r0) / AREA_GRID as f64);
@@ -70,7 +82,7 @@ pub fn area_deg2_s(funnel: &Funnel, region: &Region) -> f64 {
         .filter(|&(i, k)| {
             let q = q0 + (i as f64 + 0.5) * dq;
             let r = r0 + (k as f64 + 0.5) * dr;
-            funnel.inside([q * deg, r * deg])
+            funnel.inside([q * deg, r * deg]) && also(q, r)
         })
         .count();
     inside as f64 * dq * dr
@@ -121,7 +133,7 @@ pub fn prove_and_shrink(
     let mut proved: Option<(f64, TimedProof)> = None;
     let mut last = String::from("no attempt");
     let try_level = |level: f64, attempts: &mut Vec<(f64, String)>, total: &mut f64| {
-        let f = at_level(funnel, level, unproved())?;
+        let f = at_level(funnel, level, unproved(funnel))?;
         let p = proof::prove(&f);
         *total += p.time_s;
         attempts.push((level, proof::describe(&f, &p.report.outcome)));
@@ -172,6 +184,7 @@ pub fn prove_and_shrink(
             0.0
         },
         time_s: good_proof.time_s,
+        parameter_box: funnel.data().proof.parameter_box.clone(),
     };
     let out = at_level(funnel, good, record).ok_or_else(|| NotProved(last.clone()))?;
     let area_after = area_deg2_s(&out, region);
