@@ -20,6 +20,24 @@ pub struct Monomial {
     exps: [u8; MAX_VARS],
 }
 
+/// x^e by binary exponentiation: the products of compiler-rt's `__powidf2` (which
+/// `f64::powi` calls for a run-time exponent) in the same order, so the same bits, without
+/// the call. `Monomial::eval` is the inner loop of every grid evaluation of a polynomial.
+#[inline]
+fn pow_u8(mut a: f64, mut e: u8) -> f64 {
+    let mut r = 1.0;
+    loop {
+        if e & 1 == 1 {
+            r *= a;
+        }
+        e >>= 1;
+        if e == 0 {
+            return r;
+        }
+        a *= a;
+    }
+}
+
 impl Monomial {
     /// The constant monomial 1.
     pub const ONE: Monomial = Monomial {
@@ -115,7 +133,7 @@ impl Monomial {
         let mut v = 1.0;
         for (i, &e) in self.exps.iter().enumerate() {
             if e != 0 {
-                v *= x.get(i).copied().unwrap_or(0.0).powi(i32::from(e));
+                v *= pow_u8(x.get(i).copied().unwrap_or(0.0), e);
             }
         }
         v
@@ -208,6 +226,19 @@ mod tests {
 
     fn m(e: &[u8]) -> Monomial {
         Monomial::new(e).unwrap()
+    }
+
+    #[test]
+    fn pow_u8_has_the_bits_of_powi() {
+        // Exact equality (no tolerance): pow_u8 exists to give powi's bits without the call,
+        // so areas and levels computed through Monomial::eval do not move.
+        let xs = [0.0, -0.0, 1.0, -1.0, 0.3, -0.7, 1.1, -2.9, 1e-3, 7.5e2, 1e150, f64::NAN];
+        for &x in &xs {
+            for e in 0..=u8::MAX {
+                let (a, b) = (pow_u8(x, e), x.powi(i32::from(e)));
+                assert!(a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()), "{x}^{e}");
+            }
+        }
     }
 
     #[test]
