@@ -381,6 +381,8 @@ pub fn run_measured(
         max_iterations: s.max_iterations,
     };
     let mut best_measure = measure.map(|m| m(&initial.v));
+    // The measure of `current`, carried over from the iteration that produced it.
+    let mut current_measure = best_measure;
     let mut stale = 0usize;
     for k in 1..=s.max_iterations {
         // The multiplier step, then (if it certified) the V-step with its multipliers.
@@ -399,7 +401,8 @@ pub fn run_measured(
         };
         let growth = (next.radius_sq.max(0.0).sqrt() - current.radius_sq.max(0.0).sqrt())
             / current.radius_sq.max(f64::MIN_POSITIVE).sqrt();
-        let measured = measure.map(|m| (m(&current.v), m(&next.v)));
+        let measured = measure.and_then(|m| current_measure.map(|before| (before, m(&next.v))));
+        current_measure = measured.map(|(_, after)| after);
         let measure_growth =
             measured.map(|(before, after)| (after - before) / before.max(f64::MIN_POSITIVE));
         if let (Some((_, after)), Some(best)) = (measured, best_measure.as_mut()) {
