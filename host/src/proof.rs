@@ -41,6 +41,43 @@ pub fn prove(funnel: &Funnel) -> TimedProof {
     }
 }
 
+/// Cells proved together by [`prove_until_failure`] before it looks for a failure.
+const CELLS_PER_BATCH: usize = 24;
+
+/// Like [`prove`], but stops after the first batch of cells (in index order) that holds a
+/// failing cell. The outcome is the same as [`prove`]'s: the report names the first failing
+/// cell in index order, and every cell before it is in this or an earlier batch. Only the
+/// box count and smallest box of a failed proof are smaller (the cells after the batch are
+/// not searched); a proved report is [`prove`]'s exactly. For the level search, where most
+/// failed attempts are only needed for their counterexample.
+pub fn prove_until_failure(funnel: &Funnel) -> TimedProof {
+    let t0 = Instant::now();
+    let settings = Settings::default();
+    let report = match Prover::new(funnel, settings) {
+        Err(report) => report,
+        Ok(prover) => {
+            let n = prover.n_cells();
+            let mut results = Vec::with_capacity(n);
+            for start in (0..n).step_by(CELLS_PER_BATCH) {
+                let batch: Vec<_> = (start..(start + CELLS_PER_BATCH).min(n))
+                    .into_par_iter()
+                    .map(|i| prover.prove_cell(i, settings.max_boxes))
+                    .collect();
+                let failed = batch.iter().any(|r| !r.end.is_proved());
+                results.extend(batch);
+                if failed {
+                    break;
+                }
+            }
+            prover.report(results)
+        }
+    };
+    TimedProof {
+        report,
+        time_s: t0.elapsed().as_secs_f64(),
+    }
+}
+
 /// The state (q_A °, q̇_A °/s) at the normalised point z of `funnel`, if z names one.
 pub fn state_deg(funnel: &Funnel, z: [f64; 2]) -> Option<[f64; 2]> {
     let d = funnel.data();

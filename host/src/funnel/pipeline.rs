@@ -45,6 +45,9 @@ pub struct FunnelSettings {
     /// The coordinates the certificate is computed in (default: both, keeping the larger
     /// validated funnel; see [`CoordinateChoice`]).
     pub coordinates: CoordinateChoice,
+    /// How finely the proof's level search refines a proved level (default: 3 bisections to
+    /// 0.5 %).
+    pub proof_search: proved::LevelSearch,
 }
 
 /// The coordinates to certify in.
@@ -89,6 +92,7 @@ impl Default for FunnelSettings {
             validation_grid: 300,
             region_padding: 0.15,
             coordinates: CoordinateChoice::Both,
+            proof_search: proved::LevelSearch::default(),
         }
     }
 }
@@ -302,7 +306,7 @@ pub fn generate(
         return Err(first_error.unwrap_or(PipelineError::NoValidIterate));
     };
     // The sampled validation was the pre-filter; the proof decides what is written.
-    let (funnel, proof) = proved::prove_and_shrink(&c.funnel, &c.region)?;
+    let (funnel, proof) = proved::prove_and_shrink(&c.funnel, &c.region, &settings.proof_search)?;
     let mut data = funnel.data().clone();
     data.summary.certified_area_deg2_s = proof.area_after_deg2_s;
     data.summary.coverage = Some((proof.area_after_deg2_s / t.area_deg2_per_s).clamp(0.0, 1.0));

@@ -14,8 +14,27 @@ use crate::proof::{self, TimedProof};
 
 /// Most proofs one funnel may take.
 const MAX_ROUNDS: usize = 16;
-/// Bisection steps between the proved and the last refuted level.
-const REFINE_STEPS: usize = 3;
+
+/// How far the level search refines once a level is proved: bisection toward the last
+/// refuted level, at most `refine_steps` proofs, stopping once the bracket is narrower than
+/// `refine_tolerance` of the proved level. Only the area is at stake: every level written is
+/// one that was proved.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LevelSearch {
+    /// Most bisection proofs after the first proved level (default 3).
+    pub refine_steps: usize,
+    /// Stop once (refuted − proved) < this × proved (default 0.005).
+    pub refine_tolerance: f64,
+}
+
+impl Default for LevelSearch {
+    fn default() -> Self {
+        Self {
+            refine_steps: 3,
+            refine_tolerance: 0.005,
+        }
+    }
+}
 /// Points per axis of the grid that measures the area before and after the proof.
 const AREA_GRID: usize = 400;
 
@@ -108,10 +127,12 @@ fn cut_below(funnel: &Funnel, outcome: &Outcome) -> Option<f64> {
     }
 }
 
-/// Proves `funnel` (level 1 after validation), cutting its level until the proof holds.
+/// Proves `funnel` (level 1 after validation), cutting its level until the proof holds, then
+/// refining as `search` says.
 pub fn prove_and_shrink(
     funnel: &Funnel,
     region: &Region,
+    search: &LevelSearch,
 ) -> Result<(Funnel, ProofSummary), NotProved> {
     let area_before = area_deg2_s(funnel, region);
     let mut attempts = Vec::new();
@@ -122,7 +143,7 @@ pub fn prove_and_shrink(
     let mut last = String::from("no attempt");
     let try_level = |level: f64, attempts: &mut Vec<(f64, String)>, total: &mut f64| {
         let f = at_level(funnel, level, unproved())?;
-        let p = proof::prove(&f);
+        let p = proof::prove_until_failure(&f);
         *total += p.time_s;
         attempts.push((level, proof::describe(&f, &p.report.outcome)));
         Some((f, p))
@@ -146,8 +167,8 @@ pub fn prove_and_shrink(
         return Err(NotProved(last));
     };
     if let Some(mut bad) = refuted {
-        for _ in 0..REFINE_STEPS {
-            if bad - good < 0.005 * good {
+        for _ in 0..search.refine_steps {
+            if bad - good < search.refine_tolerance * good {
                 break;
             }
             let mid = 0.5 * (good + bad);
