@@ -45,6 +45,10 @@ pub struct BarrierSettings {
     pub cut_rounds: usize,
     /// Most fine points added per round (default 200).
     pub cuts_per_round: usize,
+    /// Gap and feasibility tolerance of the fitting LP (default 1e-8, clarabel's). The LP's
+    /// optimum is not what makes a barrier sound (the fine-grid check and the shift are), so
+    /// a looser one only moves the fit.
+    pub lp_tolerance: f64,
 }
 
 impl Default for BarrierSettings {
@@ -57,6 +61,7 @@ impl Default for BarrierSettings {
             guard_fraction: 0.02,
             cut_rounds: 4,
             cuts_per_round: 200,
+            lp_tolerance: 1e-8,
         }
     }
 }
@@ -223,7 +228,7 @@ pub fn fit_barrier(
     // hard constraints and the LP is solved again, a few rounds at most.
     let mut hard: Vec<[f64; 2]> = unsafe_.iter().map(|(z, _)| *z).collect();
     let safe: Vec<([f64; 2], f64)> = safe.into_iter().map(|(z, m)| (z, m - guard)).collect();
-    let mut poly = solve_lp(c, &basis, &hard, &safe, sigma, settings.unsafe_margin)?;
+    let mut poly = solve_lp(c, &basis, &hard, &safe, sigma, settings)?;
     let mut admitted_first = None;
     for _ in 0..settings.cut_rounds {
         let mut cuts: Vec<([f64; 2], f64)> = fine
@@ -241,7 +246,7 @@ pub fn fit_barrier(
         }
         cuts.sort_by(|a, b| b.1.total_cmp(&a.1));
         hard.extend(cuts.iter().take(settings.cuts_per_round).map(|(z, _)| *z));
-        poly = solve_lp(c, &basis, &hard, &safe, sigma, settings.unsafe_margin)?;
+        poly = solve_lp(c, &basis, &hard, &safe, sigma, settings)?;
     }
     // Whatever the fine grid still finds is removed by a downward shift.
     let admitted: Vec<f64> = fine
@@ -290,8 +295,9 @@ fn solve_lp(
     hard: &[[f64; 2]],
     safe: &[([f64; 2], f64)],
     sigma: f64,
-    unsafe_margin: f64,
+    settings: &BarrierSettings,
 ) -> Result<Poly, BarrierError> {
+    let unsafe_margin = settings.unsafe_margin;
     // Variables: the coefficients, then one slack per safe sample. Rows: unsafe, safe, slacks.
     let m = basis.len();
     let ns = safe.len();
@@ -341,6 +347,9 @@ fn solve_lp(
     };
     let lp_settings = DefaultSettingsBuilder::default()
         .verbose(false)
+        .tol_gap_abs(settings.lp_tolerance)
+        .tol_gap_rel(settings.lp_tolerance)
+        .tol_feas(settings.lp_tolerance)
         .build()
         .map_err(|e| setup(format!("{e:?}")))?;
     let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, lp_settings)
