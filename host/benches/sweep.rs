@@ -1,5 +1,8 @@
-//! Benchmark of one design through the sweep path (`sweep::run::run_design`: truth, funnel,
-//! row), at the sweep's default resolution (`fast`) and at `full` (`perch funnel`'s).
+//! Benchmark of one design through the sweep path (`sweep::run::run_design`: truth, funnel in
+//! both coordinate systems, proof, row), at the sweep's default resolution `full` (`perch
+//! funnel`'s numbers) and at `fast` (cheaper validation, proof level search and barrier LP;
+//! the same truth and prover). Designs/s on 2 cores is about 2 / (CPU-s per design): a design
+//! keeps both cores busy.
 use criterion::{Criterion, criterion_group, criterion_main};
 use perch_host::sweep::run::{funnel_settings, run_design};
 use perch_host::sweep::spec::{Design, Resolution};

@@ -17,26 +17,39 @@ use rayon::prelude::*;
 
 use super::rows::{Journal, Phase, Proof, Row, RowTimes, RowsError, SpecRecord, SweepDir};
 use super::spec::{Design, Resolution, Shard, SweepSpec};
+use crate::funnel::barrier::BarrierSettings;
 use crate::funnel::pipeline::{self, FunnelOutcome, FunnelSettings, PipelineError};
-use crate::truth::{self, TruthSettings};
+use crate::funnel::proved::LevelSearch;
+use crate::truth;
 
 /// The pipeline settings of a resolution.
 ///
-/// `Fast` starts the truth's quadtree from a 32 × 32 base grid instead of 64 × 64 with one
-/// level fewer (the same finest cell) and a 1 % convergence tolerance instead of 0.5 %; the
-/// rest (barriers, SOS, the 300-point validation) is `Full`'s. The true area moves by under
-/// 0.1 %, but the certified area moves too (the truth's cells are the referee and fix the
-/// region): the README reports both, measured.
+/// `Full` is `perch funnel`'s. `Fast` keeps its truth, coordinates and Algorithm 2, and
+/// trims three steps whose outcome is only a little area, never soundness (the proof on the
+/// true dynamics still decides every row):
+/// - the sampled validation, the pre-filter before the proof, on a 200 × 200 grid instead of
+///   300 × 300;
+/// - the proof's level search stops refining once the bracket is under 2 % of the proved
+///   level instead of 0.5 %;
+/// - the barrier-fitting LP solved to 1e-6 instead of 1e-8 (the fine-grid check and shift,
+///   not the LP's optimum, make a barrier conservative).
+///
+/// A coarser truth is not part of it: measured, it saved no CPU time and moved certified
+/// areas by −16 % to +118 % (the truth's cells referee the funnel and fix its region). The
+/// README reports what `Fast` saves and costs, measured.
 pub fn funnel_settings(resolution: Resolution) -> FunnelSettings {
     let full = FunnelSettings::default();
     match resolution {
         Resolution::Full => full,
         Resolution::Fast => FunnelSettings {
-            truth: TruthSettings {
-                base_cells: 32,
-                max_levels: 6,
-                rel_tolerance: 0.01,
-                ..full.truth.clone()
+            validation_grid: 200,
+            proof_search: LevelSearch {
+                refine_tolerance: 0.02,
+                ..full.proof_search
+            },
+            barriers: BarrierSettings {
+                lp_tolerance: 1e-6,
+                ..full.barriers
             },
             ..full
         },
@@ -236,4 +249,32 @@ pub fn airframe_of(base: &Airframe, keys: &[String], values: &[f64]) -> Airframe
         }
     }
     af
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `fast` must keep the referee and the search of `full`: the same truth, coordinates,
+    /// Taylor order and Algorithm 2 (compared through `Debug`, field by field exactly).
+    #[test]
+    fn fast_keeps_the_truth_coordinates_and_algorithm_of_full() {
+        let (full, fast) = (
+            funnel_settings(Resolution::Full),
+            funnel_settings(Resolution::Fast),
+        );
+        assert_eq!(format!("{:?}", full.truth), format!("{:?}", fast.truth));
+        assert_eq!(
+            format!("{:?}", full.algorithm),
+            format!("{:?}", fast.algorithm)
+        );
+        assert_eq!(full.coordinates, fast.coordinates);
+        assert_eq!(full.taylor_order, fast.taylor_order);
+        assert_eq!(
+            format!("{:?}", full),
+            format!("{:?}", FunnelSettings::default()),
+            "full is perch funnel's settings"
+        );
+        assert!(fast.validation_grid < full.validation_grid);
+    }
 }

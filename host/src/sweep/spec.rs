@@ -120,8 +120,8 @@ pub enum Resolution {
     /// `perch funnel`'s own settings: the same numbers as `perch funnel` for each design.
     #[default]
     Full,
-    /// A coarser truth: see [`super::run::funnel_settings`] and the README for what it
-    /// changes, measured.
+    /// A cheaper validation, proof level search and barrier LP (the same truth and prover):
+    /// see [`super::run::funnel_settings`] and the README for what it changes, measured.
     Fast,
 }
 
