@@ -232,11 +232,27 @@ mod tests {
     fn pow_u8_has_the_bits_of_powi() {
         // Exact equality (no tolerance): pow_u8 exists to give powi's bits without the call,
         // so areas and levels computed through Monomial::eval do not move.
-        let xs = [0.0, -0.0, 1.0, -1.0, 0.3, -0.7, 1.1, -2.9, 1e-3, 7.5e2, 1e150, f64::NAN];
+        let xs = [
+            0.0,
+            -0.0,
+            1.0,
+            -1.0,
+            0.3,
+            -0.7,
+            1.1,
+            -2.9,
+            1e-3,
+            7.5e2,
+            1e150,
+            f64::NAN,
+        ];
         for &x in &xs {
             for e in 0..=u8::MAX {
                 let (a, b) = (pow_u8(x, e), x.powi(i32::from(e)));
-                assert!(a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()), "{x}^{e}");
+                assert!(
+                    a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()),
+                    "{x}^{e}"
+                );
             }
         }
     }
