@@ -23,22 +23,7 @@ pub struct TimedProof {
 
 /// Proves `funnel` with the default settings, grid cells in parallel.
 pub fn prove(funnel: &Funnel) -> TimedProof {
-    let t0 = Instant::now();
-    let settings = Settings::default();
-    let report = match Prover::new(funnel, settings) {
-        Err(report) => report,
-        Ok(prover) => {
-            let results: Vec<_> = (0..prover.n_cells())
-                .into_par_iter()
-                .map(|i| prover.prove_cell(i, settings.max_boxes))
-                .collect();
-            prover.report(results)
-        }
-    };
-    TimedProof {
-        report,
-        time_s: t0.elapsed().as_secs_f64(),
-    }
+    prove_in_batches(funnel, false)
 }
 
 /// Cells proved together by [`prove_until_failure`] before it looks for a failure.
@@ -51,20 +36,31 @@ const CELLS_PER_BATCH: usize = 24;
 /// not searched); a proved report is [`prove`]'s exactly. For the level search, where most
 /// failed attempts are only needed for their counterexample.
 pub fn prove_until_failure(funnel: &Funnel) -> TimedProof {
+    prove_in_batches(funnel, true)
+}
+
+/// The grid's cells in parallel: all in one batch, or with `stop_at_failure` in batches of
+/// [`CELLS_PER_BATCH`] in index order until one holds a failing cell.
+fn prove_in_batches(funnel: &Funnel, stop_at_failure: bool) -> TimedProof {
     let t0 = Instant::now();
     let settings = Settings::default();
     let report = match Prover::new(funnel, settings) {
         Err(report) => report,
         Ok(prover) => {
             let n = prover.n_cells();
+            let batch = if stop_at_failure {
+                CELLS_PER_BATCH
+            } else {
+                n.max(1)
+            };
             let mut results = Vec::with_capacity(n);
-            for start in (0..n).step_by(CELLS_PER_BATCH) {
-                let batch: Vec<_> = (start..(start + CELLS_PER_BATCH).min(n))
+            for start in (0..n).step_by(batch) {
+                let cells: Vec<_> = (start..(start + batch).min(n))
                     .into_par_iter()
                     .map(|i| prover.prove_cell(i, settings.max_boxes))
                     .collect();
-                let failed = batch.iter().any(|r| !r.end.is_proved());
-                results.extend(batch);
+                let failed = stop_at_failure && cells.iter().any(|r| !r.end.is_proved());
+                results.extend(cells);
                 if failed {
                     break;
                 }
