@@ -5,12 +5,11 @@
 //! `perch verify` audits an artifact independently of how it was made. Decides nothing
 //! itself: every "proved" comes from the shared prover.
 
-use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
 use perch_shared::funnel::Funnel;
 use perch_shared::model::RAD_PER_DEG;
-use perch_shared::proof::{CellResult, Outcome, ProofReport, Prover, Settings};
+use perch_shared::proof::{Outcome, ProofReport, Prover, Settings};
 use rayon::prelude::*;
 
 /// A proof and its wall time.
@@ -24,32 +23,48 @@ pub struct TimedProof {
 
 /// Proves `funnel` with the default settings, grid cells in parallel.
 pub fn prove(funnel: &Funnel) -> TimedProof {
+    prove_in_batches(funnel, false)
+}
+
+/// Cells proved together by [`prove_until_failure`] before it looks for a failure.
+const CELLS_PER_BATCH: usize = 24;
+
+/// Like [`prove`], but stops after the first batch of cells (in index order) that holds a
+/// failing cell. The outcome is the same as [`prove`]'s: the report names the first failing
+/// cell in index order, and every cell before it is in this or an earlier batch. Only the
+/// box count and smallest box of a failed proof are smaller (the cells after the batch are
+/// not searched); a proved report is [`prove`]'s exactly. For the level search, where most
+/// failed attempts are only needed for their counterexample.
+pub fn prove_until_failure(funnel: &Funnel) -> TimedProof {
+    prove_in_batches(funnel, true)
+}
+
+/// The grid's cells in parallel: all in one batch, or with `stop_at_failure` in batches of
+/// [`CELLS_PER_BATCH`] in index order until one holds a failing cell.
+fn prove_in_batches(funnel: &Funnel, stop_at_failure: bool) -> TimedProof {
     let t0 = Instant::now();
     let settings = Settings::default();
     let report = match Prover::new(funnel, settings) {
         Err(report) => report,
         Ok(prover) => {
-            // The report names the first failing cell in index order; once a cell fails, the
-            // cells after it cannot change that, so they are skipped (the outcome stays the
-            // same whatever the threads' timing).
-            let first_failed = AtomicUsize::new(usize::MAX);
-            let results: Vec<_> = (0..prover.n_cells())
-                .into_par_iter()
-                .map(|i| {
-                    if i > first_failed.load(Ordering::Relaxed) {
-                        return CellResult {
-                            boxes: 0,
-                            smallest_box: f64::INFINITY,
-                            end: Outcome::Proved,
-                        };
-                    }
-                    let r = prover.prove_cell(i, settings.max_boxes);
-                    if !r.end.is_proved() {
-                        first_failed.fetch_min(i, Ordering::Relaxed);
-                    }
-                    r
-                })
-                .collect();
+            let n = prover.n_cells();
+            let batch = if stop_at_failure {
+                CELLS_PER_BATCH
+            } else {
+                n.max(1)
+            };
+            let mut results = Vec::with_capacity(n);
+            for start in (0..n).step_by(batch) {
+                let cells: Vec<_> = (start..(start + batch).min(n))
+                    .into_par_iter()
+                    .map(|i| prover.prove_cell(i, settings.max_boxes))
+                    .collect();
+                let failed = stop_at_failure && cells.iter().any(|r| !r.end.is_proved());
+                results.extend(cells);
+                if failed {
+                    break;
+                }
+            }
             prover.report(results)
         }
     };

@@ -49,6 +49,9 @@ pub struct FunnelSettings {
     /// Uncertain parameters around the airframe (default: none). With a box, the funnel is
     /// synthesised for the box's centre and proved for every parameter value of the box.
     pub parameter_box: ParameterBox,
+    /// How finely the proof's level search refines a proved level (default: 3 bisections to
+    /// 0.5 %).
+    pub proof_search: proved::LevelSearch,
 }
 
 /// The coordinates to certify in.
@@ -94,6 +97,7 @@ impl Default for FunnelSettings {
             region_padding: 0.15,
             coordinates: CoordinateChoice::Both,
             parameter_box: ParameterBox::exact(),
+            proof_search: proved::LevelSearch::default(),
         }
     }
 }
@@ -342,7 +346,7 @@ pub fn generate(
     let mut with_box = c.funnel.data().clone();
     with_box.proof.parameter_box = parameter_box.clone();
     let with_box = Funnel::new(with_box).map_err(|e| ArtifactError::from_message(e.to_string()))?;
-    let (funnel, proof) = proved::prove_and_shrink(&with_box, &c.region)?;
+    let (funnel, proof) = proved::prove_and_shrink(&with_box, &c.region, &settings.proof_search)?;
     let mut data = funnel.data().clone();
     data.summary.certified_area_deg2_s = proof.area_after_deg2_s;
     data.summary.coverage = Some((proof.area_after_deg2_s / t.area_deg2_per_s).clamp(0.0, 1.0));
