@@ -77,7 +77,7 @@
 //!
 //! Never allocates, never panics, never issues GO from data it could not check.
 
-use perch_shared::funnel::{Funnel, FunnelError, MAX_BARRIERS};
+use perch_shared::funnel::{Funnel, FunnelError, FunnelSlot, MAX_BARRIERS};
 use perch_shared::interval::Interval;
 
 use crate::attitude::{AttitudeError, TouchdownState, touchdown_state};
@@ -134,7 +134,8 @@ struct AttitudeSample {
 pub struct Supervisor {
     config: SupervisorConfig,
     config_error: Option<ConfigError>,
-    funnel: Result<Funnel, FunnelError>,
+    /// The funnel, decoded in place at boot; refused until it passed validation.
+    funnel: FunnelSlot,
     /// Everything that changes in flight (small: rebuilt by value at [`Supervisor::init`]).
     rt: Runtime,
 }
@@ -196,13 +197,17 @@ impl Runtime {
     }
 }
 
-/// The funnel of `artifact` if `config.artifact_trust` accepts its seal (judged on the raw
-/// bytes, before anything is decoded) and it decodes and validates.
-fn load(config: &SupervisorConfig, artifact: &[u8]) -> Result<Funnel, FunnelError> {
-    config
-        .artifact_trust
-        .check(artifact)
-        .and_then(|accepted| Funnel::decode(accepted.canonical))
+/// Load the funnel of `artifact` into `slot` if `config.artifact_trust` accepts its seal
+/// (judged on the raw bytes, before anything is decoded) and it decodes and validates; the
+/// slot is refused with the reason otherwise. Decoded in place: no funnel-sized temporary.
+#[inline(never)]
+fn load_into(slot: &mut FunnelSlot, config: &SupervisorConfig, artifact: &[u8]) {
+    match config.artifact_trust.check(artifact) {
+        Ok(accepted) => {
+            let _ = slot.decode_into(accepted.canonical);
+        }
+        Err(e) => slot.refuse(e),
+    }
 }
 
 impl Supervisor {
@@ -212,25 +217,21 @@ impl Supervisor {
     /// ([`Supervisor::funnel_error`], [`Supervisor::config_error`]).
     /// The artifact's seal is judged by `config.artifact_trust` before anything is decoded.
     pub fn new(config: SupervisorConfig, artifact: &[u8]) -> Self {
-        Self::with_funnel(config, load(&config, artifact))
-    }
-
-    /// As [`Supervisor::new`] with an already loaded funnel (or the error loading it).
-    /// Private: every funnel goes through the trust check of [`load`].
-    fn with_funnel(config: SupervisorConfig, funnel: Result<Funnel, FunnelError>) -> Self {
-        Self {
+        let mut sup = Self {
             config_error: config.validate().err(),
             config,
-            funnel,
+            funnel: FunnelSlot::empty(),
             rt: Runtime::new(&config),
-        }
+        };
+        load_into(&mut sup.funnel, &config, artifact);
+        sup
     }
 
     /// Boot in place: decode `artifact` and take `config`, as [`Supervisor::new`] does, into
     /// this supervisor wherever the application placed it (a static, say), so no second
     /// supervisor is built on the stack. Everything learned in flight is forgotten.
     pub fn init(&mut self, config: SupervisorConfig, artifact: &[u8]) {
-        self.funnel = load(&config, artifact);
+        load_into(&mut self.funnel, &config, artifact);
         self.config_error = config.validate().err();
         self.config = config;
         self.rt = Runtime::new(&config);
@@ -243,12 +244,12 @@ impl Supervisor {
 
     /// The funnel, if the artifact was accepted.
     pub fn funnel(&self) -> Option<&Funnel> {
-        self.funnel.as_ref().ok()
+        self.funnel.funnel()
     }
 
     /// Why the artifact was refused, if it was.
     pub fn funnel_error(&self) -> Option<&FunnelError> {
-        self.funnel.as_ref().err()
+        self.funnel.error()
     }
 
     /// Why the configuration was refused, if it was.
@@ -477,7 +478,7 @@ impl Supervisor {
         if self.config_error.is_some() {
             return Err(Reason::InvalidConfig);
         }
-        let funnel = match &self.funnel {
+        let funnel = match self.funnel.get() {
             Ok(funnel) => funnel,
             Err(e) if e.is_untrusted() => return Err(Reason::UntrustedFunnel),
             Err(_) => return Err(Reason::NoValidFunnel),
@@ -636,10 +637,10 @@ impl Supervisor {
             state: StateBox::UNKNOWN,
             v: f64::NAN,
             v_upper: f64::NAN,
-            level: self.funnel.as_ref().map_or(f64::NAN, |f| f.data().level),
+            level: self.funnel.funnel().map_or(f64::NAN, |f| f.data().level),
             margins: [f64::NAN; MAX_BARRIERS],
             margins_lower: [f64::NAN; MAX_BARRIERS],
-            n_barriers: self.funnel.as_ref().map_or(0, |f| f.n_barriers() as u8),
+            n_barriers: self.funnel.funnel().map_or(0, |f| f.n_barriers() as u8),
         }
     }
 

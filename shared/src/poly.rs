@@ -158,6 +158,20 @@ pub struct Poly2 {
     coefficients: Vec<f64, MAX_TERMS>,
 }
 
+impl Default for Poly2 {
+    /// The zero polynomial of degree 0 (one coefficient, 0): a placeholder that storage
+    /// decoded in place starts from.
+    fn default() -> Self {
+        let mut coefficients = Vec::new();
+        // Cannot overflow: MAX_TERMS ≥ 1.
+        let _ = coefficients.push(0.0);
+        Self {
+            degree: 0,
+            coefficients,
+        }
+    }
+}
+
 impl Poly2 {
     /// The zero polynomial stored at `degree` (all coefficients 0).
     pub fn zero(degree: u8) -> Result<Self, PolyError> {

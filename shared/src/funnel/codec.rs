@@ -32,7 +32,7 @@ pub const MAX_ENCODED_LEN: usize = 4608;
 const CRC32: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC);
 
 /// CRC of an artifact: header bytes 0..12 followed by the body.
-fn artifact_crc(header12: &[u8], body: &[u8]) -> u32 {
+pub(super) fn artifact_crc(header12: &[u8], body: &[u8]) -> u32 {
     let mut d = CRC32.digest();
     d.update(header12);
     d.update(body);
@@ -103,55 +103,64 @@ impl FunnelData {
 
 impl Funnel {
     /// Load and validate a binary artifact from `bytes` (exactly one artifact, nothing after).
+    /// Returns the funnel by value; [`super::FunnelSlot::decode_into`] decodes the same
+    /// artifact, with the same result, into existing storage.
     pub fn decode(bytes: &[u8]) -> Result<Self, FunnelError> {
-        if bytes.len() < HEADER_LEN {
-            return Err(FunnelError::Truncated {
-                needed: HEADER_LEN,
-                found: bytes.len(),
-            });
-        }
-        let (header, rest) = bytes.split_at(HEADER_LEN);
-        let magic = match header.get(0..4) {
-            Some(&[a, b, c, d]) => [a, b, c, d],
-            _ => [0; 4],
-        };
-        if magic != MAGIC {
-            return Err(FunnelError::BadMagic { found: magic });
-        }
-        let version = read_u16(header, 4);
-        if version != FORMAT_VERSION {
-            return Err(FunnelError::UnsupportedVersion {
-                found: version,
-                supported: FORMAT_VERSION,
-            });
-        }
-        if read_u16(header, 6) != 0 {
-            return Err(FunnelError::ReservedNotZero);
-        }
-        let body_len = read_u32(header, 8) as usize;
-        if rest.len() < body_len {
-            return Err(FunnelError::Truncated {
-                needed: HEADER_LEN.saturating_add(body_len),
-                found: bytes.len(),
-            });
-        }
-        if rest.len() > body_len {
-            return Err(FunnelError::TrailingBytes {
-                extra: rest.len() - body_len,
-            });
-        }
-        let stored = read_u32(header, 12);
-        let computed = artifact_crc(header.get(0..12).unwrap_or(&[]), rest);
-        if stored != computed {
-            return Err(FunnelError::BadCrc { stored, computed });
-        }
+        let body = checked_body(bytes)?;
         let (data, tail) =
-            postcard::take_from_bytes::<FunnelData>(rest).map_err(FunnelError::BodyDecode)?;
+            postcard::take_from_bytes::<FunnelData>(body).map_err(FunnelError::BodyDecode)?;
         if !tail.is_empty() {
             return Err(FunnelError::TrailingBytes { extra: tail.len() });
         }
         Funnel::new(data)
     }
+}
+
+/// The body of a binary artifact after the header checks (length, magic, version, reserved
+/// field, exact total length, CRC), in that order.
+pub(super) fn checked_body(bytes: &[u8]) -> Result<&[u8], FunnelError> {
+    if bytes.len() < HEADER_LEN {
+        return Err(FunnelError::Truncated {
+            needed: HEADER_LEN,
+            found: bytes.len(),
+        });
+    }
+    let (header, rest) = bytes.split_at(HEADER_LEN);
+    let magic = match header.get(0..4) {
+        Some(&[a, b, c, d]) => [a, b, c, d],
+        _ => [0; 4],
+    };
+    if magic != MAGIC {
+        return Err(FunnelError::BadMagic { found: magic });
+    }
+    let version = read_u16(header, 4);
+    if version != FORMAT_VERSION {
+        return Err(FunnelError::UnsupportedVersion {
+            found: version,
+            supported: FORMAT_VERSION,
+        });
+    }
+    if read_u16(header, 6) != 0 {
+        return Err(FunnelError::ReservedNotZero);
+    }
+    let body_len = read_u32(header, 8) as usize;
+    if rest.len() < body_len {
+        return Err(FunnelError::Truncated {
+            needed: HEADER_LEN.saturating_add(body_len),
+            found: bytes.len(),
+        });
+    }
+    if rest.len() > body_len {
+        return Err(FunnelError::TrailingBytes {
+            extra: rest.len() - body_len,
+        });
+    }
+    let stored = read_u32(header, 12);
+    let computed = artifact_crc(header.get(0..12).unwrap_or(&[]), rest);
+    if stored != computed {
+        return Err(FunnelError::BadCrc { stored, computed });
+    }
+    Ok(rest)
 }
 
 #[cfg(test)]

@@ -29,16 +29,27 @@ pub(super) struct Packed {
 
 impl Packed {
     pub(super) fn new(data: &FunnelData) -> Self {
-        let mut rows = [[0.0; LANES]; crate::poly::MAX_TERMS];
+        let mut packed = Self {
+            rows: [[0.0; LANES]; crate::poly::MAX_TERMS],
+        };
+        packed.fill(data);
+        packed
+    }
+
+    /// Rebuild the table from `data` in place (no table-sized temporary: boot decodes the
+    /// funnel into the supervisor's storage).
+    pub(super) fn fill(&mut self, data: &FunnelData) {
+        for row in self.rows.iter_mut() {
+            *row = [0.0; LANES];
+        }
         let polys = core::iter::once(&data.v).chain(data.barriers.iter().map(|b| &b.poly));
         for (lane, p) in polys.enumerate().take(LANES) {
-            for (row, c) in rows.iter_mut().zip(p.coefficients()) {
+            for (row, c) in self.rows.iter_mut().zip(p.coefficients()) {
                 if let Some(slot) = row.get_mut(lane) {
                     *slot = *c;
                 }
             }
         }
-        Self { rows }
     }
 
     /// `[V, B_1, …]` at `z`, for monomials up to `degree`: each grlex row of monomials is

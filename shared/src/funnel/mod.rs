@@ -68,11 +68,13 @@ pub mod example;
 pub mod file;
 mod membership;
 pub mod signature;
+mod slot;
 
 pub use codec::{HEADER_LEN, MAGIC, MAX_ENCODED_LEN};
 pub use error::{FunnelError, PolyRole};
 use membership::Packed;
 pub use membership::{BoxEvaluation, Evaluation, Membership};
+pub use slot::FunnelSlot;
 
 /// Binary and JSON format version this build writes and reads (2: the `coordinates` field;
 /// 3: the `proof` record; 4: the proof's parameter box). Every other version is refused by
@@ -455,6 +457,22 @@ pub struct Funnel {
     packed: Packed,
 }
 
+/// Validate `data` and compute what [`Funnel`] derives from it: the state map, the highest
+/// degree over V and the barriers, and 1 / D.
+fn derived(data: &FunnelData) -> Result<(StateMap, u8, [f64; 2]), FunnelError> {
+    data.validate()?;
+    let map = StateMap::new(data.coordinates, &data.header.airframe).map_err(|e| match e {
+        ModelError::InvalidParameter(field) => FunnelError::InvalidAirframe { field },
+        _ => FunnelError::InvalidAirframe { field: "airframe" },
+    })?;
+    let max_degree = data
+        .barriers
+        .iter()
+        .map(|b| b.poly.degree())
+        .fold(data.v.degree(), u8::max);
+    Ok((map, max_degree, [1.0 / data.scaling[0], 1.0 / data.scaling[1]]))
+}
+
 impl TryFrom<FunnelData> for Funnel {
     type Error = FunnelError;
     fn try_from(data: FunnelData) -> Result<Self, FunnelError> {
@@ -471,17 +489,7 @@ impl From<Funnel> for FunnelData {
 impl Funnel {
     /// Validate `data` into a funnel.
     pub fn new(data: FunnelData) -> Result<Self, FunnelError> {
-        data.validate()?;
-        let map = StateMap::new(data.coordinates, &data.header.airframe).map_err(|e| match e {
-            ModelError::InvalidParameter(field) => FunnelError::InvalidAirframe { field },
-            _ => FunnelError::InvalidAirframe { field: "airframe" },
-        })?;
-        let max_degree = data
-            .barriers
-            .iter()
-            .map(|b| b.poly.degree())
-            .fold(data.v.degree(), u8::max);
-        let inv_scaling = [1.0 / data.scaling[0], 1.0 / data.scaling[1]];
+        let (map, max_degree, inv_scaling) = derived(&data)?;
         let packed = Packed::new(&data);
         Ok(Self {
             data,
@@ -490,6 +498,18 @@ impl Funnel {
             inv_scaling,
             packed,
         })
+    }
+
+    /// Validate the data decoded into this storage and rebuild the derived fields in place,
+    /// as [`Funnel::new`] builds them. Only [`FunnelSlot`] calls it, and it hands the funnel
+    /// out only when this returned `Ok`.
+    fn validate_in_place(&mut self) -> Result<(), FunnelError> {
+        let (map, max_degree, inv_scaling) = derived(&self.data)?;
+        self.map = map;
+        self.max_degree = max_degree;
+        self.inv_scaling = inv_scaling;
+        self.packed.fill(&self.data);
+        Ok(())
     }
 
     /// The schema contents.
