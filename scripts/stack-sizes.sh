@@ -5,7 +5,9 @@
 #  2. read the frames (`llvm-readobj --stack-sizes`) and the direct call graph (`bl`/`b.w` to a
 #     function's start in `llvm-objdump -d`);
 #  3. print, for each root, the worst call chain: the sum of the frames along it, and the chain.
-# Roots: `perch_nostd_check::boot` (decoding the artifact: `Supervisor::new` and below),
+# Roots: `perch_nostd_check::boot` (the seal check and decoding the artifact in place:
+# `Supervisor::init` and below; its two parts, the Ed25519 verify and the in-place decode,
+# are also printed as roots of their own),
 # `perch_nostd_check::decide` (one frame through `push_bytes_with` and the contact verdict) and
 # `_start` (the whole check). Indirect calls (`blx rN`: `core::fmt` writers, closures passed
 # as `dyn`) are not followed and are listed; a recursive cycle is reported, not summed.
@@ -69,7 +71,9 @@ def worst(f, path=()):
 def root(pattern):
     hits = [n for n in names if re.fullmatch(pattern, short(n))]
     return hits[0] if hits else None
-for label, pattern in [("boot (decode the artifact)", r"perch_nostd_check::boot"),
+for label, pattern in [("boot (check the seal, decode the artifact)", r"perch_nostd_check::boot"),
+                       ("  boot's seal check (Ed25519 verify)", r"<perch_shared::funnel::signature::Seal>::is_valid_for"),
+                       ("  boot's in-place decode", r"perch_shared::funnel::slot::decode_in_place"),
                        ("decision (one frame, contact verdict)", r"perch_nostd_check::decide"),
                        ("whole check (_start)", r"_start")]:
     r = root(pattern)

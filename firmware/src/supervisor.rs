@@ -552,6 +552,9 @@ impl Supervisor {
             .map_err(estimate_reason)
     }
 
+    /// Inlined into [`Supervisor::step`], its one caller: its frame then shares the step's
+    /// (the decision path's stack budget; `scripts/stack-sizes.sh`).
+    #[inline(always)]
     fn contact_verdict(&self, now_us: u64) -> Decision {
         let kind = DecisionKind::ContactVerdict;
         let funnel = match self.preconditions(now_us, None) {

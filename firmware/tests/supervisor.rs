@@ -604,6 +604,31 @@ fn init_in_place_boots_like_new_and_forgets_the_flight() {
 }
 
 #[test]
+fn init_over_a_good_funnel_with_an_invalid_one_refuses_it() {
+    // The body decodes completely into the supervisor's storage and only then fails
+    // validation (a signed artifact with a negative level): the in-place decode must leave
+    // a refused funnel, never the half-valid one it overwrote, and the contact is NO-GO.
+    let mut s = supervisor();
+    assert!(s.funnel().is_some());
+    let mut data = example::ellipse_with_nose_barrier().unwrap().data().clone();
+    data.level = -1.0;
+    let mut buf = vec![0u8; MAX_ENCODED_LEN];
+    let n = data.encode_canonical(&mut buf).unwrap();
+    s.init(config(), &signed(&buf[..n]));
+    assert_eq!(s.funnel_error(), Some(&FunnelError::BadLevel));
+    assert!(s.funnel().is_none());
+    approach(&mut s, 97.0, 0.0);
+    assert_eq!(contact(&mut s, 105_000).reason, Reason::NoValidFunnel);
+    assert_eq!(s.verdict(), Verdict::NoGo);
+    // And a good artifact after it boots as a new supervisor does.
+    s.init(config(), &artifact());
+    assert_eq!(
+        s.funnel(),
+        Some(&Funnel::decode(&unsigned_artifact()).unwrap())
+    );
+}
+
+#[test]
 fn invalid_config() {
     let mut cfg = config();
     cfg.sensors.pitch_noise_rad = f64::NAN;

@@ -151,12 +151,15 @@ impl Header {
     }
 }
 
+/// The CRC of [`airframe_hash`], its table built at compile time (in flash, not a 2 KiB table
+/// on the stack at each call).
+const AIRFRAME_CRC: crc::Crc<u64> = crc::Crc::<u64>::new(&crc::CRC_64_XZ);
+
 /// Identifier of an airframe parameter set: CRC-64/XZ over the 13 SI parameters as
 /// little-endian IEEE-754 bytes, in `Airframe` declaration order ([`AIRFRAME_FIELDS`]).
 /// Detects a funnel used with other parameters; not a cryptographic hash.
 pub fn airframe_hash(a: &Airframe) -> u64 {
-    let crc = crc::Crc::<u64>::new(&crc::CRC_64_XZ);
-    let mut d = crc.digest();
+    let mut d = AIRFRAME_CRC.digest();
     for field in &AIRFRAME_FIELDS {
         d.update(&field.get(a).to_le_bytes());
     }
@@ -470,7 +473,11 @@ fn derived(data: &FunnelData) -> Result<(StateMap, u8, [f64; 2]), FunnelError> {
         .iter()
         .map(|b| b.poly.degree())
         .fold(data.v.degree(), u8::max);
-    Ok((map, max_degree, [1.0 / data.scaling[0], 1.0 / data.scaling[1]]))
+    Ok((
+        map,
+        max_degree,
+        [1.0 / data.scaling[0], 1.0 / data.scaling[1]],
+    ))
 }
 
 impl TryFrom<FunnelData> for Funnel {

@@ -20,8 +20,8 @@ use serde::de::{self, Deserialize, DeserializeSeed, Deserializer, SeqAccess, Vis
 use super::codec::{HEADER_LEN, checked_body};
 use super::membership::Packed;
 use super::{
-    Certificate, Coordinates, Funnel, FunnelData, FunnelError, Header, MonomialOrder,
-    ProofRecord, Summary,
+    Certificate, Coordinates, Funnel, FunnelData, FunnelError, Header, MonomialOrder, ProofRecord,
+    Summary,
 };
 use crate::coords::StateMap;
 use crate::model::{Airframe, ParameterBox};
@@ -72,6 +72,7 @@ impl FunnelSlot {
     }
 
     /// The funnel, or why the slot is refused.
+    #[inline]
     pub fn get(&self) -> Result<&Funnel, &FunnelError> {
         match &self.status {
             Ok(()) => Ok(&self.funnel),
@@ -80,11 +81,13 @@ impl FunnelSlot {
     }
 
     /// The funnel, if the last decode was accepted.
+    #[inline]
     pub fn funnel(&self) -> Option<&Funnel> {
         self.get().ok()
     }
 
     /// Why the slot is refused, if it is.
+    #[inline]
     pub fn error(&self) -> Option<&FunnelError> {
         self.get().err()
     }
@@ -416,7 +419,10 @@ mod tests {
             let loaded = crate::funnel::file::load(&dir.join(name)).unwrap();
             let good = encoded(&loaded.funnel);
             let (accepted, total) = battery(&mut slot, &good);
-            assert!(accepted > 1 && accepted < total, "{name}: {accepted} of {total}");
+            assert!(
+                accepted > 1 && accepted < total,
+                "{name}: {accepted} of {total}"
+            );
             assert_eq!(slot.funnel(), Some(&loaded.funnel), "{name}");
         }
     }
