@@ -31,6 +31,15 @@ impl<L: Link> Link for Tap<'_, L> {
     }
 }
 
+/// The SITL configuration with development trust, as `--allow-unsigned`: the uncertified
+/// test funnel is unsigned.
+fn dev_config() -> perch_firmware::SupervisorConfig {
+    perch_firmware::SupervisorConfig {
+        artifact_trust: perch_shared::funnel::signature::Trust::none().allowing_unsigned(),
+        ..sitl_firmware_config()
+    }
+}
+
 fn setup() -> (Vec<u8>, Vec<TelemetryFrame>, perch_shared::funnel::Funnel) {
     let af = Airframe::nominal();
     let truth = SharedSimTruth::new(af).expect("equilibrium");
@@ -42,12 +51,7 @@ fn setup() -> (Vec<u8>, Vec<TelemetryFrame>, perch_shared::funnel::Funnel) {
     )
     .expect("funnel");
     let artifact = encode_binary(&funnel).expect("encode");
-    // The uncertified test funnel is unsigned: development trust, as `--allow-unsigned`.
-    let config = perch_firmware::SupervisorConfig {
-        artifact_trust: perch_shared::funnel::signature::Trust::none().allowing_unsigned(),
-        ..sitl_firmware_config()
-    };
-    let engine = FirmwareEngine::new(config, &artifact).expect("engine");
+    let engine = FirmwareEngine::new(dev_config(), &artifact).expect("engine");
     let mut direct = DirectLink {
         core: SupervisorCore::new(engine),
     };
@@ -75,9 +79,8 @@ fn bench(c: &mut Criterion) {
     let (artifact, frames, funnel) = setup();
 
     // The firmware's share: one frame through SupervisorCore<FirmwareEngine>, in-process.
-    let mut core = SupervisorCore::new(
-        FirmwareEngine::new(sitl_firmware_config(), &artifact).expect("engine"),
-    );
+    let mut core =
+        SupervisorCore::new(FirmwareEngine::new(dev_config(), &artifact).expect("engine"));
     let mut i = 0usize;
     let mut shift = 0u64;
     c.bench_function("firmware on_frame (in-process)", |b| {
@@ -97,7 +100,7 @@ fn bench(c: &mut Criterion) {
 
     // The worst frame: the ON_GROUND frame that makes the contact verdict (estimate over the
     // window, time pieces, subdivided judgement), on the engine state just before it.
-    let mut engine = FirmwareEngine::new(sitl_firmware_config(), &artifact).expect("engine");
+    let mut engine = FirmwareEngine::new(dev_config(), &artifact).expect("engine");
     let mut out = Vec::new();
     let mut verdict_frame = None;
     for f in &frames {

@@ -444,8 +444,9 @@ impl FunnelData {
 
 /// A validated funnel: the only way to evaluate membership.
 ///
-/// Constructed by [`Funnel::new`] (host), [`Funnel::decode`] (binary) or serde
-/// deserialisation (JSON); all three validate. Serialises as its [`FunnelData`].
+/// Constructed by [`Funnel::new`] (host), [`Funnel::decode`] (binary), serde
+/// deserialisation (JSON) or decoded in place into a [`FunnelSlot`] (binary, the firmware's
+/// boot); all four validate. Serialises as its [`FunnelData`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(try_from = "FunnelData", into = "FunnelData")]
 pub struct Funnel {
