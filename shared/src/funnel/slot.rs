@@ -147,7 +147,7 @@ fn placeholder() -> Funnel {
 fn decode_in_place(funnel: &mut Funnel, bytes: &[u8]) -> Result<(), FunnelError> {
     let body = checked_body(bytes)?;
     let mut de = postcard::Deserializer::from_bytes(body);
-    DataInPlace(&mut funnel.data)
+    Fields(DataInPlace(&mut funnel.data))
         .deserialize(&mut de)
         .map_err(FunnelError::BodyDecode)?;
     let tail = de.finalize().map_err(FunnelError::BodyDecode)?;
@@ -206,45 +206,55 @@ where
         .ok_or_else(|| de::Error::invalid_length(index, &what))
 }
 
-/// [`FunnelData`]'s fields, in declaration order (the serde derive's names).
-const DATA_FIELDS: &[&str] = &[
-    "header",
-    "coordinates",
-    "scaling",
-    "equilibrium",
-    "v",
-    "level",
-    "barriers",
-    "certificate",
-    "summary",
-    "proof",
-];
+/// A struct of the schema decoded field by field into existing storage: its binary encoding
+/// is the sequence of its fields (`deserialize_struct`, as the derive asks for it).
+trait InPlace<'de> {
+    /// The struct's name, as the derive gives it.
+    const NAME: &'static str;
+    /// Its fields, in declaration order.
+    const FIELDS: &'static [&'static str];
+    /// Read every field from `seq` into the storage.
+    fn read<A: SeqAccess<'de>>(self, seq: &mut A) -> Result<(), A::Error>;
+}
 
-/// [`Certificate`]'s fields, in declaration order.
-const CERTIFICATE_FIELDS: &[&str] = &[
-    "steps",
-    "worst_coefficient_residual",
-    "min_gram_eigenvalue",
-    "alternation_steps",
-    "checks",
-];
+/// The seed and visitor of an [`InPlace`] struct.
+struct Fields<S>(S);
+
+impl<'de, S: InPlace<'de>> DeserializeSeed<'de> for Fields<S> {
+    type Value = ();
+    fn deserialize<D: Deserializer<'de>>(self, d: D) -> Result<(), D::Error> {
+        d.deserialize_struct(S::NAME, S::FIELDS, self)
+    }
+}
+
+impl<'de, S: InPlace<'de>> Visitor<'de> for Fields<S> {
+    type Value = ();
+    fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(S::NAME)
+    }
+    fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<(), A::Error> {
+        self.0.read(&mut seq)
+    }
+}
 
 /// [`FunnelData`] decoded into existing storage.
 struct DataInPlace<'a>(&'a mut FunnelData);
 
-impl<'de> DeserializeSeed<'de> for DataInPlace<'_> {
-    type Value = ();
-    fn deserialize<D: Deserializer<'de>>(self, d: D) -> Result<(), D::Error> {
-        d.deserialize_struct("FunnelData", DATA_FIELDS, self)
-    }
-}
-
-impl<'de> Visitor<'de> for DataInPlace<'_> {
-    type Value = ();
-    fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str("struct FunnelData")
-    }
-    fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<(), A::Error> {
+impl<'de> InPlace<'de> for DataInPlace<'_> {
+    const NAME: &'static str = "FunnelData";
+    const FIELDS: &'static [&'static str] = &[
+        "header",
+        "coordinates",
+        "scaling",
+        "equilibrium",
+        "v",
+        "level",
+        "barriers",
+        "certificate",
+        "summary",
+        "proof",
+    ];
+    fn read<A: SeqAccess<'de>>(self, seq: &mut A) -> Result<(), A::Error> {
         const WHAT: &str = "struct FunnelData with 10 elements";
         // Exhaustive: a field added to the schema fails to compile here until it is read.
         let FunnelData {
@@ -259,16 +269,16 @@ impl<'de> Visitor<'de> for DataInPlace<'_> {
             summary,
             proof,
         } = self.0;
-        field(&mut seq, 0, WHAT, Assign(header))?;
-        field(&mut seq, 1, WHAT, Assign(coordinates))?;
-        field(&mut seq, 2, WHAT, Assign(scaling))?;
-        field(&mut seq, 3, WHAT, Assign(equilibrium))?;
-        field(&mut seq, 4, WHAT, Assign(v))?;
-        field(&mut seq, 5, WHAT, Assign(level))?;
-        field(&mut seq, 6, WHAT, Elements(barriers))?;
-        field(&mut seq, 7, WHAT, CertificateInPlace(certificate))?;
-        field(&mut seq, 8, WHAT, Assign(summary))?;
-        field(&mut seq, 9, WHAT, Assign(proof))
+        field(seq, 0, WHAT, Assign(header))?;
+        field(seq, 1, WHAT, Assign(coordinates))?;
+        field(seq, 2, WHAT, Assign(scaling))?;
+        field(seq, 3, WHAT, Assign(equilibrium))?;
+        field(seq, 4, WHAT, Assign(v))?;
+        field(seq, 5, WHAT, Assign(level))?;
+        field(seq, 6, WHAT, Elements(barriers))?;
+        field(seq, 7, WHAT, Fields(CertificateInPlace(certificate)))?;
+        field(seq, 8, WHAT, Assign(summary))?;
+        field(seq, 9, WHAT, Assign(proof))
     }
 }
 
@@ -276,19 +286,16 @@ impl<'de> Visitor<'de> for DataInPlace<'_> {
 /// largest vector).
 struct CertificateInPlace<'a>(&'a mut Certificate);
 
-impl<'de> DeserializeSeed<'de> for CertificateInPlace<'_> {
-    type Value = ();
-    fn deserialize<D: Deserializer<'de>>(self, d: D) -> Result<(), D::Error> {
-        d.deserialize_struct("Certificate", CERTIFICATE_FIELDS, self)
-    }
-}
-
-impl<'de> Visitor<'de> for CertificateInPlace<'_> {
-    type Value = ();
-    fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str("struct Certificate")
-    }
-    fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<(), A::Error> {
+impl<'de> InPlace<'de> for CertificateInPlace<'_> {
+    const NAME: &'static str = "Certificate";
+    const FIELDS: &'static [&'static str] = &[
+        "steps",
+        "worst_coefficient_residual",
+        "min_gram_eigenvalue",
+        "alternation_steps",
+        "checks",
+    ];
+    fn read<A: SeqAccess<'de>>(self, seq: &mut A) -> Result<(), A::Error> {
         const WHAT: &str = "struct Certificate with 5 elements";
         let Certificate {
             steps,
@@ -297,11 +304,11 @@ impl<'de> Visitor<'de> for CertificateInPlace<'_> {
             alternation_steps,
             checks,
         } = self.0;
-        field(&mut seq, 0, WHAT, Elements(steps))?;
-        field(&mut seq, 1, WHAT, Assign(worst_coefficient_residual))?;
-        field(&mut seq, 2, WHAT, Assign(min_gram_eigenvalue))?;
-        field(&mut seq, 3, WHAT, Assign(alternation_steps))?;
-        field(&mut seq, 4, WHAT, Elements(checks))
+        field(seq, 0, WHAT, Elements(steps))?;
+        field(seq, 1, WHAT, Assign(worst_coefficient_residual))?;
+        field(seq, 2, WHAT, Assign(min_gram_eigenvalue))?;
+        field(seq, 3, WHAT, Assign(alternation_steps))?;
+        field(seq, 4, WHAT, Elements(checks))
     }
 }
 
