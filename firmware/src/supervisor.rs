@@ -197,15 +197,12 @@ impl Runtime {
     }
 }
 
-/// Load the funnel of `artifact` into `slot` if `config.artifact_trust` accepts its seal
-/// (judged on the raw bytes, before anything is decoded) and it decodes and validates; the
-/// slot is refused with the reason otherwise. Decoded in place: no funnel-sized temporary.
+/// Load the funnel of `artifact` into `slot`, in place, if `config.artifact_trust` accepts its
+/// seal (judged on the raw bytes first) and it decodes and validates; else refuse the slot.
 #[inline(never)]
 fn load_into(slot: &mut FunnelSlot, config: &SupervisorConfig, artifact: &[u8]) {
     match config.artifact_trust.check(artifact) {
-        Ok(accepted) => {
-            let _ = slot.decode_into(accepted.canonical);
-        }
+        Ok(accepted) => drop(slot.decode_into(accepted.canonical)),
         Err(e) => slot.refuse(e),
     }
 }
@@ -552,8 +549,7 @@ impl Supervisor {
             .map_err(estimate_reason)
     }
 
-    /// Inlined into [`Supervisor::step`], its one caller: its frame then shares the step's
-    /// (the decision path's stack budget; `scripts/stack-sizes.sh`).
+    /// Inlined into its one caller, [`Supervisor::step`], to share its frame (stack budget).
     #[inline(always)]
     fn contact_verdict(&self, now_us: u64) -> Decision {
         let kind = DecisionKind::ContactVerdict;
