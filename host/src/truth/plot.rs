@@ -63,6 +63,29 @@ pub(crate) fn success_runs(truth: &Truth) -> Vec<[(f64, f64); 2]> {
     rects
 }
 
+/// Fills the successful cells of `truth`, with a legend entry when `label` is given.
+fn shade_success<DB: DrawingBackend>(
+    chart: &mut Chart<'_, DB>,
+    truth: &Truth,
+    colour: RGBAColor,
+    label: Option<String>,
+) -> Result<(), PlotError> {
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| PlotError::new("true ROA", e);
+    let series = chart
+        .draw_series(
+            success_runs(truth)
+                .into_iter()
+                .map(|r| Rectangle::new(r, colour.filled())),
+        )
+        .map_err(err)?;
+    if let Some(label) = label {
+        series
+            .label(label)
+            .legend(move |(a, b)| Rectangle::new([(a, b - 6), (a + 18, b + 6)], colour.filled()));
+    }
+    Ok(())
+}
+
 /// The plot box: the pitch range and the pitch-rate extent of the ROA with a margin.
 pub fn view_box(truth: &Truth) -> ((f64, f64), (f64, f64)) {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
@@ -91,16 +114,8 @@ pub fn draw_truth_layers<DB: DrawingBackend>(
     let (x, y) = view;
     let af = &truth.airframe;
     if shade_roa {
-        let green = TRUE_ROA_GREEN.mix(0.45);
-        chart
-            .draw_series(
-                success_runs(truth)
-                    .into_iter()
-                    .map(|r| Rectangle::new(r, green.filled())),
-            )
-            .map_err(err)?
-            .label(format!("true ROA: {:.0} deg²/s", truth.area_deg2_per_s))
-            .legend(move |(a, b)| Rectangle::new([(a, b - 6), (a + 18, b + 6)], green.filled()));
+        let label = format!("true ROA: {:.0} deg²/s", truth.area_deg2_per_s);
+        shade_success(chart, truth, TRUE_ROA_GREEN.mix(0.45), Some(label))?;
     }
     // Vector field: short arrows of the flow direction, scaled to the picture.
     let arrows = flow_arrows(view, &|q, r| {
@@ -197,14 +212,7 @@ pub fn draw_robust_roa<DB: DrawingBackend>(
     let err = |e: DrawingAreaErrorKind<DB::ErrorType>| PlotError::new("robust true ROA", e);
     let truth = robust.truth();
     if fill {
-        let light = ROBUST_ROA_CYAN.mix(0.35);
-        chart
-            .draw_series(
-                success_runs(truth)
-                    .into_iter()
-                    .map(|r| Rectangle::new(r, light.filled())),
-            )
-            .map_err(err)?;
+        shade_success(chart, truth, ROBUST_ROA_CYAN.mix(0.35), None)?;
     }
     let line = ROBUST_ROA_CYAN.stroke_width(3);
     chart
@@ -263,9 +271,14 @@ fn draw_phase<DB: DrawingBackend>(
         .label_style(("sans-serif", 15))
         .draw()
         .map_err(err)?;
-    draw_truth_layers(&mut chart, truth, view, true)?;
-    if let Some(r) = robust {
-        draw_robust_roa(&mut chart, r, true)?;
+    match robust {
+        None => draw_truth_layers(&mut chart, truth, view, true)?,
+        Some(r) => {
+            let label = format!("nominal true ROA: {:.0} deg²/s", truth.area_deg2_per_s);
+            shade_success(&mut chart, truth, TRUE_ROA_GREEN.mix(0.45), Some(label))?;
+            draw_truth_layers(&mut chart, truth, view, false)?;
+            draw_robust_roa(&mut chart, r, true)?;
+        }
     }
     draw_legend(&mut chart, "phase portrait")?;
     root.present().map_err(err)?;

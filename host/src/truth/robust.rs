@@ -550,6 +550,23 @@ mod tests {
         ParameterBox::new(af, &ps).unwrap()
     }
 
+    /// Asserts that every successful leaf of `inner` has its centre in a successful leaf of
+    /// `outer`; returns how many there are.
+    fn assert_success_inside(inner: &Truth, outer: &Truth) -> usize {
+        let index = LeafIndex::new(outer);
+        let mut n = 0;
+        for c in inner.cells.iter().filter(|c| c.label == CellLabel::Success) {
+            let (q, qd) = inner.grid.centre(c.level, c.i, c.j);
+            assert_eq!(
+                index.label_at(q, qd),
+                Some(CellLabel::Success),
+                "({q}, {qd})"
+            );
+            n += 1;
+        }
+        n
+    }
+
     /// An airframe whose friction and adhesion are the exact centres of dyadic intervals, so
     /// that the box's centre sample is bit for bit the nominal airframe.
     fn dyadic_nominal() -> (Airframe, ParameterBox) {
@@ -586,22 +603,7 @@ mod tests {
                 .iter()
                 .any(|s| s.kind == SampleKind::Centre && s.same_as.is_none())
         );
-        let index = LeafIndex::new(&nominal);
-        let mut robust_leaves = 0;
-        for c in r
-            .truth()
-            .cells
-            .iter()
-            .filter(|c| c.label == CellLabel::Success)
-        {
-            let (q, qd) = r.truth().grid.centre(c.level, c.i, c.j);
-            assert_eq!(
-                index.label_at(q, qd),
-                Some(CellLabel::Success),
-                "({q}, {qd})"
-            );
-            robust_leaves += 1;
-        }
+        let robust_leaves = assert_success_inside(r.truth(), &nominal);
         assert!(robust_leaves > 0);
         // ±20 % friction and ±25 % adhesion must cost some area (the adhesion bound moves).
         assert!(
@@ -635,16 +637,7 @@ mod tests {
             assert!(w[1].area_deg2_per_s <= w[0].area_deg2_per_s, "{w:?}");
             assert!(w[1].removed_fraction >= 0.0);
         }
-        let index = LeafIndex::new(few.truth());
-        for c in many
-            .truth()
-            .cells
-            .iter()
-            .filter(|c| c.label == CellLabel::Success)
-        {
-            let (q, qd) = many.truth().grid.centre(c.level, c.i, c.j);
-            assert_eq!(index.label_at(q, qd), Some(CellLabel::Success));
-        }
+        assert_success_inside(many.truth(), few.truth());
         assert_eq!(many.convergence.len(), 4 + 1 + 5);
     }
 
