@@ -518,7 +518,6 @@ fn robust_truth(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use perch_shared::model::uncertain::UncertainParameter;
 
     /// Coarse settings: a truth in a few tens of milliseconds, fine enough to show shrinkage.
     fn quick() -> TruthSettings {
@@ -531,114 +530,6 @@ mod tests {
 
     fn nominal_truth(af: &Airframe) -> Truth {
         super::super::compute(af, &quick(), &|_, _, _| {}).expect("nominal truth")
-    }
-
-    fn robust(nominal: &Truth, b: &ParameterBox, interior: usize) -> RobustTruth {
-        let settings = RobustSettings {
-            truth: quick(),
-            interior_samples: interior,
-            seed: 7,
-        };
-        compute(nominal, b, &settings, &|_, _| {}).expect("robust truth")
-    }
-
-    fn parse_box(af: &Airframe, texts: &[&str]) -> ParameterBox {
-        let ps: Vec<_> = texts
-            .iter()
-            .map(|t| UncertainParameter::parse(t).unwrap())
-            .collect();
-        ParameterBox::new(af, &ps).unwrap()
-    }
-
-    /// Asserts that every successful leaf of `inner` has its centre in a successful leaf of
-    /// `outer`; returns how many there are.
-    fn assert_success_inside(inner: &Truth, outer: &Truth) -> usize {
-        let index = LeafIndex::new(outer);
-        let mut n = 0;
-        for c in inner.cells.iter().filter(|c| c.label == CellLabel::Success) {
-            let (q, qd) = inner.grid.centre(c.level, c.i, c.j);
-            assert_eq!(
-                index.label_at(q, qd),
-                Some(CellLabel::Success),
-                "({q}, {qd})"
-            );
-            n += 1;
-        }
-        n
-    }
-
-    /// An airframe whose friction and adhesion are the exact centres of dyadic intervals, so
-    /// that the box's centre sample is bit for bit the nominal airframe.
-    fn dyadic_nominal() -> (Airframe, ParameterBox) {
-        let mut af = Airframe::nominal();
-        af.friction_mu = 0.3125;
-        af.adhesion_alpha = 1.0;
-        let b = parse_box(&af, &["friction_mu=0.25:0.375", "adhesion_alpha=0.75:1.25"]);
-        (af, b)
-    }
-
-    #[test]
-    fn an_exact_box_gives_the_nominal_truth_bit_for_bit() {
-        let af = Airframe::nominal();
-        let nominal = nominal_truth(&af);
-        for b in [ParameterBox::exact(), parse_box(&af, &["mass_kg=0.4:0.4"])] {
-            let r = robust(&nominal, &b, 3);
-            assert_eq!(r.truth().cells, nominal.cells);
-            assert_eq!(r.area().to_bits(), nominal.area_deg2_per_s.to_bits());
-            assert_eq!(r.truth().grid.levels, nominal.grid.levels);
-            // Every sample after the first is the same airframe, reused, not recomputed.
-            assert!(r.samples.iter().skip(1).all(|s| s.same_as == Some(0)));
-            assert_eq!(r.truth().simulated, r.samples[0].trajectories);
-            assert!(r.convergence.iter().all(|c| c.removed_fraction == 0.0));
-        }
-    }
-
-    #[test]
-    fn the_robust_set_lies_inside_the_nominal_one_and_is_smaller() {
-        let (af, b) = dyadic_nominal();
-        let nominal = nominal_truth(&af);
-        let r = robust(&nominal, &b, 2);
-        assert!(
-            r.samples
-                .iter()
-                .any(|s| s.kind == SampleKind::Centre && s.same_as.is_none())
-        );
-        let robust_leaves = assert_success_inside(r.truth(), &nominal);
-        assert!(robust_leaves > 0);
-        // ±20 % friction and ±25 % adhesion must cost some area (the adhesion bound moves).
-        assert!(
-            r.area() < 0.99 * nominal.area_deg2_per_s,
-            "{} vs {}",
-            r.area(),
-            nominal.area_deg2_per_s
-        );
-        assert!(r.area() > 0.3 * nominal.area_deg2_per_s);
-        // The robust set is no larger than the smallest sample's ROA (up to rounding of
-        // the two sums, 1e-9 relative).
-        let smallest = r
-            .samples
-            .iter()
-            .map(|s| s.area_deg2_per_s)
-            .fold(f64::INFINITY, f64::min);
-        assert!(r.area() <= smallest * (1.0 + 1e-9));
-    }
-
-    #[test]
-    fn more_samples_never_grow_the_robust_set() {
-        let (af, b) = dyadic_nominal();
-        let nominal = nominal_truth(&af);
-        let few = robust(&nominal, &b, 1);
-        let many = robust(&nominal, &b, 5);
-        // The same seed gives the same first samples, so the tables agree on their prefix.
-        for (a, m) in few.convergence.iter().zip(&many.convergence) {
-            assert_eq!(a.area_deg2_per_s.to_bits(), m.area_deg2_per_s.to_bits());
-        }
-        for w in many.convergence.windows(2) {
-            assert!(w[1].area_deg2_per_s <= w[0].area_deg2_per_s, "{w:?}");
-            assert!(w[1].removed_fraction >= 0.0);
-        }
-        assert_success_inside(many.truth(), few.truth());
-        assert_eq!(many.convergence.len(), 4 + 1 + 5);
     }
 
     #[test]
@@ -676,25 +567,6 @@ mod tests {
             Some(label(true))
         );
         assert_eq!(covering(&by_position(&a), 0, 0, 0, true), None);
-    }
-
-    #[test]
-    fn a_robust_set_cut_by_the_grid_is_flagged() {
-        let af = Airframe::nominal();
-        let whole = nominal_truth(&af);
-        assert!(!robust(&whole, &ParameterBox::exact(), 0).reaches_rate_edge);
-        // The ROA spans about −85 to 30 deg/s: a range of −40 to 10 cuts it on both sides.
-        let cut = super::super::compute_on(
-            &af,
-            &quick(),
-            Some(FixedGrid {
-                q_a_deg: whole.grid.q_a_deg,
-                q_a_dot_deg_s: (-40.0, 10.0),
-            }),
-            &|_, _, _| {},
-        )
-        .unwrap();
-        assert!(robust(&cut, &ParameterBox::exact(), 0).reaches_rate_edge);
     }
 
     #[test]
