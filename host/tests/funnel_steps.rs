@@ -142,6 +142,7 @@ fn algorithm_steps_validate_and_grow_the_region() {
     let problem = PolyProblem {
         dynamics: van_der_pol(),
         barriers: vec![barrier],
+        vertex_dynamics: Vec::new(),
     };
     let settings = AlgorithmSettings {
         max_iterations: 6,
@@ -183,6 +184,57 @@ fn algorithm_steps_validate_and_grow_the_region() {
     }
 }
 
+/// Robust synthesis: with two copies of the Van der Pol field whose equilibria are shifted
+/// off z = 0 (ż₂ ± 0.05), every iterate decreases along both outside the core {V < γ} that
+/// Algorithm 2 chose, on a grid of {γ ≤ V ≤ 1} (the certificates are validated SOS, so
+/// the grid can only confirm them: no tolerance), while V̇ along a shifted field takes both
+/// signs near z = 0, so a core is needed at all.
+#[test]
+fn robust_synthesis_decreases_along_every_vertex_field_outside_its_core() {
+    let f = van_der_pol();
+    let shifted = |e: f64| [f[0].clone(), &f[1] + &Poly::constant(2, e)];
+    let problem = PolyProblem {
+        dynamics: f.clone(),
+        barriers: vec![],
+        vertex_dynamics: vec![shifted(0.05), shifted(-0.05)],
+    };
+    let settings = AlgorithmSettings {
+        max_iterations: 4,
+        ..AlgorithmSettings::default()
+    };
+    let r = algorithm2::run(&problem, &settings).unwrap();
+    let gamma = r.core_level;
+    assert!(gamma > 0.0 && gamma < 0.5, "core level {gamma}");
+    assert!(r.iterates.len() >= 2);
+    for (k, it) in r.iterates.iter().enumerate() {
+        let mut checked = 0;
+        let mut near_zero_signs = [false; 2];
+        for field in &problem.vertex_dynamics {
+            let vdot = it.v.lie_derivative(field);
+            let n = 150;
+            for i in 0..n {
+                for j in 0..n {
+                    let z = [
+                        -3.0 + 6.0 * (i as f64 + 0.5) / n as f64,
+                        -3.0 + 6.0 * (j as f64 + 0.5) / n as f64,
+                    ];
+                    let v = it.v.eval(&z);
+                    if v < gamma * 0.2 {
+                        near_zero_signs[usize::from(vdot.eval(&z) > 0.0)] = true;
+                    }
+                    if v >= gamma && v <= 1.0 {
+                        checked += 1;
+                        let d = vdot.eval(&z) + settings.decay_rate * v;
+                        assert!(d < 0.0, "iterate {k}: V̇ + εV = {d} at {z:?} (V = {v})");
+                    }
+                }
+            }
+        }
+        assert!(checked > 100, "iterate {k}: {checked} points checked");
+        assert!(near_zero_signs[0] && near_zero_signs[1], "iterate {k}");
+    }
+}
+
 /// An unstable equilibrium stops Algorithm 1 with an error that names the step.
 #[test]
 fn failed_step_is_named() {
@@ -191,6 +243,7 @@ fn failed_step_is_named() {
     let problem = PolyProblem {
         dynamics: [x2.clone(), &x1 + &x2],
         barriers: vec![],
+        vertex_dynamics: Vec::new(),
     };
     let err = algorithm2::run(&problem, &AlgorithmSettings::default()).unwrap_err();
     assert!(
@@ -214,6 +267,7 @@ fn alternation_stops_when_the_measure_stops_growing() {
     let problem = PolyProblem {
         dynamics: van_der_pol(),
         barriers: vec![barrier],
+        vertex_dynamics: Vec::new(),
     };
     let settings = AlgorithmSettings {
         max_iterations: 10,

@@ -23,7 +23,7 @@ use core::ops::{Add, Div, Mul, Neg, Sub};
 
 use crate::Scalar;
 use crate::interval::Interval;
-use crate::model::WithParameter;
+use crate::model::{AirframeOf, ModelError, Parameter, WithParameter};
 
 /// A value with its gradient with respect to N variables: `value + Σ grad[i] ε_i`, ε_i ε_j = 0.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -250,6 +250,17 @@ with_interval!(Mul, mul, |g: S, p| g * p);
 with_interval!(Div, div, |g: S, p| g / p);
 
 impl<S: WithParameter<Interval>, const N: usize> WithParameter<Interval> for Dual<S, N> {}
+
+/// Uncertain parameters as dual variables over their intervals: the model's gradient with
+/// respect to them is then enclosed over the box, for the mean-value form in the parameters
+/// (`crate::proof`). The airframe is physical when its intervals are.
+impl<const N: usize> Parameter for Dual<Interval, N> {
+    fn validate_airframe(af: &AirframeOf<Self>) -> Result<(), ModelError> {
+        Interval::validate_airframe(&af.map_fields(|_, p| p.value))
+    }
+}
+
+impl<const N: usize> WithParameter<Dual<Interval, N>> for Dual<Interval, N> {}
 
 impl<S: Scalar, const N: usize> Scalar for Dual<S, N> {
     #[inline]

@@ -186,9 +186,30 @@ fn margin(af: &Airframe, c: Constraint, q_deg: f64, r_deg: f64) -> Option<f64> {
         .map(|m| m.get(c))
 }
 
+/// The smallest margin of `c` over `afs` (the vertices of a parameter box), if every
+/// airframe's model takes the state.
+fn worst_margin(afs: &[Airframe], c: Constraint, q_deg: f64, r_deg: f64) -> Option<f64> {
+    afs.iter()
+        .map(|af| margin(af, c, q_deg, r_deg))
+        .try_fold(f64::INFINITY, |worst, m| m.map(|m| worst.min(m)))
+}
+
 /// Fits a conservative polynomial barrier for a force constraint over `region`.
 pub fn fit_barrier(
     af: &Airframe,
+    c: Constraint,
+    scaling: &Scaling,
+    region: &Region,
+    settings: &BarrierSettings,
+) -> Result<Barrier, BarrierError> {
+    fit_barrier_over(std::slice::from_ref(af), c, scaling, region, settings)
+}
+
+/// Fits a conservative polynomial barrier for a force constraint over `region`, safe for
+/// every airframe of `afs` (a parameter box's vertices): the margin fitted is the smallest
+/// of theirs. Between the vertices only the proof vouches for the barrier.
+pub fn fit_barrier_over(
+    afs: &[Airframe],
     c: Constraint,
     scaling: &Scaling,
     region: &Region,
@@ -201,7 +222,7 @@ pub fn fit_barrier(
     let z_of = |q: f64, r: f64| scaling.to_z(&[q * RAD_PER_DEG, r * RAD_PER_DEG]);
     let samples: Vec<([f64; 2], f64)> = region
         .grid(settings.samples)
-        .filter_map(|(q, r)| margin(af, c, q, r).map(|m| (z_of(q, r), m)))
+        .filter_map(|(q, r)| worst_margin(afs, c, q, r).map(|m| (z_of(q, r), m)))
         .collect();
     let mut abs: Vec<f64> = samples.iter().map(|(_, m)| m.abs()).collect();
     abs.sort_by(f64::total_cmp);
@@ -222,7 +243,7 @@ pub fn fit_barrier(
     let nf = settings.samples * settings.verify_factor;
     let fine: Vec<([f64; 2], f64)> = region
         .grid(nf)
-        .filter_map(|(q, r)| margin(af, c, q, r).map(|m| (z_of(q, r), m)))
+        .filter_map(|(q, r)| worst_margin(afs, c, q, r).map(|m| (z_of(q, r), m)))
         .collect();
     // Constraint generation: fine unsafe points the fit admits (or nearly admits) join the
     // hard constraints and the LP is solved again, a few rounds at most.

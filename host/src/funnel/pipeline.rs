@@ -409,24 +409,40 @@ fn coordinate_candidates(
     }
 }
 
-/// The airframe the barriers are fitted for: `af` with the parameters that enter only the
-/// margins (α, μ, the max-force c and f_max) at the low end of their box interval, where each
-/// margin is smallest in the stretch its barrier bounds (α f_s with f_s > 0 holding the
-/// airframe up, μ f_n with f_n > 0 pressing in, the ellipse shrinking with c and f_max). The
-/// proof covers the whole box whatever the barriers were fitted for; this only keeps it from
-/// cutting the level at the barrier.
-fn margin_worst_airframe(af: &Airframe, parameter_box: &ParameterBox) -> Airframe {
-    const MARGIN_ONLY: [&str; 4] = [
-        "adhesion_alpha",
-        "friction_mu",
-        "max_force_c",
-        "max_force_n",
-    ];
-    let mut out = *af;
-    for p in parameter_box.parameters.iter() {
-        let field = p.key.field();
-        if MARGIN_ONLY.contains(&field.key) {
-            field.set(&mut out, p.lo);
+/// The parameters that enter only the constraint margins, never the dynamics.
+const MARGIN_ONLY: [&str; 4] = [
+    "adhesion_alpha",
+    "friction_mu",
+    "max_force_c",
+    "max_force_n",
+];
+
+/// The airframes the barriers are fitted for: every vertex of the box around `af` (just `af`
+/// for an exact airframe). Each barrier is fitted to the smallest of their margins; the proof
+/// covers the whole box whatever the barriers were fitted for, and this keeps it from cutting
+/// the level at a barrier that one vertex crosses.
+fn barrier_airframes(af: &Airframe, parameter_box: &ParameterBox) -> Vec<Airframe> {
+    (0..parameter_box.vertex_count())
+        .map(|i| parameter_box.vertex(af, i))
+        .collect()
+}
+
+/// The distinct vector fields of the box's vertices around the centre `af`: the vertices
+/// with the margin-only parameters (α, μ, c, f_max) put back to the centre's values, without
+/// repeats and without the centre itself. Empty when no uncertain parameter enters the
+/// dynamics: then the nominal V̇ < 0 already holds for every parameter value.
+fn vertex_field_airframes(af: &Airframe, parameter_box: &ParameterBox) -> Vec<Airframe> {
+    let mut out: Vec<Airframe> = Vec::new();
+    for i in 0..parameter_box.vertex_count() {
+        let mut v = parameter_box.vertex(af, i);
+        for p in parameter_box.parameters.iter() {
+            let field = p.key.field();
+            if MARGIN_ONLY.contains(&field.key) {
+                field.set(&mut v, field.get(af));
+            }
+        }
+        if v != *af && !out.contains(&v) {
+            out.push(v);
         }
     }
     out
@@ -443,10 +459,10 @@ fn certify(
     let mut times = PhaseTimes::default();
     let t1 = Instant::now();
     let (region, scaling) = region_and_scaling(t, settings.region_padding, map);
-    let barrier_af = margin_worst_airframe(af, &settings.parameter_box);
+    let barrier_afs = barrier_airframes(af, &settings.parameter_box);
     let fitted: Result<Vec<Barrier>, _> = bounding_constraints(t)
         .par_iter()
-        .map(|&c| barrier::fit_barrier(&barrier_af, c, &scaling, &region, &settings.barriers))
+        .map(|&c| barrier::fit_barrier_over(&barrier_afs, c, &scaling, &region, &settings.barriers))
         .collect();
     let mut barriers = vec![barrier::nose_barrier(&scaling)];
     barriers.extend(fitted?);
@@ -454,12 +470,17 @@ fn certify(
 
     let t2 = Instant::now();
     let dynamics = taylor::polynomial_dynamics(af, &scaling, settings.taylor_order)?;
+    let vertex_dynamics = vertex_field_airframes(af, &settings.parameter_box)
+        .iter()
+        .map(|v| taylor::polynomial_dynamics_off_equilibrium(v, &scaling, settings.taylor_order))
+        .collect::<Result<Vec<_>, _>>()?;
     times.taylor_s = t2.elapsed().as_secs_f64();
 
     let t3 = Instant::now();
     let problem = PolyProblem {
         dynamics: dynamics.clone(),
         barriers: barriers.iter().map(|b| b.poly.clone()).collect(),
+        vertex_dynamics,
     };
     let area_grid = ValidationGrid::new(t, &region, AREA_GRID);
     let area = |v: &Poly| -> f64 { area_grid.measured_area(&scaling, &barriers, v) };

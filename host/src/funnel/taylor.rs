@@ -212,6 +212,35 @@ pub fn polynomial_dynamics(
     scaling: &Scaling,
     order: u32,
 ) -> Result<[Poly; 2], TaylorError> {
+    expand_about(af, scaling, order, Expansion::AtEquilibrium)
+}
+
+/// The polynomial vector field of another airframe `af` (a vertex of a parameter box) about
+/// the scaling's point, which is the box centre's equilibrium and not `af`'s: ż(0) ≠ 0 and
+/// its constant term is kept. For the robust synthesis of Algorithm 2.
+pub fn polynomial_dynamics_off_equilibrium(
+    af: &Airframe,
+    scaling: &Scaling,
+    order: u32,
+) -> Result<[Poly; 2], TaylorError> {
+    expand_about(af, scaling, order, Expansion::OffEquilibrium)
+}
+
+/// Whether the expansion point is the airframe's own equilibrium.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Expansion {
+    /// It must be (checked); the constant term is dropped so that z = 0 is exact.
+    AtEquilibrium,
+    /// It need not be; the constant term is kept.
+    OffEquilibrium,
+}
+
+fn expand_about(
+    af: &Airframe,
+    scaling: &Scaling,
+    order: u32,
+    expansion: Expansion,
+) -> Result<[Poly; 2], TaylorError> {
     if !(1..=MAX_ORDER).contains(&order) {
         return Err(TaylorError::Order(order));
     }
@@ -220,7 +249,9 @@ pub fn polynomial_dynamics(
         StateMap::LegAngle { .. } => leg_rate_taylor(af, scaling.x0[0]),
     }
     .map_err(TaylorError::Model)?;
-    if t.a[0].abs() > EQUILIBRIUM_TOLERANCE || scaling.x0[1] != 0.0 {
+    if scaling.x0[1] != 0.0
+        || (expansion == Expansion::AtEquilibrium && t.a[0].abs() > EQUILIBRIUM_TOLERANCE)
+    {
         return Err(TaylorError::NotEquilibrium(t.a[0]));
     }
     let [d1, d2] = scaling.d;
@@ -235,7 +266,7 @@ pub fn polynomial_dynamics(
         let scale = d1.powi(n as i32) / d2;
         // a(q*) is zero to the equilibrium's tolerance (~1e-15); it is dropped so that z = 0
         // is an exact equilibrium of the polynomial model, as the SOS conditions need.
-        if n > 0 {
+        if n > 0 || expansion == Expansion::OffEquilibrium {
             z2_dot.add_term(mono(n, 0), t.a[n as usize] * scale);
         }
         if n < order {
@@ -276,6 +307,35 @@ mod tests {
             assert!((jet - fd).abs() < tol * fd.abs().max(1.0), "{jet} vs {fd}");
         }
         assert_eq!(t.a[0], a(q0));
+    }
+
+    /// About the nominal equilibrium, a heavier airframe's field keeps its constant term,
+    /// which is its true ż at z = 0 (the jets evaluate the model exactly: 1e-12 relative),
+    /// and the nominal's own field expanded this way has a constant at rounding level.
+    #[test]
+    fn an_off_equilibrium_expansion_keeps_the_true_field_at_the_point() {
+        let af = Airframe::nominal();
+        let eq = model::equilibrium(&af).unwrap();
+        let s = Scaling {
+            map: StateMap::Pitch,
+            x0: [eq.q_a_rad, 0.0],
+            d: [7.0 * RAD_PER_DEG, 60.0 * RAD_PER_DEG],
+        };
+        let heavy = Airframe {
+            mass_kg: 0.44,
+            ..af
+        };
+        let f = polynomial_dynamics_off_equilibrium(&heavy, &s, 3).unwrap();
+        let truth = s.true_field_z(&heavy, &[eq.q_a_rad, 0.0]).unwrap();
+        let constant = f[1].eval(&[0.0, 0.0]);
+        assert!(truth[1].abs() > 1e-3, "{truth:?}");
+        assert!(
+            (constant - truth[1]).abs() < 1e-12 * truth[1].abs(),
+            "{constant} vs {truth:?}"
+        );
+        let own = polynomial_dynamics_off_equilibrium(&af, &s, 3).unwrap();
+        assert!(own[1].eval(&[0.0, 0.0]).abs() < EQUILIBRIUM_TOLERANCE);
+        assert!(polynomial_dynamics(&heavy, &s, 3).is_err());
     }
 
     /// The expansion's error shrinks like |z|^(order+1): halving z cuts it by ~2^(order+1).

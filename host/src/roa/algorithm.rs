@@ -186,10 +186,15 @@ pub enum AlgorithmError {
 /// The polynomial problem: model, barriers (all in z).
 #[derive(Debug, Clone)]
 pub struct PolyProblem {
-    /// ż = f̂(z).
+    /// ż = f̂(z), with its equilibrium at z = 0.
     pub dynamics: [Poly; 2],
     /// B_i(z) ≥ 0 safe.
     pub barriers: Vec<Poly>,
+    /// Further vector fields V must decrease along (robust synthesis: the vertices of a
+    /// parameter box about the centre's equilibrium). Their equilibria lie near z = 0 but not
+    /// at it, so for them V̇ < 0 is asked only outside a core {V < γ} around z = 0, whose
+    /// level γ Algorithm 2 chooses ([`super::core`]). Empty for one exact airframe.
+    pub vertex_dynamics: Vec<[Poly; 2]>,
 }
 
 /// One validated iterate of Algorithm 2.
@@ -301,6 +306,10 @@ pub struct AlgorithmResult {
     pub shape: [[f64; 2]; 2],
     /// Why the alternation stopped.
     pub stop_reason: StopReason,
+    /// The core level γ of the vertex fields (`PolyProblem::vertex_dynamics`): every
+    /// iterate's certificate proves V̇_k < 0 on {γ ≤ V ≤ 1} ∩ S for each of them. 0 without
+    /// vertex fields.
+    pub core_level: f64,
 }
 
 /// The ellipse "radius²" c'S⁻¹c − b of z'Sz + 2c'z + b ≤ 0.

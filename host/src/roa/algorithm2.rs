@@ -24,6 +24,7 @@ use super::algorithm::{
     StopReason, radius_sq, record_of, step_error,
 };
 use super::algorithm1::initial_quadratic;
+use super::core::core_levels;
 use crate::poly::{Monomial, Poly};
 use crate::sos::{DecisionVar, LinExpr, PolyExpr, Program, SolveOutcome};
 
@@ -108,6 +109,18 @@ struct Fixed {
     lambda: Poly,
     lambda_barrier: Vec<Poly>,
     tau: Poly,
+    /// Per vertex field (`PolyProblem::vertex_dynamics`), in order.
+    vertex: Vec<VertexGains<Poly>>,
+}
+
+/// The multipliers of one vertex field's conditions that multiply V: λ_k of (1 − V) and ρ_k
+/// of (V − γ) in (8k), and λ_ik of (1 − V) in (9k) for each barrier i whose Ḃ depends on the
+/// field (`None` where Ḃ_i is the nominal's, whose (9) already holds).
+#[derive(Debug, Clone)]
+struct VertexGains<T> {
+    lambda: T,
+    core: T,
+    lambda_barrier: Vec<Option<T>>,
 }
 
 /// Which step the invariance conditions are built for.
@@ -195,6 +208,119 @@ fn add_invariance(
     Ok((lambda_expr, lambda_barrier))
 }
 
+/// The robust conditions of each vertex field f_k of `problem.vertex_dynamics`, whose
+/// equilibrium lies near z = 0 but not at it (so V̇_k takes both signs near z = 0 and cannot
+/// be asked to be negative there):
+///
+/// ```text
+///   (8k) −V̇_k − ε₂V − λ_k(1 − V) − ρ_k(V − γ) − Σ σ_ki B_i   is SOS:  V̇_k < 0 on {γ ≤ V ≤ 1} ∩ S,
+///   (9k) Ḃ_i,k − μ_ik B_i − λ_ik(1 − V) − Σ_{j≠i} σ_ijk B_j  is SOS  (each barrier i whose
+///        Lie derivative along f_k differs from the nominal's; the nose's does not).
+/// ```
+///
+/// The core {V < γ} is left to the proof's local argument near the equilibria
+/// (`docs/proof.md`). In the multiplier step the gains are fresh SOS unknowns (with a
+/// constant term: nothing vanishes at z = 0 here) and are returned; in the V-step they are
+/// the fixed ones.
+#[allow(clippy::too_many_arguments)]
+fn add_vertex_conditions(
+    prog: &mut Program,
+    problem: &PolyProblem,
+    deg: &Degrees,
+    decay: f64,
+    core_level: f64,
+    v: &PolyExpr,
+    mode: Mode<'_>,
+) -> Result<Vec<VertexGains<PolyExpr>>, AlgorithmError> {
+    let one_minus_v = &PolyExpr::from_poly(&one()) - v;
+    let v_minus_core = v - &PolyExpr::from_poly(&Poly::constant(2, core_level));
+    let mut fresh = Vec::new();
+    for (k, fk) in problem.vertex_dynamics.iter().enumerate() {
+        let vdot = match mode {
+            Mode::Multipliers(vp) => PolyExpr::from_poly(&vp.lie_derivative(fk)),
+            Mode::VStep(_) => lie_expr(v, fk),
+        };
+        let mut target = &vdot.scale(-1.0) - &v.scale(decay);
+        let (lambda, core) = match mode {
+            Mode::VStep(f) => {
+                let g = &f.vertex[k];
+                target -= &one_minus_v.mul_poly(&g.lambda);
+                target -= &v_minus_core.mul_poly(&g.core);
+                (None, None)
+            }
+            Mode::Multipliers(vp) => {
+                let basis = sos_basis(deg.decrease - deg.v, true);
+                let (lam, _) = prog.new_sos_poly(&format!("vertex{k}/lambda"), &basis);
+                let (rho, _) = prog.new_sos_poly(&format!("vertex{k}/core"), &basis);
+                target -= &lam.mul_poly(&(&one() - vp));
+                target -= &rho.mul_poly(&(vp - &Poly::constant(2, core_level)));
+                (Some(lam), Some(rho))
+            }
+        };
+        for (i, b) in problem.barriers.iter().enumerate() {
+            let d = deg.decrease.saturating_sub(b.degree());
+            let (sigma, _) = prog.new_sos_poly(
+                &format!("vertex{k}/decrease/sigma{i}"),
+                &sos_basis(d - d % 2, true),
+            );
+            target -= &sigma.mul_poly(b);
+        }
+        prog.add_sos(
+            &format!("(8) decrease outside the core, vertex {k}"),
+            target,
+        )?;
+
+        let mut lambda_barrier = Vec::new();
+        for (i, b) in problem.barriers.iter().enumerate() {
+            let bdot = b.lie_derivative(fk);
+            if bdot == b.lie_derivative(&problem.dynamics) {
+                lambda_barrier.push(None);
+                continue;
+            }
+            let mut t = PolyExpr::from_poly(&bdot);
+            let d_i = deg.barrier[i];
+            let mu = prog.new_free_poly(&Monomial::all(2, 0, d_i.saturating_sub(b.degree())));
+            t -= &mu.mul_poly(b);
+            match mode {
+                Mode::VStep(f) => {
+                    if let Some(Some(l)) = f.vertex[k].lambda_barrier.get(i) {
+                        t -= &one_minus_v.mul_poly(l);
+                    }
+                    lambda_barrier.push(None);
+                }
+                Mode::Multipliers(vp) => {
+                    let (lam, _) = prog.new_sos_poly(
+                        &format!("vertex{k}/barrier{i}/lambda"),
+                        &sos_basis(d_i - deg.v, true),
+                    );
+                    t -= &lam.mul_poly(&(&one() - vp));
+                    lambda_barrier.push(Some(lam));
+                }
+            }
+            for (j, bj) in problem.barriers.iter().enumerate() {
+                if j == i {
+                    continue;
+                }
+                let d = d_i.saturating_sub(bj.degree());
+                let (sigma, _) = prog.new_sos_poly(
+                    &format!("vertex{k}/barrier{i}/sigma{j}"),
+                    &sos_basis(d - d % 2, true),
+                );
+                t -= &sigma.mul_poly(bj);
+            }
+            prog.add_sos(&format!("(9) barrier {i} flows inward, vertex {k}"), t)?;
+        }
+        if let (Some(lambda), Some(core)) = (lambda, core) {
+            fresh.push(VertexGains {
+                lambda,
+                core,
+                lambda_barrier,
+            });
+        }
+    }
+    Ok(fresh)
+}
+
 fn ellipse_poly(shape: &[[f64; 2]; 2], c: [f64; 2], b: f64) -> Poly {
     let z1 = Poly::var(2, 0);
     let z2 = Poly::var(2, 1);
@@ -209,7 +335,7 @@ fn multiplier_step(
     s: &AlgorithmSettings,
     it: &Iterate,
     shape: &[[f64; 2]; 2],
-    iteration: usize,
+    (iteration, core_level): (usize, f64),
     steps: &mut Vec<StepRecord>,
 ) -> Result<Fixed, AlgorithmError> {
     let step = StepKind::Multipliers { iteration };
@@ -224,6 +350,15 @@ fn multiplier_step(
         s.decay_rate,
         &v,
         &vdot,
+        Mode::Multipliers(&it.v),
+    )?;
+    let vertex = add_vertex_conditions(
+        &mut prog,
+        problem,
+        deg,
+        s.decay_rate,
+        core_level,
+        &v,
         Mode::Multipliers(&it.v),
     )?;
     // τ has the degree that (1 − V) + τ·E needs when V has the target degree.
@@ -253,6 +388,18 @@ fn multiplier_step(
         lambda,
         lambda_barrier: lambda_barrier.iter().map(|l| sol.eval_poly(l)).collect(),
         tau: sol.eval_poly(&tau),
+        vertex: vertex
+            .iter()
+            .map(|g| VertexGains {
+                lambda: sol.eval_poly(&g.lambda),
+                core: sol.eval_poly(&g.core),
+                lambda_barrier: g
+                    .lambda_barrier
+                    .iter()
+                    .map(|l| l.as_ref().map(|l| sol.eval_poly(l)))
+                    .collect(),
+            })
+            .collect(),
     })
 }
 
@@ -264,7 +411,7 @@ fn v_step(
     s: &AlgorithmSettings,
     fixed: &Fixed,
     shape: &[[f64; 2]; 2],
-    iteration: usize,
+    (iteration, core_level): (usize, f64),
     steps: &mut Vec<StepRecord>,
 ) -> Result<Iterate, AlgorithmError> {
     let mut last = None;
@@ -273,7 +420,7 @@ fn v_step(
             iteration,
             gram_margin: (attempt > 0).then_some(margin),
         };
-        let (outcome, v, b, c) = v_step_program(problem, s, fixed, shape, margin)?;
+        let (outcome, v, b, c) = v_step_program(problem, s, fixed, shape, margin, core_level)?;
         let record = record_of(&outcome);
         steps.push(StepRecord::new(
             step,
@@ -308,6 +455,7 @@ fn v_step_program(
     fixed: &Fixed,
     shape: &[[f64; 2]; 2],
     gram_margin: f64,
+    core_level: f64,
 ) -> Result<VStepProgram, AlgorithmError> {
     let deg = &Degrees::for_v_step(fixed, s.v_degree);
     let mut prog = Program::new(2);
@@ -325,6 +473,15 @@ fn v_step_program(
         s.decay_rate,
         &v,
         &vdot,
+        Mode::VStep(fixed),
+    )?;
+    add_vertex_conditions(
+        &mut prog,
+        problem,
+        deg,
+        s.decay_rate,
+        core_level,
+        &v,
         Mode::VStep(fixed),
     )?;
     let b: DecisionVar = prog.new_var();
@@ -346,6 +503,57 @@ fn v_step_program(
     prog.require_gram_margin(gram_margin)?;
     let outcome = prog.solve(&s.solver)?;
     Ok((outcome, v, b, c))
+}
+
+/// Largest factor the core's measured level is multiplied by to give γ: the SOS conditions
+/// are strict, and V̇_k's sign set near z = 0 is measured on rays, not proved.
+const CORE_MARGIN: f64 = 1.5;
+/// A start whose vertex conditions do not certify is shrunk by this factor, at most
+/// `START_SHRINKS` times.
+const START_SHRINK: f64 = 0.7;
+const START_SHRINKS: usize = 8;
+
+/// Algorithm 1's quadratic for the vertex fields of a parameter box: V₀ shrunk (V₀/s, with
+/// its ellipse) until no vertex field's V̇ fails outside the core (measured on rays, then
+/// certified by the first multiplier step, shrinking further while it does not certify).
+/// Returns the start, the core level γ (in the start's V, kept for the whole alternation so
+/// that every V-step's multipliers prove the next multiplier step) and that certificate.
+fn robust_start(
+    problem: &PolyProblem,
+    s: &AlgorithmSettings,
+    initial: &Iterate,
+    shape: &[[f64; 2]; 2],
+    steps: &mut Vec<StepRecord>,
+) -> Result<(Iterate, f64, Fixed), AlgorithmError> {
+    let levels = core_levels(&initial.v, &problem.vertex_dynamics, s.decay_rate);
+    // {V₀/s ≤ 1} = {V₀ ≤ s}: below the lowest outer failure, with room for the core.
+    let mut scale = (0.9 * levels.outer).min(1.0);
+    let mut last = None;
+    for _ in 0..=START_SHRINKS {
+        let core_level = CORE_MARGIN * levels.core / scale;
+        // (NaN fails too.)
+        if core_level.is_nan() || core_level >= 0.5 {
+            break;
+        }
+        let start = Iterate {
+            v: initial.v.scale(1.0 / scale),
+            c: initial.c,
+            b: initial.b * scale,
+            radius_sq: radius_sq(shape, initial.c, initial.b * scale),
+        };
+        match multiplier_step(problem, s, &start, shape, (1, core_level), steps) {
+            Ok(gains) => return Ok((start, core_level, gains)),
+            Err(e) => last = Some(e),
+        }
+        scale *= START_SHRINK;
+    }
+    Err(last.unwrap_or_else(|| {
+        AlgorithmError::Input(format!(
+            "robust synthesis: the vertex fields' core (level {:.3e} of the initial quadratic) \
+             leaves no room below their first failure outside it (level {:.3e})",
+            levels.core, levels.outer
+        ))
+    }))
 }
 
 /// Runs Algorithms 1 and 2 with the paper's stopping rule (ellipse radius growth).
@@ -375,6 +583,14 @@ pub fn run_measured(
     }
     let mut steps = Vec::new();
     let (initial, shape) = initial_quadratic(problem, s, &mut steps)?;
+    // With vertex fields: the start shrunk until their conditions hold, the core's level,
+    // and the first multiplier step's certificate (which proved the start).
+    let (initial, core_level, mut first_gains) = if problem.vertex_dynamics.is_empty() {
+        (initial, 0.0, None)
+    } else {
+        let (start, core_level, gains) = robust_start(problem, s, &initial, &shape, &mut steps)?;
+        (start, core_level, Some(gains))
+    };
     let mut iterates = vec![initial.clone()];
     let mut current = initial.clone();
     let mut stop_reason = StopReason::IterationCap {
@@ -386,8 +602,12 @@ pub fn run_measured(
     let mut stale = 0usize;
     for k in 1..=s.max_iterations {
         // The multiplier step, then (if it certified) the V-step with its multipliers.
-        let alternation = multiplier_step(problem, s, &current, &shape, k, &mut steps)
-            .and_then(|fixed| v_step(problem, s, &fixed, &shape, k, &mut steps));
+        let gains = match first_gains.take() {
+            Some(g) => Ok(g),
+            None => multiplier_step(problem, s, &current, &shape, (k, core_level), &mut steps),
+        };
+        let alternation =
+            gains.and_then(|fixed| v_step(problem, s, &fixed, &shape, (k, core_level), &mut steps));
         let next = match alternation {
             Ok(n) => n,
             Err(e) if k > 1 => {
@@ -439,5 +659,6 @@ pub fn run_measured(
         steps,
         shape,
         stop_reason,
+        core_level,
     })
 }

@@ -9,6 +9,7 @@
 pub mod algorithm;
 pub mod algorithm1;
 pub mod algorithm2;
+pub mod core;
 pub mod error;
 pub mod level;
 pub mod level_problem;

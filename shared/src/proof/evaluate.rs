@@ -21,7 +21,7 @@ use crate::dual::{Dual, Dual2};
 use crate::enclosure::{self, Outputs, StateBox};
 use crate::funnel::{Funnel, MAX_BARRIERS};
 use crate::interval::Interval;
-use crate::model::{Airframe, AirframeOf, Constraint, ParameterBox, WithParameter};
+use crate::model::{Airframe, AirframeOf, Constraint, Parameter, ParameterBox, WithParameter};
 use crate::poly::{IntervalMonomials, MAX_DEGREE, MAX_TERMS, Poly2, n_monomials};
 
 /// A box of normalised states z = D⁻¹(y − y0): `[z₁, z₂]`.
@@ -237,6 +237,22 @@ pub(crate) fn dynamics(g: &Geometry<'_>, z: &ZBox) -> Result<Dynamics, OutsideRa
         Params::Uncertain(af) => enclosure::check_box(af, g.coordinates, &g.y_box(z)),
     }
     .map_err(refuse)?;
+    if let Params::Uncertain(af) = &g.params {
+        // One dual variable per uncertain parameter after the two of z.
+        let mean_value = match g.parameter_box.parameters.len() {
+            1 => over_parameters::<3>(g, af, z),
+            2 => over_parameters::<4>(g, af, z),
+            3 => over_parameters::<5>(g, af, z),
+            4 => over_parameters::<6>(g, af, z),
+            5 => over_parameters::<7>(g, af, z),
+            _ => over_parameters::<8>(g, af, z),
+        };
+        // None: more wide parameters than dual variables (a malformed box); the natural
+        // extension in the parameters below is sound for any box.
+        if let Some(d) = mean_value {
+            return d;
+        }
+    }
     let centre = [z[0].midpoint(), z[1].midpoint()];
     let offset = [z[0] - centre[0], z[1] - centre[1]];
     // The point centre is inside the box, so inside the range too.
@@ -288,6 +304,134 @@ pub(crate) fn dynamics(g: &Geometry<'_>, z: &ZBox) -> Result<Dynamics, OutsideRa
         v_dot: rate(&data.v),
         b_dot,
         margins,
+    })
+}
+
+/// [`dynamics`] over a box of uncertain parameters, in the mean-value form in z *and* in
+/// the parameters: f(z, p) ∈ f(c_z, c_p) + ∇f(Z, P)·((Z, P) − (c_z, c_p)), with f(c_z, c_p)
+/// from the point state on the airframe at the parameters' midpoints and ∇f over the box from
+/// `Dual<Interval, N>` (z₁, z₂, then the box's parameters in order). The natural extension
+/// in the parameters alone is too loose where a margin is a small difference of forces that
+/// each grow with the mass: measured, the tail margin at the corner of a robust funnel is
+/// 0.012 N, and its natural enclosure over a 0.01 kg mass interval did not exclude 0. The
+/// gradient's enclosure shrinks with the box, so the remainder is second order.
+fn over_parameters<const N: usize>(
+    g: &Geometry<'_>,
+    af: &AirframeOf<Interval>,
+    z: &ZBox,
+) -> Option<Result<Dynamics, OutsideRange>> {
+    let unbounded = OutsideRange {
+        cos_leg: Interval::ENTIRE,
+    };
+    let centre = [z[0].midpoint(), z[1].midpoint()];
+    // (Z, P) − (c_z, c_p): the state's offsets, then each uncertain parameter's.
+    let mut offset = [Interval::point(0.0); N];
+    offset[0] = z[0] - centre[0];
+    offset[1] = z[1] - centre[1];
+    let mut next = 2usize;
+    let mut unseeded = false;
+    let seeded: AirframeOf<Dual<Interval, N>> = af.map_fields(|_, p| {
+        // (`width` rounds up: a point interval's is the least subnormal, not 0.)
+        if p.hi() > p.lo() {
+            if let Some(slot) = offset.get_mut(next) {
+                *slot = p - p.midpoint();
+                next += 1;
+                return Dual::variable(p, next - 1);
+            }
+            // A wide parameter without a variable: its midpoint below would be wrong.
+            unseeded = true;
+        }
+        Dual::constant(p)
+    });
+    if unseeded {
+        return None;
+    }
+    let midpoints: Airframe = af.map_fields(|_, p| p.midpoint());
+    let at_c = field_on(
+        g,
+        &midpoints,
+        [Interval::point(centre[0]), Interval::point(centre[1])],
+    )
+    .ok_or(unbounded);
+    let over = field_on(
+        g,
+        &seeded,
+        [Dual::variable(z[0], 0), Dual::variable(z[1], 1)],
+    )
+    .ok_or(unbounded);
+    let (at_c, over) = match (at_c, over) {
+        (Ok(a), Ok(o)) => (a, o),
+        (Err(e), _) | (_, Err(e)) => return Some(Err(e)),
+    };
+    let mv = |c: Interval, d: Dual<Interval, N>| {
+        let mut acc = c;
+        for (gi, oi) in d.grad.iter().zip(offset.iter()) {
+            acc = acc + *gi * *oi;
+        }
+        acc.intersect(d.value)
+    };
+    let z_dot = [
+        mv(at_c.z_dot[0], over.z_dot[0]),
+        mv(at_c.z_dot[1], over.z_dot[1]),
+    ];
+    let jacobian = [
+        [over.z_dot[0].grad[0], over.z_dot[0].grad[1]],
+        [over.z_dot[1].grad[0], over.z_dot[1].grad[1]],
+    ];
+    let mut margins = [Interval::ENTIRE; 5];
+    for (slot, c) in margins.iter_mut().zip(Constraint::ALL) {
+        *slot = mv(at_c.out.margin(c), over.out.margin(c));
+    }
+    let gap = FRAC_PI_2.next_up() - FRAC_PI_2;
+    margins[0] = Interval::new(-gap, 0.0).map_or(Interval::ENTIRE, |g| margins[0] + g);
+    let data = g.funnel.data();
+    let pc = PolyMonomials::new(
+        Dual::<Interval, 2>::variables([Interval::point(centre[0]), Interval::point(centre[1])]),
+        g.degree,
+    );
+    let px = PolyMonomials::new(Dual2::<Interval, 2>::variables2(*z), g.degree);
+    // ∂P/∂z_i with its z-gradient, as a dual in all N variables (P does not depend on p).
+    let lift = |d: Dual<Interval, 2>| {
+        let mut out = Dual::<Interval, N>::constant(d.value);
+        out.grad[0] = d.grad[0];
+        out.grad[1] = d.grad[1];
+        out
+    };
+    let rate = |p: &Poly2| -> Interval {
+        let c = pc.eval(p);
+        let x = px.eval(p);
+        let at_centre = c.grad[0] * at_c.z_dot[0] + c.grad[1] * at_c.z_dot[1];
+        let over_box = lift(x.grad[0]) * over.z_dot[0] + lift(x.grad[1]) * over.z_dot[1];
+        mv(at_centre, over_box)
+    };
+    let mut b_dot = [Interval::ENTIRE; MAX_BARRIERS];
+    for (slot, b) in b_dot.iter_mut().zip(data.barriers.iter()) {
+        *slot = rate(&b.poly);
+    }
+    Some(Ok(Dynamics {
+        z_dot,
+        jacobian,
+        v_dot: rate(&data.v),
+        b_dot,
+        margins,
+    }))
+}
+
+/// The model's outputs and ż at z on the airframe `af`, over any scalars.
+fn field_on<P: Parameter, S: WithParameter<P>>(
+    g: &Geometry<'_>,
+    af: &AirframeOf<P>,
+    z: [S; 2],
+) -> Option<Field<S>> {
+    let [angle, rate] = g.y_of(z);
+    let out = match g.coordinates {
+        Coordinates::Pitch => enclosure::pitch_outputs(af, angle, rate),
+        Coordinates::LegAngle => enclosure::leg_outputs(af, angle, rate),
+    }
+    .ok()?;
+    Some(Field {
+        z_dot: [rate / g.d[0], out.accel / g.d[1]],
+        out,
     })
 }
 
@@ -361,6 +505,111 @@ impl<S: Scalar> PolyMonomials<S> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::funnel::example;
+    use crate::model::UncertainParameter;
+    use proptest::prelude::*;
+
+    fn overlaps(a: Interval, b: Interval) -> bool {
+        a.lo() <= b.hi() && b.lo() <= a.hi()
+    }
+
+    /// The example funnel with the robust box: mass ±10 %, μ and α ±20 %.
+    fn robust_example() -> Funnel {
+        let ex = example::ellipse_with_nose_barrier().unwrap();
+        let mut d = ex.data().clone();
+        let ps = [
+            "mass_kg=0.36:0.44",
+            "friction_mu=0.24:0.36",
+            "adhesion_alpha=0.8:1.2",
+        ]
+        .map(|t| UncertainParameter::parse(t).unwrap());
+        d.proof.parameter_box = ParameterBox::new(&d.header.airframe, &ps).unwrap();
+        Funnel::new(d).unwrap()
+    }
+
+    proptest! {
+        /// Over a parameter box, the mean-value form in z and in the parameters
+        /// (`over_parameters`) encloses the model at sampled states of the state box and
+        /// sampled parameter values of the (possibly halved) parameter box: ż, every margin,
+        /// V̇ and every Ḃ_i. Both enclosures hold the true value, so they must meet; no
+        /// tolerance is needed. Boxes from 1e-7 to 0.3 wide in z.
+        #[test]
+        fn the_parameter_mean_value_form_encloses_sampled_points(
+            c in prop::array::uniform2(-0.6f64..0.6),
+            log_w in -7.0f64..-0.5,
+            u in prop::array::uniform2(0.0f64..1.0),
+            pu in prop::array::uniform3(0.0f64..1.0),
+            halves in 0usize..4,
+        ) {
+            let f = robust_example();
+            let mut g = Geometry::new(&f);
+            // Halve the parameter box a few times toward the sample, as the prover does.
+            for _ in 0..halves {
+                let Some([lo, hi]) = g.split_parameters() else { break };
+                let Params::Uncertain(a) = lo.params else { break };
+                let sample = g.parameter_box.at(g.nominal, &pu);
+                let in_lo = g.parameter_box.parameters.iter().all(|p| {
+                    let k = p.key.index();
+                    let (v, i) = (sample.field_at(k).unwrap_or(0.0), a.field_at(k));
+                    i.is_some_and(|i| i.contains(v))
+                });
+                g = if in_lo { lo } else { hi };
+            }
+            let w = 10f64.powf(log_w);
+            let zb = [
+                Interval::new(c[0] - w, c[0] + w).unwrap(),
+                Interval::new(c[1] - w, c[1] + w).unwrap(),
+            ];
+            let Ok(over) = dynamics(&g, &zb) else { return Ok(()) };
+            let sample = g.parameter_box.at(g.nominal, &pu);
+            // Only samples of the geometry's own (halved) box count.
+            let Params::Uncertain(a) = g.params else { panic!("not uncertain") };
+            let inside = g.parameter_box.parameters.iter().all(|p| {
+                let k = p.key.index();
+                a.field_at(k).is_some_and(|i| i.contains(sample.field_at(k).unwrap_or(f64::NAN)))
+            });
+            prop_assume!(inside);
+            let z = [c[0] + (2.0 * u[0] - 1.0) * w, c[1] + (2.0 * u[1] - 1.0) * w];
+            let exact = g.on(&sample);
+            let Ok(at) = dynamics(&exact, &[Interval::point(z[0]), Interval::point(z[1])]) else {
+                return Ok(());
+            };
+            for i in 0..2 {
+                prop_assert!(overlaps(over.z_dot[i], at.z_dot[i]), "ż{i}: {:?} vs {:?}", over.z_dot[i], at.z_dot[i]);
+            }
+            for (k, (o, p)) in over.margins.iter().zip(at.margins.iter()).enumerate() {
+                prop_assert!(overlaps(*o, *p), "margin {k}: {o:?} vs {p:?}");
+            }
+            prop_assert!(overlaps(over.v_dot, at.v_dot), "V̇: {:?} vs {:?}", over.v_dot, at.v_dot);
+            for i in 0..g.n_barriers() {
+                prop_assert!(overlaps(over.b_dot[i], at.b_dot[i]), "Ḃ{i}: {:?} vs {:?}", over.b_dot[i], at.b_dot[i]);
+            }
+        }
+    }
+
+    /// At a point state, the mean-value form in the parameters is far tighter than their
+    /// natural extension: the tail margin of the example's airframe over mass ±10 %.
+    #[test]
+    fn the_parameter_mean_value_form_is_tighter_than_the_natural_one() {
+        let f = robust_example();
+        let g = Geometry::new(&f);
+        let Params::Uncertain(af) = g.params else {
+            panic!("not uncertain")
+        };
+        let z = [Interval::point(0.1), Interval::point(0.2)];
+        let mv = over_parameters::<5>(&g, &af, &z).unwrap().unwrap();
+        let natural = field(&g, z).unwrap();
+        let tail = Constraint::ALL
+            .iter()
+            .position(|c| *c == Constraint::Tail)
+            .unwrap();
+        let natural_tail = natural.out.margin(Constraint::Tail);
+        assert!(
+            mv.margins[tail].width() < 0.5 * natural_tail.width(),
+            "{:?} vs {natural_tail:?}",
+            mv.margins[tail]
+        );
+    }
 
     /// The monomials over any scalar are `poly`'s, in its grlex order.
     #[test]

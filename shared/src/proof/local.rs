@@ -30,6 +30,9 @@ const SUBDIVISIONS: usize = 16;
 const MU: f64 = 0.05;
 /// Samples of ∂E on which V is measured to choose δ.
 const ELLIPSE_SAMPLES: usize = 360;
+/// Over a parameter box: δ is this fraction of the smallest V sampled on ∂E (0.5 for one
+/// airframe).
+const UNCERTAIN_DELTA_FRACTION: f64 = 0.85;
 /// Over a parameter box: how many times a failing sub-box's parameter box may be halved.
 const PARAMETER_SPLITS: u32 = 8;
 /// Over a parameter box: how many bisections (of the state box, then of the parameters) the
@@ -362,11 +365,19 @@ pub(crate) fn local(g: &Geometry<'_>) -> Result<Local, LocalFailure> {
         if !(v_min > 0.0) {
             continue;
         }
+        // Over a parameter box, δ must reach past where some airframe's V̇ ≥ 0 around its
+        // own equilibrium (the core of the robust synthesis, `host/src/roa/core.rs`), so δ
+        // keeps more of v_min; the B&B still proves F ∩ {V ≤ δ} ⊂ E box by box.
+        let fraction = if g.is_uncertain() {
+            UNCERTAIN_DELTA_FRACTION
+        } else {
+            0.5
+        };
         return Ok(Local {
             p,
             w,
             half_width: b,
-            delta: 0.5 * v_min,
+            delta: fraction * v_min,
             r_eps,
         });
     }

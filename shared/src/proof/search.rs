@@ -20,7 +20,7 @@ const STACK: usize = 200;
 /// parameter box (the overestimate over the parameters does not shrink with the state box).
 const PARAMETER_SPLIT_WIDTH: f64 = 1e-3;
 /// Over a parameter box: how many times it may be halved for one state box.
-const PARAMETER_SPLITS: u32 = 4;
+const PARAMETER_SPLITS: u32 = 9;
 
 /// What one cell gave.
 #[derive(Debug, Clone, Copy, PartialEq)]
