@@ -38,6 +38,38 @@ fn pow_u8(mut a: f64, mut e: u8) -> f64 {
     }
 }
 
+/// The powers x_i^e (e < [`PowerTable::CACHED`]) of one point, each computed once on first use.
+pub(crate) struct PowerTable {
+    powers: [[f64; PowerTable::CACHED]; MAX_VARS],
+    filled: [u16; MAX_VARS],
+}
+
+impl PowerTable {
+    /// Exponents below this are cached; larger ones are computed at each use.
+    const CACHED: usize = 16;
+
+    /// An empty table.
+    pub(crate) fn new() -> Self {
+        Self {
+            powers: [[0.0; Self::CACHED]; MAX_VARS],
+            filled: [0; MAX_VARS],
+        }
+    }
+
+    #[inline]
+    fn get(&mut self, i: usize, e: u8, x_i: impl Fn() -> f64) -> f64 {
+        let k = usize::from(e);
+        if k >= Self::CACHED {
+            return pow_u8(x_i(), e);
+        }
+        if self.filled[i] & (1 << k) == 0 {
+            self.powers[i][k] = pow_u8(x_i(), e);
+            self.filled[i] |= 1 << k;
+        }
+        self.powers[i][k]
+    }
+}
+
 impl Monomial {
     /// The constant monomial 1.
     pub const ONE: Monomial = Monomial {
@@ -134,6 +166,20 @@ impl Monomial {
         for (i, &e) in self.exps.iter().enumerate() {
             if e != 0 {
                 v *= pow_u8(x.get(i).copied().unwrap_or(0.0), e);
+            }
+        }
+        v
+    }
+
+    /// x^α with each power x_i^e taken from `powers` (filled on first use by the same
+    /// `pow_u8` as [`Monomial::eval`], so the same bits): a polynomial's terms share the powers
+    /// of one point instead of recomputing them per term.
+    #[inline]
+    pub(crate) fn eval_with(&self, x: &[f64], powers: &mut PowerTable) -> f64 {
+        let mut v = 1.0;
+        for (i, &e) in self.exps.iter().enumerate() {
+            if e != 0 {
+                v *= powers.get(i, e, || x.get(i).copied().unwrap_or(0.0));
             }
         }
         v

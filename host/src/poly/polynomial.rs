@@ -6,7 +6,7 @@ use std::ops::{Add, AddAssign, Mul, Neg, Sub, SubAssign};
 
 use nalgebra::{DMatrix, DVector};
 
-use super::monomial::{MAX_VARS, Monomial};
+use super::monomial::{MAX_VARS, Monomial, PowerTable};
 
 /// A polynomial in `nvars` indeterminates x1..xn with f64 coefficients.
 ///
@@ -215,9 +215,14 @@ impl Poly {
         out
     }
 
-    /// p(x).
+    /// p(x): Σ c·x^α in the fixed term order, each x_i^e computed once per call (the bits of
+    /// evaluating every term with [`Monomial::eval`]).
     pub fn eval(&self, x: &[f64]) -> f64 {
-        self.terms.iter().map(|(m, c)| c * m.eval(x)).sum()
+        let mut powers = PowerTable::new();
+        self.terms
+            .iter()
+            .map(|(m, c)| c * m.eval_with(x, &mut powers))
+            .sum()
     }
 
     /// p(q1(z), …, qn(z)): substitutes polynomial `subs[i]` for x_i (missing ones: x_i → 0).
@@ -473,6 +478,28 @@ mod tests {
 
     fn x(n: usize, i: usize) -> Poly {
         Poly::var(n, i)
+    }
+
+    /// Exact equality (no tolerance): `eval` shares each point's powers between terms only
+    /// to save work, so it must give the bits of the per-term sum it replaced (areas, levels
+    /// and barriers computed through it must not move). Exponents past the cache (16) and
+    /// three indeterminates are included.
+    #[test]
+    fn eval_has_the_bits_of_the_per_term_sum() {
+        let mut p = (&(&x(3, 0).scale(0.37) + &x(3, 1).scale(-1.3)) + &x(3, 2)).pow(5);
+        p += &x(3, 0).pow(17).scale(1e-3);
+        p += &(&x(3, 1).pow(6) * &x(3, 2).pow(3)).scale(-2.5);
+        let points = [
+            [0.0, -0.0, 1.0],
+            [0.3, -1.7, 2.9],
+            [-3.1e-3, 7.5, -0.61],
+            [1e10, -1e-10, 3.0],
+            [f64::MAX.sqrt(), 0.5, -0.5],
+        ];
+        for z in &points {
+            let per_term: f64 = p.terms().map(|(m, c)| c * m.eval(z)).sum();
+            assert_eq!(p.eval(z).to_bits(), per_term.to_bits(), "at {z:?}");
+        }
     }
 
     #[test]
