@@ -49,6 +49,13 @@ pub struct BarrierSettings {
     /// optimum is not what makes a barrier sound (the fine-grid check and the shift are), so
     /// a looser one only moves the fit.
     pub lp_tolerance: f64,
+    /// Iterative refinement of the fitting LP's KKT solves (default on). Off halves the LP's
+    /// time and moves the fit a little; soundness is the fine-grid check's, as above.
+    pub lp_iterative_refinement: bool,
+    /// The fit's objective is the mean hinge loss (default) rather than the sum. Both have
+    /// the same optimum; the sum is better scaled for clarabel (measured: 16 interior-point
+    /// iterations per LP instead of 42), so it reaches a slightly different optimal point.
+    pub lp_mean_loss: bool,
 }
 
 impl Default for BarrierSettings {
@@ -62,6 +69,8 @@ impl Default for BarrierSettings {
             cut_rounds: 4,
             cuts_per_round: 200,
             lp_tolerance: 1e-8,
+            lp_iterative_refinement: true,
+            lp_mean_loss: true,
         }
     }
 }
@@ -339,7 +348,12 @@ fn solve_lp(
     let a = CscMatrix::new_from_triplets(rows, n, ii, jj, vv);
     let p = CscMatrix::zeros((n, n));
     let mut q = vec![0.0; n];
-    q[m..].fill(1.0 / ns as f64);
+    // The mean or the sum of the hinge losses: the same optimum, scaled differently.
+    q[m..].fill(if settings.lp_mean_loss {
+        1.0 / ns as f64
+    } else {
+        1.0
+    });
     let cones = [NonnegativeConeT(rows)];
     let setup = |detail: String| BarrierError::Setup {
         constraint: c.label(),
@@ -350,6 +364,7 @@ fn solve_lp(
         .tol_gap_abs(settings.lp_tolerance)
         .tol_gap_rel(settings.lp_tolerance)
         .tol_feas(settings.lp_tolerance)
+        .iterative_refinement_enable(settings.lp_iterative_refinement)
         .build()
         .map_err(|e| setup(format!("{e:?}")))?;
     let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, lp_settings)
