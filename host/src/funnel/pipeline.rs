@@ -70,7 +70,17 @@ pub enum CoordinateChoice {
     Leg,
     /// Both; the larger validated funnel wins.
     Both,
+    /// The leg angle, then the pitch only where the leg angle's validated funnel covers less
+    /// than [`LEG_FIRST_COVERAGE`] of the true ROA (or failed); the larger wins. One run
+    /// after the other: for sweeps, whose designs already fill the cores.
+    LegFirst,
 }
+
+/// The coverage of the true ROA by the leg angle's validated funnel above which
+/// [`CoordinateChoice::LegFirst`] does not try the pitch. On a 4 × 4 subsample of the README's
+/// stiffness × damping grid every design the pitch won by more than 1 % had a leg-angle
+/// coverage below 0.6, and 6 of its 13 certified designs were above 0.75 (`docs/funnel.md`).
+pub const LEG_FIRST_COVERAGE: f64 = 0.7;
 
 impl CoordinateChoice {
     fn candidates(self) -> &'static [Coordinates] {
@@ -78,6 +88,7 @@ impl CoordinateChoice {
             Self::Pitch => &[Coordinates::Pitch],
             Self::Leg => &[Coordinates::LegAngle],
             Self::Both => &[Coordinates::Pitch, Coordinates::LegAngle],
+            Self::LegFirst => &[Coordinates::LegAngle, Coordinates::Pitch],
         }
     }
 }
@@ -303,6 +314,17 @@ pub fn generate(
         certify(af, &t, map, settings)
     };
     let runs: Vec<(Coordinates, Result<Certified, PipelineError>)> = match candidates {
+        [a, b] if settings.coordinates == CoordinateChoice::LegFirst => {
+            let first = run(*a);
+            let enough = first.as_ref().is_ok_and(|c| {
+                c.validation.area_deg2_per_s >= LEG_FIRST_COVERAGE * t.area_deg2_per_s
+            });
+            let mut runs = vec![(*a, first)];
+            if !enough {
+                runs.push((*b, run(*b)));
+            }
+            runs
+        }
         [a, b] => {
             let (ra, rb) = rayon::join(|| run(*a), || run(*b));
             vec![(*a, ra), (*b, rb)]
