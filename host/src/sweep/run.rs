@@ -18,21 +18,28 @@ use rayon::prelude::*;
 use super::rows::{Journal, Phase, Proof, Row, RowTimes, RowsError, SpecRecord, SweepDir};
 use super::spec::{Design, Resolution, Shard, SweepSpec};
 use crate::funnel::barrier::BarrierSettings;
-use crate::funnel::pipeline::{self, FunnelOutcome, FunnelSettings, PipelineError};
+use crate::funnel::pipeline::{
+    self, CoordinateChoice, FunnelOutcome, FunnelSettings, PipelineError,
+};
 use crate::funnel::proved::LevelSearch;
 use crate::truth;
 
 /// The pipeline settings of a resolution.
 ///
-/// `Full` is `perch funnel`'s. `Fast` keeps its truth, coordinates and Algorithm 2, and
-/// trims three steps whose outcome is only a little area, never soundness (the proof on the
-/// true dynamics still decides every row):
+/// `Full` is `perch funnel`'s. `Fast` keeps its truth, Taylor model, Algorithm 2 and prover,
+/// and trims steps whose outcome is only area, never soundness (the proof on the true
+/// dynamics still decides every row):
+/// - the coordinates [`CoordinateChoice::LegFirst`]: the leg angle, and the pitch only where
+///   the leg angle covers less than 70 % of the true ROA (both are tried where either could
+///   win by much; one after the other, as a sweep's designs already fill the cores);
 /// - the sampled validation, the pre-filter before the proof, on a 200 × 200 grid instead of
 ///   300 × 300;
 /// - the proof's level search stops refining once the bracket is under 2 % of the proved
 ///   level instead of 0.5 %;
-/// - the barrier-fitting LP solved to 1e-6 instead of 1e-8 (the fine-grid check and shift,
-///   not the LP's optimum, make a barrier conservative).
+/// - the barrier-fitting LP summed rather than averaged over its samples (the same optimum,
+///   better scaled: fewer interior-point iterations), without iterative refinement, to 1e-6
+///   instead of 1e-8 (the fine-grid check and shift, not the LP's optimum, make a barrier
+///   conservative).
 ///
 /// A coarser truth is not part of it: measured, it saved no CPU time and moved certified
 /// areas by −16 % to +118 % (the truth's cells referee the funnel and fix its region). The
@@ -42,6 +49,7 @@ pub fn funnel_settings(resolution: Resolution) -> FunnelSettings {
     match resolution {
         Resolution::Full => full,
         Resolution::Fast => FunnelSettings {
+            coordinates: CoordinateChoice::LegFirst,
             validation_grid: 200,
             proof_search: LevelSearch {
                 refine_tolerance: 0.02,
@@ -49,6 +57,8 @@ pub fn funnel_settings(resolution: Resolution) -> FunnelSettings {
             },
             barriers: BarrierSettings {
                 lp_tolerance: 1e-6,
+                lp_iterative_refinement: false,
+                lp_mean_loss: false,
                 ..full.barriers
             },
             ..full
@@ -255,10 +265,11 @@ pub fn airframe_of(base: &Airframe, keys: &[String], values: &[f64]) -> Airframe
 mod tests {
     use super::*;
 
-    /// `fast` must keep the referee and the search of `full`: the same truth, coordinates,
-    /// Taylor order and Algorithm 2 (compared through `Debug`, field by field exactly).
+    /// `fast` must keep the referee and the search of `full`: the same truth, Taylor order and
+    /// Algorithm 2 (compared through `Debug`, field by field exactly), and try the same
+    /// coordinate systems (the leg angle first, then the pitch where it is needed).
     #[test]
-    fn fast_keeps_the_truth_coordinates_and_algorithm_of_full() {
+    fn fast_keeps_the_truth_and_algorithm_of_full() {
         let (full, fast) = (
             funnel_settings(Resolution::Full),
             funnel_settings(Resolution::Fast),
@@ -268,7 +279,8 @@ mod tests {
             format!("{:?}", full.algorithm),
             format!("{:?}", fast.algorithm)
         );
-        assert_eq!(full.coordinates, fast.coordinates);
+        assert_eq!(full.coordinates, CoordinateChoice::Both);
+        assert_eq!(fast.coordinates, CoordinateChoice::LegFirst);
         assert_eq!(full.taylor_order, fast.taylor_order);
         assert_eq!(
             format!("{:?}", full),
