@@ -77,10 +77,12 @@ pub enum CoordinateChoice {
 }
 
 /// The coverage of the true ROA by the leg angle's validated funnel above which
-/// [`CoordinateChoice::LegFirst`] does not try the pitch. On a 4 × 4 subsample of the README's
-/// stiffness × damping grid every design the pitch won by more than 1 % had a leg-angle
-/// coverage below 0.6, and 6 of its 13 certified designs were above 0.75 (`docs/funnel.md`).
-pub const LEG_FIRST_COVERAGE: f64 = 0.7;
+/// [`CoordinateChoice::LegFirst`] does not try the pitch. At 0.7, on the README's 20 × 20
+/// stiffness × damping grid, the designs whose pitch run it skipped lost up to 9 % against
+/// `Both` (those with coverage 0.70–0.73 the most) and Table I lost 15 % (leg angle 850.3
+/// against pitch 998.5 deg²/s, coverage 0.737); 0.8 tries the pitch for all of these
+/// (`docs/funnel.md`).
+pub const LEG_FIRST_COVERAGE: f64 = 0.8;
 
 impl CoordinateChoice {
     fn candidates(self) -> &'static [Coordinates] {

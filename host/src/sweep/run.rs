@@ -30,7 +30,7 @@ use crate::truth;
 /// and trims steps whose outcome is only area, never soundness (the proof on the true
 /// dynamics still decides every row):
 /// - the coordinates [`CoordinateChoice::LegFirst`]: the leg angle, and the pitch only where
-///   the leg angle covers less than 70 % of the true ROA (both are tried where either could
+///   the leg angle covers less than 80 % of the true ROA (both are tried where either could
 ///   win by much; one after the other, as a sweep's designs already fill the cores);
 /// - the sampled validation, the pre-filter before the proof, on a 200 × 200 grid instead of
 ///   300 × 300;
