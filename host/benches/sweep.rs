@@ -1,8 +1,10 @@
-//! Benchmark of one design through the sweep path (`sweep::run::run_design`: truth, funnel in
-//! both coordinate systems, proof, row), at the sweep's default resolution `full` (`perch
-//! funnel`'s numbers) and at `fast` (cheaper validation, proof level search and barrier LP;
-//! the same truth and prover). Designs/s on 2 cores is about 2 / (CPU-s per design): a design
-//! keeps both cores busy.
+//! Benchmark of one design through the sweep path (`sweep::run::run_design`: truth, funnel,
+//! proof, row), at the sweep's default resolution `full` (`perch funnel`'s numbers: both
+//! coordinate systems at once) and at `fast` (the leg angle first and the pitch only where
+//! needed, a cheaper validation, proof level search and barrier LP; the same truth, Algorithm 2
+//! and prover). `full` keeps both cores busy with one design; `fast` runs its coordinate
+//! systems one after the other, so its wall time here is about its CPU time, and a sweep's
+//! designs/s on 2 cores is about 2 / (CPU-s per design) for either.
 use criterion::{Criterion, criterion_group, criterion_main};
 use perch_host::sweep::run::{funnel_settings, run_design};
 use perch_host::sweep::spec::{Design, Resolution};

@@ -79,9 +79,9 @@ pub enum CoordinateChoice {
 /// The coverage of the true ROA by the leg angle's validated funnel above which
 /// [`CoordinateChoice::LegFirst`] does not try the pitch. At 0.7, on the README's 20 × 20
 /// stiffness × damping grid, the designs whose pitch run it skipped lost up to 9 % against
-/// `Both` (those with coverage 0.70–0.73 the most) and Table I lost 15 % (leg angle 850.3
-/// against pitch 998.5 deg²/s, coverage 0.737); 0.8 tries the pitch for all of these
-/// (`docs/funnel.md`).
+/// `Both` (every loss of 3 % or more but one at coverage 0.70–0.76), and Table I 15 % (leg
+/// angle 850.3 against pitch 998.5 deg²/s at coverage 0.737); at 0.8 all of those but one
+/// try the pitch (`docs/funnel.md`).
 pub const LEG_FIRST_COVERAGE: f64 = 0.8;
 
 impl CoordinateChoice {
