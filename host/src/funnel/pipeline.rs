@@ -70,7 +70,19 @@ pub enum CoordinateChoice {
     Leg,
     /// Both; the larger validated funnel wins.
     Both,
+    /// The leg angle, then the pitch only where the leg angle's validated funnel covers less
+    /// than [`LEG_FIRST_COVERAGE`] of the true ROA (or failed); the larger wins. One run
+    /// after the other: for sweeps, whose designs already fill the cores.
+    LegFirst,
 }
+
+/// The coverage of the true ROA by the leg angle's validated funnel above which
+/// [`CoordinateChoice::LegFirst`] does not try the pitch. At 0.7, on the README's 20 × 20
+/// stiffness × damping grid, the designs whose pitch run it skipped lost up to 9 % against
+/// `Both` (every loss of 3 % or more but one at coverage 0.70–0.76), and Table I 15 % (leg
+/// angle 850.3 against pitch 998.5 deg²/s at coverage 0.737); at 0.8 all of those but one
+/// try the pitch (`docs/funnel.md`).
+pub const LEG_FIRST_COVERAGE: f64 = 0.8;
 
 impl CoordinateChoice {
     fn candidates(self) -> &'static [Coordinates] {
@@ -78,6 +90,7 @@ impl CoordinateChoice {
             Self::Pitch => &[Coordinates::Pitch],
             Self::Leg => &[Coordinates::LegAngle],
             Self::Both => &[Coordinates::Pitch, Coordinates::LegAngle],
+            Self::LegFirst => &[Coordinates::LegAngle, Coordinates::Pitch],
         }
     }
 }
@@ -303,6 +316,17 @@ pub fn generate(
         certify(af, &t, map, settings)
     };
     let runs: Vec<(Coordinates, Result<Certified, PipelineError>)> = match candidates {
+        [a, b] if settings.coordinates == CoordinateChoice::LegFirst => {
+            let first = run(*a);
+            let enough = first.as_ref().is_ok_and(|c| {
+                c.validation.area_deg2_per_s >= LEG_FIRST_COVERAGE * t.area_deg2_per_s
+            });
+            let mut runs = vec![(*a, first)];
+            if !enough {
+                runs.push((*b, run(*b)));
+            }
+            runs
+        }
         [a, b] => {
             let (ra, rb) = rayon::join(|| run(*a), || run(*b));
             vec![(*a, ra), (*b, rb)]
