@@ -542,9 +542,29 @@ fn certify(
         .collect();
     let chosen = best.map(|(i, _)| i).ok_or(PipelineError::NoValidIterate)?;
     times.validation_s = t4.elapsed().as_secs_f64();
-    let validation = validations[chosen]
+    let mut validation = validations[chosen]
         .clone()
         .ok_or(PipelineError::NoValidIterate)?;
+    // Over a parameter box the sampled pre-filter also runs at every vertex (outside the
+    // core that the synthesis left to the proof's local argument) and keeps the lowest
+    // level: the proof then starts where no vertex fails on the grid.
+    if !settings.parameter_box.is_exact() {
+        let v = &result.iterates[chosen].v;
+        for vertex in &barrier_afs {
+            let at_vertex = validation::validate_outside(
+                vertex,
+                t,
+                &scaling,
+                &barriers,
+                v,
+                &grid,
+                result.core_level,
+            );
+            if at_vertex.level < validation.level {
+                validation = at_vertex;
+            }
+        }
+    }
     // Steps up to and including the V-step that produced the chosen iterate.
     let chosen_steps = if chosen == 0 {
         1

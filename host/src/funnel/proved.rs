@@ -160,7 +160,12 @@ pub fn prove_and_shrink(
         attempts.push((level, proof::describe(&f, &p.report.outcome)));
         Some((f, p))
     };
-    for _ in 0..MAX_ROUNDS {
+    // Over a parameter box every proof costs more, and where some airframe's V̇ ≥ 0 on a
+    // band the counterexamples come one percent of level at a time: from the second
+    // refutation in a row each cut is at least twice the last (2 %, 4 %, ... 32 %). The
+    // bisection below wins back the area between the last refuted and the proved level.
+    let robust = !funnel.data().proof.parameter_box.is_exact();
+    for round in 0..MAX_ROUNDS {
         let Some((f, p)) = try_level(level, &mut attempts, &mut total) else {
             break;
         };
@@ -171,7 +176,13 @@ pub fn prove_and_shrink(
         last = proof::describe(&f, &p.report.outcome);
         refuted = Some(level);
         match cut_below(&f, &p.report.outcome) {
-            Some(next) if next > 1e-3 => level = next,
+            Some(next) if next > 1e-3 => {
+                level = if robust && round > 0 {
+                    next.min(level * (1.0 - 0.01 * f64::from(1u32 << round.min(5))))
+                } else {
+                    next
+                };
+            }
             _ => break,
         }
     }

@@ -175,6 +175,22 @@ pub fn validate(
     v: &Poly,
     grid: &ValidationGrid,
 ) -> Validation {
+    validate_outside(af, t, scaling, barriers, v, grid, DECREASE_FLOOR)
+}
+
+/// [`validate`] for one airframe of a parameter box (a vertex), whose equilibrium is not
+/// z = 0: its V̇ is not checked below `core_level` (the core of the robust synthesis, which
+/// the proof's local argument covers; never below [`DECREASE_FLOOR`]).
+pub fn validate_outside(
+    af: &Airframe,
+    t: &Truth,
+    scaling: &Scaling,
+    barriers: &[Barrier],
+    v: &Poly,
+    grid: &ValidationGrid,
+    core_level: f64,
+) -> Validation {
+    let decrease_floor = core_level.max(DECREASE_FLOOR);
     let grad_v = v.gradient();
     let grads_b: Vec<Vec<Poly>> = barriers.iter().map(|b| b.poly.gradient()).collect();
     // One grid step in x, in radians; its image in z depends on the point in leg coordinates.
@@ -247,7 +263,7 @@ pub fn validate(
                                 }
                             }
                         }
-                        (vv < DECREASE_FLOOR || vdot < 0.0, inflow)
+                        (vv < decrease_floor || vdot < 0.0, inflow)
                     }
                     None => (false, false),
                 };

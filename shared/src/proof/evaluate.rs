@@ -21,6 +21,7 @@ use crate::dual::{Dual, Dual2};
 use crate::enclosure::{self, Outputs, StateBox};
 use crate::funnel::{Funnel, MAX_BARRIERS};
 use crate::interval::Interval;
+use crate::model::uncertain::MAX_UNCERTAIN;
 use crate::model::{Airframe, AirframeOf, Constraint, Parameter, ParameterBox, WithParameter};
 use crate::poly::{IntervalMonomials, MAX_DEGREE, MAX_TERMS, Poly2, n_monomials};
 
@@ -125,6 +126,26 @@ impl<'a> Geometry<'a> {
             }
         }
         let (index, _) = widest?;
+        self.split_field(index)
+    }
+
+    /// The geometry with the interval of the box's `j`-th uncertain parameter cut in two
+    /// (`None` when exact, past the box, or where that interval is a point).
+    pub(crate) fn split_parameter(&self, j: usize) -> Option<[Geometry<'a>; 2]> {
+        let Params::Uncertain(af) = self.params else {
+            return None;
+        };
+        let index = self.parameter_box.parameters.get(j)?.key.index();
+        let p = af.field_at(index)?;
+        (p.hi() > p.lo()).then_some(())?;
+        self.split_field(index)
+    }
+
+    /// The geometry with field `index`'s interval cut in two at its midpoint.
+    fn split_field(&self, index: usize) -> Option<[Geometry<'a>; 2]> {
+        let Params::Uncertain(af) = self.params else {
+            return None;
+        };
         let half = |upper: bool| {
             af.map_fields(|k, p| {
                 if k != index {
@@ -214,6 +235,31 @@ pub(crate) struct Dynamics {
     pub(crate) b_dot: [Interval; MAX_BARRIERS],
     /// The margins of [`Constraint::ALL`], in that order.
     pub(crate) margins: [Interval; 5],
+    /// How much of each enclosure's width each uncertain parameter's interval accounts for
+    /// (all 0 for one airframe): where to split the parameter box.
+    pub(crate) sensitivity: Sensitivity,
+}
+
+/// Per output of [`Dynamics`], per uncertain parameter j (the box's order): the magnitude of
+/// its first-order term ∂f/∂p_j (P) · (p_j − c_j) in the mean-value form.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct Sensitivity {
+    pub(crate) margins: [[f64; MAX_UNCERTAIN]; 5],
+    pub(crate) v_dot: [f64; MAX_UNCERTAIN],
+    pub(crate) b_dot: [[f64; MAX_UNCERTAIN]; MAX_BARRIERS],
+}
+
+impl Sensitivity {
+    /// The parameter with the largest term, if any term is positive.
+    pub(crate) fn largest(terms: &[f64; MAX_UNCERTAIN]) -> Option<usize> {
+        let mut best: Option<(usize, f64)> = None;
+        for (j, t) in terms.iter().enumerate() {
+            if *t > 0.0 && best.is_none_or(|(_, b)| *t > b) {
+                best = Some((j, *t));
+            }
+        }
+        best.map(|(j, _)| j)
+    }
 }
 
 /// Why the model could not be evaluated on a box: it leaves the kinematic range (the only
@@ -304,6 +350,7 @@ pub(crate) fn dynamics(g: &Geometry<'_>, z: &ZBox) -> Result<Dynamics, OutsideRa
         v_dot: rate(&data.v),
         b_dot,
         margins,
+        sensitivity: Sensitivity::default(),
     })
 }
 
@@ -397,23 +444,46 @@ fn over_parameters<const N: usize>(
         out.grad[1] = d.grad[1];
         out
     };
-    let rate = |p: &Poly2| -> Interval {
+    // |∂f/∂p_j (P) · (p_j − c_j)| for each parameter j.
+    let terms = |d: &Dual<Interval, N>| {
+        let mut out = [0.0; MAX_UNCERTAIN];
+        for (slot, (gi, oi)) in out.iter_mut().zip(d.grad.iter().zip(offset.iter()).skip(2)) {
+            let t = *gi * *oi;
+            *slot = t.lo().abs().max(t.hi().abs());
+        }
+        out
+    };
+    // Ṗ = ∇P · ż and its parameter terms.
+    let rate = |p: &Poly2| -> (Interval, [f64; MAX_UNCERTAIN]) {
         let c = pc.eval(p);
         let x = px.eval(p);
         let at_centre = c.grad[0] * at_c.z_dot[0] + c.grad[1] * at_c.z_dot[1];
         let over_box = lift(x.grad[0]) * over.z_dot[0] + lift(x.grad[1]) * over.z_dot[1];
-        mv(at_centre, over_box)
+        (mv(at_centre, over_box), terms(&over_box))
     };
+    let (v_dot, v_terms) = rate(&data.v);
+    let mut sensitivity = Sensitivity {
+        v_dot: v_terms,
+        ..Sensitivity::default()
+    };
+    for (slot, c) in sensitivity.margins.iter_mut().zip(Constraint::ALL) {
+        *slot = terms(&over.out.margin(c));
+    }
     let mut b_dot = [Interval::ENTIRE; MAX_BARRIERS];
-    for (slot, b) in b_dot.iter_mut().zip(data.barriers.iter()) {
-        *slot = rate(&b.poly);
+    for ((slot, sens), b) in b_dot
+        .iter_mut()
+        .zip(sensitivity.b_dot.iter_mut())
+        .zip(data.barriers.iter())
+    {
+        (*slot, *sens) = rate(&b.poly);
     }
     Some(Ok(Dynamics {
         z_dot,
         jacobian,
-        v_dot: rate(&data.v),
+        v_dot,
         b_dot,
         margins,
+        sensitivity,
     }))
 }
 

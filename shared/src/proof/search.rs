@@ -8,7 +8,7 @@
 // `!(a <= b)` is deliberate throughout: it is true for NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
-use super::evaluate::{self, Geometry, Shape, ZBox};
+use super::evaluate::{self, Geometry, Sensitivity, Shape, ZBox};
 use super::local::Local;
 use super::{Condition, Outcome, Settings};
 use crate::interval::Interval;
@@ -20,7 +20,7 @@ const STACK: usize = 200;
 /// parameter box (the overestimate over the parameters does not shrink with the state box).
 const PARAMETER_SPLIT_WIDTH: f64 = 1e-3;
 /// Over a parameter box: how many times it may be halved for one state box.
-const PARAMETER_SPLITS: u32 = 9;
+const PARAMETER_SPLITS: u32 = 6;
 
 /// What one cell gave.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -39,6 +39,16 @@ fn ends(z: &ZBox) -> [[f64; 2]; 2] {
 
 /// The first condition that is not decided on the box, or `None` if the box is done.
 pub(crate) fn classify(g: &Geometry<'_>, local: &Local, z: &ZBox) -> Option<Condition> {
+    classify_with_split(g, local, z).map(|(c, _)| c)
+}
+
+/// [`classify`], with the uncertain parameter whose interval accounts most for the
+/// undecided quantity's width (`None`: one airframe, or no parameter term), the one to split.
+fn classify_with_split(
+    g: &Geometry<'_>,
+    local: &Local,
+    z: &ZBox,
+) -> Option<(Condition, Option<usize>)> {
     if Shape::of(g, z).outside(g) {
         return None;
     }
@@ -50,25 +60,35 @@ pub(crate) fn classify(g: &Geometry<'_>, local: &Local, z: &ZBox) -> Option<Cond
         return None;
     }
     let Ok(dy) = evaluate::dynamics(g, z) else {
-        return Some(Condition::Domain);
+        return Some((Condition::Domain, None));
     };
-    for (m, c) in dy.margins.iter().zip(Constraint::ALL) {
+    let sens = &dy.sensitivity;
+    for ((m, c), terms) in dy
+        .margins
+        .iter()
+        .zip(Constraint::ALL)
+        .zip(sens.margins.iter())
+    {
         if !(m.lo() >= 0.0) {
-            return Some(Condition::Safety(c));
+            return Some((Condition::Safety(c), Sensitivity::largest(terms)));
         }
     }
     if shape.v.hi() >= local.delta && !(dy.v_dot.hi() < 0.0) {
-        return Some(Condition::Decrease);
+        return Some((Condition::Decrease, Sensitivity::largest(&sens.v_dot)));
     }
     if shape.v.lo() <= local.delta && !(local.w_of(z).hi() <= local.w) {
-        return Some(Condition::Local);
+        return Some((Condition::Local, None));
     }
-    for (i, (b, bd)) in (0u8..)
+    for ((i, (b, bd)), terms) in (0u8..)
         .zip(shape.b.iter().zip(dy.b_dot.iter()))
+        .zip(sens.b_dot.iter())
         .take(g.n_barriers())
     {
         if b.lo() <= 0.0 && !(bd.lo() > 0.0) {
-            return Some(Condition::Inflow { barrier: i });
+            return Some((
+                Condition::Inflow { barrier: i },
+                Sensitivity::largest(terms),
+            ));
         }
     }
     None
@@ -79,9 +99,14 @@ pub(crate) fn classify(g: &Geometry<'_>, local: &Local, z: &ZBox) -> Option<Cond
 /// parameters, so the box is done when it is done on both halves. The condition reported is
 /// the first half's that stays undecided.
 fn classify_split(g: &Geometry<'_>, local: &Local, z: &ZBox, splits: u32) -> Option<Condition> {
-    let first = classify(g, local, z)?;
-    // Exact parameters (or no split left): the undecided condition stands.
-    let Some(halves) = g.split_parameters().filter(|_| splits > 0) else {
+    let (first, largest) = classify_with_split(g, local, z)?;
+    // Exact parameters (or no split left): the undecided condition stands. Otherwise split
+    // the parameter that accounts most for the undecided enclosure (the widest relative to
+    // the box when no term says).
+    let halves = largest
+        .and_then(|j| g.split_parameter(j))
+        .or_else(|| g.split_parameters());
+    let Some(halves) = halves.filter(|_| splits > 0) else {
         return Some(first);
     };
     halves
