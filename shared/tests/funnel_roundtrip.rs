@@ -386,6 +386,34 @@ fn full_capacity_funnel_fits_the_maximum_encoded_length() {
     data.certificate.alternation_steps = u16::MAX;
     data.summary.true_area_deg2_s = Some(f64::MAX);
     data.summary.coverage = Some(1.0);
+    // A full parameter box: MAX_UNCERTAIN keys, with the longest key names.
+    let af = data.header.airframe;
+    let keys = [
+        "damping_nms_per_deg",
+        "stiffness_nm_per_deg",
+        "inertia_kgm2",
+        "adhesion_alpha",
+        "friction_mu",
+        "mass_kg",
+    ];
+    assert_eq!(keys.len(), perch_shared::model::uncertain::MAX_UNCERTAIN);
+    let ps: Vec<perch_shared::model::UncertainParameter> = keys
+        .iter()
+        .map(|k| {
+            let field = perch_shared::model::AIRFRAME_FIELDS
+                .iter()
+                .find(|f| f.key == *k)
+                .unwrap();
+            let v = field.unit.from_si(field.get(&af));
+            perch_shared::model::UncertainParameter::parse(&format!(
+                "{k}={}:{}",
+                0.99 * v,
+                1.01 * v
+            ))
+            .unwrap()
+        })
+        .collect();
+    data.proof.parameter_box = perch_shared::model::ParameterBox::new(&af, &ps).unwrap();
     let f = Funnel::new(data).unwrap();
     let bin = encode(&f);
     assert!(bin.len() <= MAX_ENCODED_LEN, "{}", bin.len());
