@@ -494,7 +494,8 @@ fn certify(
 
     let t2 = Instant::now();
     let dynamics = taylor::polynomial_dynamics(af, &scaling, settings.taylor_order)?;
-    let vertex_dynamics = vertex_field_airframes(af, &settings.parameter_box)
+    let vertex_fields = vertex_field_airframes(af, &settings.parameter_box);
+    let vertex_dynamics = vertex_fields
         .iter()
         .map(|v| taylor::polynomial_dynamics_off_equilibrium(v, &scaling, settings.taylor_order))
         .collect::<Result<Vec<_>, _>>()?;
@@ -545,24 +546,22 @@ fn certify(
     let mut validation = validations[chosen]
         .clone()
         .ok_or(PipelineError::NoValidIterate)?;
-    // Over a parameter box the sampled pre-filter also runs at every vertex (outside the
-    // core that the synthesis left to the proof's local argument) and keeps the lowest
+    // Over a parameter box the sampled pre-filter also runs at every distinct vertex field
+    // (outside the core that the synthesis left to the proof's local argument; the margins
+    // enter only through the barriers, already fitted to every vertex) and keeps the lowest
     // level: the proof then starts where no vertex fails on the grid.
-    if !settings.parameter_box.is_exact() {
-        let v = &result.iterates[chosen].v;
-        for vertex in &barrier_afs {
-            let at_vertex = validation::validate_outside(
-                vertex,
-                t,
-                &scaling,
-                &barriers,
-                v,
-                &grid,
-                result.core_level,
-            );
-            if at_vertex.level < validation.level {
-                validation = at_vertex;
-            }
+    for vertex in &vertex_fields {
+        let at_vertex = validation::validate_outside(
+            vertex,
+            t,
+            &scaling,
+            &barriers,
+            &result.iterates[chosen].v,
+            &grid,
+            result.core_level,
+        );
+        if at_vertex.level < validation.level {
+            validation = at_vertex;
         }
     }
     // Steps up to and including the V-step that produced the chosen iterate.

@@ -309,18 +309,24 @@ mod tests {
         assert_eq!(t.a[0], a(q0));
     }
 
+    /// The pitch scaling about `af`'s equilibrium with D = (7°, 60°/s).
+    fn pitch_scaling_at_equilibrium(af: &Airframe) -> (model::Equilibrium, Scaling) {
+        let eq = model::equilibrium(af).unwrap();
+        let s = Scaling {
+            map: StateMap::Pitch,
+            x0: [eq.q_a_rad, 0.0],
+            d: [7.0 * RAD_PER_DEG, 60.0 * RAD_PER_DEG],
+        };
+        (eq, s)
+    }
+
     /// About the nominal equilibrium, a heavier airframe's field keeps its constant term,
     /// which is its true ż at z = 0 (the jets evaluate the model exactly: 1e-12 relative),
     /// and the nominal's own field expanded this way has a constant at rounding level.
     #[test]
     fn an_off_equilibrium_expansion_keeps_the_true_field_at_the_point() {
         let af = Airframe::nominal();
-        let eq = model::equilibrium(&af).unwrap();
-        let s = Scaling {
-            map: StateMap::Pitch,
-            x0: [eq.q_a_rad, 0.0],
-            d: [7.0 * RAD_PER_DEG, 60.0 * RAD_PER_DEG],
-        };
+        let (eq, s) = pitch_scaling_at_equilibrium(&af);
         let heavy = Airframe {
             mass_kg: 0.44,
             ..af
@@ -342,12 +348,7 @@ mod tests {
     #[test]
     fn polynomial_dynamics_converge_at_the_taylor_rate() {
         let af = Airframe::nominal();
-        let eq = model::equilibrium(&af).unwrap();
-        let s = Scaling {
-            map: StateMap::Pitch,
-            x0: [eq.q_a_rad, 0.0],
-            d: [7.0 * RAD_PER_DEG, 60.0 * RAD_PER_DEG],
-        };
+        let (_, s) = pitch_scaling_at_equilibrium(&af);
         for order in [1u32, 3, 5] {
             let f = polynomial_dynamics(&af, &s, order).unwrap();
             let err = |r: f64| {

@@ -505,8 +505,8 @@ fn v_step_program(
     Ok((outcome, v, b, c))
 }
 
-/// Largest factor the core's measured level is multiplied by to give γ: the SOS conditions
-/// are strict, and V̇_k's sign set near z = 0 is measured on rays, not proved.
+/// γ is the core's measured level times this: the SOS conditions are strict, and V̇_k's sign
+/// set near z = 0 is measured on rays, not proved.
 const CORE_MARGIN: f64 = 1.5;
 /// A start whose vertex conditions do not certify is shrunk by this factor, at most
 /// `START_SHRINKS` times.

@@ -340,7 +340,8 @@ pub(crate) fn local(g: &Geometry<'_>) -> Result<Local, LocalFailure> {
             last = LocalFailure::NotAnEquilibrium { r_eps };
             continue;
         }
-        // δ: half the smallest V on ∂E (sampled); the B&B proves F ∩ {V ≤ δ} ⊂ E itself.
+        // δ: a fraction of the smallest V on ∂E (sampled, below); the B&B proves
+        // F ∩ {V ≤ δ} ⊂ E itself.
         let v = &g.funnel.data().v;
         let mut v_min = f64::INFINITY;
         let (Some(chol_a), chol_b, chol_c) = (
