@@ -283,3 +283,64 @@ fn alternation_stops_when_the_measure_stops_growing() {
         r.stop_reason
     );
 }
+
+/// The stopping rule's area, with each point's z and barrier test computed once
+/// (`AreaPoints`), is the straightforward count on the same grid: points with V ≤ 1 and every
+/// barrier ≥ 0 (the grid rebuilt here from its documented construction: n × n cell centres
+/// over q_A ∈ [89.5°, straight leg + 0.5°] and the region's rate range widened by half its
+/// span). Exact counts, so exact equality.
+#[test]
+fn the_area_of_many_v_is_the_straightforward_count() {
+    use perch_host::funnel::validation::ValidationGrid;
+    let t = truth_of(0.4);
+    let n = 60;
+    for coordinates in [Coordinates::Pitch, Coordinates::LegAngle] {
+        let map = StateMap::new(coordinates, &t.airframe).unwrap();
+        let (region, scaling) = region_and_scaling(&t, 0.15, map);
+        let mut barriers = vec![barrier::nose_barrier(&scaling)];
+        for c in bounding_constraints(&t) {
+            barriers.push(
+                barrier::fit_barrier(
+                    &t.airframe,
+                    c,
+                    &scaling,
+                    &region,
+                    &BarrierSettings::default(),
+                )
+                .unwrap(),
+            );
+        }
+        let grid = ValidationGrid::new(&t, &region, n);
+        let points = grid.area_points(&scaling, &barriers);
+        let limit = t.airframe.kinematic_limit_rad() / RAD_PER_DEG;
+        let span = region.q_a_dot_deg_s.1 - region.q_a_dot_deg_s.0;
+        let (q0, q1) = (89.5, limit + 0.5);
+        let (r0, r1) = (
+            region.q_a_dot_deg_s.0 - 0.5 * span,
+            region.q_a_dot_deg_s.1 + 0.5 * span,
+        );
+        let (dq, dr) = ((q1 - q0) / n as f64, (r1 - r0) / n as f64);
+        for scale in [0.5, 1.0, 4.0] {
+            let (z1, z2) = (Poly::var(2, 0), Poly::var(2, 1));
+            let v = (&z1.pow(2) + &z2.pow(2)).scale(scale);
+            let mut count = 0usize;
+            for i in 0..n {
+                for j in 0..n {
+                    let q = q0 + (i as f64 + 0.5) * dq;
+                    let r = r0 + (j as f64 + 0.5) * dr;
+                    let z = scaling.to_z(&[q * RAD_PER_DEG, r * RAD_PER_DEG]);
+                    if v.eval(&z) <= 1.0 && barriers.iter().all(|b| b.poly.eval(&z) >= 0.0) {
+                        count += 1;
+                    }
+                }
+            }
+            let expected = count as f64 * (dq * dr);
+            assert_eq!(points.area(&v), expected, "{coordinates:?}, scale {scale}");
+            assert_eq!(grid.measured_area(&scaling, &barriers, &v), expected);
+            assert!(
+                count > 0,
+                "{coordinates:?}, scale {scale}: the test must count something"
+            );
+        }
+    }
+}

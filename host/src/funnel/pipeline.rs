@@ -71,8 +71,9 @@ pub enum CoordinateChoice {
     /// Both; the larger validated funnel wins.
     Both,
     /// The leg angle, then the pitch only where the leg angle's validated funnel covers less
-    /// than [`LEG_FIRST_COVERAGE`] of the true ROA (or failed); the larger wins. One run
-    /// after the other: for sweeps, whose designs already fill the cores.
+    /// than [`LEG_FIRST_COVERAGE`] of the true ROA and the true ROA comes within
+    /// [`LEG_FIRST_REACH_DEG`] of the straight leg (or the leg angle failed); the larger
+    /// wins. One run after the other: for sweeps, whose designs already fill the cores.
     LegFirst,
 }
 
@@ -83,6 +84,30 @@ pub enum CoordinateChoice {
 /// angle 850.3 against pitch 998.5 deg²/s at coverage 0.737); at 0.8 all of those but one
 /// try the pitch (`docs/funnel.md`).
 pub const LEG_FIRST_COVERAGE: f64 = 0.8;
+
+/// How near (deg of pitch) the true ROA must come to the straight-leg limit for
+/// [`CoordinateChoice::LegFirst`] to try the pitch after a leg-angle funnel below
+/// [`LEG_FIRST_COVERAGE`]. Away from the straight leg the two coordinates are a smooth change
+/// of variables of each other, and the difference between them is the corner near the
+/// straight leg (the branch point of the pitch form, the stretched lobe of the leg angle's).
+/// Measured on an 8 × 8 stiffness × damping grid over the README sweep's ranges (`fast`
+/// settings, each design certified in both coordinates): of the 26 designs whose ROA stays
+/// 2.5° or more from the straight leg, the pitch gave at most 3 % more than the leg angle on
+/// all but one (+11 %, 416 against 376 deg²/s); every other pitch win above 3 % (+5 % to
+/// +74 %, 13 designs) came within 1.5° (`docs/funnel.md`).
+pub const LEG_FIRST_REACH_DEG: f64 = 2.5;
+
+/// How far (deg of pitch) the true ROA's successful cell centres stay from the straight-leg
+/// limit.
+pub fn straight_leg_gap_deg(t: &Truth) -> f64 {
+    let reach = t
+        .cells
+        .iter()
+        .filter(|c| c.label == CellLabel::Success)
+        .map(|c| t.grid.centre(c.level, c.i, c.j).0)
+        .fold(f64::NEG_INFINITY, f64::max);
+    t.airframe.kinematic_limit_rad() / RAD_PER_DEG - reach
+}
 
 impl CoordinateChoice {
     fn candidates(self) -> &'static [Coordinates] {
@@ -297,6 +322,27 @@ pub fn generate(
     settings: &FunnelSettings,
     progress: truth::Progress<'_>,
 ) -> Result<FunnelOutcome, PipelineError> {
+    generate_noting_truth(af, settings, progress).0
+}
+
+/// [`generate`], and the true area (deg²/s) whenever the truth was computed, also when a
+/// later phase failed: a sweep's failed row still reports it, without a second truth.
+pub fn generate_noting_truth(
+    af: &Airframe,
+    settings: &FunnelSettings,
+    progress: truth::Progress<'_>,
+) -> (Result<FunnelOutcome, PipelineError>, Option<f64>) {
+    let mut true_area = None;
+    let result = generate_into(af, settings, progress, &mut true_area);
+    (result, true_area)
+}
+
+fn generate_into(
+    af: &Airframe,
+    settings: &FunnelSettings,
+    progress: truth::Progress<'_>,
+    true_area: &mut Option<f64>,
+) -> Result<FunnelOutcome, PipelineError> {
     let parameter_box = &settings.parameter_box;
     // A robust funnel is synthesised for the box's centre, which the artifact's header names.
     let centre;
@@ -310,6 +356,7 @@ pub fn generate(
     let t0 = Instant::now();
     let t = truth::compute(af, &settings.truth, progress)?;
     let truth_s = t0.elapsed().as_secs_f64();
+    *true_area = Some(t.area_deg2_per_s);
 
     let run = |c: Coordinates| -> Result<Certified, PipelineError> {
         let map = StateMap::new(c, af).map_err(PipelineError::Coordinates)?;
@@ -318,8 +365,10 @@ pub fn generate(
     let runs: Vec<(Coordinates, Result<Certified, PipelineError>)> = match candidates {
         [a, b] if settings.coordinates == CoordinateChoice::LegFirst => {
             let first = run(*a);
+            let far_from_straight_leg = straight_leg_gap_deg(&t) >= LEG_FIRST_REACH_DEG;
             let enough = first.as_ref().is_ok_and(|c| {
-                c.validation.area_deg2_per_s >= LEG_FIRST_COVERAGE * t.area_deg2_per_s
+                far_from_straight_leg
+                    || c.validation.area_deg2_per_s >= LEG_FIRST_COVERAGE * t.area_deg2_per_s
             });
             let mut runs = vec![(*a, first)];
             if !enough {
@@ -507,8 +556,8 @@ fn certify(
         barriers: barriers.iter().map(|b| b.poly.clone()).collect(),
         vertex_dynamics,
     };
-    let area_grid = ValidationGrid::new(t, &region, AREA_GRID);
-    let area = |v: &Poly| -> f64 { area_grid.measured_area(&scaling, &barriers, v) };
+    let area_points = ValidationGrid::new(t, &region, AREA_GRID).area_points(&scaling, &barriers);
+    let area = |v: &Poly| -> f64 { area_points.area(v) };
     let result = roa::algorithm2::run_measured(&problem, &settings.algorithm, Some(&area))?;
     times.sos_s = t3.elapsed().as_secs_f64();
 

@@ -86,20 +86,43 @@ impl ValidationGrid {
     /// The area (deg²/s) of {V ≤ 1} ∩ S counted on this grid's points (the extra edge
     /// columns are not counted), as the stopping rule measures each iterate.
     pub fn measured_area(&self, scaling: &Scaling, barriers: &[Barrier], v: &Poly) -> f64 {
-        let mut n = 0usize;
-        for &q in &self.q {
-            for &r in &self.r {
-                if inside(
-                    v,
-                    barriers,
-                    &scaling.to_z(&[q * RAD_PER_DEG, r * RAD_PER_DEG]),
-                    1.0,
-                ) {
-                    n += 1;
-                }
-            }
-        }
-        n as f64 * self.cell
+        self.area_points(scaling, barriers).area(v)
+    }
+
+    /// The grid's points (the edge columns aside) in z that lie in S, for measuring many V
+    /// with the same scaling and barriers: each point's z and its barrier test are computed
+    /// once, not once per V.
+    pub fn area_points(&self, scaling: &Scaling, barriers: &[Barrier]) -> AreaPoints {
+        let z: Vec<[f64; 2]> = self
+            .q
+            .iter()
+            .flat_map(|&q| {
+                self.r
+                    .iter()
+                    .map(move |&r| scaling.to_z(&[q * RAD_PER_DEG, r * RAD_PER_DEG]))
+            })
+            .filter(|z| barriers.iter().all(|b| b.poly.eval(z) >= 0.0))
+            .collect();
+        AreaPoints { z, cell: self.cell }
+    }
+}
+
+/// The points of a [`ValidationGrid`] inside S, in z ([`ValidationGrid::area_points`]).
+#[derive(Debug, Clone)]
+pub struct AreaPoints {
+    z: Vec<[f64; 2]>,
+    cell: f64,
+}
+
+impl AreaPoints {
+    /// The area (deg²/s) of {V ≤ 1} ∩ S on the grid: the same count as
+    /// [`ValidationGrid::measured_area`] (the same points, the same tests).
+    pub fn area(&self, v: &Poly) -> f64 {
+        self.z
+            .iter()
+            .filter(|z| v.eval(z.as_slice()) <= 1.0)
+            .count() as f64
+            * self.cell
     }
 }
 
