@@ -1,7 +1,7 @@
 //! Benchmark of one design through the sweep path (`sweep::run::run_design`: truth, funnel,
 //! proof, row), at the sweep's default resolution `full` (`perch funnel`'s numbers: both
 //! coordinate systems at once) and at `fast` (the leg angle first and the pitch only where
-//! needed, a cheaper validation, proof level search and barrier LP; the same truth, Algorithm 2
+//! needed, a cheaper truth, validation, proof level search and barrier LP; the same Algorithm 2
 //! and prover). `full` keeps both cores busy with one design; `fast` runs its coordinate
 //! systems one after the other, so its wall time here is about its CPU time, and a sweep's
 //! designs/s on 2 cores is about 2 / (CPU-s per design) for either.

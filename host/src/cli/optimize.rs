@@ -110,6 +110,7 @@ pub fn run(args: &OptimizeArgs) -> Result<(), CliError> {
     let record = SpecRecord {
         spec: trace_spec.clone(),
         shard: Shard::ALL,
+        settings: crate::sweep::run::settings_fingerprint(args.resolution),
     };
     write_atomic(
         &dir.spec_path(),

@@ -63,21 +63,23 @@ pub enum MergeError {
 /// Merges the shard directories `dirs` into `out`; returns the spec and the merged rows.
 pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<(SweepSpec, Vec<Row>), MergeError> {
     let first = dirs.first().ok_or(MergeError::NoInput)?;
-    let mut spec: Option<SweepSpec> = None;
+    let mut spec: Option<(SweepSpec, String)> = None;
     let mut shards: Vec<Shard> = Vec::new();
     let mut rows: BTreeMap<usize, (Row, &PathBuf)> = BTreeMap::new();
     for d in dirs {
         let record: SpecRecord = SweepDir::new(d)
             .read_spec()?
             .ok_or_else(|| MergeError::NotASweep(d.clone()))?;
+        // The same spec computed with other settings (another build's `fast`) is another
+        // sweep too.
         match &spec {
-            Some(s) if *s != record.spec => {
+            Some((s, settings)) if *s != record.spec || *settings != record.settings => {
                 return Err(MergeError::DifferentSweeps {
                     a: first.clone(),
                     b: d.clone(),
                 });
             }
-            _ => spec = Some(record.spec),
+            _ => spec = Some((record.spec, record.settings)),
         }
         shards.push(record.shard);
         for row in load_journal(&SweepDir::new(d).journal(), false)? {
@@ -91,7 +93,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<(SweepSpec, Vec<Row>), Merg
             rows.insert(row.design, (row, d));
         }
     }
-    let spec = spec.ok_or(MergeError::NoInput)?;
+    let (spec, settings) = spec.ok_or(MergeError::NoInput)?;
     let total = spec.len();
     let missing: Vec<usize> = (0..total).filter(|i| !rows.contains_key(i)).collect();
     if !missing.is_empty() {
@@ -119,6 +121,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<(SweepSpec, Vec<Row>), Merg
     let record = SpecRecord {
         spec: spec.clone(),
         shard: Shard::ALL,
+        settings,
     };
     std::fs::create_dir_all(out).map_err(|e| RowsError::Io {
         path: out.to_path_buf(),

@@ -187,6 +187,12 @@ pub struct SpecRecord {
     pub spec: SweepSpec,
     /// Which of its designs this directory holds.
     pub shard: Shard,
+    /// The pipeline settings the spec's resolution stood for when the rows were computed
+    /// ([`super::run::settings_fingerprint`]): a journal written by a build whose `fast`
+    /// meant other settings is another sweep, not one to resume or merge with. Empty in
+    /// records written before it was kept (which then match no current build).
+    #[serde(default)]
+    pub settings: String,
 }
 
 /// Why a sweep directory could not be read or written.
@@ -389,5 +395,43 @@ mod tests {
                 .to_string()
                 .contains("line 1")
         );
+    }
+
+    /// The same spec and shard written with other pipeline settings (another build's `fast`,
+    /// or a record from before the settings were kept) is another sweep: never resumed.
+    #[test]
+    fn a_record_with_other_settings_is_another_sweep() {
+        use super::super::spec::{Plan, Resolution, parse_axis};
+        let dir = tempfile::tempdir().unwrap();
+        let sweep = SweepDir::new(dir.path());
+        let spec = SweepSpec {
+            base: perch_shared::model::Airframe::nominal(),
+            plan: Plan::Grid(vec![parse_axis("mass_kg=0.3:0.4:2").unwrap()]),
+            resolution: Resolution::Fast,
+        };
+        let record = |settings: &str| SpecRecord {
+            spec: spec.clone(),
+            shard: Shard::ALL,
+            settings: settings.into(),
+        };
+        assert!(
+            sweep
+                .open(&record("fast-0011223344556677"))
+                .unwrap()
+                .is_empty()
+        );
+        assert!(sweep.open(&record("fast-0011223344556677")).is_ok());
+        for other in ["fast-8899aabbccddeeff", ""] {
+            assert!(matches!(
+                sweep.open(&record(other)),
+                Err(RowsError::OtherSweep { .. })
+            ));
+        }
+        // A record written before the field existed reads as empty settings.
+        let mut json: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(sweep.spec_path()).unwrap()).unwrap();
+        json.as_object_mut().unwrap().remove("settings");
+        std::fs::write(sweep.spec_path(), serde_json::to_vec(&json).unwrap()).unwrap();
+        assert_eq!(sweep.read_spec().unwrap().unwrap().settings, "");
     }
 }

@@ -13,6 +13,7 @@ use std::time::Instant;
 
 use perch_shared::funnel::file::{self, Encoding};
 use perch_shared::model::Airframe;
+use perch_shared::sim::SimSettings;
 use rayon::prelude::*;
 
 use super::rows::{Journal, Phase, Proof, Row, RowTimes, RowsError, SpecRecord, SweepDir};
@@ -22,13 +23,13 @@ use crate::funnel::pipeline::{
     self, CoordinateChoice, FunnelOutcome, FunnelSettings, PipelineError,
 };
 use crate::funnel::proved::LevelSearch;
-use crate::truth;
+use crate::truth::TruthSettings;
 
 /// The pipeline settings of a resolution.
 ///
-/// `Full` is `perch funnel`'s. `Fast` keeps its truth, Taylor model, Algorithm 2 and prover,
-/// and trims steps whose outcome is only area, never soundness (the proof on the true
-/// dynamics still decides every row):
+/// `Full` is `perch funnel`'s. `Fast` keeps its Taylor model, Algorithm 2 and prover, and
+/// trims steps whose outcome is only area, never soundness (the proof on the true dynamics
+/// still decides every row):
 /// - the coordinates [`CoordinateChoice::LegFirst`]: the leg angle, and the pitch only where
 ///   the leg angle covers less than 80 % of the true ROA (both are tried where either could
 ///   win by much; one after the other, as a sweep's designs already fill the cores);
@@ -39,11 +40,18 @@ use crate::truth;
 /// - the barrier-fitting LP summed rather than averaged over its samples (the same optimum,
 ///   better scaled: fewer interior-point iterations), without iterative refinement, to 1e-6
 ///   instead of 1e-8 (the fine-grid check and shift, not the LP's optimum, make a barrier
-///   conservative).
+///   conservative);
+/// - a cheaper truth: a 32 × 32 base grid (instead of 64 × 64; refined up to 8 levels, so its
+///   finest possible cell is the full truth's, but it converges at the same level as the full
+///   one, so its finest cells are then twice as wide), and the integrator at relative tolerance 1e-6 and absolute
+///   1e-8 (instead of 1e-8 and 1e-10). Measured on a 5 × 5 stiffness × damping grid over the
+///   README sweep's ranges: 4.9× less truth time, true areas within 0.26 % of the full truth
+///   (its own convergence tolerance is 0.5 %). The truth's cells also fix the region and
+///   referee the validation, so certified areas move more: −1.2 % summed over those designs,
+///   single designs by −26 % to +15 % (the alternation is sensitive to its start;
+///   `docs/funnel.md`).
 ///
-/// A coarser truth is not part of it: measured, it saved no CPU time and moved certified
-/// areas by −16 % to +118 % (the truth's cells referee the funnel and fix its region). The
-/// README reports what `Fast` saves and costs, measured.
+/// The README reports what `Fast` saves and costs, measured.
 pub fn funnel_settings(resolution: Resolution) -> FunnelSettings {
     let full = FunnelSettings::default();
     match resolution {
@@ -61,9 +69,34 @@ pub fn funnel_settings(resolution: Resolution) -> FunnelSettings {
                 lp_mean_loss: false,
                 ..full.barriers
             },
+            truth: TruthSettings {
+                base_cells: 32,
+                max_levels: 8,
+                sim: SimSettings {
+                    rel_tol: 1e-6,
+                    abs_tol: 1e-8,
+                    ..full.truth.sim
+                },
+                ..full.truth
+            },
             ..full
         },
     }
+}
+
+/// A short fingerprint of the pipeline settings `resolution` stands for in this build: the
+/// first 8 bytes of the SHA-256 of their debug form, in hex, after `resolution`'s name. Kept
+/// in `sweep-spec.json`, so that rows computed with other settings are never resumed or
+/// merged into this build's sweep.
+pub fn settings_fingerprint(resolution: Resolution) -> String {
+    let text = format!("{:?}", funnel_settings(resolution));
+    let digest = perch_shared::funnel::signature::digest(text.as_bytes());
+    let hex: String = digest.iter().take(8).map(|b| format!("{b:02x}")).collect();
+    let name = match resolution {
+        Resolution::Full => "full",
+        Resolution::Fast => "fast",
+    };
+    format!("{name}-{hex}")
 }
 
 /// The proof state of a certified funnel: the pipeline writes only proved funnels (a funnel
@@ -84,7 +117,8 @@ pub fn run_design(
         .cloned()
         .zip(design.values.iter().copied())
         .collect();
-    let result = pipeline::generate(&design.airframe, settings, &|_, _, _| {});
+    let (result, true_area) =
+        pipeline::generate_noting_truth(&design.airframe, settings, &|_, _, _| {});
     let total_s = started.elapsed().as_secs_f64();
     match result {
         Ok(o) => {
@@ -111,17 +145,10 @@ pub fn run_design(
             (row, Some(o))
         }
         Err(e) => {
-            // The pipeline returns no truth with its error: a funnel failure's true area is
-            // computed again (failures are few; the truth is the cheap phase).
-            let again = || {
-                truth::compute(&design.airframe, &settings.truth, &|_, _, _| {})
-                    .ok()
-                    .map(|t| t.area_deg2_per_s)
-            };
-            let (failed_in, proved, true_area) = match &e {
-                PipelineError::Truth(_) => (Phase::Truth, Proof::NotRun, None),
-                PipelineError::NotProved(_) => (Phase::Proof, Proof::No, again()),
-                _ => (Phase::Funnel, Proof::NotRun, again()),
+            let (failed_in, proved) = match &e {
+                PipelineError::Truth(_) => (Phase::Truth, Proof::NotRun),
+                PipelineError::NotProved(_) => (Phase::Proof, Proof::No),
+                _ => (Phase::Funnel, Proof::NotRun),
             };
             let row = Row {
                 design: design.index,
@@ -195,6 +222,7 @@ pub fn run_sweep(
     let record = SpecRecord {
         spec: spec.clone(),
         shard: options.shard,
+        settings: settings_fingerprint(spec.resolution),
     };
     let done_rows = dir.open(&record)?;
     let done: BTreeSet<usize> = done_rows.iter().map(|r| r.design).collect();
@@ -265,16 +293,32 @@ pub fn airframe_of(base: &Airframe, keys: &[String], values: &[f64]) -> Airframe
 mod tests {
     use super::*;
 
-    /// `fast` must keep the referee and the search of `full`: the same truth, Taylor order and
-    /// Algorithm 2 (compared through `Debug`, field by field exactly), and try the same
-    /// coordinate systems (the leg angle first, then the pitch where it is needed).
+    /// `fast` must keep the search of `full`: the same Algorithm 2 and Taylor order (compared
+    /// through `Debug`, field by field exactly), the same coordinate systems tried (the leg
+    /// angle first, then the pitch where it is needed), and the same truth but for its base
+    /// grid and integrator tolerances, with the same finest possible cell.
     #[test]
-    fn fast_keeps_the_truth_and_algorithm_of_full() {
+    fn fast_keeps_the_algorithm_of_full_and_its_truth_but_for_grid_and_tolerance() {
         let (full, fast) = (
             funnel_settings(Resolution::Full),
             funnel_settings(Resolution::Fast),
         );
-        assert_eq!(format!("{:?}", full.truth), format!("{:?}", fast.truth));
+        let expected = TruthSettings {
+            base_cells: fast.truth.base_cells,
+            max_levels: fast.truth.max_levels,
+            sim: SimSettings {
+                rel_tol: fast.truth.sim.rel_tol,
+                abs_tol: fast.truth.sim.abs_tol,
+                ..full.truth.sim
+            },
+            ..full.truth.clone()
+        };
+        assert_eq!(format!("{expected:?}"), format!("{:?}", fast.truth));
+        assert_eq!(
+            fast.truth.base_cells << fast.truth.max_levels,
+            full.truth.base_cells << full.truth.max_levels
+        );
+        assert!(fast.truth.sim.rel_tol > full.truth.sim.rel_tol);
         assert_eq!(
             format!("{:?}", full.algorithm),
             format!("{:?}", fast.algorithm)
@@ -288,5 +332,22 @@ mod tests {
             "full is perch funnel's settings"
         );
         assert!(fast.validation_grid < full.validation_grid);
+    }
+
+    /// The fingerprint names the resolution, differs between them, and is the same on every
+    /// call (the settings' debug form is deterministic).
+    #[test]
+    fn settings_fingerprints_tell_the_resolutions_apart() {
+        let (full, fast) = (
+            settings_fingerprint(Resolution::Full),
+            settings_fingerprint(Resolution::Fast),
+        );
+        assert!(
+            full.starts_with("full-") && fast.starts_with("fast-"),
+            "{full} {fast}"
+        );
+        assert_eq!(full.len(), "full-".len() + 16);
+        assert_ne!(full[5..], fast[5..]);
+        assert_eq!(fast, settings_fingerprint(Resolution::Fast));
     }
 }
