@@ -141,3 +141,46 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<(SweepSpec, Vec<Row>), Merg
     super::plot::write_sweep_picture(&spec, &rows, out)?;
     Ok((spec, rows))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sweep::spec::{Plan, Resolution, parse_axis};
+
+    /// Two shards of the same spec whose rows came from different settings (another build's
+    /// `fast`) are not merged: the settings fingerprint is part of a sweep's identity.
+    #[test]
+    fn shards_computed_with_other_settings_are_not_merged() {
+        let root = tempfile::tempdir().unwrap();
+        let spec = SweepSpec {
+            base: perch_shared::model::Airframe::nominal(),
+            plan: Plan::Grid(vec![parse_axis("mass_kg=0.3:0.4:2").unwrap()]),
+            resolution: Resolution::Fast,
+        };
+        let dirs: Vec<PathBuf> = [
+            ("a", 0, "fast-0000000000000001"),
+            ("b", 1, "fast-0000000000000002"),
+        ]
+        .iter()
+        .map(|(name, index, settings)| {
+            let d = root.path().join(name);
+            let record = SpecRecord {
+                spec: spec.clone(),
+                shard: Shard {
+                    index: *index,
+                    count: 2,
+                },
+                settings: (*settings).into(),
+            };
+            SweepDir::new(&d).open(&record).unwrap();
+            d
+        })
+        .collect();
+        let out = root.path().join("merged");
+        assert!(matches!(
+            merge(&dirs, &out),
+            Err(MergeError::DifferentSweeps { .. })
+        ));
+        assert!(!out.join("sweep.csv").exists());
+    }
+}
