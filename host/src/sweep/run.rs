@@ -47,7 +47,7 @@ use crate::truth::TruthSettings;
 ///   1e-8 (instead of 1e-8 and 1e-10). Measured on a 5 × 5 stiffness × damping grid over the
 ///   README sweep's ranges: 4.9× less truth time, true areas within 0.26 % of the full truth
 ///   (its own convergence tolerance is 0.5 %). The truth's cells also fix the region and
-///   referee the validation, so certified areas move more: −1.2 % summed over those designs,
+///   referee the validation, so certified areas move more: −1.1 % summed over those designs,
 ///   single designs by −26 % to +15 % (the alternation is sensitive to its start;
 ///   `docs/funnel.md`).
 ///
