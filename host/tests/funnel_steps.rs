@@ -336,7 +336,6 @@ fn the_area_of_many_v_is_the_straightforward_count() {
             }
             let expected = count as f64 * (dq * dr);
             assert_eq!(points.area(&v), expected, "{coordinates:?}, scale {scale}");
-            assert_eq!(grid.measured_area(&scaling, &barriers, &v), expected);
             assert!(
                 count > 0,
                 "{coordinates:?}, scale {scale}: the test must count something"

@@ -83,15 +83,10 @@ impl ValidationGrid {
         }
     }
 
-    /// The area (deg²/s) of {V ≤ 1} ∩ S counted on this grid's points (the extra edge
-    /// columns are not counted), as the stopping rule measures each iterate.
-    pub fn measured_area(&self, scaling: &Scaling, barriers: &[Barrier], v: &Poly) -> f64 {
-        self.area_points(scaling, barriers).area(v)
-    }
-
-    /// The grid's points (the edge columns aside) in z that lie in S, for measuring many V
-    /// with the same scaling and barriers: each point's z and its barrier test are computed
-    /// once, not once per V.
+    /// The grid's points (the edge columns aside) in z that lie in S, for measuring the area
+    /// of {V ≤ 1} ∩ S for many V with the same scaling and barriers, as the stopping rule
+    /// measures each iterate: each point's z and its barrier test are computed once, not once
+    /// per V.
     pub fn area_points(&self, scaling: &Scaling, barriers: &[Barrier]) -> AreaPoints {
         let z: Vec<[f64; 2]> = self
             .q
@@ -115,8 +110,8 @@ pub struct AreaPoints {
 }
 
 impl AreaPoints {
-    /// The area (deg²/s) of {V ≤ 1} ∩ S on the grid: the same count as
-    /// [`ValidationGrid::measured_area`] (the same points, the same tests).
+    /// The area (deg²/s) of {V ≤ 1} ∩ S counted on the grid's points (the extra edge columns
+    /// are not counted).
     pub fn area(&self, v: &Poly) -> f64 {
         self.z
             .iter()

@@ -7,8 +7,9 @@
 //! - [`plot`]: `sweep.png` / `sweep.svg`;
 //! - [`optimize`]: Nelder–Mead over bounds, every evaluation a sweep row.
 //!
-//! Uses the pipeline only through its public API (`funnel::pipeline::generate_noting_truth`); never
-//! changes what a single design computes at the resolution `full`.
+//! Uses the pipeline only through its public API
+//! (`funnel::pipeline::generate_noting_truth`); never changes what a single design computes
+//! at the resolution `full`.
 
 pub mod merge;
 pub mod optimize;

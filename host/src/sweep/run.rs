@@ -11,6 +11,7 @@ use std::path::PathBuf;
 use std::sync::Mutex;
 use std::time::Instant;
 
+use clap::ValueEnum as _;
 use perch_shared::funnel::file::{self, Encoding};
 use perch_shared::model::Airframe;
 use perch_shared::sim::SimSettings;
@@ -31,8 +32,9 @@ use crate::truth::TruthSettings;
 /// trims steps whose outcome is only area, never soundness (the proof on the true dynamics
 /// still decides every row):
 /// - the coordinates [`CoordinateChoice::LegFirst`]: the leg angle, and the pitch only where
-///   the leg angle covers less than 80 % of the true ROA (both are tried where either could
-///   win by much; one after the other, as a sweep's designs already fill the cores);
+///   the leg angle covers less than 80 % of the true ROA and the true ROA comes within 2.5° of
+///   the straight leg (both are tried where either could win by much; one after the other, as
+///   a sweep's designs already fill the cores);
 /// - the sampled validation, the pre-filter before the proof, on a 200 × 200 grid instead of
 ///   300 × 300;
 /// - the proof's level search stops refining once the bracket is under 2 % of the proved
@@ -43,8 +45,8 @@ use crate::truth::TruthSettings;
 ///   conservative);
 /// - a cheaper truth: a 32 × 32 base grid (instead of 64 × 64; refined up to 8 levels, so its
 ///   finest possible cell is the full truth's, but it converges at the same level as the full
-///   one, so its finest cells are then twice as wide), and the integrator at relative tolerance 1e-6 and absolute
-///   1e-8 (instead of 1e-8 and 1e-10). Measured on a 5 × 5 stiffness × damping grid over the
+///   one, so its finest cells are then twice as wide), and the integrator at relative
+///   tolerance 1e-6 and absolute 1e-8 (instead of 1e-8 and 1e-10). Measured on a 5 × 5 stiffness × damping grid over the
 ///   README sweep's ranges: 4.9× less truth time, true areas within 0.26 % of the full truth
 ///   (its own convergence tolerance is 0.5 %). The truth's cells also fix the region and
 ///   referee the validation, so certified areas move more: −1.1 % summed over those designs,
@@ -92,10 +94,9 @@ pub fn settings_fingerprint(resolution: Resolution) -> String {
     let text = format!("{:?}", funnel_settings(resolution));
     let digest = perch_shared::funnel::signature::digest(text.as_bytes());
     let hex: String = digest.iter().take(8).map(|b| format!("{b:02x}")).collect();
-    let name = match resolution {
-        Resolution::Full => "full",
-        Resolution::Fast => "fast",
-    };
+    let name = resolution
+        .to_possible_value()
+        .map_or_else(String::new, |v| v.get_name().to_string());
     format!("{name}-{hex}")
 }
 

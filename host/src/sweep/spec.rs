@@ -120,8 +120,9 @@ pub enum Resolution {
     /// `perch funnel`'s own settings: the same numbers as `perch funnel` for each design.
     #[default]
     Full,
-    /// A cheaper validation, proof level search and barrier LP (the same truth and prover):
-    /// see [`super::run::funnel_settings`] and the README for what it changes, measured.
+    /// A cheaper truth, validation, proof level search and barrier LP (the same Algorithm 2
+    /// and prover): see [`super::run::funnel_settings`] and the README for what it changes,
+    /// measured.
     Fast,
 }
 
