@@ -343,3 +343,48 @@ fn the_area_of_many_v_is_the_straightforward_count() {
         }
     }
 }
+
+/// One prepared validation grid (`ValidationGrid::prepare`, the V-independent part: points of
+/// S, true fields, boundary points where the flow leaves S) referees many V in turn exactly
+/// as a fresh validation of each does, including a V so large that the truth must cut it
+/// (and a cut funnel still holds no failing truth cell). Exact equality: both count the same
+/// points with the same arithmetic.
+#[test]
+fn a_prepared_grid_validates_many_v_as_fresh_validations_do() {
+    use perch_host::funnel::validation::{self, ValidationGrid};
+    let t = truth_of(0.4);
+    for coordinates in [Coordinates::Pitch, Coordinates::LegAngle] {
+        let map = StateMap::new(coordinates, &t.airframe).unwrap();
+        let (region, scaling) = region_and_scaling(&t, 0.15, map);
+        let mut barriers = vec![barrier::nose_barrier(&scaling)];
+        for c in bounding_constraints(&t) {
+            barriers.push(
+                barrier::fit_barrier(
+                    &t.airframe,
+                    c,
+                    &scaling,
+                    &region,
+                    &BarrierSettings::default(),
+                )
+                .unwrap(),
+            );
+        }
+        let grid = ValidationGrid::new(&t, &region, 80);
+        let prepared = grid.prepare(&t.airframe, &t, &scaling, &barriers);
+        let mut cut = 0;
+        for scale in [4.0, 0.05, 1.0, 0.25] {
+            let (z1, z2) = (Poly::var(2, 0), Poly::var(2, 1));
+            let v = (&z1.pow(2) + &z2.pow(2)).scale(scale);
+            let reused = validation::validate_prepared(&prepared, &v);
+            let fresh = validation::validate(&t.airframe, &t, &scaling, &barriers, &v, &grid);
+            assert_eq!(reused, fresh, "{coordinates:?}, scale {scale}");
+            assert_eq!(reused.unsound_cells, 0, "{coordinates:?}, scale {scale}");
+            assert!(reused.points_checked > 0, "{coordinates:?}, scale {scale}");
+            cut += usize::from(reused.level < 1.0);
+        }
+        assert!(
+            cut > 0,
+            "{coordinates:?}: no V was cut, so the test checks no cut"
+        );
+    }
+}

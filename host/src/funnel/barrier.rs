@@ -261,15 +261,14 @@ pub fn fit_barrier_over(
     let mut poly = solve_lp(c, &basis, &hard, &safe, sigma, settings)?;
     let mut admitted_first = None;
     for _ in 0..settings.cut_rounds {
+        let p = poly.point_eval();
         let mut cuts: Vec<([f64; 2], f64)> = fine
             .iter()
-            .filter(|(z, mi)| *mi < guard && poly.eval(z) > -0.5 * settings.unsafe_margin)
-            .map(|(z, _)| (*z, poly.eval(z)))
+            .filter(|(_, mi)| *mi < guard)
+            .map(|(z, _)| (*z, p.eval(z)))
+            .filter(|(_, b)| *b > -0.5 * settings.unsafe_margin)
             .collect();
-        let admitted = fine
-            .iter()
-            .filter(|(z, mi)| *mi < guard && poly.eval(z) >= 0.0)
-            .count();
+        let admitted = cuts.iter().filter(|(_, b)| *b >= 0.0).count();
         admitted_first.get_or_insert(admitted);
         if cuts.is_empty() {
             break;
@@ -279,10 +278,12 @@ pub fn fit_barrier_over(
         poly = solve_lp(c, &basis, &hard, &safe, sigma, settings)?;
     }
     // Whatever the fine grid still finds is removed by a downward shift.
+    let p = poly.point_eval();
     let admitted: Vec<f64> = fine
         .iter()
-        .filter(|(z, mi)| *mi < guard && poly.eval(z) >= 0.0)
-        .map(|(z, _)| poly.eval(z))
+        .filter(|(_, mi)| *mi < guard)
+        .map(|(z, _)| p.eval(z))
+        .filter(|b| *b >= 0.0)
         .collect();
     let shift = if admitted.is_empty() {
         0.0
@@ -297,9 +298,10 @@ pub fn fit_barrier_over(
     }
     let cell = region.cell_area(nf);
     let safe_area = fine.iter().filter(|(_, mi)| *mi >= 0.0).count() as f64 * cell;
+    let p = poly.point_eval();
     let lost = fine
         .iter()
-        .filter(|(z, mi)| *mi >= 0.0 && poly.eval(z) < 0.0)
+        .filter(|(z, mi)| *mi >= 0.0 && p.eval(z) < 0.0)
         .count() as f64
         * cell;
     Ok(Barrier {

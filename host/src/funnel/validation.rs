@@ -12,11 +12,11 @@ use serde::Serialize;
 
 use super::barrier::{Barrier, Region};
 use super::taylor::Scaling;
-use crate::poly::Poly;
+use crate::poly::{PointEval, Poly};
 use crate::truth::{CellLabel, Truth};
 
 /// The result of validating one candidate on the true dynamics.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Validation {
     /// The level (≤ 1) at which every check passes.
     pub level: f64,
@@ -88,6 +88,7 @@ impl ValidationGrid {
     /// measures each iterate: each point's z and its barrier test are computed once, not once
     /// per V.
     pub fn area_points(&self, scaling: &Scaling, barriers: &[Barrier]) -> AreaPoints {
+        let evals: Vec<PointEval<'_>> = barriers.iter().map(|b| b.poly.point_eval()).collect();
         let z: Vec<[f64; 2]> = self
             .q
             .iter()
@@ -96,7 +97,7 @@ impl ValidationGrid {
                     .iter()
                     .map(move |&r| scaling.to_z(&[q * RAD_PER_DEG, r * RAD_PER_DEG]))
             })
-            .filter(|z| barriers.iter().all(|b| b.poly.eval(z) >= 0.0))
+            .filter(|z| evals.iter().all(|b| b.eval(z) >= 0.0))
             .collect();
         AreaPoints { z, cell: self.cell }
     }
@@ -113,11 +114,8 @@ impl AreaPoints {
     /// The area (deg²/s) of {V ≤ 1} ∩ S counted on the grid's points (the extra edge columns
     /// are not counted).
     pub fn area(&self, v: &Poly) -> f64 {
-        self.z
-            .iter()
-            .filter(|z| v.eval(z.as_slice()) <= 1.0)
-            .count() as f64
-            * self.cell
+        let v = v.point_eval();
+        self.z.iter().filter(|z| v.eval(z) <= 1.0).count() as f64 * self.cell
     }
 }
 
@@ -125,36 +123,172 @@ impl AreaPoints {
 /// rounding decides its sign.
 const DECREASE_FLOOR: f64 = 1e-9;
 
-fn inside(v: &Poly, barriers: &[Barrier], z: &[f64; 2], level: f64) -> bool {
-    v.eval(z) <= level && barriers.iter().all(|b| b.poly.eval(z) >= 0.0)
+/// Newton steps that carry a grid point onto a barrier's zero set.
+const PROJECTION_STEPS: usize = 3;
+
+/// A grid point inside S, with what validation needs of it that does not depend on V.
+#[derive(Debug, Clone, Copy)]
+struct PreparedPoint {
+    z: [f64; 2],
+    /// Inside the region of interest (where the barriers are vouched for).
+    domain_ok: bool,
+    /// The true vector field in z, `None` outside the model's range.
+    field: Option<[f64; 2]>,
+    /// The points of the column's `leaves` that belong to this point: `start..end`.
+    leaves: (u32, u32),
 }
 
-/// What the true flow does at the barrier boundary point nearest a grid point.
-enum BoundaryCheck {
-    /// It enters S (or runs along the boundary).
-    Enters,
-    /// The boundary point is not on the funnel (V > 1 or another barrier negative there).
-    NotOnFunnel,
-    /// It leaves S, or the point is outside the model's range; V there.
-    Leaves { v_at: f64 },
+/// One column of the grid (fixed q_A): its points inside S, and the barrier boundary points
+/// near them where the true flow leaves S (or the model has no value), each of which fails
+/// the point it belongs to whenever it lies on the funnel (V ≤ 1 there).
+#[derive(Debug, Clone, Default)]
+struct PreparedColumn {
+    points: Vec<PreparedPoint>,
+    leaves: Vec<[f64; 2]>,
+}
+
+/// A truth cell whose centre lies in S.
+#[derive(Debug, Clone, Copy)]
+struct PreparedCell {
+    z: [f64; 2],
+    /// The cell does not perch in true simulation.
+    failing: bool,
+}
+
+/// Everything of a validation that does not depend on V, for one grid, truth, scaling, set
+/// of barriers and airframe: the points of S in z, the true field at each, which barrier
+/// boundary points near them the true flow leaves S at, and the truth cells in S. The
+/// pipeline validates several iterates of one coordinate run on the same grid; preparing it
+/// once makes each validation a matter of evaluating V and ∇V. [`validate_prepared`] gives
+/// the same [`Validation`], bit for bit, as checking every point from scratch.
+#[derive(Debug, Clone)]
+pub struct PreparedValidation {
+    /// The grid's columns, then its edge columns.
+    columns: Vec<PreparedColumn>,
+    /// The first this many columns count in the area (the edge columns do not).
+    area_columns: usize,
+    cells: Vec<PreparedCell>,
+    cell: f64,
+}
+
+impl ValidationGrid {
+    /// The V-independent part of validating on this grid ([`PreparedValidation`]).
+    pub fn prepare(
+        &self,
+        af: &Airframe,
+        t: &Truth,
+        scaling: &Scaling,
+        barriers: &[Barrier],
+    ) -> PreparedValidation {
+        let evals: Vec<PointEval<'_>> = barriers.iter().map(|b| b.poly.point_eval()).collect();
+        let grads: Vec<[Poly; 2]> = barriers
+            .iter()
+            .map(|b| [b.poly.derivative(0), b.poly.derivative(1)])
+            .collect();
+        let grad_evals: Vec<[PointEval<'_>; 2]> = grads
+            .iter()
+            .map(|g| [g[0].point_eval(), g[1].point_eval()])
+            .collect();
+        let in_s = |z: &[f64; 2]| evals.iter().all(|b| b.eval(z) >= 0.0);
+        // One grid step in x, in radians; its image in z depends on the point in leg
+        // coordinates.
+        let step = [
+            (self.q[1] - self.q[0]) * RAD_PER_DEG,
+            (self.r[1] - self.r[0]) * RAD_PER_DEG,
+        ];
+        let all_q: Vec<f64> = self.q.iter().chain(&self.edge_q).copied().collect();
+        let columns: Vec<PreparedColumn> = all_q
+            .par_iter()
+            .map(|&q| {
+                let mut col = PreparedColumn::default();
+                for &r in &self.r {
+                    let x = [q * RAD_PER_DEG, r * RAD_PER_DEG];
+                    let z = scaling.to_z(&x);
+                    if !in_s(&z) {
+                        continue;
+                    }
+                    let d = &self.domain;
+                    let domain_ok = q >= d.q_a_deg.0
+                        && q <= d.q_a_deg.1
+                        && r >= d.q_a_dot_deg_s.0
+                        && r <= d.q_a_dot_deg_s.1;
+                    let field = scaling.true_field_z(af, &x);
+                    let first = col.leaves.len() as u32;
+                    if field.is_some() {
+                        // Near a barrier (within one grid cell of its zero set) the true flow
+                        // must not leave S there. The cell's extent in z is measured to the
+                        // neighbouring grid points on either side (the larger; where one is
+                        // outside the coordinates' domain the other counts).
+                        let reach = |dx: [f64; 2]| {
+                            let zf = scaling.to_z(&[x[0] + dx[0], x[1] + dx[1]]);
+                            let zb = scaling.to_z(&[x[0] - dx[0], x[1] - dx[1]]);
+                            [
+                                (zf[0] - z[0]).abs().max((zb[0] - z[0]).abs()),
+                                (zf[1] - z[1]).abs().max((zb[1] - z[1]).abs()),
+                            ]
+                        };
+                        let (along_q, along_r) = (reach([step[0], 0.0]), reach([0.0, step[1]]));
+                        let dz = [along_q[0] + along_r[0], along_q[1] + along_r[1]];
+                        for (k, (b, g)) in evals.iter().zip(&grad_evals).enumerate() {
+                            let (g0, g1) = (g[0].eval(&z), g[1].eval(&z));
+                            if b.eval(&z) > g0.abs() * dz[0] + g1.abs() * dz[1] {
+                                continue;
+                            }
+                            if let Some(zs) = boundary_leaves(af, scaling, &evals, g, k, &z) {
+                                col.leaves.push(zs);
+                            }
+                        }
+                    }
+                    col.points.push(PreparedPoint {
+                        z,
+                        domain_ok,
+                        field,
+                        leaves: (first, col.leaves.len() as u32),
+                    });
+                }
+                col
+            })
+            .collect();
+        let cells = t
+            .cells
+            .iter()
+            .filter_map(|c| {
+                let (q, r) = t.grid.centre(c.level, c.i, c.j);
+                let z = scaling.to_z(&[q * RAD_PER_DEG, r * RAD_PER_DEG]);
+                in_s(&z).then_some(PreparedCell {
+                    z,
+                    failing: c.label != CellLabel::Success,
+                })
+            })
+            .collect();
+        PreparedValidation {
+            columns,
+            area_columns: self.q.len(),
+            cells,
+            cell: self.cell,
+        }
+    }
 }
 
 /// Barrier `k`'s inflow condition Ḃ ≥ 0 checked on its zero set itself: the grid point z
 /// is carried onto B_k = 0 by Newton steps along ∇B_k, mapped back to the state it names,
 /// and the true flow there must not leave S. (Checking Ḃ at the grid point instead asks
 /// more than invariance needs: inside S the flow may well approach the boundary.)
-fn boundary_inflow(
+///
+/// Returns the boundary point when it lies on every other barrier's safe side and the true
+/// flow there leaves S (or the point is outside the model's range): it then fails whenever
+/// it is on the funnel, V ≤ 1 there, which is the one part of the check that depends on V.
+fn boundary_leaves(
     af: &Airframe,
     scaling: &Scaling,
-    v: &Poly,
-    barriers: &[Barrier],
-    grads_b: &[Vec<Poly>],
+    barriers: &[PointEval<'_>],
+    g: &[PointEval<'_>; 2],
     k: usize,
     z: &[f64; 2],
-) -> BoundaryCheck {
-    let (b, g) = (&barriers[k].poly, &grads_b[k]);
+) -> Option<[f64; 2]> {
+    let b = &barriers[k];
     let mut zs = *z;
-    for _ in 0..3 {
+    for _ in 0..PROJECTION_STEPS {
         let (g0, g1) = (g[0].eval(&zs), g[1].eval(&zs));
         let gg = g0 * g0 + g1 * g1;
         if gg.is_nan() || gg <= 0.0 {
@@ -163,24 +297,18 @@ fn boundary_inflow(
         let bz = b.eval(&zs);
         zs = [zs[0] - bz * g0 / gg, zs[1] - bz * g1 / gg];
     }
-    let v_at = v.eval(&zs);
-    let on_funnel = v_at <= 1.0
-        && barriers
-            .iter()
-            .enumerate()
-            .all(|(j, o)| j == k || o.poly.eval(&zs) >= 0.0);
-    if !on_funnel {
-        return BoundaryCheck::NotOnFunnel;
+    let others_safe = barriers
+        .iter()
+        .enumerate()
+        .all(|(j, o)| j == k || o.eval(&zs) >= 0.0);
+    if !others_safe {
+        return None;
     }
     let xs = scaling.to_x(&zs);
-    let Some(fz) = scaling.true_field_z(af, &xs) else {
-        return BoundaryCheck::Leaves { v_at };
-    };
-    if g[0].eval(&zs) * fz[0] + g[1].eval(&zs) * fz[1] >= 0.0 {
-        BoundaryCheck::Enters
-    } else {
-        BoundaryCheck::Leaves { v_at }
-    }
+    let enters = scaling
+        .true_field_z(af, &xs)
+        .is_some_and(|fz| g[0].eval(&zs) * fz[0] + g[1].eval(&zs) * fz[1] >= 0.0);
+    (!enters).then_some(zs)
 }
 
 /// Validates a candidate {V ≤ 1} ∩ S on the true dynamics and returns the level at which
@@ -193,7 +321,7 @@ pub fn validate(
     v: &Poly,
     grid: &ValidationGrid,
 ) -> Validation {
-    validate_outside(af, t, scaling, barriers, v, grid, DECREASE_FLOOR)
+    validate_prepared(&grid.prepare(af, t, scaling, barriers), v)
 }
 
 /// [`validate`] for one airframe of a parameter box (a vertex), whose equilibrium is not
@@ -208,16 +336,26 @@ pub fn validate_outside(
     grid: &ValidationGrid,
     core_level: f64,
 ) -> Validation {
+    validate_prepared_outside(&grid.prepare(af, t, scaling, barriers), v, core_level)
+}
+
+/// [`validate`] on a prepared grid ([`ValidationGrid::prepare`]).
+pub fn validate_prepared(prepared: &PreparedValidation, v: &Poly) -> Validation {
+    validate_prepared_outside(prepared, v, DECREASE_FLOOR)
+}
+
+/// [`validate_outside`] on a prepared grid ([`ValidationGrid::prepare`]).
+pub fn validate_prepared_outside(
+    prepared: &PreparedValidation,
+    v: &Poly,
+    core_level: f64,
+) -> Validation {
     let decrease_floor = core_level.max(DECREASE_FLOOR);
-    let grad_v = v.gradient();
-    let grads_b: Vec<Vec<Poly>> = barriers.iter().map(|b| b.poly.gradient()).collect();
-    // One grid step in x, in radians; its image in z depends on the point in leg coordinates.
-    let step = [
-        (grid.q[1] - grid.q[0]) * RAD_PER_DEG,
-        (grid.r[1] - grid.r[0]) * RAD_PER_DEG,
-    ];
-    // Per column of the grid: points checked, failures of each kind, and the lowest V of a
-    // failing point (the level must be cut below it).
+    let v_at = v.point_eval();
+    let grad_v = [v.derivative(0), v.derivative(1)];
+    let grad_v = [grad_v[0].point_eval(), grad_v[1].point_eval()];
+    // Per column of the grid: points checked, failures of each kind, the lowest V of a
+    // failing point (the level must be cut below it), and V at each of its points.
     #[derive(Default)]
     struct Column {
         checked: usize,
@@ -225,60 +363,36 @@ pub fn validate_outside(
         barrier: usize,
         domain: usize,
         cut: f64,
+        values: Vec<f64>,
     }
-    let all_q: Vec<f64> = grid.q.iter().chain(&grid.edge_q).copied().collect();
-    let columns: Vec<Column> = all_q
+    let columns: Vec<Column> = prepared
+        .columns
         .par_iter()
-        .map(|&q| {
+        .map(|pc| {
             let mut col = Column {
                 cut: 1.0,
+                values: Vec::with_capacity(pc.points.len()),
                 ..Column::default()
             };
-            for &r in &grid.r {
-                let x = [q * RAD_PER_DEG, r * RAD_PER_DEG];
-                let z = scaling.to_z(&x);
-                if !inside(v, barriers, &z, 1.0) {
+            for p in &pc.points {
+                let vv = v_at.eval(&p.z);
+                col.values.push(vv);
+                // (A NaN V is outside, as `V ≤ 1` is false for it.)
+                if vv.partial_cmp(&1.0).is_none_or(|o| o == std::cmp::Ordering::Greater) {
                     continue;
                 }
                 col.checked += 1;
-                let vv = v.eval(&z);
-                let d = &grid.domain;
-                let domain_ok = q >= d.q_a_deg.0
-                    && q <= d.q_a_deg.1
-                    && r >= d.q_a_dot_deg_s.0
-                    && r <= d.q_a_dot_deg_s.1;
                 // The lowest V a failure asks the level to stay below.
                 let mut cut = vv;
-                let (decrease_ok, barrier_ok) = match scaling.true_field_z(af, &x) {
+                let (decrease_ok, barrier_ok) = match p.field {
                     Some(fz) => {
-                        let vdot = grad_v[0].eval(&z) * fz[0] + grad_v[1].eval(&z) * fz[1];
-                        // Near a barrier (within one grid cell of its zero set) the true
-                        // flow must not leave S there. The cell's extent in z is measured to
-                        // the neighbouring grid points on either side (the larger; where one
-                        // is outside the coordinates' domain the other counts).
-                        let reach = |dx: [f64; 2]| {
-                            let zf = scaling.to_z(&[x[0] + dx[0], x[1] + dx[1]]);
-                            let zb = scaling.to_z(&[x[0] - dx[0], x[1] - dx[1]]);
-                            [
-                                (zf[0] - z[0]).abs().max((zb[0] - z[0]).abs()),
-                                (zf[1] - z[1]).abs().max((zb[1] - z[1]).abs()),
-                            ]
-                        };
-                        let (along_q, along_r) = (reach([step[0], 0.0]), reach([0.0, step[1]]));
-                        let dz = [along_q[0] + along_r[0], along_q[1] + along_r[1]];
+                        let vdot = grad_v[0].eval(&p.z) * fz[0] + grad_v[1].eval(&p.z) * fz[1];
                         let mut inflow = true;
-                        for (k, (b, g)) in barriers.iter().zip(&grads_b).enumerate() {
-                            let (g0, g1) = (g[0].eval(&z), g[1].eval(&z));
-                            let bz = b.poly.eval(&z);
-                            if bz > g0.abs() * dz[0] + g1.abs() * dz[1] {
-                                continue;
-                            }
-                            match boundary_inflow(af, scaling, v, barriers, &grads_b, k, &z) {
-                                BoundaryCheck::Enters | BoundaryCheck::NotOnFunnel => {}
-                                BoundaryCheck::Leaves { v_at } => {
-                                    inflow = false;
-                                    cut = cut.min(v_at);
-                                }
+                        for zs in &pc.leaves[p.leaves.0 as usize..p.leaves.1 as usize] {
+                            let at = v_at.eval(zs);
+                            if at <= 1.0 {
+                                inflow = false;
+                                cut = cut.min(at);
                             }
                         }
                         (vv < decrease_floor || vdot < 0.0, inflow)
@@ -287,8 +401,8 @@ pub fn validate_outside(
                 };
                 col.decrease += usize::from(!decrease_ok);
                 col.barrier += usize::from(!barrier_ok);
-                col.domain += usize::from(!domain_ok);
-                if !(decrease_ok && barrier_ok && domain_ok) {
+                col.domain += usize::from(!p.domain_ok);
+                if !(decrease_ok && barrier_ok && p.domain_ok) {
                     col.cut = col.cut.min(cut);
                 }
             }
@@ -303,35 +417,30 @@ pub fn validate_outside(
         sum(|c| c.barrier),
         sum(|c| c.domain),
     );
+    let cell_values: Vec<f64> = prepared.cells.iter().map(|c| v_at.eval(&c.z)).collect();
     let mut n_truth = 0;
-    for c in &t.cells {
-        let (q, r) = t.grid.centre(c.level, c.i, c.j);
-        let z = scaling.to_z(&[q * RAD_PER_DEG, r * RAD_PER_DEG]);
-        if c.label != CellLabel::Success && inside(v, barriers, &z, 1.0) {
+    for (c, &vc) in prepared.cells.iter().zip(&cell_values) {
+        if c.failing && vc <= 1.0 {
             n_truth += 1;
-            level = level.min(v.eval(&z));
+            level = level.min(vc);
         }
     }
     // Strictly below every failing point.
     if level < 1.0 {
         level *= 1.0 - 1e-6;
     }
-    let mut area = 0.0;
-    for &q in &grid.q {
-        for &r in &grid.r {
-            let z = scaling.to_z(&[q * RAD_PER_DEG, r * RAD_PER_DEG]);
-            if inside(v, barriers, &z, level) {
-                area += grid.cell;
-            }
-        }
-    }
+    let inside_area = columns[..prepared.area_columns.min(columns.len())]
+        .iter()
+        .map(|c| c.values.iter().filter(|&&vv| vv <= level).count())
+        .sum::<usize>();
+    // The cell area added once per point inside, as the area has always been summed (a
+    // product would differ in the last bits, and a tie between iterates could then flip).
+    let area = (0..inside_area).fold(0.0, |a, _| a + prepared.cell);
     let (mut cells_inside, mut unsound) = (0, 0);
-    for c in &t.cells {
-        let (q, r) = t.grid.centre(c.level, c.i, c.j);
-        let z = scaling.to_z(&[q * RAD_PER_DEG, r * RAD_PER_DEG]);
-        if inside(v, barriers, &z, level) {
+    for (c, &vc) in prepared.cells.iter().zip(&cell_values) {
+        if vc <= level {
             cells_inside += 1;
-            if c.label != CellLabel::Success {
+            if c.failing {
                 unsound += 1;
             }
         }

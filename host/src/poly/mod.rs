@@ -10,9 +10,11 @@
 pub mod dense;
 pub mod monomial;
 pub mod parse;
+pub mod plane;
 pub mod polynomial;
 
 pub use dense::{DenseError, from_dense, to_dense};
 pub use monomial::{MAX_VARS, Monomial};
 pub use parse::{ParseError, parse_poly};
+pub use plane::{PlanePoly, PointEval};
 pub use polynomial::Poly;

@@ -24,7 +24,7 @@ pub struct Monomial {
 /// `f64::powi` calls for a run-time exponent) in the same order, so the same bits, without
 /// the call. `Monomial::eval` is the inner loop of every grid evaluation of a polynomial.
 #[inline]
-fn pow_u8(mut a: f64, mut e: u8) -> f64 {
+pub(crate) fn pow_u8(mut a: f64, mut e: u8) -> f64 {
     let mut r = 1.0;
     loop {
         if e & 1 == 1 {
