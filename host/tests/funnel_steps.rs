@@ -370,12 +370,12 @@ fn a_prepared_grid_validates_many_v_as_fresh_validations_do() {
             );
         }
         let grid = ValidationGrid::new(&t, &region, 80);
-        let prepared = grid.prepare(&t.airframe, &t, &scaling, &barriers);
+        let mut prepared = grid.prepare(&t.airframe, &t, &scaling, &barriers);
         let mut cut = 0;
         for scale in [4.0, 0.05, 1.0, 0.25] {
             let (z1, z2) = (Poly::var(2, 0), Poly::var(2, 1));
             let v = (&z1.pow(2) + &z2.pow(2)).scale(scale);
-            let reused = validation::validate_prepared(&prepared, &v);
+            let reused = validation::validate_prepared(&mut prepared, &v);
             let fresh = validation::validate(&t.airframe, &t, &scaling, &barriers, &v, &grid);
             assert_eq!(reused, fresh, "{coordinates:?}, scale {scale}");
             assert_eq!(reused.unsound_cells, 0, "{coordinates:?}, scale {scale}");

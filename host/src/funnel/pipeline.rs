@@ -563,7 +563,7 @@ fn certify(
 
     let t4 = Instant::now();
     let grid = ValidationGrid::new(t, &region, settings.validation_grid);
-    let prepared = grid.prepare(af, t, &scaling, &barriers);
+    let mut prepared = grid.prepare(af, t, &scaling, &barriers);
     // Validation only shrinks a candidate, so its unvalidated area bounds its validated one
     // (measured on the coarser area grid, hence the 2 % allowance): candidates are validated
     // from the largest down, until the best validated area beats every remaining bound.
@@ -580,7 +580,7 @@ fn certify(
         if best.is_some_and(|(_, a)| a >= bound) {
             break;
         }
-        let v = validation::validate_prepared(&prepared, &result.iterates[i].v);
+        let v = validation::validate_prepared(&mut prepared, &result.iterates[i].v);
         if v.unsound_cells == 0 && v.level > 0.0 && best.is_none_or(|(_, a)| v.area_deg2_per_s > a)
         {
             best = Some((i, v.area_deg2_per_s));

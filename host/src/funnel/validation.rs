@@ -126,16 +126,24 @@ const DECREASE_FLOOR: f64 = 1e-9;
 /// Newton steps that carry a grid point onto a barrier's zero set.
 const PROJECTION_STEPS: usize = 3;
 
-/// A grid point inside S, with what validation needs of it that does not depend on V.
+/// What validation needs of a grid point beyond its z, computed the first time the point
+/// lies in a candidate funnel (most of S never does).
 #[derive(Debug, Clone, Copy)]
-struct PreparedPoint {
-    z: [f64; 2],
-    /// Inside the region of interest (where the barriers are vouched for).
-    domain_ok: bool,
+struct PointDetail {
     /// The true vector field in z, `None` outside the model's range.
     field: Option<[f64; 2]>,
     /// The points of the column's `leaves` that belong to this point: `start..end`.
     leaves: (u32, u32),
+}
+
+/// A grid point inside S.
+#[derive(Debug, Clone, Copy)]
+struct PreparedPoint {
+    x: [f64; 2],
+    z: [f64; 2],
+    /// Inside the region of interest (where the barriers are vouched for).
+    domain_ok: bool,
+    detail: Option<PointDetail>,
 }
 
 /// One column of the grid (fixed q_A): its points inside S, and the barrier boundary points
@@ -155,14 +163,28 @@ struct PreparedCell {
     failing: bool,
 }
 
-/// Everything of a validation that does not depend on V, for one grid, truth, scaling, set
-/// of barriers and airframe: the points of S in z, the true field at each, which barrier
-/// boundary points near them the true flow leaves S at, and the truth cells in S. The
-/// pipeline validates several iterates of one coordinate run on the same grid; preparing it
-/// once makes each validation a matter of evaluating V and ∇V. [`validate_prepared`] gives
-/// the same [`Validation`], bit for bit, as checking every point from scratch.
+/// The airframe, scaling and barriers a prepared grid checks against.
 #[derive(Debug, Clone)]
-pub struct PreparedValidation {
+struct Referee<'a> {
+    af: &'a Airframe,
+    scaling: &'a Scaling,
+    barriers: Vec<PointEval<'a>>,
+    /// ∇B per barrier.
+    gradients: Vec<[PointEval<'static>; 2]>,
+    /// One grid step in x (rad, rad/s).
+    step: [f64; 2],
+}
+
+/// Everything of a validation that does not depend on V, for one grid, truth, scaling, set
+/// of barriers and airframe: the points of S in z and the truth cells in S, and, filled in
+/// the first time a candidate funnel holds a point, the true field there and which barrier
+/// boundary points near it the true flow leaves S at. The pipeline validates several
+/// iterates of one coordinate run on the same grid; with the grid prepared, each validation
+/// is mostly a matter of evaluating V and ∇V. [`validate_prepared`] gives the same
+/// [`Validation`], bit for bit, as checking every point from scratch.
+#[derive(Debug, Clone)]
+pub struct PreparedValidation<'a> {
+    referee: Referee<'a>,
     /// The grid's columns, then its edge columns.
     columns: Vec<PreparedColumn>,
     /// The first this many columns count in the area (the edge columns do not).
@@ -173,80 +195,58 @@ pub struct PreparedValidation {
 
 impl ValidationGrid {
     /// The V-independent part of validating on this grid ([`PreparedValidation`]).
-    pub fn prepare(
+    pub fn prepare<'a>(
         &self,
-        af: &Airframe,
+        af: &'a Airframe,
         t: &Truth,
-        scaling: &Scaling,
-        barriers: &[Barrier],
-    ) -> PreparedValidation {
-        let evals: Vec<PointEval<'_>> = barriers.iter().map(|b| b.poly.point_eval()).collect();
-        let grads: Vec<[Poly; 2]> = barriers
-            .iter()
-            .map(|b| [b.poly.derivative(0), b.poly.derivative(1)])
-            .collect();
-        let grad_evals: Vec<[PointEval<'_>; 2]> = grads
-            .iter()
-            .map(|g| [g[0].point_eval(), g[1].point_eval()])
-            .collect();
-        let in_s = |z: &[f64; 2]| evals.iter().all(|b| b.eval(z) >= 0.0);
-        // One grid step in x, in radians; its image in z depends on the point in leg
-        // coordinates.
-        let step = [
-            (self.q[1] - self.q[0]) * RAD_PER_DEG,
-            (self.r[1] - self.r[0]) * RAD_PER_DEG,
-        ];
+        scaling: &'a Scaling,
+        barriers: &'a [Barrier],
+    ) -> PreparedValidation<'a> {
+        let referee = Referee {
+            af,
+            scaling,
+            barriers: barriers.iter().map(|b| b.poly.point_eval()).collect(),
+            gradients: barriers
+                .iter()
+                .map(|b| {
+                    [
+                        b.poly.derivative(0).into_point_eval(),
+                        b.poly.derivative(1).into_point_eval(),
+                    ]
+                })
+                .collect(),
+            step: [
+                (self.q[1] - self.q[0]) * RAD_PER_DEG,
+                (self.r[1] - self.r[0]) * RAD_PER_DEG,
+            ],
+        };
+        let in_s = |z: &[f64; 2]| referee.barriers.iter().all(|b| b.eval(z) >= 0.0);
         let all_q: Vec<f64> = self.q.iter().chain(&self.edge_q).copied().collect();
         let columns: Vec<PreparedColumn> = all_q
             .par_iter()
             .map(|&q| {
-                let mut col = PreparedColumn::default();
-                for &r in &self.r {
-                    let x = [q * RAD_PER_DEG, r * RAD_PER_DEG];
-                    let z = scaling.to_z(&x);
-                    if !in_s(&z) {
-                        continue;
-                    }
-                    let d = &self.domain;
-                    let domain_ok = q >= d.q_a_deg.0
-                        && q <= d.q_a_deg.1
-                        && r >= d.q_a_dot_deg_s.0
-                        && r <= d.q_a_dot_deg_s.1;
-                    let field = scaling.true_field_z(af, &x);
-                    let first = col.leaves.len() as u32;
-                    if field.is_some() {
-                        // Near a barrier (within one grid cell of its zero set) the true flow
-                        // must not leave S there. The cell's extent in z is measured to the
-                        // neighbouring grid points on either side (the larger; where one is
-                        // outside the coordinates' domain the other counts).
-                        let reach = |dx: [f64; 2]| {
-                            let zf = scaling.to_z(&[x[0] + dx[0], x[1] + dx[1]]);
-                            let zb = scaling.to_z(&[x[0] - dx[0], x[1] - dx[1]]);
-                            [
-                                (zf[0] - z[0]).abs().max((zb[0] - z[0]).abs()),
-                                (zf[1] - z[1]).abs().max((zb[1] - z[1]).abs()),
-                            ]
-                        };
-                        let (along_q, along_r) = (reach([step[0], 0.0]), reach([0.0, step[1]]));
-                        let dz = [along_q[0] + along_r[0], along_q[1] + along_r[1]];
-                        for (k, (b, g)) in evals.iter().zip(&grad_evals).enumerate() {
-                            let (g0, g1) = (g[0].eval(&z), g[1].eval(&z));
-                            if b.eval(&z) > g0.abs() * dz[0] + g1.abs() * dz[1] {
-                                continue;
-                            }
-                            if let Some(zs) = boundary_leaves(af, scaling, &evals, g, k, &z) {
-                                col.leaves.push(zs);
-                            }
-                        }
-                    }
-                    col.points.push(PreparedPoint {
-                        z,
-                        domain_ok,
-                        field,
-                        leaves: (first, col.leaves.len() as u32),
-                    });
+                let points = self
+                    .r
+                    .iter()
+                    .filter_map(|&r| {
+                        let x = [q * RAD_PER_DEG, r * RAD_PER_DEG];
+                        let z = scaling.to_z(&x);
+                        let d = &self.domain;
+                        in_s(&z).then_some(PreparedPoint {
+                            x,
+                            z,
+                            domain_ok: q >= d.q_a_deg.0
+                                && q <= d.q_a_deg.1
+                                && r >= d.q_a_dot_deg_s.0
+                                && r <= d.q_a_dot_deg_s.1,
+                            detail: None,
+                        })
+                    })
+                    .collect();
+                PreparedColumn {
+                    points,
+                    leaves: Vec::new(),
                 }
-                col
             })
             .collect();
         let cells = t
@@ -262,6 +262,7 @@ impl ValidationGrid {
             })
             .collect();
         PreparedValidation {
+            referee,
             columns,
             area_columns: self.q.len(),
             cells,
@@ -270,45 +271,80 @@ impl ValidationGrid {
     }
 }
 
-/// Barrier `k`'s inflow condition Ḃ ≥ 0 checked on its zero set itself: the grid point z
-/// is carried onto B_k = 0 by Newton steps along ∇B_k, mapped back to the state it names,
-/// and the true flow there must not leave S. (Checking Ḃ at the grid point instead asks
-/// more than invariance needs: inside S the flow may well approach the boundary.)
-///
-/// Returns the boundary point when it lies on every other barrier's safe side and the true
-/// flow there leaves S (or the point is outside the model's range): it then fails whenever
-/// it is on the funnel, V ≤ 1 there, which is the one part of the check that depends on V.
-fn boundary_leaves(
-    af: &Airframe,
-    scaling: &Scaling,
-    barriers: &[PointEval<'_>],
-    g: &[PointEval<'_>; 2],
-    k: usize,
-    z: &[f64; 2],
-) -> Option<[f64; 2]> {
-    let b = &barriers[k];
-    let mut zs = *z;
-    for _ in 0..PROJECTION_STEPS {
-        let (g0, g1) = (g[0].eval(&zs), g[1].eval(&zs));
-        let gg = g0 * g0 + g1 * g1;
-        if gg.is_nan() || gg <= 0.0 {
-            break;
+impl Referee<'_> {
+    /// The true field at a point of S, and the barrier boundary points near it where the
+    /// true flow leaves S (appended to `leaves`).
+    fn detail(&self, x: &[f64; 2], z: &[f64; 2], leaves: &mut Vec<[f64; 2]>) -> PointDetail {
+        let scaling = self.scaling;
+        let field = scaling.true_field_z(self.af, x);
+        let first = leaves.len() as u32;
+        if field.is_some() {
+            // Near a barrier (within one grid cell of its zero set) the true flow must not
+            // leave S there. The cell's extent in z is measured to the neighbouring grid
+            // points on either side (the larger; where one is outside the coordinates' domain
+            // the other counts).
+            let reach = |dx: [f64; 2]| {
+                let zf = scaling.to_z(&[x[0] + dx[0], x[1] + dx[1]]);
+                let zb = scaling.to_z(&[x[0] - dx[0], x[1] - dx[1]]);
+                [
+                    (zf[0] - z[0]).abs().max((zb[0] - z[0]).abs()),
+                    (zf[1] - z[1]).abs().max((zb[1] - z[1]).abs()),
+                ]
+            };
+            let (along_q, along_r) = (reach([self.step[0], 0.0]), reach([0.0, self.step[1]]));
+            let dz = [along_q[0] + along_r[0], along_q[1] + along_r[1]];
+            for (k, (b, g)) in self.barriers.iter().zip(&self.gradients).enumerate() {
+                let (g0, g1) = (g[0].eval(z), g[1].eval(z));
+                if b.eval(z) > g0.abs() * dz[0] + g1.abs() * dz[1] {
+                    continue;
+                }
+                if let Some(zs) = self.boundary_leaves(k, z) {
+                    leaves.push(zs);
+                }
+            }
         }
-        let bz = b.eval(&zs);
-        zs = [zs[0] - bz * g0 / gg, zs[1] - bz * g1 / gg];
+        PointDetail {
+            field,
+            leaves: (first, leaves.len() as u32),
+        }
     }
-    let others_safe = barriers
-        .iter()
-        .enumerate()
-        .all(|(j, o)| j == k || o.eval(&zs) >= 0.0);
-    if !others_safe {
-        return None;
+
+    /// Barrier `k`'s inflow condition Ḃ ≥ 0 checked on its zero set itself: the grid point
+    /// z is carried onto B_k = 0 by Newton steps along ∇B_k, mapped back to the state it
+    /// names, and the true flow there must not leave S. (Checking Ḃ at the grid point instead
+    /// asks more than invariance needs: inside S the flow may well approach the boundary.)
+    ///
+    /// Returns the boundary point when it lies on every other barrier's safe side and the
+    /// true flow there leaves S (or the point is outside the model's range): it then fails
+    /// whenever it is on the funnel, V ≤ 1 there, the one part of the check that depends
+    /// on V.
+    fn boundary_leaves(&self, k: usize, z: &[f64; 2]) -> Option<[f64; 2]> {
+        let (b, g) = (&self.barriers[k], &self.gradients[k]);
+        let mut zs = *z;
+        for _ in 0..PROJECTION_STEPS {
+            let (g0, g1) = (g[0].eval(&zs), g[1].eval(&zs));
+            let gg = g0 * g0 + g1 * g1;
+            if gg.is_nan() || gg <= 0.0 {
+                break;
+            }
+            let bz = b.eval(&zs);
+            zs = [zs[0] - bz * g0 / gg, zs[1] - bz * g1 / gg];
+        }
+        let others_safe = self
+            .barriers
+            .iter()
+            .enumerate()
+            .all(|(j, o)| j == k || o.eval(&zs) >= 0.0);
+        if !others_safe {
+            return None;
+        }
+        let xs = self.scaling.to_x(&zs);
+        let enters = self
+            .scaling
+            .true_field_z(self.af, &xs)
+            .is_some_and(|fz| g[0].eval(&zs) * fz[0] + g[1].eval(&zs) * fz[1] >= 0.0);
+        (!enters).then_some(zs)
     }
-    let xs = scaling.to_x(&zs);
-    let enters = scaling
-        .true_field_z(af, &xs)
-        .is_some_and(|fz| g[0].eval(&zs) * fz[0] + g[1].eval(&zs) * fz[1] >= 0.0);
-    (!enters).then_some(zs)
 }
 
 /// Validates a candidate {V ≤ 1} ∩ S on the true dynamics and returns the level at which
@@ -321,7 +357,7 @@ pub fn validate(
     v: &Poly,
     grid: &ValidationGrid,
 ) -> Validation {
-    validate_prepared(&grid.prepare(af, t, scaling, barriers), v)
+    validate_prepared(&mut grid.prepare(af, t, scaling, barriers), v)
 }
 
 /// [`validate`] for one airframe of a parameter box (a vertex), whose equilibrium is not
@@ -336,17 +372,18 @@ pub fn validate_outside(
     grid: &ValidationGrid,
     core_level: f64,
 ) -> Validation {
-    validate_prepared_outside(&grid.prepare(af, t, scaling, barriers), v, core_level)
+    validate_prepared_outside(&mut grid.prepare(af, t, scaling, barriers), v, core_level)
 }
 
-/// [`validate`] on a prepared grid ([`ValidationGrid::prepare`]).
-pub fn validate_prepared(prepared: &PreparedValidation, v: &Poly) -> Validation {
+/// [`validate`] on a prepared grid ([`ValidationGrid::prepare`]), which keeps what it learns
+/// of the points this V's funnel holds for the next V.
+pub fn validate_prepared(prepared: &mut PreparedValidation<'_>, v: &Poly) -> Validation {
     validate_prepared_outside(prepared, v, DECREASE_FLOOR)
 }
 
 /// [`validate_outside`] on a prepared grid ([`ValidationGrid::prepare`]).
 pub fn validate_prepared_outside(
-    prepared: &PreparedValidation,
+    prepared: &mut PreparedValidation<'_>,
     v: &Poly,
     core_level: f64,
 ) -> Validation {
@@ -365,30 +402,37 @@ pub fn validate_prepared_outside(
         cut: f64,
         values: Vec<f64>,
     }
+    let referee = &prepared.referee;
     let columns: Vec<Column> = prepared
         .columns
-        .par_iter()
+        .par_iter_mut()
         .map(|pc| {
             let mut col = Column {
                 cut: 1.0,
                 values: Vec::with_capacity(pc.points.len()),
                 ..Column::default()
             };
-            for p in &pc.points {
+            for p in &mut pc.points {
                 let vv = v_at.eval(&p.z);
                 col.values.push(vv);
                 // (A NaN V is outside, as `V ≤ 1` is false for it.)
-                if vv.partial_cmp(&1.0).is_none_or(|o| o == std::cmp::Ordering::Greater) {
+                if vv
+                    .partial_cmp(&1.0)
+                    .is_none_or(|o| o == std::cmp::Ordering::Greater)
+                {
                     continue;
                 }
                 col.checked += 1;
                 // The lowest V a failure asks the level to stay below.
                 let mut cut = vv;
-                let (decrease_ok, barrier_ok) = match p.field {
+                let detail = *p
+                    .detail
+                    .get_or_insert_with(|| referee.detail(&p.x, &p.z, &mut pc.leaves));
+                let (decrease_ok, barrier_ok) = match detail.field {
                     Some(fz) => {
                         let vdot = grad_v[0].eval(&p.z) * fz[0] + grad_v[1].eval(&p.z) * fz[1];
                         let mut inflow = true;
-                        for zs in &pc.leaves[p.leaves.0 as usize..p.leaves.1 as usize] {
+                        for zs in &pc.leaves[detail.leaves.0 as usize..detail.leaves.1 as usize] {
                             let at = v_at.eval(zs);
                             if at <= 1.0 {
                                 inflow = false;

@@ -5,6 +5,8 @@
 //! fits evaluate the same few polynomials at tens of thousands of points, where walking the
 //! term map and filling a power table per call cost more than the arithmetic.
 
+use std::borrow::Cow;
+
 use super::Poly;
 use super::monomial::pow_u8;
 
@@ -70,7 +72,7 @@ pub enum PointEval<'a> {
     /// The compiled form.
     Plane(PlanePoly),
     /// The polynomial itself (more than two indeterminates, or a huge exponent).
-    General(&'a Poly),
+    General(Cow<'a, Poly>),
 }
 
 impl PointEval<'_> {
@@ -88,7 +90,15 @@ impl Poly {
     /// The fastest exact way to evaluate this polynomial at many points of the plane.
     pub fn point_eval(&self) -> PointEval<'_> {
         self.plane()
-            .map_or(PointEval::General(self), PointEval::Plane)
+            .map_or(PointEval::General(Cow::Borrowed(self)), PointEval::Plane)
+    }
+
+    /// [`Poly::point_eval`], owning the polynomial where it has no plane form.
+    pub fn into_point_eval(self) -> PointEval<'static> {
+        match self.plane() {
+            Some(p) => PointEval::Plane(p),
+            None => PointEval::General(Cow::Owned(self)),
+        }
     }
 }
 
