@@ -388,3 +388,67 @@ fn a_prepared_grid_validates_many_v_as_fresh_validations_do() {
         );
     }
 }
+
+/// The extrapolated alternation on the Van der Pol problem of
+/// `algorithm_steps_validate_and_grow_the_region`, with the barrier at x1 ≥ −1 (where the
+/// plain alternation needs 8 iterations to settle): the multiplier step is tried one V-step
+/// further on from the 2nd iteration; every other step certified, some extrapolated one did,
+/// every iterate's V is positive (V − ε₁|z|² ≥ 0 on a grid: the extrapolated V had to be
+/// certified positive, and the V-step from it certifies its own), and after 6 iterations the
+/// ellipse is larger than without extrapolation (measured: 1.782 against 1.778).
+#[test]
+fn the_extrapolated_alternation_certifies_every_iterate_and_gets_further() {
+    let barrier = &Poly::var(2, 0) + &Poly::constant(2, 1.0);
+    let problem = PolyProblem {
+        dynamics: van_der_pol(),
+        barriers: vec![barrier],
+        vertex_dynamics: Vec::new(),
+    };
+    let plain = AlgorithmSettings {
+        max_iterations: 6,
+        min_growth: 0.0,
+        measure_patience: 100,
+        ..AlgorithmSettings::default()
+    };
+    let ahead = AlgorithmSettings {
+        extrapolation: 1.0,
+        extrapolate_from: 2,
+        ..plain.clone()
+    };
+    let (p, a) = (
+        algorithm2::run(&problem, &plain).unwrap(),
+        algorithm2::run(&problem, &ahead).unwrap(),
+    );
+    let is_tried =
+        |s: &&perch_host::roa::StepRecord| matches!(s.step, StepKind::Extrapolated { .. });
+    let tried: Vec<_> = a.steps.iter().filter(is_tried).collect();
+    assert!(
+        tried.iter().any(|s| s.valid),
+        "no extrapolated step certified: {tried:#?}"
+    );
+    for s in a.steps.iter().filter(|s| !is_tried(s)) {
+        assert!(s.valid, "{s:#?}");
+    }
+    for it in &a.iterates {
+        for i in 0..=60 {
+            for j in 0..=60 {
+                let z = [-3.0 + 0.1 * i as f64, -3.0 + 0.1 * j as f64];
+                let floor = ahead.positivity * (z[0] * z[0] + z[1] * z[1]);
+                // Rounding of a validated SOS certificate: far below the grid's V values.
+                assert!(it.v.eval(&z) >= floor - 1e-9, "V below ε₁|z|² at {z:?}");
+            }
+        }
+    }
+    assert_eq!(
+        p.iterates.len(),
+        a.iterates.len(),
+        "both ran every iteration"
+    );
+    let radius = |r: &perch_host::roa::AlgorithmResult| r.iterates.last().unwrap().radius_sq;
+    assert!(
+        radius(&a) > radius(&p),
+        "extrapolated {} vs plain {}",
+        radius(&a),
+        radius(&p)
+    );
+}

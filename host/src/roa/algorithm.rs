@@ -46,6 +46,13 @@ pub struct AlgorithmSettings {
     /// validates (default 1e-7, 1e-5, 1e-3: the first usually passes; a larger t costs a
     /// little area in that step).
     pub gram_margins: Vec<f64>,
+    /// Extrapolation of the alternation (default 0: none). With a factor a > 0, each
+    /// iteration from `extrapolate_from` on first tries the multiplier step at the iterate
+    /// pushed on along the last V-step's change, V + a·(V − V_prev) (with its ellipse),
+    /// certifying V's positivity too; a failure halves a.
+    pub extrapolation: f64,
+    /// The first iteration that extrapolates (default 5).
+    pub extrapolate_from: usize,
     /// Solver settings for every SDP.
     pub solver: SolverSettings,
 }
@@ -62,6 +69,8 @@ impl Default for AlgorithmSettings {
             measure_patience: 3,
             initial_ellipse_level: 0.95,
             gram_margins: vec![1e-7, 1e-5, 1e-3],
+            extrapolation: 0.0,
+            extrapolate_from: 5,
             solver: SolverSettings::default(),
         }
     }
@@ -74,6 +83,13 @@ pub enum StepKind {
     Algorithm1,
     /// Algorithm 2's multiplier step of this iteration (from 1).
     Multipliers {
+        /// The iteration.
+        iteration: usize,
+    },
+    /// The multiplier step of this iteration (from 1) tried at the extrapolated iterate
+    /// ([`AlgorithmSettings::extrapolation`]); when it certifies, it stands for the
+    /// iteration's multiplier step.
+    Extrapolated {
         /// The iteration.
         iteration: usize,
     },
@@ -94,6 +110,7 @@ impl StepKind {
         match self {
             Self::Algorithm1 => "alg1".into(),
             Self::Multipliers { iteration } => format!("mult-{iteration}"),
+            Self::Extrapolated { iteration } => format!("extra-{iteration}"),
             Self::VStep {
                 iteration,
                 gram_margin: None,
@@ -111,6 +128,9 @@ impl fmt::Display for StepKind {
         match self {
             Self::Algorithm1 => f.write_str("algorithm 1 (level of the quadratic)"),
             Self::Multipliers { iteration } => write!(f, "multipliers {iteration}"),
+            Self::Extrapolated { iteration } => {
+                write!(f, "multipliers {iteration} at the extrapolated iterate")
+            }
             Self::VStep {
                 iteration,
                 gram_margin: None,

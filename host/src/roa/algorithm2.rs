@@ -10,6 +10,12 @@
 //!   Only the multipliers of (1 − V) need fixing; keeping the others free helps
 //!   (`docs/sos-notes.md`).
 //!
+//! Optionally ([`AlgorithmSettings::extrapolation`]) the multiplier step is first tried at
+//! the iterate pushed on along the last V-step's change (with V's positivity certified there
+//! too, as the V-step does): where the alternation crawls, each V-step then starts further on.
+//! Measured on a 6 × 6 stiffness × damping grid, the high-damping designs whose funnels grew
+//! by a few per cent per iteration up to the iteration cap reached 2–40 times the area.
+//!
 //! Every step's certificate is validated (`crate::sos::validate`) before the next step uses
 //! it; a step that does not certify ends the alternation with the step and the status named.
 //! With a measure (the area of Ω∩S), the alternation also watches the measure and every
@@ -337,10 +343,22 @@ fn multiplier_step(
     shape: &[[f64; 2]; 2],
     (iteration, core_level): (usize, f64),
     steps: &mut Vec<StepRecord>,
+    extrapolated: bool,
 ) -> Result<Fixed, AlgorithmError> {
-    let step = StepKind::Multipliers { iteration };
+    let step = if extrapolated {
+        StepKind::Extrapolated { iteration }
+    } else {
+        StepKind::Multipliers { iteration }
+    };
     let deg = &Degrees::for_multiplier_step(problem, &it.v, s);
     let mut prog = Program::new(2);
+    // V came from a V-step, which certified V − ε₁|z|² SOS; an extrapolated V did not.
+    if extrapolated {
+        prog.add_sos(
+            "V positive",
+            PolyExpr::from_poly(&(&it.v - &z_norm_sq().scale(s.positivity))),
+        )?;
+    }
     let v = PolyExpr::from_poly(&it.v);
     let vdot = PolyExpr::from_poly(&it.v.lie_derivative(&problem.dynamics));
     let (lambda, lambda_barrier) = add_invariance(
@@ -508,6 +526,31 @@ fn v_step_program(
 /// γ is the core's measured level times this: the SOS conditions are strict, and V̇_k's sign
 /// set near z = 0 is measured on rays, not proved.
 const CORE_MARGIN: f64 = 1.5;
+/// Below this factor the alternation stops extrapolating (after two failures from 1).
+const EXTRAPOLATION_FLOOR: f64 = 0.25;
+
+/// The iterate `factor` times the last step further on: V + a·(V − V_prev), and the same for
+/// the ellipse's c and b (whose shape is fixed).
+fn extrapolate(
+    previous: &Iterate,
+    current: &Iterate,
+    factor: f64,
+    shape: &[[f64; 2]; 2],
+) -> Iterate {
+    let on = |now: f64, before: f64| now + factor * (now - before);
+    let c = [
+        on(current.c[0], previous.c[0]),
+        on(current.c[1], previous.c[1]),
+    ];
+    let b = on(current.b, previous.b);
+    Iterate {
+        v: &current.v + &(&current.v - &previous.v).scale(factor),
+        c,
+        b,
+        radius_sq: radius_sq(shape, c, b),
+    }
+}
+
 /// A start whose vertex conditions do not certify is shrunk by this factor, at most
 /// `START_SHRINKS` times.
 const START_SHRINK: f64 = 0.7;
@@ -541,7 +584,7 @@ fn robust_start(
             b: initial.b * scale,
             radius_sq: radius_sq(shape, initial.c, initial.b * scale),
         };
-        match multiplier_step(problem, s, &start, shape, (1, core_level), steps) {
+        match multiplier_step(problem, s, &start, shape, (1, core_level), steps, false) {
             Ok(gains) => return Ok((start, core_level, gains)),
             Err(e) => last = Some(e),
         }
@@ -600,11 +643,49 @@ pub fn run_measured(
     // The measure of `current`, carried over from the iteration that produced it.
     let mut current_measure = best_measure;
     let mut stale = 0usize;
+    let mut previous: Option<Iterate> = None;
+    let mut factor = s.extrapolation;
     for k in 1..=s.max_iterations {
         // The multiplier step, then (if it certified) the V-step with its multipliers.
-        let gains = match first_gains.take() {
-            Some(g) => Ok(g),
-            None => multiplier_step(problem, s, &current, &shape, (k, core_level), &mut steps),
+        // From `extrapolate_from` on, the multiplier step is first tried where the last
+        // V-step's change leads; a certificate there stands for this iteration's multiplier
+        // step (the V-step that follows then starts further on), a failure costs one SDP and
+        // halves the factor.
+        let mut extrapolated = None;
+        if let Some(p) = previous
+            .as_ref()
+            .filter(|_| factor > 0.0 && first_gains.is_none() && k >= s.extrapolate_from)
+        {
+            let ahead = extrapolate(p, &current, factor, &shape);
+            match multiplier_step(
+                problem,
+                s,
+                &ahead,
+                &shape,
+                (k, core_level),
+                &mut steps,
+                true,
+            ) {
+                Ok(g) => extrapolated = Some(g),
+                Err(_) => {
+                    factor *= 0.5;
+                    if factor < EXTRAPOLATION_FLOOR {
+                        factor = 0.0;
+                    }
+                }
+            }
+        }
+        let gains = match (first_gains.take(), extrapolated) {
+            (Some(g), _) | (None, Some(g)) => Ok(g),
+            (None, None) => multiplier_step(
+                problem,
+                s,
+                &current,
+                &shape,
+                (k, core_level),
+                &mut steps,
+                false,
+            ),
         };
         let alternation =
             gains.and_then(|fixed| v_step(problem, s, &fixed, &shape, (k, core_level), &mut steps));
@@ -634,7 +715,7 @@ pub fn run_measured(
             *best = best.max(after);
         }
         iterates.push(next.clone());
-        current = next;
+        previous = Some(std::mem::replace(&mut current, next));
         if stale >= s.measure_patience.max(1) {
             stop_reason = StopReason::MeasureStalled {
                 min_growth: s.min_growth,

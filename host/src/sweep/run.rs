@@ -24,6 +24,7 @@ use crate::funnel::pipeline::{
     self, CoordinateChoice, FunnelOutcome, FunnelSettings, PipelineError,
 };
 use crate::funnel::proved::LevelSearch;
+use crate::roa::AlgorithmSettings;
 use crate::truth::TruthSettings;
 
 /// The pipeline settings of a resolution.
@@ -37,6 +38,8 @@ use crate::truth::TruthSettings;
 ///   a sweep's designs already fill the cores);
 /// - the sampled validation, the pre-filter before the proof, on a 200 × 200 grid instead of
 ///   300 × 300;
+/// - the extrapolated alternation (from its 5th iteration the multiplier step is first tried
+///   one V-step further on; `roa::algorithm2`), capped at 30 iterations instead of 40;
 /// - the proof's level search stops refining once the bracket is under 2 % of the proved
 ///   level instead of 0.5 %;
 /// - the barrier-fitting LP summed rather than averaged over its samples (the same optimum,
@@ -46,8 +49,8 @@ use crate::truth::TruthSettings;
 /// - a cheaper truth: a 32 × 32 base grid (instead of 64 × 64; refined up to 8 levels, so its
 ///   finest possible cell is the full truth's, but it converges at the same level as the full
 ///   one, so its finest cells are then twice as wide), and the integrator at relative
-///   tolerance 1e-6 and absolute 1e-8 (instead of 1e-8 and 1e-10). Measured on a 5 × 5 stiffness × damping grid over the
-///   README sweep's ranges: 4.9× less truth time, true areas within 0.26 % of the full truth
+///   tolerance 1e-6 and absolute 1e-8 (instead of 1e-8 and 1e-10). Measured on a 5 × 5
+///   stiffness × damping grid over the README sweep's ranges: 4.9× less truth time, true areas within 0.26 % of the full truth
 ///   (its own convergence tolerance is 0.5 %). The truth's cells also fix the region and
 ///   referee the validation, so certified areas move more: −1.1 % summed over those designs,
 ///   single designs by −26 % to +15 % (the alternation is sensitive to its start;
@@ -61,6 +64,15 @@ pub fn funnel_settings(resolution: Resolution) -> FunnelSettings {
         Resolution::Fast => FunnelSettings {
             coordinates: CoordinateChoice::LegFirst,
             validation_grid: 200,
+            // Measured on a 6 × 6 stiffness × damping grid over the README sweep's ranges,
+            // both coordinates certified: the summed certified area rose 10 % (the
+            // high-damping designs that crawled to the cap of 40) for 4 % more SDPs, and no
+            // design lost more than 3 %.
+            algorithm: AlgorithmSettings {
+                extrapolation: 1.0,
+                max_iterations: 30,
+                ..full.algorithm.clone()
+            },
             proof_search: LevelSearch {
                 refine_tolerance: 0.02,
                 ..full.proof_search
