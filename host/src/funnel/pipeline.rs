@@ -614,14 +614,16 @@ fn certify(
             validation = at_vertex;
         }
     }
-    // Steps up to and including the V-step that produced the chosen iterate.
+    // Steps up to and including the V-step that produced the chosen iterate: the last valid
+    // one of its iteration (a refused V-step is retried with a larger Gram margin, and an
+    // iteration whose extrapolated start led nowhere is run again).
     let chosen_steps = if chosen == 0 {
         1
     } else {
         result
             .steps
             .iter()
-            .position(|s| {
+            .rposition(|s| {
                 matches!(s.step, StepKind::VStep { iteration, .. } if iteration == chosen)
                     && s.valid
             })

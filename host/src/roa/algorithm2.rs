@@ -645,7 +645,9 @@ pub fn run_measured(
     let mut stale = 0usize;
     let mut previous: Option<Iterate> = None;
     let mut factor = s.extrapolation;
-    for k in 1..=s.max_iterations {
+    let mut k = 0;
+    while k < s.max_iterations {
+        k += 1;
         // The multiplier step, then (if it certified) the V-step with its multipliers.
         // From `extrapolate_from` on, the multiplier step is first tried where the last
         // V-step's change leads; a certificate there stands for this iteration's multiplier
@@ -671,10 +673,14 @@ pub fn run_measured(
                     factor *= 0.5;
                     if factor < EXTRAPOLATION_FLOOR {
                         factor = 0.0;
+                        // The plain alternation gets its own patience from here (a jump can
+                        // set a best it needs more iterations to pass).
+                        stale = 0;
                     }
                 }
             }
         }
+        let from_extrapolated = extrapolated.is_some();
         let gains = match (first_gains.take(), extrapolated) {
             (Some(g), _) | (None, Some(g)) => Ok(g),
             (None, None) => multiplier_step(
@@ -689,8 +695,19 @@ pub fn run_measured(
         };
         let alternation =
             gains.and_then(|fixed| v_step(problem, s, &fixed, &shape, (k, core_level), &mut steps));
+        // An extrapolated start that led nowhere (its V-step failed, or its iterate has less
+        // area than the current one) is dropped: the iteration is run again from the current
+        // iterate, and the run extrapolates no more.
+        let retry = |factor: &mut f64, k: &mut usize| {
+            *factor = 0.0;
+            *k -= 1;
+        };
         let next = match alternation {
             Ok(n) => n,
+            Err(_) if from_extrapolated => {
+                retry(&mut factor, &mut k);
+                continue;
+            }
             Err(e) if k > 1 => {
                 stop_reason = StopReason::StepFailed {
                     iteration: k,
@@ -702,7 +719,13 @@ pub fn run_measured(
         };
         let growth = (next.radius_sq.max(0.0).sqrt() - current.radius_sq.max(0.0).sqrt())
             / current.radius_sq.max(f64::MIN_POSITIVE).sqrt();
-        let measured = measure.and_then(|m| current_measure.map(|before| (before, m(&next.v))));
+        let after = measure.map(|m| m(&next.v));
+        let measured = current_measure.zip(after);
+        let fell = measured.map_or(next.radius_sq < current.radius_sq, |(b, a)| a < b);
+        if from_extrapolated && fell {
+            retry(&mut factor, &mut k);
+            continue;
+        }
         current_measure = measured.map(|(_, after)| after);
         let measure_growth =
             measured.map(|(before, after)| (after - before) / before.max(f64::MIN_POSITIVE));
@@ -716,6 +739,13 @@ pub fn run_measured(
         }
         iterates.push(next.clone());
         previous = Some(std::mem::replace(&mut current, next));
+        // A stall while extrapolating ends the extrapolation, not the run: an extrapolated
+        // jump can set a best that the alternation needs more than `measure_patience`
+        // iterations to pass; the plain alternation gets its own patience from here.
+        if stale >= s.measure_patience.max(1) && factor > 0.0 && k > s.extrapolate_from {
+            factor = 0.0;
+            stale = 0;
+        }
         if stale >= s.measure_patience.max(1) {
             stop_reason = StopReason::MeasureStalled {
                 min_growth: s.min_growth,
