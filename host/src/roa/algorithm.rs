@@ -49,7 +49,9 @@ pub struct AlgorithmSettings {
     /// Extrapolation of the alternation (default 0: none). With a factor a > 0, each
     /// iteration from `extrapolate_from` on first tries the multiplier step at the iterate
     /// pushed on along the last V-step's change, V + a·(V − V_prev) (with its ellipse),
-    /// certifying V's positivity too; a failure halves a.
+    /// certifying V's positivity too; a failure halves a, and below 0.25 the run stops
+    /// extrapolating. An iteration whose extrapolated start ends in a failed V-step or in
+    /// less area (radius, without a measure) than the current iterate is run again plainly.
     pub extrapolation: f64,
     /// The first iteration that extrapolates (default 5).
     pub extrapolate_from: usize,

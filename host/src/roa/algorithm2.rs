@@ -14,7 +14,9 @@
 //! the iterate pushed on along the last V-step's change (with V's positivity certified there
 //! too, as the V-step does): where the alternation crawls, each V-step then starts further on.
 //! Measured on a 6 × 6 stiffness × damping grid, the high-damping designs whose funnels grew
-//! by a few per cent per iteration up to the iteration cap reached 2–40 times the area.
+//! by a few per cent per iteration up to the iteration cap reached 2 to 45 times the area.
+//! An extrapolated start that leads nowhere (a failed V-step, or less area than the current
+//! iterate) is dropped and the iteration run again plainly.
 //!
 //! Every step's certificate is validated (`crate::sos::validate`) before the next step uses
 //! it; a step that does not certify ends the alternation with the step and the status named.

@@ -66,7 +66,7 @@ pub fn funnel_settings(resolution: Resolution) -> FunnelSettings {
             validation_grid: 200,
             // Measured on a 6 × 6 stiffness × damping grid over the README sweep's ranges,
             // both coordinates certified: the summed certified area rose 10 % (the
-            // high-damping designs that crawled to the cap of 40) for 4 % more SDPs, and no
+            // high-damping designs that crawled to the cap of 40) for 3 % more SDPs, and no
             // design lost more than 3 %.
             algorithm: AlgorithmSettings {
                 extrapolation: 1.0,
