@@ -306,10 +306,11 @@ pub fn airframe_of(base: &Airframe, keys: &[String], values: &[f64]) -> Airframe
 mod tests {
     use super::*;
 
-    /// `fast` must keep the search of `full`: the same Algorithm 2 and Taylor order (compared
-    /// through `Debug`, field by field exactly), the same coordinate systems tried (the leg
-    /// angle first, then the pitch where it is needed), and the same truth but for its base
-    /// grid and integrator tolerances, with the same finest possible cell.
+    /// `fast` must keep the search of `full`: the same Algorithm 2 but for its extrapolation
+    /// and lower cap, and the same Taylor order (compared through `Debug`, field by field
+    /// exactly), the same coordinate systems tried (the leg angle first, then the pitch where
+    /// it is needed), and the same truth but for its base grid and integrator tolerances,
+    /// with the same finest possible cell.
     #[test]
     fn fast_keeps_the_algorithm_of_full_and_its_truth_but_for_grid_and_tolerance() {
         let (full, fast) = (
@@ -332,10 +333,15 @@ mod tests {
             full.truth.base_cells << full.truth.max_levels
         );
         assert!(fast.truth.sim.rel_tol > full.truth.sim.rel_tol);
-        assert_eq!(
-            format!("{:?}", full.algorithm),
-            format!("{:?}", fast.algorithm)
-        );
+        let expected = AlgorithmSettings {
+            extrapolation: fast.algorithm.extrapolation,
+            max_iterations: fast.algorithm.max_iterations,
+            ..full.algorithm.clone()
+        };
+        assert_eq!(format!("{expected:?}"), format!("{:?}", fast.algorithm));
+        assert_eq!(full.algorithm.extrapolation, 0.0, "perch funnel does not extrapolate");
+        assert!(fast.algorithm.extrapolation > 0.0);
+        assert!(fast.algorithm.max_iterations < full.algorithm.max_iterations);
         assert_eq!(full.coordinates, CoordinateChoice::Both);
         assert_eq!(fast.coordinates, CoordinateChoice::LegFirst);
         assert_eq!(full.taylor_order, fast.taylor_order);
