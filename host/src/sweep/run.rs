@@ -339,7 +339,10 @@ mod tests {
             ..full.algorithm.clone()
         };
         assert_eq!(format!("{expected:?}"), format!("{:?}", fast.algorithm));
-        assert_eq!(full.algorithm.extrapolation, 0.0, "perch funnel does not extrapolate");
+        assert_eq!(
+            full.algorithm.extrapolation, 0.0,
+            "perch funnel does not extrapolate"
+        );
         assert!(fast.algorithm.extrapolation > 0.0);
         assert!(fast.algorithm.max_iterations < full.algorithm.max_iterations);
         assert_eq!(full.coordinates, CoordinateChoice::Both);
