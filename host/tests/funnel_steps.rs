@@ -284,6 +284,34 @@ fn alternation_stops_when_the_measure_stops_growing() {
     );
 }
 
+/// The region, scaling and barriers (nose first, then every bounding constraint's fit) that
+/// the pipeline certifies in for `coordinates`.
+fn funnel_set_up(
+    t: &truth::Truth,
+    coordinates: Coordinates,
+) -> (
+    barrier::Region,
+    perch_host::funnel::taylor::Scaling,
+    Vec<barrier::Barrier>,
+) {
+    let map = StateMap::new(coordinates, &t.airframe).unwrap();
+    let (region, scaling) = region_and_scaling(t, 0.15, map);
+    let mut barriers = vec![barrier::nose_barrier(&scaling)];
+    for c in bounding_constraints(t) {
+        barriers.push(
+            barrier::fit_barrier(
+                &t.airframe,
+                c,
+                &scaling,
+                &region,
+                &BarrierSettings::default(),
+            )
+            .unwrap(),
+        );
+    }
+    (region, scaling, barriers)
+}
+
 /// The stopping rule's area, with each point's z and barrier test computed once
 /// (`AreaPoints`), is the straightforward count on the same grid: points with V ≤ 1 and every
 /// barrier ≥ 0 (the grid rebuilt here from its documented construction: n × n cell centres
@@ -295,21 +323,7 @@ fn the_area_of_many_v_is_the_straightforward_count() {
     let t = truth_of(0.4);
     let n = 60;
     for coordinates in [Coordinates::Pitch, Coordinates::LegAngle] {
-        let map = StateMap::new(coordinates, &t.airframe).unwrap();
-        let (region, scaling) = region_and_scaling(&t, 0.15, map);
-        let mut barriers = vec![barrier::nose_barrier(&scaling)];
-        for c in bounding_constraints(&t) {
-            barriers.push(
-                barrier::fit_barrier(
-                    &t.airframe,
-                    c,
-                    &scaling,
-                    &region,
-                    &BarrierSettings::default(),
-                )
-                .unwrap(),
-            );
-        }
+        let (region, scaling, barriers) = funnel_set_up(&t, coordinates);
         let grid = ValidationGrid::new(&t, &region, n);
         let points = grid.area_points(&scaling, &barriers);
         let limit = t.airframe.kinematic_limit_rad() / RAD_PER_DEG;
@@ -354,21 +368,7 @@ fn a_prepared_grid_validates_many_v_as_fresh_validations_do() {
     use perch_host::funnel::validation::{self, ValidationGrid};
     let t = truth_of(0.4);
     for coordinates in [Coordinates::Pitch, Coordinates::LegAngle] {
-        let map = StateMap::new(coordinates, &t.airframe).unwrap();
-        let (region, scaling) = region_and_scaling(&t, 0.15, map);
-        let mut barriers = vec![barrier::nose_barrier(&scaling)];
-        for c in bounding_constraints(&t) {
-            barriers.push(
-                barrier::fit_barrier(
-                    &t.airframe,
-                    c,
-                    &scaling,
-                    &region,
-                    &BarrierSettings::default(),
-                )
-                .unwrap(),
-            );
-        }
+        let (region, scaling, barriers) = funnel_set_up(&t, coordinates);
         let grid = ValidationGrid::new(&t, &region, 80);
         let mut prepared = grid.prepare(&t.airframe, &t, &scaling, &barriers);
         let mut cut = 0;

@@ -700,14 +700,10 @@ pub fn run_measured(
         // An extrapolated start that led nowhere (its V-step failed, or its iterate has less
         // area than the current one) is dropped: the iteration is run again from the current
         // iterate, and the run extrapolates no more.
-        let retry = |factor: &mut f64, k: &mut usize| {
-            *factor = 0.0;
-            *k -= 1;
-        };
         let next = match alternation {
             Ok(n) => n,
             Err(_) if from_extrapolated => {
-                retry(&mut factor, &mut k);
+                (factor, k) = (0.0, k - 1);
                 continue;
             }
             Err(e) if k > 1 => {
@@ -725,7 +721,7 @@ pub fn run_measured(
         let measured = current_measure.zip(after);
         let fell = measured.map_or(next.radius_sq < current.radius_sq, |(b, a)| a < b);
         if from_extrapolated && fell {
-            retry(&mut factor, &mut k);
+            (factor, k) = (0.0, k - 1);
             continue;
         }
         current_measure = measured.map(|(_, after)| after);
