@@ -57,9 +57,13 @@ pub(crate) fn bound(v: &Poly2, level: f64) -> Bound {
     for k in 0..RAYS {
         let theta = 2.0 * PI * (k as f64) / (RAYS as f64);
         let (s, c) = (libm::sin(theta), libm::cos(theta));
+        // V on the ray as a polynomial in ρ, by Horner: the same values as `v.eval` up to
+        // rounding (this only proposes r0; `beyond` proves it).
+        let on_ray = ray_polynomial(v, c, s);
+        let at = |rho: f64| on_ray.iter().rev().fold(0.0, |acc, &h| acc * rho + h);
         let mut rho = 1.0e-3;
         while rho <= FAR {
-            if v.eval(rho * c, rho * s) <= level {
+            if at(rho) <= level {
                 r_max = r_max.max(rho);
             }
             rho *= 1.02;
@@ -79,6 +83,17 @@ pub(crate) fn bound(v: &Poly2, level: f64) -> Bound {
         }
     }
     Bound::Undecided { radius: r0 }
+}
+
+/// The coefficients of ρ ↦ V(ρc, ρs): the homogeneous parts V_k at (c, s), by degree.
+fn ray_polynomial(v: &Poly2, c: f64, s: f64) -> [f64; MAX_DEGREE as usize + 1] {
+    let mut h = [0.0; MAX_DEGREE as usize + 1];
+    for ([i, j], coeff) in v.terms() {
+        if let Some(slot) = h.get_mut(usize::from(i + j)) {
+            *slot += coeff * pow(c, i) * pow(s, j);
+        }
+    }
+    h
 }
 
 /// Whether q(θ, s) > 0 on [0, 2π] × [0, 1/r0] (`Some(false)`: a point with q ≤ 0 found,
@@ -159,14 +174,36 @@ fn pow<S: Scalar>(x: S, n: u8) -> S {
     acc
 }
 
+/// x⁰ … x^d, each as [`pow`] computes it (so with its bits).
+fn powers<S: Scalar>(x: S, d: u8) -> [S; MAX_DEGREE as usize + 1] {
+    let mut out = [S::cst(1.0); MAX_DEGREE as usize + 1];
+    let mut acc = S::cst(1.0);
+    for slot in out
+        .iter_mut()
+        .take(usize::from(d.min(MAX_DEGREE)) + 1)
+        .skip(1)
+    {
+        acc = acc * x;
+        *slot = acc;
+    }
+    out
+}
+
 fn q_generic<S: Scalar>(v: &Poly2, level: f64, d: u8, theta: S, s: S) -> S {
     let (c, sn) = (theta.cos(), theta.sin());
-    let mut acc = -(pow(s, d) * level);
+    let (pc, psn, ps) = (powers(c, d), powers(sn, d), powers(s, d));
+    let power = |table: &[S; MAX_DEGREE as usize + 1], n: u8| {
+        table
+            .get(usize::from(n))
+            .copied()
+            .unwrap_or(S::cst(f64::NAN))
+    };
+    let mut acc = -(power(&ps, d) * level);
     for ([i, j], coeff) in v.terms() {
         if coeff == 0.0 || i + j > d {
             continue;
         }
-        acc = acc + pow(c, i) * pow(sn, j) * pow(s, d - (i + j)) * coeff;
+        acc = acc + power(&pc, i) * power(&psn, j) * power(&ps, d - (i + j)) * coeff;
     }
     acc
 }

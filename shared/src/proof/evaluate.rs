@@ -270,8 +270,40 @@ pub(crate) struct OutsideRange {
     pub(crate) cos_leg: Interval,
 }
 
+/// Which rates [`dynamics_for`] computes. A rate left out is [`Interval::ENTIRE`] (with no
+/// sensitivity): it holds every value, so it can fail a condition but never prove one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct Need {
+    /// V̇.
+    pub(crate) v_dot: bool,
+    /// Ḃ_i, per barrier.
+    pub(crate) b_dot: [bool; MAX_BARRIERS],
+}
+
+impl Need {
+    /// Every rate.
+    pub(crate) const ALL: Self = Self {
+        v_dot: true,
+        b_dot: [true; MAX_BARRIERS],
+    };
+
+    fn any(&self) -> bool {
+        self.v_dot || self.b_dot.iter().any(|b| *b)
+    }
+}
+
 /// The model and the polynomials over the box, every output in its mean-value form.
 pub(crate) fn dynamics(g: &Geometry<'_>, z: &ZBox) -> Result<Dynamics, OutsideRange> {
+    dynamics_for(g, z, Need::ALL)
+}
+
+/// [`dynamics`] with only the rates `need` names (the search asks for V̇ only where V may
+/// reach δ, and for Ḃ_i only where B_i may reach 0: the conditions that read them).
+pub(crate) fn dynamics_for(
+    g: &Geometry<'_>,
+    z: &ZBox,
+    need: Need,
+) -> Result<Dynamics, OutsideRange> {
     let refuse = |e| match e {
         enclosure::EnclosureError::OutsideKinematicRange { cos_leg } => OutsideRange { cos_leg },
         _ => OutsideRange {
@@ -286,12 +318,12 @@ pub(crate) fn dynamics(g: &Geometry<'_>, z: &ZBox) -> Result<Dynamics, OutsideRa
     if let Params::Uncertain(af) = &g.params {
         // One dual variable per uncertain parameter after the two of z.
         let mean_value = match g.parameter_box.parameters.len() {
-            1 => over_parameters::<3>(g, af, z),
-            2 => over_parameters::<4>(g, af, z),
-            3 => over_parameters::<5>(g, af, z),
-            4 => over_parameters::<6>(g, af, z),
-            5 => over_parameters::<7>(g, af, z),
-            _ => over_parameters::<8>(g, af, z),
+            1 => over_parameters::<3>(g, af, z, need),
+            2 => over_parameters::<4>(g, af, z, need),
+            3 => over_parameters::<5>(g, af, z, need),
+            4 => over_parameters::<6>(g, af, z, need),
+            5 => over_parameters::<7>(g, af, z, need),
+            _ => over_parameters::<8>(g, af, z, need),
         };
         // None: more wide parameters than dual variables (a malformed box); the natural
         // extension in the parameters below is sound for any box.
@@ -328,26 +360,37 @@ pub(crate) fn dynamics(g: &Geometry<'_>, z: &ZBox) -> Result<Dynamics, OutsideRa
     // Polynomials: gradients at the centre (Dual over the point), and value, gradient and
     // Hessian over the box (Dual2), so that V̇ = ∇V · ż is a Dual over the box.
     let data = g.funnel.data();
-    let pc = PolyMonomials::new(
-        Dual::<Interval, 2>::variables([Interval::point(centre[0]), Interval::point(centre[1])]),
-        g.degree,
-    );
-    let px = PolyMonomials::new(Dual2::<Interval, 2>::variables2(*z), g.degree);
-    let rate = |p: &Poly2| -> Interval {
-        let c = pc.eval(p);
-        let x = px.eval(p);
-        let at_centre = c.grad[0] * at_c.z_dot[0] + c.grad[1] * at_c.z_dot[1];
-        let over_box = x.grad[0] * over.z_dot[0] + x.grad[1] * over.z_dot[1];
-        mv(at_centre, over_box)
-    };
+    let mut v_dot = Interval::ENTIRE;
     let mut b_dot = [Interval::ENTIRE; MAX_BARRIERS];
-    for (slot, b) in b_dot.iter_mut().zip(data.barriers.iter()) {
-        *slot = rate(&b.poly);
+    if need.any() {
+        let pc = PolyMonomials::new(
+            Dual::<Interval, 2>::variables([
+                Interval::point(centre[0]),
+                Interval::point(centre[1]),
+            ]),
+            g.degree,
+        );
+        let px = PolyMonomials::new(Dual2::<Interval, 2>::variables2(*z), g.degree);
+        let rate = |p: &Poly2| -> Interval {
+            let c = pc.eval(p);
+            let x = px.eval(p);
+            let at_centre = c.grad[0] * at_c.z_dot[0] + c.grad[1] * at_c.z_dot[1];
+            let over_box = x.grad[0] * over.z_dot[0] + x.grad[1] * over.z_dot[1];
+            mv(at_centre, over_box)
+        };
+        if need.v_dot {
+            v_dot = rate(&data.v);
+        }
+        for ((slot, b), wanted) in b_dot.iter_mut().zip(data.barriers.iter()).zip(need.b_dot) {
+            if wanted {
+                *slot = rate(&b.poly);
+            }
+        }
     }
     Ok(Dynamics {
         z_dot,
         jacobian,
-        v_dot: rate(&data.v),
+        v_dot,
         b_dot,
         margins,
         sensitivity: Sensitivity::default(),
@@ -366,6 +409,7 @@ fn over_parameters<const N: usize>(
     g: &Geometry<'_>,
     af: &AirframeOf<Interval>,
     z: &ZBox,
+    need: Need,
 ) -> Option<Result<Dynamics, OutsideRange>> {
     let unbounded = OutsideRange {
         cos_leg: Interval::ENTIRE,
@@ -461,7 +505,11 @@ fn over_parameters<const N: usize>(
         let over_box = lift(x.grad[0]) * over.z_dot[0] + lift(x.grad[1]) * over.z_dot[1];
         (mv(at_centre, over_box), terms(&over_box))
     };
-    let (v_dot, v_terms) = rate(&data.v);
+    let (v_dot, v_terms) = if need.v_dot {
+        rate(&data.v)
+    } else {
+        (Interval::ENTIRE, [0.0; MAX_UNCERTAIN])
+    };
     let mut sensitivity = Sensitivity {
         v_dot: v_terms,
         ..Sensitivity::default()
@@ -470,12 +518,15 @@ fn over_parameters<const N: usize>(
         *slot = terms(&over.out.margin(c));
     }
     let mut b_dot = [Interval::ENTIRE; MAX_BARRIERS];
-    for ((slot, sens), b) in b_dot
+    for (((slot, sens), b), wanted) in b_dot
         .iter_mut()
         .zip(sensitivity.b_dot.iter_mut())
         .zip(data.barriers.iter())
+        .zip(need.b_dot)
     {
-        (*slot, *sens) = rate(&b.poly);
+        if wanted {
+            (*slot, *sens) = rate(&b.poly);
+        }
     }
     Some(Ok(Dynamics {
         z_dot,
@@ -657,6 +708,49 @@ mod tests {
         }
     }
 
+    proptest! {
+        /// Asking for fewer rates changes nothing else: the rates asked for, ż, the Jacobian
+        /// and every margin are `dynamics`'s bit for bit, and a rate left out is ENTIRE (it
+        /// can prove nothing). One airframe and a parameter box, boxes 1e-7 to 0.3 wide.
+        #[test]
+        fn rates_left_out_leave_the_rest_bit_for_bit(
+            c in prop::array::uniform2(-0.6f64..0.6),
+            log_w in -7.0f64..-0.5,
+            v_dot in any::<bool>(),
+            b_dot in prop::array::uniform4(any::<bool>()),
+            robust in any::<bool>(),
+        ) {
+            let f = if robust {
+                robust_example()
+            } else {
+                example::ellipse_with_nose_barrier().unwrap()
+            };
+            let g = Geometry::new(&f);
+            let w = 10f64.powf(log_w);
+            let zb = [
+                Interval::new(c[0] - w, c[0] + w).unwrap(),
+                Interval::new(c[1] - w, c[1] + w).unwrap(),
+            ];
+            let mut need = Need { v_dot, b_dot: [false; MAX_BARRIERS] };
+            for (slot, b) in need.b_dot.iter_mut().zip(b_dot) {
+                *slot = b;
+            }
+            let (Ok(all), Ok(some)) = (dynamics(&g, &zb), dynamics_for(&g, &zb, need)) else {
+                prop_assert!(dynamics(&g, &zb).is_err() && dynamics_for(&g, &zb, need).is_err());
+                return Ok(());
+            };
+            prop_assert_eq!(all.z_dot, some.z_dot);
+            prop_assert_eq!(all.jacobian, some.jacobian);
+            prop_assert_eq!(all.margins, some.margins);
+            prop_assert_eq!(all.sensitivity.margins, some.sensitivity.margins);
+            let expect = |wanted: bool, full: Interval| if wanted { full } else { Interval::ENTIRE };
+            prop_assert_eq!(some.v_dot, expect(v_dot, all.v_dot));
+            for i in 0..g.n_barriers() {
+                prop_assert_eq!(some.b_dot[i], expect(need.b_dot[i], all.b_dot[i]));
+            }
+        }
+    }
+
     /// At a point state, the mean-value form in the parameters is far tighter than their
     /// natural extension: the tail margin of the example's airframe over mass ±10 %.
     #[test]
@@ -667,7 +761,9 @@ mod tests {
             panic!("not uncertain")
         };
         let z = [Interval::point(0.1), Interval::point(0.2)];
-        let mv = over_parameters::<5>(&g, &af, &z).unwrap().unwrap();
+        let mv = over_parameters::<5>(&g, &af, &z, Need::ALL)
+            .unwrap()
+            .unwrap();
         let natural = field(&g, z).unwrap();
         let tail = Constraint::ALL
             .iter()

@@ -8,9 +8,10 @@
 // `!(a <= b)` is deliberate throughout: it is true for NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
-use super::evaluate::{self, Geometry, Sensitivity, Shape, ZBox};
+use super::evaluate::{self, Geometry, Need, Sensitivity, Shape, ZBox};
 use super::local::Local;
 use super::{Condition, Outcome, Settings};
+use crate::funnel::MAX_BARRIERS;
 use crate::interval::Interval;
 use crate::model::Constraint;
 
@@ -49,17 +50,33 @@ fn classify_with_split(
     local: &Local,
     z: &ZBox,
 ) -> Option<(Condition, Option<usize>)> {
-    if Shape::of(g, z).outside(g) {
+    let whole = Shape::of(g, z);
+    if whole.outside(g) {
         return None;
     }
     // Only box ∩ F matters: cut the box down to the side of each linear barrier it may
     // touch (the exact nose barrier is linear), so the nose margin is judged on F alone.
-    let z = &contract(g, *z)?;
-    let shape = Shape::of(g, z);
+    let cut = contract(g, *z)?;
+    let shape = if cut == *z { whole } else { Shape::of(g, &cut) };
+    let z = &cut;
     if shape.outside(g) {
         return None;
     }
-    let Ok(dy) = evaluate::dynamics(g, z) else {
+    // Only the rates the conditions below read: V̇ where V may reach δ, Ḃ_i where B_i may
+    // reach 0 (the same tests as theirs, so a rate left out is never read).
+    let mut need = Need {
+        v_dot: shape.v.hi() >= local.delta,
+        b_dot: [false; MAX_BARRIERS],
+    };
+    for (wanted, b) in need
+        .b_dot
+        .iter_mut()
+        .zip(shape.b.iter())
+        .take(g.n_barriers())
+    {
+        *wanted = b.lo() <= 0.0;
+    }
+    let Ok(dy) = evaluate::dynamics_for(g, z, need) else {
         return Some((Condition::Domain, None));
     };
     let sens = &dy.sensitivity;
