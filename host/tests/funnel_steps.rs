@@ -101,6 +101,38 @@ fn fitted_barriers_are_conservative() {
     }
 }
 
+/// A soft, heavily damped hip (stiffness ×0.25, damping ×4.7 of Table I) rests at 91.2°,
+/// with a true tail margin of only 0.063 N there, while the margins over its large region
+/// are large: the tail barrier's fit cannot keep the rest state inside it. That is a named
+/// barrier error with the rest state's margin, raised before any SOS step, in both
+/// coordinates.
+#[test]
+fn a_barrier_that_excludes_the_rest_state_is_a_named_error() {
+    let mut af = Airframe::nominal();
+    perch_host::airframe::set_parameter(&mut af, "stiffness_nm_per_deg", 0.001025).unwrap();
+    perch_host::airframe::set_parameter(&mut af, "damping_nms_per_deg", 0.0048).unwrap();
+    let t = truth::compute(&af, &TruthSettings::default(), &|_, _, _| {}).unwrap();
+    for coordinates in [Coordinates::Pitch, Coordinates::LegAngle] {
+        let map = StateMap::new(coordinates, &af).unwrap();
+        let (region, scaling) = region_and_scaling(&t, 0.15, map);
+        let err = barrier::fit_barrier(
+            &af,
+            Constraint::Tail,
+            &scaling,
+            &region,
+            &BarrierSettings::default(),
+        )
+        .unwrap_err();
+        let barrier::BarrierError::NegativeAtRest { margin, value, .. } = &err else {
+            panic!("{coordinates:?}: {err}");
+        };
+        // The true margin at rest is positive (the rest state is safe), the barrier is not.
+        assert!((0.05..0.08).contains(margin), "{coordinates:?}: {err}");
+        assert!(*value <= 0.0, "{coordinates:?}: {err}");
+        assert!(err.to_string().contains("perched rest state"), "{err}");
+    }
+}
+
 /// The exact nose barrier is zero a hair (`NOSE_CLEARANCE` in z) inside 90° and positive
 /// above it, in either coordinates (in the leg angle it is 90° − φ, φ decreasing with q_A).
 #[test]

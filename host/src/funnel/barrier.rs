@@ -157,6 +157,21 @@ pub enum BarrierError {
     /// Nothing to fit.
     #[error("barrier fit for {0}: the region has no safe or no unsafe samples")]
     Degenerate(&'static str),
+    /// The fitted barrier is not positive at the rest state, so no funnel around it fits
+    /// inside the barrier.
+    #[error(
+        "barrier fit for {constraint}: the barrier is not positive at the perched rest state (B = {value:.3e}), where the true {constraint} margin is {margin:.3e} N: {why}; no funnel around the rest state fits inside it"
+    )]
+    NegativeAtRest {
+        /// The constraint.
+        constraint: &'static str,
+        /// B at the rest state (z = 0).
+        value: f64,
+        /// The true margin at the rest state (the worst over the airframes fitted for).
+        margin: f64,
+        /// Which part of the fit excluded it.
+        why: String,
+    },
     /// The nose barrier is exact; it is not fitted.
     #[error("the nose constraint is linear and is not fitted")]
     NotFitted,
@@ -295,6 +310,33 @@ pub fn fit_barrier_over(
             Monomial::new(&[0, 0]).unwrap_or_else(|| unreachable!()),
             -shift,
         );
+    }
+    // The rest state is z = 0: a barrier that excludes it leaves no funnel (Algorithm 2 would
+    // refuse it later, with less to say about why).
+    let at_rest = poly.coeff(&Monomial::ONE);
+    if !(at_rest > 0.0) {
+        let margin = scaling
+            .map
+            .inverse(scaling.x0)
+            .and_then(|x| worst_margin(afs, c, x[0] / RAD_PER_DEG, x[1] / RAD_PER_DEG))
+            .unwrap_or(f64::NAN);
+        let why = if margin < guard {
+            format!(
+                "below the fit's guard band ({guard:.3e} N, {} of the median |margin| over the region), inside which states count as unsafe",
+                settings.guard_fraction
+            )
+        } else {
+            format!(
+                "above the fit's guard band ({guard:.3e} N), but unsafe samples lie so near it that the degree-{} barrier, held at or below -{} there and shifted down by {shift:.3e}, is negative at the rest state",
+                settings.degree, settings.unsafe_margin
+            )
+        };
+        return Err(BarrierError::NegativeAtRest {
+            constraint: c.label(),
+            value: at_rest,
+            margin,
+            why,
+        });
     }
     let cell = region.cell_area(nf);
     let safe_area = fine.iter().filter(|(_, mi)| *mi >= 0.0).count() as f64 * cell;
