@@ -219,7 +219,12 @@ pub fn prove_and_shrink(
         parameter_box: funnel.data().proof.parameter_box.clone(),
     };
     let out = at_level(funnel, good, record).ok_or_else(|| NotProved(last.clone()))?;
-    let area_after = area_deg2_s(&out, region);
+    // Proved at the level it came with: the same set, so the same count.
+    let area_after = if good == funnel.data().level {
+        area_before
+    } else {
+        area_deg2_s(&out, region)
+    };
     Ok((
         out,
         ProofSummary {
