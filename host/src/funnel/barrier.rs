@@ -314,7 +314,7 @@ pub fn fit_barrier_over(
     // The rest state is z = 0: a barrier that excludes it leaves no funnel (Algorithm 2 would
     // refuse it later, with less to say about why).
     let at_rest = poly.coeff(&Monomial::ONE);
-    if !(at_rest > 0.0) {
+    if at_rest.is_nan() || at_rest <= 0.0 {
         let margin = scaling
             .map
             .inverse(scaling.x0)
