@@ -157,8 +157,8 @@ pub enum BarrierError {
     /// Nothing to fit.
     #[error("barrier fit for {0}: the region has no safe or no unsafe samples")]
     Degenerate(&'static str),
-    /// The fitted barrier is not positive at the rest state, so no funnel around it fits
-    /// inside the barrier.
+    /// The fitted barrier is not positive at the rest state (the nominal one for a
+    /// parameter box), so no funnel around it fits inside the barrier.
     #[error(
         "barrier fit for {constraint}: the barrier is not positive at the perched rest state (B = {value:.3e}), where the true {constraint} margin is {margin:.3e} N: {why}; no funnel around the rest state fits inside it"
     )]
@@ -320,7 +320,9 @@ pub fn fit_barrier_over(
             .inverse(scaling.x0)
             .and_then(|x| worst_margin(afs, c, x[0] / RAD_PER_DEG, x[1] / RAD_PER_DEG))
             .unwrap_or(f64::NAN);
-        let why = if margin < guard {
+        let why = if margin.is_nan() {
+            "the model does not take the rest state".to_string()
+        } else if margin < guard {
             format!(
                 "below the fit's guard band ({guard:.3e} N, {} of the median |margin| over the region), inside which states count as unsafe",
                 settings.guard_fraction

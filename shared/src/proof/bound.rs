@@ -207,3 +207,66 @@ fn q_generic<S: Scalar>(v: &Poly2, level: f64, d: u8, theta: S, s: S) -> S {
     }
     acc
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A quartic with every monomial of degree 2 to 4 (grlex order, as `Poly2` stores it).
+    fn quartic() -> Poly2 {
+        let c = [
+            0.0, 0.0, 0.0, 1.3, -0.4, 0.9, 0.2, -0.1, 0.05, 0.3, 0.7, -0.2, 0.4, 0.1, 0.6,
+        ];
+        Poly2::from_coefficients(4, &c).unwrap()
+    }
+
+    /// The power tables are `pow`'s products bit for bit, on intervals and on duals.
+    #[test]
+    fn power_tables_are_pow_bit_for_bit() {
+        let x = Interval::new(-0.7, 1.3).unwrap();
+        let t = powers(x, MAX_DEGREE);
+        for n in 0..=MAX_DEGREE {
+            assert_eq!(t[usize::from(n)], pow(x, n), "interval, n = {n}");
+        }
+        let [d, _] = Dual::<Interval, 2>::variables([x, Interval::point(0.2)]);
+        let t = powers(d, MAX_DEGREE);
+        for n in 0..=MAX_DEGREE {
+            let (a, b) = (t[usize::from(n)], pow(d, n));
+            assert_eq!((a.value, a.grad), (b.value, b.grad), "dual, n = {n}");
+        }
+    }
+
+    /// On a ray, the Horner form in ρ is V to rounding (relative 1e-12: a few ulps of the
+    /// largest term at these radii).
+    #[test]
+    fn the_ray_polynomial_is_v_on_the_ray() {
+        let v = quartic();
+        for k in 0..32 {
+            let theta = 2.0 * PI * f64::from(k) / 32.0;
+            let (c, s) = (libm::cos(theta), libm::sin(theta));
+            let h = ray_polynomial(&v, c, s);
+            for rho in [1e-3, 0.1, 1.0, 7.5, 1e3] {
+                let horner = h.iter().rev().fold(0.0, |acc, &hk| acc * rho + hk);
+                let direct = v.eval(rho * c, rho * s);
+                let scale = rho.powi(4).max(rho.powi(2));
+                assert!(
+                    (horner - direct).abs() <= 1e-12 * scale,
+                    "{horner} vs {direct}"
+                );
+            }
+        }
+    }
+
+    /// {z₁² + z₂² ≤ 1} is proved bounded by a radius just above 1; a V with a flat direction
+    /// is refused as unbounded.
+    #[test]
+    fn the_disc_is_bounded_and_a_flat_v_is_not() {
+        let disc = Poly2::from_coefficients(2, &[0.0, 0.0, 0.0, 1.0, 0.0, 1.0]).unwrap();
+        match bound(&disc, 1.0) {
+            Bound::Radius(r) => assert!(r > 1.0 && r < 1.3, "r = {r}"),
+            other => panic!("{other:?}"),
+        }
+        let flat = Poly2::from_coefficients(2, &[0.0, 0.0, 0.0, 1.0, 0.0, 0.0]).unwrap();
+        assert!(matches!(bound(&flat, 1.0), Bound::Unbounded { .. }));
+    }
+}

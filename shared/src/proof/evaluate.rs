@@ -476,11 +476,19 @@ fn over_parameters<const N: usize>(
     let gap = FRAC_PI_2.next_up() - FRAC_PI_2;
     margins[0] = Interval::new(-gap, 0.0).map_or(Interval::ENTIRE, |g| margins[0] + g);
     let data = g.funnel.data();
-    let pc = PolyMonomials::new(
-        Dual::<Interval, 2>::variables([Interval::point(centre[0]), Interval::point(centre[1])]),
-        g.degree,
-    );
-    let px = PolyMonomials::new(Dual2::<Interval, 2>::variables2(*z), g.degree);
+    // The polynomials' monomials at the centre and over the box, only when a rate is asked for.
+    let monomials = need.any().then(|| {
+        (
+            PolyMonomials::new(
+                Dual::<Interval, 2>::variables([
+                    Interval::point(centre[0]),
+                    Interval::point(centre[1]),
+                ]),
+                g.degree,
+            ),
+            PolyMonomials::new(Dual2::<Interval, 2>::variables2(*z), g.degree),
+        )
+    });
     // ∂P/∂z_i with its z-gradient, as a dual in all N variables (P does not depend on p).
     let lift = |d: Dual<Interval, 2>| {
         let mut out = Dual::<Interval, N>::constant(d.value);
@@ -499,6 +507,9 @@ fn over_parameters<const N: usize>(
     };
     // Ṗ = ∇P · ż and its parameter terms.
     let rate = |p: &Poly2| -> (Interval, [f64; MAX_UNCERTAIN]) {
+        let Some((pc, px)) = &monomials else {
+            return (Interval::ENTIRE, [0.0; MAX_UNCERTAIN]);
+        };
         let c = pc.eval(p);
         let x = px.eval(p);
         let at_centre = c.grad[0] * at_c.z_dot[0] + c.grad[1] * at_c.z_dot[1];
@@ -717,7 +728,7 @@ mod tests {
             c in prop::array::uniform2(-0.6f64..0.6),
             log_w in -7.0f64..-0.5,
             v_dot in any::<bool>(),
-            b_dot in prop::array::uniform4(any::<bool>()),
+            b_dot in prop::array::uniform6(any::<bool>()),
             robust in any::<bool>(),
         ) {
             let f = if robust {
@@ -745,8 +756,14 @@ mod tests {
             prop_assert_eq!(all.sensitivity.margins, some.sensitivity.margins);
             let expect = |wanted: bool, full: Interval| if wanted { full } else { Interval::ENTIRE };
             prop_assert_eq!(some.v_dot, expect(v_dot, all.v_dot));
+            if v_dot {
+                prop_assert_eq!(some.sensitivity.v_dot, all.sensitivity.v_dot);
+            }
             for i in 0..g.n_barriers() {
                 prop_assert_eq!(some.b_dot[i], expect(need.b_dot[i], all.b_dot[i]));
+                if need.b_dot[i] {
+                    prop_assert_eq!(some.sensitivity.b_dot[i], all.sensitivity.b_dot[i]);
+                }
             }
         }
     }

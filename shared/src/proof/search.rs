@@ -57,11 +57,16 @@ fn classify_with_split(
     // Only box ∩ F matters: cut the box down to the side of each linear barrier it may
     // touch (the exact nose barrier is linear), so the nose margin is judged on F alone.
     let cut = contract(g, *z)?;
-    let shape = if cut == *z { whole } else { Shape::of(g, &cut) };
+    let shape = if cut == *z {
+        whole
+    } else {
+        let shape = Shape::of(g, &cut);
+        if shape.outside(g) {
+            return None;
+        }
+        shape
+    };
     let z = &cut;
-    if shape.outside(g) {
-        return None;
-    }
     // Only the rates the conditions below read: V̇ where V may reach δ, Ḃ_i where B_i may
     // reach 0 (the same tests as theirs, so a rate left out is never read).
     let mut need = Need {
