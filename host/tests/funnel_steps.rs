@@ -165,17 +165,21 @@ fn van_der_pol() -> [Poly; 2] {
     [-x2.clone(), f2]
 }
 
+/// The reversed Van der Pol problem with one barrier, B = z₁ + `offset` ≥ 0.
+fn van_der_pol_with_barrier(offset: f64) -> PolyProblem {
+    PolyProblem {
+        dynamics: van_der_pol(),
+        barriers: vec![&Poly::var(2, 0) + &Poly::constant(2, offset)],
+        vertex_dynamics: Vec::new(),
+    }
+}
+
 /// Algorithm 1 alone, then Algorithm 2 on the time-reversed Van der Pol oscillator with a
 /// barrier x1 ≥ −1.5: every step validates, the quartic's region contains the quadratic's
 /// and is larger, and every iterate stays inside the barrier's safe side where it must.
 #[test]
 fn algorithm_steps_validate_and_grow_the_region() {
-    let barrier = &Poly::var(2, 0) + &Poly::constant(2, 1.5);
-    let problem = PolyProblem {
-        dynamics: van_der_pol(),
-        barriers: vec![barrier],
-        vertex_dynamics: Vec::new(),
-    };
+    let problem = van_der_pol_with_barrier(1.5);
     let settings = AlgorithmSettings {
         max_iterations: 6,
         ..AlgorithmSettings::default()
@@ -295,12 +299,7 @@ fn failed_step_is_named() {
 /// over the first two here; otherwise the growth rule would stop it first), and says why.
 #[test]
 fn alternation_stops_when_the_measure_stops_growing() {
-    let barrier = &Poly::var(2, 0) + &Poly::constant(2, 1.5);
-    let problem = PolyProblem {
-        dynamics: van_der_pol(),
-        barriers: vec![barrier],
-        vertex_dynamics: Vec::new(),
-    };
+    let problem = van_der_pol_with_barrier(1.5);
     let settings = AlgorithmSettings {
         max_iterations: 10,
         measure_patience: 2,
@@ -430,12 +429,7 @@ fn a_prepared_grid_validates_many_v_as_fresh_validations_do() {
 /// ellipse is larger than without extrapolation (measured: 1.782 against 1.778).
 #[test]
 fn the_extrapolated_alternation_certifies_every_iterate_and_gets_further() {
-    let barrier = &Poly::var(2, 0) + &Poly::constant(2, 1.0);
-    let problem = PolyProblem {
-        dynamics: van_der_pol(),
-        barriers: vec![barrier],
-        vertex_dynamics: Vec::new(),
-    };
+    let problem = van_der_pol_with_barrier(1.0);
     let plain = AlgorithmSettings {
         max_iterations: 6,
         min_growth: 0.0,

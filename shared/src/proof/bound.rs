@@ -60,7 +60,7 @@ pub(crate) fn bound(v: &Poly2, level: f64) -> Bound {
         // V on the ray as a polynomial in ρ, by Horner: the same values as `v.eval` up to
         // rounding (this only proposes r0; `beyond` proves it).
         let on_ray = ray_polynomial(v, c, s);
-        let at = |rho: f64| on_ray.iter().rev().fold(0.0, |acc, &h| acc * rho + h);
+        let at = |rho: f64| horner(&on_ray, rho);
         let mut rho = 1.0e-3;
         while rho <= FAR {
             if at(rho) <= level {
@@ -94,6 +94,11 @@ fn ray_polynomial(v: &Poly2, c: f64, s: f64) -> [f64; MAX_DEGREE as usize + 1] {
         }
     }
     h
+}
+
+/// Σ_k h_k ρ^k by Horner.
+fn horner(h: &[f64], rho: f64) -> f64 {
+    h.iter().rev().fold(0.0, |acc, &hk| acc * rho + hk)
 }
 
 /// Whether q(θ, s) > 0 on [0, 2π] × [0, 1/r0] (`Some(false)`: a point with q ≤ 0 found,
@@ -196,7 +201,7 @@ fn q_generic<S: Scalar>(v: &Poly2, level: f64, d: u8, theta: S, s: S) -> S {
         table
             .get(usize::from(n))
             .copied()
-            .unwrap_or(S::cst(f64::NAN))
+            .unwrap_or_else(|| S::cst(f64::NAN))
     };
     let mut acc = -(power(&ps, d) * level);
     for ([i, j], coeff) in v.terms() {
@@ -246,12 +251,12 @@ mod tests {
             let (c, s) = (libm::cos(theta), libm::sin(theta));
             let h = ray_polynomial(&v, c, s);
             for rho in [1e-3, 0.1, 1.0, 7.5, 1e3] {
-                let horner = h.iter().rev().fold(0.0, |acc, &hk| acc * rho + hk);
+                let on_ray = horner(&h, rho);
                 let direct = v.eval(rho * c, rho * s);
                 let scale = rho.powi(4).max(rho.powi(2));
                 assert!(
-                    (horner - direct).abs() <= 1e-12 * scale,
-                    "{horner} vs {direct}"
+                    (on_ray - direct).abs() <= 1e-12 * scale,
+                    "{on_ray} vs {direct}"
                 );
             }
         }

@@ -67,8 +67,9 @@ fn classify_with_split(
         shape
     };
     let z = &cut;
-    // Only the rates the conditions below read: V̇ where V may reach δ, Ḃ_i where B_i may
-    // reach 0 (the same tests as theirs, so a rate left out is never read).
+    // Which of (a) and (b) apply on the box: (a) where V may reach δ, (b) for each B_i that
+    // may reach 0. Only those rates are computed, and the conditions below read `need`, so a
+    // rate left out is never read.
     let mut need = Need {
         v_dot: shape.v.hi() >= local.delta,
         b_dot: [false; MAX_BARRIERS],
@@ -95,18 +96,18 @@ fn classify_with_split(
             return Some((Condition::Safety(c), Sensitivity::largest(terms)));
         }
     }
-    if shape.v.hi() >= local.delta && !(dy.v_dot.hi() < 0.0) {
+    if need.v_dot && !(dy.v_dot.hi() < 0.0) {
         return Some((Condition::Decrease, Sensitivity::largest(&sens.v_dot)));
     }
     if shape.v.lo() <= local.delta && !(local.w_of(z).hi() <= local.w) {
         return Some((Condition::Local, None));
     }
-    for ((i, (b, bd)), terms) in (0u8..)
-        .zip(shape.b.iter().zip(dy.b_dot.iter()))
+    for ((i, (wanted, bd)), terms) in (0u8..)
+        .zip(need.b_dot.iter().zip(dy.b_dot.iter()))
         .zip(sens.b_dot.iter())
         .take(g.n_barriers())
     {
-        if b.lo() <= 0.0 && !(bd.lo() > 0.0) {
+        if *wanted && !(bd.lo() > 0.0) {
             return Some((
                 Condition::Inflow { barrier: i },
                 Sensitivity::largest(terms),
