@@ -101,6 +101,39 @@ fn fitted_barriers_are_conservative() {
     }
 }
 
+/// The margins computed once per design (`MarginGrids`, the pipeline's way) give every
+/// constraint's barrier in every coordinate system bit for bit as a fit that computes its
+/// own: the grids are in x, the same for both coordinate systems.
+#[test]
+fn barriers_fitted_on_shared_margins_are_those_fitted_alone() {
+    let settings = BarrierSettings::default();
+    let t = truth_of(0.4);
+    let (region, _) = region_and_scaling(&t, 0.15, StateMap::Pitch);
+    let grids = barrier::MarginGrids::new(std::slice::from_ref(&t.airframe), &region, &settings);
+    for coordinates in [Coordinates::Pitch, Coordinates::LegAngle] {
+        let map = StateMap::new(coordinates, &t.airframe).unwrap();
+        let (own_region, scaling) = region_and_scaling(&t, 0.15, map);
+        assert_eq!(own_region, region, "the region is the truth's, in x");
+        for c in [Constraint::Tail, Constraint::Adhesion] {
+            let alone = barrier::fit_barrier(&t.airframe, c, &scaling, &region, &settings).unwrap();
+            let shared = barrier::fit_barrier_on(
+                &grids,
+                std::slice::from_ref(&t.airframe),
+                c,
+                &scaling,
+                &settings,
+            )
+            .unwrap();
+            assert_eq!(shared.poly, alone.poly, "{coordinates:?} {c:?}");
+            assert_eq!(
+                format!("{:?}", shared.report),
+                format!("{:?}", alone.report),
+                "{coordinates:?} {c:?}"
+            );
+        }
+    }
+}
+
 /// A soft, heavily damped hip (stiffness ×0.25, damping ×4.7 of Table I) rests at 91.2°,
 /// with a true tail margin of only 0.063 N there, while the margins over its large region
 /// are large: the tail barrier's fit cannot keep the rest state inside it. That is a named

@@ -22,6 +22,7 @@ use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT};
 use perch_shared::coords::StateMap;
 use perch_shared::model::{Airframe, Constraint, Margins, RAD_PER_DEG};
+use rayon::prelude::*;
 use serde::Serialize;
 
 use super::taylor::Scaling;
@@ -76,7 +77,7 @@ impl Default for BarrierSettings {
 }
 
 /// The box over which barriers are fitted and verified (deg, deg/s).
-#[derive(Debug, Clone, Copy, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Region {
     /// Pitch range (deg).
     pub q_a_deg: (f64, f64),
@@ -218,6 +219,70 @@ fn worst_margin(afs: &[Airframe], c: Constraint, q_deg: f64, r_deg: f64) -> Opti
         .try_fold(f64::INFINITY, |worst, m| m.map(|m| worst.min(m)))
 }
 
+/// Every constraint's smallest margin over `afs` (in [`Constraint::ALL`]'s order), if every
+/// airframe's model takes the state: [`worst_margin`] for all constraints at once.
+fn worst_margins(afs: &[Airframe], q_deg: f64, r_deg: f64) -> Option<[f64; 5]> {
+    afs.iter().try_fold([f64::INFINITY; 5], |mut worst, af| {
+        let m = Margins::at(af, q_deg * RAD_PER_DEG, r_deg * RAD_PER_DEG).ok()?;
+        for (w, c) in worst.iter_mut().zip(Constraint::ALL) {
+            *w = w.min(m.get(c));
+        }
+        Some(worst)
+    })
+}
+
+/// A grid state (q_A, q̇_A) in deg, deg/s, and its worst margins over the airframes, in
+/// [`Constraint::ALL`]'s order (None: outside some airframe's model).
+type MarginPoint = ((f64, f64), Option<[f64; 5]>);
+
+/// The true margins on a region's fitting grid and its finer verification grid, computed
+/// once per design: the grids are in x, so every constraint's fit and every coordinate
+/// system's (which differ only in z) read the same margins.
+#[derive(Debug, Clone)]
+pub struct MarginGrids {
+    region: Region,
+    samples: usize,
+    verify_factor: usize,
+    /// The fitting grid.
+    coarse: Vec<MarginPoint>,
+    /// The verification grid, `verify_factor` times finer per axis.
+    fine: Vec<MarginPoint>,
+}
+
+impl MarginGrids {
+    /// The margins over `afs` (the airframes the barriers are fitted for) on the grids of
+    /// `settings` over `region`.
+    pub fn new(afs: &[Airframe], region: &Region, settings: &BarrierSettings) -> Self {
+        let at = |n: usize| -> Vec<MarginPoint> {
+            let points: Vec<(f64, f64)> = region.grid(n).collect();
+            points
+                .into_par_iter()
+                .map(|(q, r)| ((q, r), worst_margins(afs, q, r)))
+                .collect()
+        };
+        Self {
+            region: *region,
+            samples: settings.samples,
+            verify_factor: settings.verify_factor,
+            coarse: at(settings.samples),
+            fine: at(settings.samples * settings.verify_factor),
+        }
+    }
+
+    /// The states of a grid where the model takes every airframe, in z, with `c`'s margin.
+    fn in_z(grid: &[MarginPoint], c: Constraint, scaling: &Scaling) -> Vec<([f64; 2], f64)> {
+        let k = Constraint::ALL
+            .iter()
+            .position(|x| *x == c)
+            .unwrap_or_else(|| unreachable!("every constraint is in ALL"));
+        grid.iter()
+            .filter_map(|((q, r), m)| {
+                m.map(|m| (scaling.to_z(&[q * RAD_PER_DEG, r * RAD_PER_DEG]), m[k]))
+            })
+            .collect()
+    }
+}
+
 /// Fits a conservative polynomial barrier for a force constraint over `region`.
 pub fn fit_barrier(
     af: &Airframe,
@@ -239,15 +304,25 @@ pub fn fit_barrier_over(
     region: &Region,
     settings: &BarrierSettings,
 ) -> Result<Barrier, BarrierError> {
+    let grids = MarginGrids::new(afs, region, settings);
+    fit_barrier_on(&grids, afs, c, scaling, settings)
+}
+
+/// [`fit_barrier_over`] on margins already computed for `afs` over the region (`grids`: their
+/// region and grid sizes are the fit's; the rest of `settings` is read here).
+pub fn fit_barrier_on(
+    grids: &MarginGrids,
+    afs: &[Airframe],
+    c: Constraint,
+    scaling: &Scaling,
+    settings: &BarrierSettings,
+) -> Result<Barrier, BarrierError> {
     if c == Constraint::Nose {
         return Err(BarrierError::NotFitted);
     }
+    let region = &grids.region;
     let basis = Monomial::all(2, 0, settings.degree);
-    let z_of = |q: f64, r: f64| scaling.to_z(&[q * RAD_PER_DEG, r * RAD_PER_DEG]);
-    let samples: Vec<([f64; 2], f64)> = region
-        .grid(settings.samples)
-        .filter_map(|(q, r)| worst_margin(afs, c, q, r).map(|m| (z_of(q, r), m)))
-        .collect();
+    let samples = MarginGrids::in_z(&grids.coarse, c, scaling);
     let mut abs: Vec<f64> = samples.iter().map(|(_, m)| m.abs()).collect();
     abs.sort_by(f64::total_cmp);
     let sigma = abs
@@ -264,11 +339,8 @@ pub fn fit_barrier_over(
         return Err(BarrierError::Degenerate(c.label()));
     }
 
-    let nf = settings.samples * settings.verify_factor;
-    let fine: Vec<([f64; 2], f64)> = region
-        .grid(nf)
-        .filter_map(|(q, r)| worst_margin(afs, c, q, r).map(|m| (z_of(q, r), m)))
-        .collect();
+    let nf = grids.samples * grids.verify_factor;
+    let fine = MarginGrids::in_z(&grids.fine, c, scaling);
     // Constraint generation: fine unsafe points the fit admits (or nearly admits) join the
     // hard constraints and the LP is solved again, a few rounds at most.
     let mut hard: Vec<[f64; 2]> = unsafe_.iter().map(|(z, _)| *z).collect();

@@ -18,7 +18,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use super::artifact::{self, ArtifactError};
-use super::barrier::{self, Barrier, BarrierSettings, Region};
+use super::barrier::{self, Barrier, BarrierSettings, MarginGrids, Region};
 use super::proved::{self, NotProved, ProofSummary};
 use super::taylor::{self, Scaling};
 use super::validation::{self, Validation, ValidationGrid};
@@ -358,9 +358,19 @@ fn generate_into(
     let truth_s = t0.elapsed().as_secs_f64();
     *true_area = Some(t.area_deg2_per_s);
 
+    // The region is the truth's (in x), the same in every coordinate system, and so are the
+    // constraint margins on its grids: computed once, for every barrier fit of every run.
+    let (region, _) = region_and_scaling(&t, settings.region_padding, StateMap::Pitch);
+    let margins = (!bounding_constraints(&t).is_empty()).then(|| {
+        MarginGrids::new(
+            &barrier_airframes(af, parameter_box),
+            &region,
+            &settings.barriers,
+        )
+    });
     let run = |c: Coordinates| -> Result<Certified, PipelineError> {
         let map = StateMap::new(c, af).map_err(PipelineError::Coordinates)?;
-        certify(af, &t, map, settings)
+        certify(af, &t, map, settings, margins.as_ref())
     };
     let runs: Vec<(Coordinates, Result<Certified, PipelineError>)> = match candidates {
         [a, b] if settings.coordinates == CoordinateChoice::LegFirst => {
@@ -528,6 +538,7 @@ fn certify(
     t: &Truth,
     map: StateMap,
     settings: &FunnelSettings,
+    margins: Option<&MarginGrids>,
 ) -> Result<Certified, PipelineError> {
     let mut times = PhaseTimes::default();
     let t1 = Instant::now();
@@ -535,7 +546,12 @@ fn certify(
     let barrier_afs = barrier_airframes(af, &settings.parameter_box);
     let fitted: Result<Vec<Barrier>, _> = bounding_constraints(t)
         .par_iter()
-        .map(|&c| barrier::fit_barrier_over(&barrier_afs, c, &scaling, &region, &settings.barriers))
+        .map(|&c| match margins {
+            Some(m) => barrier::fit_barrier_on(m, &barrier_afs, c, &scaling, &settings.barriers),
+            None => {
+                barrier::fit_barrier_over(&barrier_afs, c, &scaling, &region, &settings.barriers)
+            }
+        })
         .collect();
     let mut barriers = vec![barrier::nose_barrier(&scaling)];
     barriers.extend(fitted?);
