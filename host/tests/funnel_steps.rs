@@ -116,14 +116,7 @@ fn barriers_fitted_on_shared_margins_are_those_fitted_alone() {
         assert_eq!(own_region, region, "the region is the truth's, in x");
         for c in [Constraint::Tail, Constraint::Adhesion] {
             let alone = barrier::fit_barrier(&t.airframe, c, &scaling, &region, &settings).unwrap();
-            let shared = barrier::fit_barrier_on(
-                &grids,
-                std::slice::from_ref(&t.airframe),
-                c,
-                &scaling,
-                &settings,
-            )
-            .unwrap();
+            let shared = barrier::fit_barrier_on(&grids, c, &scaling, &settings).unwrap();
             assert_eq!(shared.poly, alone.poly, "{coordinates:?} {c:?}");
             assert_eq!(
                 format!("{:?}", shared.report),

@@ -240,6 +240,8 @@ type MarginPoint = ((f64, f64), Option<[f64; 5]>);
 /// system's (which differ only in z) read the same margins.
 #[derive(Debug, Clone)]
 pub struct MarginGrids {
+    /// The airframes whose worst margins these are.
+    airframes: Vec<Airframe>,
     region: Region,
     samples: usize,
     verify_factor: usize,
@@ -261,6 +263,7 @@ impl MarginGrids {
                 .collect()
         };
         Self {
+            airframes: afs.to_vec(),
             region: *region,
             samples: settings.samples,
             verify_factor: settings.verify_factor,
@@ -305,14 +308,13 @@ pub fn fit_barrier_over(
     settings: &BarrierSettings,
 ) -> Result<Barrier, BarrierError> {
     let grids = MarginGrids::new(afs, region, settings);
-    fit_barrier_on(&grids, afs, c, scaling, settings)
+    fit_barrier_on(&grids, c, scaling, settings)
 }
 
-/// [`fit_barrier_over`] on margins already computed for `afs` over the region (`grids`: their
-/// region and grid sizes are the fit's; the rest of `settings` is read here).
+/// [`fit_barrier_over`] on margins already computed (`grids`: their airframes, region and
+/// grid sizes are the fit's; the rest of `settings` is read here).
 pub fn fit_barrier_on(
     grids: &MarginGrids,
-    afs: &[Airframe],
     c: Constraint,
     scaling: &Scaling,
     settings: &BarrierSettings,
@@ -320,7 +322,7 @@ pub fn fit_barrier_on(
     if c == Constraint::Nose {
         return Err(BarrierError::NotFitted);
     }
-    let region = &grids.region;
+    let (afs, region) = (grids.airframes.as_slice(), &grids.region);
     let basis = Monomial::all(2, 0, settings.degree);
     let samples = MarginGrids::in_z(&grids.coarse, c, scaling);
     let mut abs: Vec<f64> = samples.iter().map(|(_, m)| m.abs()).collect();

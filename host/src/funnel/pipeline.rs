@@ -547,7 +547,7 @@ fn certify(
     let fitted: Result<Vec<Barrier>, _> = bounding_constraints(t)
         .par_iter()
         .map(|&c| match margins {
-            Some(m) => barrier::fit_barrier_on(m, &barrier_afs, c, &scaling, &settings.barriers),
+            Some(m) => barrier::fit_barrier_on(m, c, &scaling, &settings.barriers),
             None => {
                 barrier::fit_barrier_over(&barrier_afs, c, &scaling, &region, &settings.barriers)
             }
