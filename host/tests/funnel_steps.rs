@@ -101,9 +101,11 @@ fn fitted_barriers_are_conservative() {
     }
 }
 
-/// The margins computed once per design (`MarginGrids`, the pipeline's way) give every
-/// constraint's barrier in every coordinate system bit for bit as a fit that computes its
-/// own: the grids are in x, the same for both coordinate systems.
+/// The pipeline computes the margin grids once per design, over the region of the pitch
+/// (`MarginGrids`), and fits every coordinate system's barriers on them: that is sound only
+/// because the region is the truth's, in x, the same in the leg angle. Checked here, and
+/// that the shared grids give each barrier bit for bit as a fit over that system's own region
+/// (that the grids hold each fit's former margins is `barrier`'s unit test).
 #[test]
 fn barriers_fitted_on_shared_margins_are_those_fitted_alone() {
     let settings = BarrierSettings::default();
@@ -115,7 +117,8 @@ fn barriers_fitted_on_shared_margins_are_those_fitted_alone() {
         let (own_region, scaling) = region_and_scaling(&t, 0.15, map);
         assert_eq!(own_region, region, "the region is the truth's, in x");
         for c in [Constraint::Tail, Constraint::Adhesion] {
-            let alone = barrier::fit_barrier(&t.airframe, c, &scaling, &region, &settings).unwrap();
+            let alone =
+                barrier::fit_barrier(&t.airframe, c, &scaling, &own_region, &settings).unwrap();
             let shared = barrier::fit_barrier_on(&grids, c, &scaling, &settings).unwrap();
             assert_eq!(shared.poly, alone.poly, "{coordinates:?} {c:?}");
             assert_eq!(

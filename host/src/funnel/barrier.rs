@@ -528,3 +528,62 @@ fn solve_lp(
             .zip(solver.solution.x[..m].iter().copied()),
     ))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The shared grids hold, for each constraint, what each fit computed for itself before
+    /// them: `worst_margin` at every grid state the models take, in z. Two airframes (a
+    /// parameter box's vertices), so the worst is over both.
+    #[test]
+    fn shared_margins_are_each_constraints_worst_margins_on_the_fit_grids() {
+        let nominal = Airframe::nominal();
+        let afs = [
+            nominal,
+            Airframe {
+                mass_kg: 0.2,
+                ..nominal
+            },
+        ];
+        let region = Region {
+            q_a_deg: (40.0, 120.0),
+            q_a_dot_deg_s: (-300.0, 300.0),
+        };
+        let settings = BarrierSettings {
+            samples: 12,
+            verify_factor: 2,
+            ..BarrierSettings::default()
+        };
+        let scaling = Scaling {
+            map: StateMap::Pitch,
+            x0: [80.0 * RAD_PER_DEG, 0.0],
+            d: [0.3, 2.0],
+        };
+        let grids = MarginGrids::new(&afs, &region, &settings);
+        for c in Constraint::ALL {
+            for (grid, n) in [(&grids.coarse, 12), (&grids.fine, 24)] {
+                let reference: Vec<([f64; 2], f64)> = region
+                    .grid(n)
+                    .filter_map(|(q, r)| {
+                        worst_margin(&afs, c, q, r)
+                            .map(|m| (scaling.to_z(&[q * RAD_PER_DEG, r * RAD_PER_DEG]), m))
+                    })
+                    .collect();
+                assert!(!reference.is_empty(), "{c:?}");
+                let shared = MarginGrids::in_z(grid, c, &scaling);
+                assert_eq!(
+                    shared
+                        .iter()
+                        .map(|(z, m)| (z.map(f64::to_bits), m.to_bits()))
+                        .collect::<Vec<_>>(),
+                    reference
+                        .iter()
+                        .map(|(z, m)| (z.map(f64::to_bits), m.to_bits()))
+                        .collect::<Vec<_>>(),
+                    "{c:?}, {n} × {n}"
+                );
+            }
+        }
+    }
+}

@@ -361,16 +361,14 @@ fn generate_into(
     // The region is the truth's (in x), the same in every coordinate system, and so are the
     // constraint margins on its grids: computed once, for every barrier fit of every run.
     let (region, _) = region_and_scaling(&t, settings.region_padding, StateMap::Pitch);
-    let margins = (!bounding_constraints(&t).is_empty()).then(|| {
-        MarginGrids::new(
-            &barrier_airframes(af, parameter_box),
-            &region,
-            &settings.barriers,
-        )
-    });
+    let margins = MarginGrids::new(
+        &barrier_airframes(af, parameter_box),
+        &region,
+        &settings.barriers,
+    );
     let run = |c: Coordinates| -> Result<Certified, PipelineError> {
         let map = StateMap::new(c, af).map_err(PipelineError::Coordinates)?;
-        certify(af, &t, map, settings, margins.as_ref())
+        certify(af, &t, map, settings, &margins)
     };
     let runs: Vec<(Coordinates, Result<Certified, PipelineError>)> = match candidates {
         [a, b] if settings.coordinates == CoordinateChoice::LegFirst => {
@@ -538,20 +536,14 @@ fn certify(
     t: &Truth,
     map: StateMap,
     settings: &FunnelSettings,
-    margins: Option<&MarginGrids>,
+    margins: &MarginGrids,
 ) -> Result<Certified, PipelineError> {
     let mut times = PhaseTimes::default();
     let t1 = Instant::now();
     let (region, scaling) = region_and_scaling(t, settings.region_padding, map);
-    let barrier_afs = barrier_airframes(af, &settings.parameter_box);
     let fitted: Result<Vec<Barrier>, _> = bounding_constraints(t)
         .par_iter()
-        .map(|&c| match margins {
-            Some(m) => barrier::fit_barrier_on(m, c, &scaling, &settings.barriers),
-            None => {
-                barrier::fit_barrier_over(&barrier_afs, c, &scaling, &region, &settings.barriers)
-            }
-        })
+        .map(|&c| barrier::fit_barrier_on(margins, c, &scaling, &settings.barriers))
         .collect();
     let mut barriers = vec![barrier::nose_barrier(&scaling)];
     barriers.extend(fitted?);
