@@ -1,7 +1,9 @@
 //! The funnel's building blocks: barrier conservatism and selection, and each algorithm step.
 
 use perch_host::funnel::barrier::{self, BarrierSettings};
-use perch_host::funnel::pipeline::{bounding_constraints, region_and_scaling};
+use perch_host::funnel::pipeline::{
+    bounding_constraints, region_and_scaling, region_of, scaling_of,
+};
 use perch_host::poly::Poly;
 use perch_host::roa::algorithm2;
 use perch_host::roa::{
@@ -101,24 +103,20 @@ fn fitted_barriers_are_conservative() {
     }
 }
 
-/// The pipeline computes the margin grids once per design, over the region of the pitch
-/// (`MarginGrids`), and fits every coordinate system's barriers on them: that is sound only
-/// because the region is the truth's, in x, the same in the leg angle. Checked here, and
-/// that the shared grids give each barrier bit for bit as a fit over that system's own region
-/// (that the grids hold each fit's former margins is `barrier`'s unit test).
+/// The pipeline computes the margin grids once per design, over the truth's region in x
+/// (`region_of`, which no coordinate system enters), and fits every coordinate system's
+/// barriers on them: each barrier is bit for bit the one a fit of its own computes (that
+/// the grids hold each fit's former margins is `barrier`'s unit test).
 #[test]
 fn barriers_fitted_on_shared_margins_are_those_fitted_alone() {
     let settings = BarrierSettings::default();
     let t = truth_of(0.4);
-    let (region, _) = region_and_scaling(&t, 0.15, StateMap::Pitch);
+    let region = region_of(&t, 0.15);
     let grids = barrier::MarginGrids::new(std::slice::from_ref(&t.airframe), &region, &settings);
     for coordinates in [Coordinates::Pitch, Coordinates::LegAngle] {
-        let map = StateMap::new(coordinates, &t.airframe).unwrap();
-        let (own_region, scaling) = region_and_scaling(&t, 0.15, map);
-        assert_eq!(own_region, region, "the region is the truth's, in x");
+        let scaling = scaling_of(&t, StateMap::new(coordinates, &t.airframe).unwrap());
         for c in [Constraint::Tail, Constraint::Adhesion] {
-            let alone =
-                barrier::fit_barrier(&t.airframe, c, &scaling, &own_region, &settings).unwrap();
+            let alone = barrier::fit_barrier(&t.airframe, c, &scaling, &region, &settings).unwrap();
             let shared = barrier::fit_barrier_on(&grids, c, &scaling, &settings).unwrap();
             assert_eq!(shared.poly, alone.poly, "{coordinates:?} {c:?}");
             assert_eq!(
@@ -171,7 +169,7 @@ fn nose_barrier_is_exact() {
         StateMap::Pitch,
         StateMap::new(Coordinates::LegAngle, &t.airframe).unwrap(),
     ] {
-        let (_, scaling) = region_and_scaling(&t, 0.15, map);
+        let scaling = scaling_of(&t, map);
         let b = barrier::nose_barrier(&scaling);
         let z = scaling.to_z(&[90.0 * RAD_PER_DEG, 0.3]);
         assert!(

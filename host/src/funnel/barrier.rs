@@ -221,19 +221,22 @@ fn worst_margin(afs: &[Airframe], c: Constraint, q_deg: f64, r_deg: f64) -> Opti
 
 /// Every constraint's smallest margin over `afs` (in [`Constraint::ALL`]'s order), if every
 /// airframe's model takes the state: [`worst_margin`] for all constraints at once.
-fn worst_margins(afs: &[Airframe], q_deg: f64, r_deg: f64) -> Option<[f64; 5]> {
-    afs.iter().try_fold([f64::INFINITY; 5], |mut worst, af| {
-        let m = Margins::at(af, q_deg * RAD_PER_DEG, r_deg * RAD_PER_DEG).ok()?;
-        for (w, c) in worst.iter_mut().zip(Constraint::ALL) {
-            *w = w.min(m.get(c));
-        }
-        Some(worst)
-    })
+fn worst_margins(afs: &[Airframe], q_deg: f64, r_deg: f64) -> Option<[f64; N_CONSTRAINTS]> {
+    afs.iter()
+        .try_fold([f64::INFINITY; N_CONSTRAINTS], |mut worst, af| {
+            let m = Margins::at(af, q_deg * RAD_PER_DEG, r_deg * RAD_PER_DEG).ok()?;
+            for (w, c) in worst.iter_mut().zip(Constraint::ALL) {
+                *w = w.min(m.get(c));
+            }
+            Some(worst)
+        })
 }
 
 /// A grid state (q_A, q̇_A) in deg, deg/s, and its worst margins over the airframes, in
 /// [`Constraint::ALL`]'s order (None: outside some airframe's model).
-type MarginPoint = ((f64, f64), Option<[f64; 5]>);
+type MarginPoint = ((f64, f64), Option<[f64; N_CONSTRAINTS]>);
+
+const N_CONSTRAINTS: usize = Constraint::ALL.len();
 
 /// The true margins on a region's fitting grid and its finer verification grid, computed
 /// once per design: the grids are in x, so every constraint's fit and every coordinate
@@ -243,8 +246,8 @@ pub struct MarginGrids {
     /// The airframes whose worst margins these are.
     airframes: Vec<Airframe>,
     region: Region,
-    samples: usize,
-    verify_factor: usize,
+    /// Points per axis of the verification grid.
+    fine_per_axis: usize,
     /// The fitting grid.
     coarse: Vec<MarginPoint>,
     /// The verification grid, `verify_factor` times finer per axis.
@@ -265,11 +268,15 @@ impl MarginGrids {
         Self {
             airframes: afs.to_vec(),
             region: *region,
-            samples: settings.samples,
-            verify_factor: settings.verify_factor,
+            fine_per_axis: settings.samples * settings.verify_factor,
             coarse: at(settings.samples),
             fine: at(settings.samples * settings.verify_factor),
         }
+    }
+
+    /// The region the grids cover.
+    pub fn region(&self) -> &Region {
+        &self.region
     }
 
     /// The states of a grid where the model takes every airframe, in z, with `c`'s margin.
@@ -341,7 +348,7 @@ pub fn fit_barrier_on(
         return Err(BarrierError::Degenerate(c.label()));
     }
 
-    let nf = grids.samples * grids.verify_factor;
+    let nf = grids.fine_per_axis;
     let fine = MarginGrids::in_z(&grids.fine, c, scaling);
     // Constraint generation: fine unsafe points the fit admits (or nearly admits) join the
     // hard constraints and the LP is solved again, a few rounds at most.

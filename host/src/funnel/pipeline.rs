@@ -271,9 +271,9 @@ pub fn bounding_constraints(t: &Truth) -> Vec<Constraint> {
 /// forces vary like 1/sin φ and no fixed grid can vouch for a fitted barrier.
 pub const LIMIT_CLEARANCE_DEG: f64 = 0.25;
 
-/// Region of interest (in x) and normalisation (in the coordinates y of `map`) from the true
-/// ROA's extent; y0 is the equilibrium.
-pub fn region_and_scaling(t: &Truth, padding: f64, map: StateMap) -> (Region, Scaling) {
+/// The true ROA's extent: the pitch and rate ranges (deg, deg/s) of its successful cell
+/// centres.
+fn roa_extent(t: &Truth) -> ((f64, f64), (f64, f64)) {
     let (mut ql, mut qh, mut rl, mut rh) = (
         f64::INFINITY,
         f64::NEG_INFINITY,
@@ -287,12 +287,25 @@ pub fn region_and_scaling(t: &Truth, padding: f64, map: StateMap) -> (Region, Sc
         rl = rl.min(r);
         rh = rh.max(r);
     }
+    ((ql, qh), (rl, rh))
+}
+
+/// Region of interest, in x, from the true ROA's extent padded by `padding` of it: the same
+/// in every coordinate system, so the barriers' margin grids are computed on it once.
+pub fn region_of(t: &Truth, padding: f64) -> Region {
+    let ((ql, qh), (rl, rh)) = roa_extent(t);
     let limit = t.airframe.kinematic_limit_rad() / RAD_PER_DEG;
     let (pq, pr) = (padding * (qh - ql), padding * (rh - rl));
-    let region = Region {
+    Region {
         q_a_deg: (t.grid.q_a_deg.0, (qh + pq).min(limit - LIMIT_CLEARANCE_DEG)),
         q_a_dot_deg_s: (rl - pr, rh + pr),
-    };
+    }
+}
+
+/// Normalisation in the coordinates y of `map` from the true ROA's extent; y0 is the
+/// equilibrium.
+pub fn scaling_of(t: &Truth, map: StateMap) -> Scaling {
+    let ((ql, qh), (rl, rh)) = roa_extent(t);
     let y0 = map
         .forward([t.equilibrium.q_a_rad, 0.0])
         .unwrap_or([t.equilibrium.q_a_rad, 0.0]);
@@ -309,8 +322,12 @@ pub fn region_and_scaling(t: &Truth, padding: f64, map: StateMap) -> (Region, Sc
         slope * 0.5 * (qh - ql) * RAD_PER_DEG,
         slope * 0.5 * (rh - rl) * RAD_PER_DEG,
     ];
-    let scaling = Scaling { map, x0: y0, d };
-    (region, scaling)
+    Scaling { map, x0: y0, d }
+}
+
+/// [`region_of`] and [`scaling_of`] together.
+pub fn region_and_scaling(t: &Truth, padding: f64, map: StateMap) -> (Region, Scaling) {
+    (region_of(t, padding), scaling_of(t, map))
 }
 
 /// Points per axis of the grid that measures the area of each iterate for the stopping rule.
@@ -360,7 +377,7 @@ fn generate_into(
 
     // The region is the truth's (in x), the same in every coordinate system, and so are the
     // constraint margins on its grids: computed once, for every barrier fit of every run.
-    let (region, _) = region_and_scaling(&t, settings.region_padding, StateMap::Pitch);
+    let region = region_of(&t, settings.region_padding);
     let margins = MarginGrids::new(
         &barrier_airframes(af, parameter_box),
         &region,
@@ -540,7 +557,8 @@ fn certify(
 ) -> Result<Certified, PipelineError> {
     let mut times = PhaseTimes::default();
     let t1 = Instant::now();
-    let (region, scaling) = region_and_scaling(t, settings.region_padding, map);
+    let region = *margins.region();
+    let scaling = scaling_of(t, map);
     let fitted: Result<Vec<Barrier>, _> = bounding_constraints(t)
         .par_iter()
         .map(|&c| barrier::fit_barrier_on(margins, c, &scaling, &settings.barriers))
