@@ -18,8 +18,8 @@
 //! [`EnclosureError::OutsideKinematicRange`]: the model's own range checks look at one point
 //! of the box (`Scalar::re`, the midpoint), so the check on the whole box is made here, on the
 //! interval of cos φ (= κ cos q_A in pitch), which must lie strictly inside (−1, 1). The
-//! margins use the formulas of `model::Margins::from_forces`, written over any
-//! [`Scalar`] ([`pitch_outputs`], [`leg_outputs`]). An enclosure may be unbounded (a box where
+//! margins are the one margin formula, `model::Margins::from_forces`, evaluated on the
+//! box's scalars ([`pitch_outputs`], [`leg_outputs`]). An enclosure may be unbounded (a box where
 //! a derivative blows up): that is an answer, not an error. Nothing here allocates or panics.
 
 // `!(a <= b)` is deliberate throughout: it is true for NaN.
@@ -31,7 +31,8 @@ use crate::coords::Coordinates;
 use crate::dual::{Dual, Dual2};
 use crate::interval::Interval;
 use crate::model::{
-    self, Airframe, AirframeOf, Constraint, ModelError, Parameter, ParameterBox, WithParameter,
+    self, Airframe, AirframeOf, Constraint, Margins, ModelError, Parameter, ParameterBox,
+    WithParameter,
 };
 
 /// An airframe whose parameters are intervals: every value in each interval at once.
@@ -121,80 +122,62 @@ impl From<ModelError> for EnclosureError {
     }
 }
 
-/// What the model gives at a state: the acceleration of the box's angle coordinate and the
-/// signed Table II margins (≥ 0 is safe), over any scalar: values on f64, enclosures on
-/// [`Interval`], derivatives on [`Dual`].
+/// What the model gives at a state: the acceleration of the box's angle coordinate, the pitch
+/// rate and the Table II margins of [`Margins::from_forces`] (≥ 0 is safe), over any scalar:
+/// values on f64, enclosures on [`Interval`], derivatives on [`Dual`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Outputs<S> {
     /// q̈_A (pitch coordinates) or φ̈ (leg coordinates), rad/s².
     pub accel: S,
     /// q̇_A (rad/s): the nose constraint counts only while q̇_A ≤ 0.
     pub pitch_rate: S,
-    /// q_A − π/2 (rad).
-    pub nose_rad: S,
-    /// f_n_tail (N).
-    pub tail_n: S,
-    /// f_n + α f_s (N).
-    pub adhesion_n: S,
-    /// μ f_n + f_s (N).
-    pub sliding_n: S,
-    /// f_max − √((f_n/c)² + f_s²) (N).
-    pub max_force_n: S,
-    /// f_n (N): below 0 the spines are pulled (adhesion rather than sliding).
-    pub normal_n: S,
+    /// The Table II margins, from the one margin formula.
+    pub margins: Margins<S>,
 }
 
-impl<S> Outputs<S> {
-    /// The fields in declaration order.
+impl<S: Copy> Outputs<S> {
+    /// The fields in declaration order (the margins in theirs).
     pub fn to_array(self) -> [S; 8] {
+        let [nose, tail, adhesion, sliding, max_force, normal] = self.margins.to_array();
         [
             self.accel,
             self.pitch_rate,
-            self.nose_rad,
-            self.tail_n,
-            self.adhesion_n,
-            self.sliding_n,
-            self.max_force_n,
-            self.normal_n,
+            nose,
+            tail,
+            adhesion,
+            sliding,
+            max_force,
+            normal,
         ]
     }
 
     /// Field by field, `f(self.x, other.x)`.
-    pub fn zip_with<T, U>(self, other: Outputs<T>, mut f: impl FnMut(S, T) -> U) -> Outputs<U> {
+    pub fn zip_with<T: Copy, U>(
+        self,
+        other: Outputs<T>,
+        mut f: impl FnMut(S, T) -> U,
+    ) -> Outputs<U> {
         Outputs {
             accel: f(self.accel, other.accel),
             pitch_rate: f(self.pitch_rate, other.pitch_rate),
-            nose_rad: f(self.nose_rad, other.nose_rad),
-            tail_n: f(self.tail_n, other.tail_n),
-            adhesion_n: f(self.adhesion_n, other.adhesion_n),
-            sliding_n: f(self.sliding_n, other.sliding_n),
-            max_force_n: f(self.max_force_n, other.max_force_n),
-            normal_n: f(self.normal_n, other.normal_n),
+            margins: self.margins.zip_with(other.margins, f),
         }
     }
-}
 
-impl<S: Copy> Outputs<S> {
     /// The margin of one constraint.
     pub fn margin(&self, c: Constraint) -> S {
-        match c {
-            Constraint::Nose => self.nose_rad,
-            Constraint::Tail => self.tail_n,
-            Constraint::Adhesion => self.adhesion_n,
-            Constraint::Sliding => self.sliding_n,
-            Constraint::MaxForce => self.max_force_n,
-        }
+        self.margins.get(c)
     }
 }
 
 /// The outputs at the pitch state (q_A, q̇_A): q̈_A and the forces from
-/// `model::contact_forces`, the margins with the formulas of `model::Margins::from_forces`.
+/// `model::contact_forces`, the margins from [`Margins::from_forces`].
 pub fn pitch_outputs<P: Parameter, S: WithParameter<P>>(
     af: &AirframeOf<P>,
     q_a: S,
     q_a_dot: S,
 ) -> Result<Outputs<S>, ModelError> {
-    margins(af, q_a, q_a_dot, None)
+    outputs_at_pitch(af, q_a, q_a_dot, None)
 }
 
 /// The outputs at the leg-angle state (φ, φ̇): φ̈ from `model::leg_rate_coefficients`, the
@@ -210,28 +193,21 @@ pub fn leg_outputs<P: Parameter, S: WithParameter<P>>(
     let kappa = af.leg_ratio();
     let q_a = (phi.cos() / kappa).acos();
     let q_a_dot = phi.sin() / (q_a.sin() * kappa) * phi_dot;
-    margins(af, q_a, q_a_dot, Some(accel))
+    outputs_at_pitch(af, q_a, q_a_dot, Some(accel))
 }
 
-/// The Table II margins at (q_A, q̇_A), with `accel` as the acceleration field (q̈_A when
-/// `None`).
-fn margins<P: Parameter, S: WithParameter<P>>(
+/// The outputs at (q_A, q̇_A), with `accel` as the acceleration field (q̈_A when `None`).
+fn outputs_at_pitch<P: Parameter, S: WithParameter<P>>(
     af: &AirframeOf<P>,
     q_a: S,
     q_a_dot: S,
     accel: Option<S>,
 ) -> Result<Outputs<S>, ModelError> {
     let f = model::contact_forces(af, q_a, q_a_dot)?;
-    let scaled_normal = f.normal_n / af.max_force_c;
     Ok(Outputs {
         accel: accel.unwrap_or(f.q_a_ddot),
         pitch_rate: q_a_dot,
-        nose_rad: q_a - FRAC_PI_2,
-        tail_n: f.tail_n,
-        adhesion_n: f.normal_n + f.shear_n * af.adhesion_alpha,
-        sliding_n: f.normal_n * af.friction_mu + f.shear_n,
-        max_force_n: -(scaled_normal.square() + f.shear_n.square()).sqrt() + af.max_force_n,
-        normal_n: f.normal_n,
+        margins: Margins::from_forces(af, q_a, &f),
     })
 }
 
@@ -336,7 +312,10 @@ where
         }
     };
     Ok(Outputs {
-        nose_rad: with_half_pi_gap(out.nose_rad),
+        margins: Margins {
+            nose_rad: with_half_pi_gap(out.margins.nose_rad),
+            ..out.margins
+        },
         ..out
     })
 }

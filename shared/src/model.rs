@@ -367,7 +367,9 @@ impl Constraint {
     }
 }
 
-/// Signed margins of the constraints of Table II at one state: ≥ 0 is safe.
+/// Signed margins of the constraints of Table II at one state: ≥ 0 is safe, over any scalar:
+/// values on f64 (the truth, the sampled validation), enclosures on intervals (the proof, the
+/// basin's validated integration), derivatives on duals.
 ///
 /// The spine safe zone of Fig. 3 is read as the cone {μ f_n + f_s ≥ 0} ∩ {f_n + α f_s ≥ 0}
 /// in force space: the first quadrant (pressed in and held up) plus the friction wedge
@@ -375,46 +377,60 @@ impl Constraint {
 /// In each wedge the other half-plane is implied (for μ α < 1), which is why Table II lists
 /// each constraint as "active" only in its own quadrant. Pulled out with no upward shear
 /// violates both and counts as adhesion.
-#[derive(Debug, Clone, Copy)]
-pub struct Margins {
+///
+/// [`Margins::from_forces`] is the one place the formulas are written; everything that reads
+/// a margin (truth, validation, proof, basin) goes through it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Margins<S = f64> {
     /// q_A − 90° (rad). Only a failure while q̇_A ≤ 0.
-    pub nose_rad: f64,
+    pub nose_rad: S,
     /// f_n_tail (N).
-    pub tail_n: f64,
+    pub tail_n: S,
     /// f_n + α f_s (N).
-    pub adhesion_n: f64,
+    pub adhesion_n: S,
     /// μ f_n + f_s (N).
-    pub sliding_n: f64,
+    pub sliding_n: S,
     /// f_max − √((f_n/c)² + f_s²) (N).
-    pub max_force_n: f64,
-    /// f_n < 0: the spines are pulled out of the wall (decides adhesion against sliding
-    /// when the state is outside the spine cone).
-    pub spines_pulled: bool,
+    pub max_force_n: S,
+    /// f_n (N): below 0 the spines are pulled out of the wall (decides adhesion against
+    /// sliding when the state is outside the spine cone).
+    pub normal_n: S,
 }
 
-impl Margins {
-    /// Evaluates every margin at `(q_a, q_a_dot)` in rad and rad/s.
-    pub fn at(af: &Airframe, q_a: f64, q_a_dot: f64) -> Result<Self, ModelError> {
+impl<S: Scalar> Margins<S> {
+    /// Evaluates every margin at the pitch state `(q_a, q_a_dot)` in rad and rad/s.
+    pub fn at<P: Parameter>(af: &AirframeOf<P>, q_a: S, q_a_dot: S) -> Result<Self, ModelError>
+    where
+        S: WithParameter<P>,
+    {
         let f = contact_forces(af, q_a, q_a_dot)?;
         Ok(Self::from_forces(af, q_a, &f))
     }
 
-    /// The margins for already computed forces.
-    pub fn from_forces(af: &Airframe, q_a: f64, f: &ContactForces<f64>) -> Self {
+    /// The margins for already computed forces at pitch `q_a`: the formulas of Table II.
+    ///
+    /// Written so that the parameter is always the right operand (`S op P`), which is what
+    /// [`WithParameter`] provides; on f64 each expression is the same IEEE operation as its
+    /// textbook form (`a − x` and `−x + a` round the same exact sum).
+    pub fn from_forces<P: Parameter>(af: &AirframeOf<P>, q_a: S, f: &ContactForces<S>) -> Self
+    where
+        S: WithParameter<P>,
+    {
         let scaled_normal = f.normal_n / af.max_force_c;
         Margins {
             nose_rad: q_a - core::f64::consts::FRAC_PI_2,
             tail_n: f.tail_n,
-            adhesion_n: f.normal_n + af.adhesion_alpha * f.shear_n,
-            sliding_n: af.friction_mu * f.normal_n + f.shear_n,
-            max_force_n: af.max_force_n
-                - libm::sqrt(scaled_normal * scaled_normal + f.shear_n * f.shear_n),
-            spines_pulled: f.normal_n < 0.0,
+            adhesion_n: f.normal_n + f.shear_n * af.adhesion_alpha,
+            sliding_n: f.normal_n * af.friction_mu + f.shear_n,
+            max_force_n: -(scaled_normal.square() + f.shear_n.square()).sqrt() + af.max_force_n,
+            normal_n: f.normal_n,
         }
     }
+}
 
+impl<S: Copy> Margins<S> {
     /// The margin of one constraint.
-    pub fn get(&self, c: Constraint) -> f64 {
+    pub fn get(&self, c: Constraint) -> S {
         match c {
             Constraint::Nose => self.nose_rad,
             Constraint::Tail => self.tail_n,
@@ -422,6 +438,37 @@ impl Margins {
             Constraint::Sliding => self.sliding_n,
             Constraint::MaxForce => self.max_force_n,
         }
+    }
+
+    /// Field by field, `f(self.x, other.x)`.
+    pub fn zip_with<T, U>(self, other: Margins<T>, mut f: impl FnMut(S, T) -> U) -> Margins<U> {
+        Margins {
+            nose_rad: f(self.nose_rad, other.nose_rad),
+            tail_n: f(self.tail_n, other.tail_n),
+            adhesion_n: f(self.adhesion_n, other.adhesion_n),
+            sliding_n: f(self.sliding_n, other.sliding_n),
+            max_force_n: f(self.max_force_n, other.max_force_n),
+            normal_n: f(self.normal_n, other.normal_n),
+        }
+    }
+
+    /// The fields in declaration order.
+    pub fn to_array(self) -> [S; 6] {
+        [
+            self.nose_rad,
+            self.tail_n,
+            self.adhesion_n,
+            self.sliding_n,
+            self.max_force_n,
+            self.normal_n,
+        ]
+    }
+}
+
+impl Margins<f64> {
+    /// f_n < 0: the spines are pulled out of the wall.
+    pub fn spines_pulled(&self) -> bool {
+        self.normal_n < 0.0
     }
 
     /// The first violated constraint at a state moving with rate `q_a_dot`, if any.
@@ -436,7 +483,7 @@ impl Margins {
             return Some(Constraint::Tail);
         }
         if self.adhesion_n < 0.0 || self.sliding_n < 0.0 {
-            return Some(if self.spines_pulled {
+            return Some(if self.spines_pulled() {
                 Constraint::Adhesion
             } else {
                 Constraint::Sliding

@@ -80,11 +80,11 @@ fn check_box(
                     ));
                 }
             }
-            if e.normal_n.hi() < 0.0 && !m.spines_pulled || e.normal_n.lo() > 0.0 && m.spines_pulled
+            if e.margins.normal_n.hi() < 0.0 && !m.spines_pulled() || e.margins.normal_n.lo() > 0.0 && m.spines_pulled()
             {
                 return Err(format!(
                     "{form:?} normal force {:?} contradicts {m:?}",
-                    e.normal_n
+                    e.margins.normal_n
                 ));
             }
         }
@@ -148,9 +148,11 @@ proptest! {
     }
 }
 
-/// The generic outputs on f64 are the model's own values: the margin formulas written once
-/// over any scalar agree with `Margins::from_forces` to rounding (1e-9 N or rad: every
-/// term is O(0.01–100) and a few dozen flops deep).
+/// The outputs on f64 are the model's own values: in pitch the enclosure reads the one margin
+/// formula, so the margins are bit-identical (exact equality); the acceleration agrees to
+/// rounding (1e-9 rad/s²: the two paths group the same terms differently), and through the
+/// leg-angle map the margins agree to 1e-7 relative (the map's round trip costs a few ulps of
+/// the angle, amplified by the forces' derivatives).
 #[test]
 fn f64_outputs_are_the_model_margins() {
     for af in [nominal(), light()] {
@@ -158,8 +160,9 @@ fn f64_outputs_are_the_model_margins() {
             let q = q_deg * RAD_PER_DEG;
             let o: Outputs<f64> = enclosure::pitch_outputs(&af, q, rate).unwrap();
             let m = Margins::at(&af, q, rate).unwrap();
+            assert_eq!(o.margins, m, "at {q_deg}°");
             for c in Constraint::ALL {
-                assert!((o.margin(c) - m.get(c)).abs() < 1e-9, "{c:?} at {q_deg}°");
+                assert_eq!(o.margin(c).to_bits(), m.get(c).to_bits(), "{c:?} at {q_deg}°");
             }
             assert!((o.accel - model::pitch_acceleration(&af, q, rate).unwrap()).abs() < 1e-9);
             let y = StateMap::new(Coordinates::LegAngle, &af)

@@ -81,11 +81,11 @@ fn check(
             };
             let pairs = [
                 ("accel", e.accel, m.accel),
-                ("tail", e.tail_n, m.tail_n),
-                ("adhesion", e.adhesion_n, m.adhesion_n),
-                ("sliding", e.sliding_n, m.sliding_n),
-                ("max_force", e.max_force_n, m.max_force_n),
-                ("nose", e.nose_rad, m.nose_rad),
+                ("tail", e.margins.tail_n, m.margins.tail_n),
+                ("adhesion", e.margins.adhesion_n, m.margins.adhesion_n),
+                ("sliding", e.margins.sliding_n, m.margins.sliding_n),
+                ("max_force", e.margins.max_force_n, m.margins.max_force_n),
+                ("nose", e.margins.nose_rad, m.margins.nose_rad),
             ];
             for (name, enc, v) in pairs {
                 if !enc.contains(v) {
@@ -227,7 +227,7 @@ fn wider_parameter_boxes_widen_and_unphysical_ones_are_refused() {
         Form::MeanValue,
     )
     .unwrap();
-    assert!(ew.tail_n.width() > en.tail_n.width());
+    assert!(ew.margins.tail_n.width() > en.margins.tail_n.width());
     assert!(ew.accel.contains(en.accel.midpoint()));
     let mut bad = enclosure::parameter_intervals(&nominal, &wide);
     bad.mass_kg = Interval::new(-0.1, 0.4).unwrap();
