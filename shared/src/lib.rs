@@ -17,6 +17,7 @@
 pub mod coords;
 pub mod dual;
 pub mod enclosure;
+pub mod flow;
 pub mod funnel;
 pub mod interval;
 pub mod model;
