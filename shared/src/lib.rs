@@ -14,6 +14,7 @@
     )
 )]
 
+pub mod basin;
 pub mod coords;
 pub mod dual;
 pub mod enclosure;

@@ -320,6 +320,30 @@ impl<'a> Prover<'a> {
     }
 }
 
+/// The prover's box-in-funnel evaluation: whether every state of a z box is in F, by the
+/// interval bounds of V and every barrier the branch-and-bound uses (`Shape`). The target of
+/// the basin's cells ([`crate::basin`]).
+#[derive(Debug, Clone, Copy)]
+pub struct InsideFunnel<'a> {
+    geometry: evaluate::Geometry<'a>,
+}
+
+impl<'a> InsideFunnel<'a> {
+    /// The evaluation for `funnel`.
+    pub fn new(funnel: &'a Funnel) -> Self {
+        Self {
+            geometry: evaluate::Geometry::new(funnel),
+        }
+    }
+
+    /// Whether every state of the z box is in F: V ≤ level and every B_i ≥ 0 over it.
+    pub fn holds(&self, z: &ZBox) -> bool {
+        let g = &self.geometry;
+        let shape = evaluate::Shape::of(g, z);
+        shape.v.hi() <= g.level() && shape.b.iter().take(g.n_barriers()).all(|b| b.lo() >= 0.0)
+    }
+}
+
 /// The whole proof, single-threaded, stopping at the first cell that fails.
 pub fn prove(funnel: &Funnel, settings: Settings) -> ProofReport {
     let prover = match Prover::new(funnel, settings) {
