@@ -1,5 +1,8 @@
-//! Box membership with subdivision: is a box of touchdown states certainly inside the funnel,
-//! certainly outside it, or neither, to within a fixed budget of interval evaluations.
+//! Box membership with subdivision: is a box of touchdown states certainly inside the certified
+//! set F ∪ basin (the proved funnel and its proved basin), certainly outside it, or neither, to
+//! within a fixed budget of interval evaluations. A leaf is inside when it is inside F or
+//! wholly covered by basin cells, so a box that straddles F and the basin is split until each
+//! leaf lies in one of them.
 //!
 //! The natural interval extension of V and the barriers over a box is loose (every monomial
 //! is bounded on its own), so a box that is inside may not be proven inside in one
@@ -44,6 +47,10 @@ pub struct Judgement {
 /// q_A below the straight-leg limit, an interval in q_A for every q̇_A: a box whose corners
 /// are all beyond it is wholly beyond it).
 fn leaf_outside(funnel: &Funnel, leaf: [Interval; 2], e: &BoxEvaluation) -> bool {
+    // Part of the leaf may be in a basin cell: not certainly outside F ∪ basin.
+    if e.touches_basin {
+        return false;
+    }
     if e.outside_domain {
         let [q, qd] = leaf;
         return [q.lo(), q.hi()].iter().all(|&a| {
@@ -121,7 +128,8 @@ pub fn judge(funnel: &Funnel, bx: [Interval; 2], budget: u32, question: Question
             });
         }
         let m = e.membership();
-        if m == Membership::Inside {
+        // Inside F, or wholly inside the proved basin: the leaf is in the certified set.
+        if e.inside() {
             out.certainly_outside = false;
             if question == Question::Outside {
                 out.membership = first_failure.unwrap_or(Membership::OutsideLevel);

@@ -5,6 +5,7 @@
 //! aircraft, so it may allocate, use threads and write files (always atomically).
 
 pub mod airframe;
+pub mod basin;
 pub mod cli;
 pub mod funnel;
 pub mod plot;

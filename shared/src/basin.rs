@@ -26,8 +26,9 @@ use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use crate::flow::{FlowSet, IVec, StepError, System};
 use crate::interval::Interval;
 
-/// Most cells a basin holds (5–8 bytes each in the binary artifact: 24 KiB at most).
-pub const MAX_BASIN_CELLS: usize = 3072;
+/// Most cells a basin holds (at most 6 bytes each in the binary artifact at depth ≤ 9, so
+/// 24 KiB; 8 bytes at depth 12).
+pub const MAX_BASIN_CELLS: usize = 4096;
 /// Deepest fine grid: 2^12 = 4096 fine cells per axis.
 pub const MAX_BASIN_DEPTH: u8 = 12;
 /// Most rounds (the round is stored in a byte).
@@ -275,7 +276,7 @@ impl Basin {
         }
         let [lo, hi] = self.region.get(axis).copied()?;
         let guess = |x: f64| {
-            let t = ((x - lo) / (hi - lo) * f64::from(n)).floor();
+            let t = libm::floor((x - lo) / (hi - lo) * f64::from(n));
             if t >= 0.0 { (t as u32).min(n) } else { 0 }
         };
         let mut k0 = guess(z.lo()).min(n - 1);
@@ -364,6 +365,9 @@ impl Basin {
 pub trait Target {
     /// Whether every state of the z box is in the target (`true` only when certain).
     fn holds(&self, z: &IVec) -> bool;
+    /// Whether some state of the z box may be in the target (`false` only when certain); a
+    /// set that cannot be in the target is not bisected to look for it.
+    fn may_hold(&self, z: &IVec) -> bool;
 }
 
 /// How one cell is proved.
@@ -373,6 +377,8 @@ pub struct CellSettings {
     pub horizon_s: f64,
     /// Largest step of the integrator (s).
     pub max_step_s: f64,
+    /// The step size aims at h‖Df‖∞ ≤ this.
+    pub step_norm: f64,
     /// How many times the set may be bisected to show that it landed in the target.
     pub landing_splits: u8,
     /// A set wider than this (z, either side of its hull) is given up.
@@ -382,8 +388,9 @@ pub struct CellSettings {
 impl Default for CellSettings {
     fn default() -> Self {
         Self {
-            horizon_s: 2.0,
+            horizon_s: 6.0,
             max_step_s: 0.005,
+            step_norm: 0.05,
             landing_splits: 4,
             max_width: 2.0,
         }
@@ -399,6 +406,9 @@ impl CellSettings {
             && self.max_step_s.is_finite()
             && self.max_step_s > 0.0
             && self.max_step_s <= 0.1
+            && self.step_norm.is_finite()
+            && self.step_norm > 0.0
+            && self.step_norm <= 1.0
             && self.landing_splits <= 8
             && self.max_width.is_finite()
             && self.max_width > 0.0
@@ -435,7 +445,7 @@ fn lands(target: &impl Target, set: &FlowSet, splits: u8) -> bool {
     if target.holds(&set.hull()) {
         return true;
     }
-    if splits == 0 {
+    if splits == 0 || !target.may_hold(&set.hull()) {
         return false;
     }
     // Split the frame coordinate of larger extent |A e_k| · width(r_k).
@@ -459,13 +469,14 @@ fn lands(target: &impl Target, set: &FlowSet, splits: u8) -> bool {
 }
 
 /// Integrates the flow from every state of the z box `cell` until the set lies in `target`
-/// ([`CellOutcome::Reached`]: the cell is proved), a step cannot be proved safe, the horizon
-/// passes, or the set grows too wide.
+/// ([`CellOutcome::Reached`]: the cell is proved), a step cannot be proved safe, `horizon_s`
+/// (at most the settings') passes, or the set grows too wide.
 pub fn prove_cell(
     sys: &System<'_>,
     target: &impl Target,
     cell: &IVec,
     settings: &CellSettings,
+    horizon_s: f64,
 ) -> CellOutcome {
     if !settings.is_valid() {
         return CellOutcome::Horizon;
@@ -474,10 +485,11 @@ pub fn prove_cell(
     if let Err(e) = sys.safe_on(cell) {
         return CellOutcome::Failed(e);
     }
+    let horizon = horizon_s.min(settings.horizon_s);
     let mut t = 0.0;
     let mut steps = 0u32;
-    while t < settings.horizon_s {
-        let (step, h) = match sys.step_adaptive(&set, settings.max_step_s) {
+    while t < horizon {
+        let (step, h) = match sys.step_adaptive(&set, settings.max_step_s, settings.step_norm) {
             Ok(s) => s,
             Err(e) => return CellOutcome::Failed(e),
         };

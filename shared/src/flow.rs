@@ -45,9 +45,8 @@ const PICARD_INFLATION: f64 = 0.1;
 const PICARD_INFLATION_ABS: f64 = 1e-12;
 /// The frame follows the flow while ‖A‖²_F / |det A| stays below this; past it, QR.
 const MAX_FRAME_CONDITION: f64 = 1e3;
-/// The step size aims at h‖Df‖∞ ≤ this (the per-step wrapping grows like (h‖Df‖)³).
-pub const STEP_NORM: f64 = 0.05;
-/// Most halvings of a step whose a-priori enclosure fails.
+/// Most halvings of a step whose a-priori enclosure fails (the step size aims at
+/// h‖Df‖∞ ≤ a bound the caller sets: the per-step wrapping grows like (h‖Df‖)³).
 const MAX_HALVINGS: u32 = 6;
 /// Most bisections of a-priori enclosure when a margin is undecided on it whole.
 const SAFETY_SPLITS: u32 = 3;
@@ -375,9 +374,14 @@ impl System<'_> {
     }
 
     /// One validated step from `set` of the largest size h ≤ `h_max` that keeps
-    /// h‖Df(c)‖∞ ≤ `STEP_NORM` at the set's centre c and whose a-priori enclosure exists,
+    /// h‖Df(c)‖∞ ≤ `step_norm` at the set's centre c and whose a-priori enclosure exists,
     /// halving up to `MAX_HALVINGS` times. Returns the step and its size.
-    pub fn step_adaptive(&self, set: &FlowSet, h_max: f64) -> Result<(Step, f64), StepError> {
+    pub fn step_adaptive(
+        &self,
+        set: &FlowSet,
+        h_max: f64,
+        step_norm: f64,
+    ) -> Result<(Step, f64), StepError> {
         let c = set.centre;
         let at_c = self
             .field(Dual::<f64, 2>::variables(c))
@@ -387,7 +391,7 @@ impl System<'_> {
             .map(|d| d.grad[0].abs() + d.grad[1].abs())
             .fold(0.0, f64::max);
         let mut h = if norm > 0.0 && norm.is_finite() {
-            h_max.min(STEP_NORM / norm)
+            h_max.min(step_norm / norm)
         } else {
             h_max
         };

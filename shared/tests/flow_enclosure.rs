@@ -207,7 +207,7 @@ fn near_rest_the_set_shrinks_over_a_second() {
             let mut t = 0.0;
             let mut steps = 0;
             while t < 1.0 {
-                let (s, h) = sys.step_adaptive(&set, 0.005).unwrap_or_else(|e| {
+                let (s, h) = sys.step_adaptive(&set, 0.005, 0.05).unwrap_or_else(|e| {
                     panic!("{e} at t = {t} s, {coordinates:?}, {} kg", af.mass_kg)
                 });
                 set = s.set;

@@ -80,7 +80,8 @@ fn check_box(
                     ));
                 }
             }
-            if e.margins.normal_n.hi() < 0.0 && !m.spines_pulled() || e.margins.normal_n.lo() > 0.0 && m.spines_pulled()
+            if e.margins.normal_n.hi() < 0.0 && !m.spines_pulled()
+                || e.margins.normal_n.lo() > 0.0 && m.spines_pulled()
             {
                 return Err(format!(
                     "{form:?} normal force {:?} contradicts {m:?}",
@@ -162,7 +163,11 @@ fn f64_outputs_are_the_model_margins() {
             let m = Margins::at(&af, q, rate).unwrap();
             assert_eq!(o.margins, m, "at {q_deg}°");
             for c in Constraint::ALL {
-                assert_eq!(o.margin(c).to_bits(), m.get(c).to_bits(), "{c:?} at {q_deg}°");
+                assert_eq!(
+                    o.margin(c).to_bits(),
+                    m.get(c).to_bits(),
+                    "{c:?} at {q_deg}°"
+                );
             }
             assert!((o.accel - model::pitch_acceleration(&af, q, rate).unwrap()).abs() < 1e-9);
             let y = StateMap::new(Coordinates::LegAngle, &af)

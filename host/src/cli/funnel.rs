@@ -44,6 +44,10 @@ pub struct FunnelArgs {
     /// Sign both artifacts with this secret key (`perch keygen`); read before any work.
     #[arg(long, value_name = "KEY")]
     pub sign: Option<PathBuf>,
+    /// Skip the proved basin (the states outside the funnel whose true flow provably
+    /// reaches it safely): the artifact then certifies the funnel alone.
+    #[arg(long)]
+    pub no_basin: bool,
 }
 
 /// The parameter box of `--uncertain` around `af`, or an input error naming the problem.
@@ -92,6 +96,9 @@ pub fn run(args: &FunnelArgs) -> Result<(), CliError> {
     };
     settings.algorithm.v_degree = args.v_degree;
     settings.algorithm.max_iterations = args.max_iterations;
+    if args.no_basin {
+        settings.basin = None;
+    }
     let secret_key = args
         .sign
         .as_deref()
@@ -135,7 +142,10 @@ pub fn run(args: &FunnelArgs) -> Result<(), CliError> {
         "certified funnel (m_A = {} kg, V degree {}, Taylor order {})",
         af.mass_kg, args.v_degree, args.taylor_order
     );
-    println!("  certified area   {:.1} deg²/s", s.certified_area_deg2_s);
+    println!(
+        "  certified area   {:.1} deg²/s (F ∪ basin; the funnel F alone {:.1})",
+        s.certified_area_deg2_s, s.funnel_area_deg2_s
+    );
     let tried: Vec<String> = o
         .tried
         .iter()
@@ -232,6 +242,11 @@ pub fn run(args: &FunnelArgs) -> Result<(), CliError> {
         100.0 * pr.area_before_deg2_s / o.truth.area_deg2_per_s,
         100.0 * pr.area_after_deg2_s / o.truth.area_deg2_per_s
     );
+    match &o.basin {
+        None => println!("  basin            not built (--no-basin)"),
+        Some(Err(e)) => println!("  basin            not built: {e}"),
+        Some(Ok(b)) => print!("{b}"),
+    }
     println!(
         "  iterations       {} of Algorithm 2, iterate {} chosen; {}",
         o.algorithm.iterates.len() - 1,

@@ -145,6 +145,7 @@ pub fn build_artifact(
         },
         summary: Summary {
             certified_area_deg2_s: validation.area_deg2_per_s,
+            funnel_area_deg2_s: validation.area_deg2_per_s,
             true_area_deg2_s: Some(true_area),
             coverage: Some(validation.area_deg2_per_s / true_area),
         },
@@ -157,6 +158,8 @@ pub fn build_artifact(
             time_s: 0.0,
             parameter_box: perch_shared::model::ParameterBox::exact(),
         },
+        // Filled in by the pipeline once F is proved (`crate::basin`).
+        basin: perch_shared::basin::Basin::empty(),
     };
     Funnel::new(data).map_err(|e| err(e.to_string()))
 }

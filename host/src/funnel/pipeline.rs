@@ -52,6 +52,8 @@ pub struct FunnelSettings {
     /// How finely the proof's level search refines a proved level (default: 3 bisections to
     /// 0.5 %).
     pub proof_search: proved::LevelSearch,
+    /// The proved basin around the proved funnel (default: on; `None` skips it).
+    pub basin: Option<crate::basin::BasinSettings>,
 }
 
 /// The coordinates to certify in.
@@ -136,6 +138,7 @@ impl Default for FunnelSettings {
             coordinates: CoordinateChoice::Both,
             parameter_box: ParameterBox::exact(),
             proof_search: proved::LevelSearch::default(),
+            basin: Some(crate::basin::BasinSettings::default()),
         }
     }
 }
@@ -225,6 +228,8 @@ pub struct FunnelOutcome {
     /// With a parameter box: the robust true ROA (states that perch at every sampled
     /// parameter value) and the funnel's coverage of it.
     pub robust: Option<RobustCoverage>,
+    /// The proved basin's synthesis, or why none was built (`None`: not asked for).
+    pub basin: Option<Result<crate::basin::BasinOutcome, String>>,
 }
 
 /// A robust funnel against the robust true ROA.
@@ -447,7 +452,12 @@ fn generate_into(
     let (funnel, proof) = proved::prove_and_shrink(&with_box, &c.region, &settings.proof_search)?;
     let mut data = funnel.data().clone();
     data.summary.certified_area_deg2_s = proof.area_after_deg2_s;
+    data.summary.funnel_area_deg2_s = proof.area_after_deg2_s;
     data.summary.coverage = Some((proof.area_after_deg2_s / t.area_deg2_per_s).clamp(0.0, 1.0));
+    let basin = settings
+        .basin
+        .as_ref()
+        .map(|b| crate::basin::attach(&mut data, &t, &c.region, b).map_err(|e| e.to_string()));
     // A robust funnel is measured against the robust true ROA, which its summary then names.
     let robust = if parameter_box.is_exact() {
         None
@@ -488,6 +498,7 @@ fn generate_into(
         times: PhaseTimes { truth_s, ..c.times },
         tried,
         robust,
+        basin,
     })
 }
 

@@ -26,8 +26,11 @@ pub const MAGIC: [u8; 4] = *b"PFNL";
 pub const HEADER_LEN: usize = 16;
 
 /// Upper bound on an encoded artifact (header + body at full capacity); a buffer this long
-/// always suffices for [`Funnel::encode`].
-pub const MAX_ENCODED_LEN: usize = 4608;
+/// always suffices for [`Funnel::encode`]: 4608 bytes for F (format 4's bound) plus the basin
+/// at full capacity, 8 bytes a cell at most (two u16 varints of 3 bytes, two bytes) and 128
+/// for its region, depth, length and record. At the default depth 9 a cell takes at most 6
+/// bytes, so a full basin's artifact stays under 32 KiB.
+pub const MAX_ENCODED_LEN: usize = 4608 + 8 * crate::basin::MAX_BASIN_CELLS + 128;
 
 const CRC32: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC);
 

@@ -88,6 +88,8 @@ pub enum FunnelError {
         /// The field name (as in `perch_shared::model::Airframe`).
         field: &'static str,
     },
+    /// The basin section is invalid.
+    InvalidBasin(crate::basin::BasinError),
     /// An airframe parameter is not physical, so the state map cannot be built.
     InvalidAirframe {
         /// The parameter (as `perch_shared::model::Airframe::validate` names it).
@@ -292,6 +294,7 @@ impl fmt::Display for FunnelError {
             Self::InvalidAirframe { field } => {
                 write!(f, "airframe parameter {field} is not physical")
             }
+            Self::InvalidBasin(e) => write!(f, "basin: {e}"),
             Self::AirframeHashMismatch { stored, computed } => write!(
                 f,
                 "airframe hash mismatch: stored {stored:#018x}, parameters hash to {computed:#018x}"

@@ -149,6 +149,7 @@ pub fn ellipse(shape: &Ellipse<'_>) -> Result<FunnelData, FunnelError> {
         },
         summary: Summary {
             certified_area_deg2_s: 0.0,
+            funnel_area_deg2_s: 0.0,
             true_area_deg2_s: None,
             coverage: None,
         },
@@ -160,6 +161,7 @@ pub fn ellipse(shape: &Ellipse<'_>) -> Result<FunnelData, FunnelError> {
             time_s: 0.0,
             parameter_box: crate::model::ParameterBox::exact(),
         },
+        basin: crate::basin::Basin::empty(),
     })
 }
 

@@ -133,6 +133,28 @@ fn classify(
     Membership::Inside
 }
 
+/// Which part of the certified set F ∪ basin a state (or a whole box) is in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Part {
+    /// The proved funnel F.
+    Funnel,
+    /// The proved basin (and not F).
+    Basin,
+    /// Neither (for a box: not certainly inside one of them).
+    Outside,
+}
+
+impl Part {
+    /// The name in `perch eval`'s `part` column.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Part::Funnel => "funnel",
+            Part::Basin => "basin",
+            Part::Outside => "outside",
+        }
+    }
+}
+
 /// V and every barrier margin at one state (for `perch eval` and the decision record).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Evaluation {
@@ -148,6 +170,8 @@ pub struct Evaluation {
     pub constraints: [Constraint; MAX_BARRIERS],
     /// Number of barriers.
     pub n_barriers: u8,
+    /// The state is in a cell of the proved basin.
+    pub in_basin: bool,
 }
 
 impl Evaluation {
@@ -170,9 +194,21 @@ impl Evaluation {
         )
     }
 
-    /// `V ≤ level` and every `B_i ≥ 0` (false for NaN).
+    /// In the certified set F ∪ basin: `V ≤ level` and every `B_i ≥ 0`, or in a basin cell
+    /// (false for NaN).
     pub fn inside(&self) -> bool {
-        self.membership() == Membership::Inside
+        self.part() != Part::Outside
+    }
+
+    /// Which part of F ∪ basin the state is in ([`Evaluation::membership`] is F's own rule).
+    pub fn part(&self) -> Part {
+        if self.membership() == Membership::Inside {
+            Part::Funnel
+        } else if self.in_basin {
+            Part::Basin
+        } else {
+            Part::Outside
+        }
     }
 }
 
@@ -192,6 +228,10 @@ pub struct BoxEvaluation {
     pub constraints: [Constraint; MAX_BARRIERS],
     /// Number of barriers.
     pub n_barriers: u8,
+    /// The whole box lies in cells of the proved basin.
+    pub in_basin: bool,
+    /// Some of the box may lie in a basin cell (false only when certainly none does).
+    pub touches_basin: bool,
 }
 
 impl BoxEvaluation {
@@ -214,9 +254,21 @@ impl BoxEvaluation {
         )
     }
 
-    /// The whole box is inside.
+    /// The whole box is inside F, or inside the basin ([`BoxEvaluation::membership`] is F's
+    /// own rule).
     pub fn inside(&self) -> bool {
-        self.membership() == Membership::Inside
+        self.part() != Part::Outside
+    }
+
+    /// Which part of F ∪ basin holds the whole box, if one does.
+    pub fn part(&self) -> Part {
+        if self.membership() == Membership::Inside {
+            Part::Funnel
+        } else if self.in_basin {
+            Part::Basin
+        } else {
+            Part::Outside
+        }
     }
 }
 
@@ -264,13 +316,28 @@ impl Funnel {
             margins,
             constraints: self.constraints(),
             n_barriers: self.data.barriers.len() as u8,
+            in_basin: !self.data.basin.is_empty() && self.data.basin.contains([z0, z1]),
         }
     }
 
-    /// Point membership: V ≤ level and every B_i ≥ 0 at `x` (false for NaN).
+    /// Point membership in F ∪ basin: V ≤ level and every B_i ≥ 0 at `x`, or `x` in a basin
+    /// cell (false for NaN).
     #[inline]
     pub fn inside(&self, x: [f64; 2]) -> bool {
         let [z0, z1] = self.normalise(x);
+        self.inside_funnel_z(z0, z1)
+            || (!self.data.basin.is_empty() && self.data.basin.contains([z0, z1]))
+    }
+
+    /// Point membership in F alone: V ≤ level and every B_i ≥ 0 at `x` (false for NaN).
+    #[inline]
+    pub fn inside_funnel(&self, x: [f64; 2]) -> bool {
+        let [z0, z1] = self.normalise(x);
+        self.inside_funnel_z(z0, z1)
+    }
+
+    #[inline]
+    fn inside_funnel_z(&self, z0: f64, z1: f64) -> bool {
         let [v, rest @ ..] = self.packed.eval(z0, z1, self.max_degree);
         v <= self.data.level
             && rest
@@ -294,6 +361,8 @@ impl Funnel {
                 margins: [Interval::ENTIRE; MAX_BARRIERS],
                 constraints: self.constraints(),
                 n_barriers: self.data.barriers.len() as u8,
+                in_basin: false,
+                touches_basin: !self.data.basin.is_empty(),
             };
         };
         let z0 = y[0].add_scalar(-e0).div_positive(d0);
@@ -303,6 +372,12 @@ impl Funnel {
         for (slot, b) in margins.iter_mut().zip(self.data.barriers.iter()) {
             *slot = b.poly.eval_box_with(&m, z0, z1);
         }
+        let basin = &self.data.basin;
+        let (in_basin, touches_basin) = if basin.is_empty() {
+            (false, false)
+        } else {
+            (basin.covers(&[z0, z1]), basin.overlaps(&[z0, z1]))
+        };
         BoxEvaluation {
             outside_domain: false,
             v: self.data.v.eval_box_with(&m, z0, z1),
@@ -310,6 +385,8 @@ impl Funnel {
             margins,
             constraints: self.constraints(),
             n_barriers: self.data.barriers.len() as u8,
+            in_basin,
+            touches_basin,
         }
     }
 
@@ -321,7 +398,7 @@ impl Funnel {
         ])
     }
 
-    /// Robust membership: the whole box `centre ± radius` is inside.
+    /// Robust membership: the whole box `centre ± radius` is inside F ∪ basin.
     pub fn inside_box(&self, centre: [f64; 2], radius: [f64; 2]) -> bool {
         self.evaluate_around(centre, radius).inside()
     }

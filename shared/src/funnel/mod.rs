@@ -58,6 +58,7 @@ use serde::{Deserialize, Serialize};
 
 pub use crate::coords::Coordinates;
 use crate::coords::StateMap;
+use crate::basin::Basin;
 use crate::model::{AIRFRAME_FIELDS, Airframe, ModelError, ParameterBox};
 use crate::poly::Poly2;
 
@@ -73,13 +74,14 @@ mod slot;
 pub use codec::{HEADER_LEN, MAGIC, MAX_ENCODED_LEN};
 pub use error::{FunnelError, PolyRole};
 use membership::Packed;
-pub use membership::{BoxEvaluation, Evaluation, Membership};
+pub use membership::{BoxEvaluation, Evaluation, Membership, Part};
 pub use slot::FunnelSlot;
 
 /// Binary and JSON format version this build writes and reads (2: the `coordinates` field;
-/// 3: the `proof` record; 4: the proof's parameter box). Every other version is refused by
+/// 3: the `proof` record; 4: the proof's parameter box; 5: the proved basin and F's own area
+/// in the summary). Every other version is refused by
 /// name.
-pub const FORMAT_VERSION: u16 = 4;
+pub const FORMAT_VERSION: u16 = 5;
 
 /// The magic string in the schema header (JSON and binary body).
 pub const MAGIC_STRING: &str = "perch-funnel";
@@ -257,8 +259,10 @@ pub struct Certificate {
 /// Size of the certified region and how it compares to the truth.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
-    /// Area of {V ≤ 1} ∩ {B_i ≥ 0} in the (q_A, q̇_A) plane, deg²/s.
+    /// Area of the certified set F ∪ basin in the (q_A, q̇_A) plane, deg²/s.
     pub certified_area_deg2_s: f64,
+    /// Area of the proved funnel F = {V ≤ level} ∩ {B_i ≥ 0} alone, deg²/s.
+    pub funnel_area_deg2_s: f64,
     /// Area of the true ROA, deg²/s, if computed.
     pub true_area_deg2_s: Option<f64>,
     /// Fraction of the true ROA covered (0..=1), if computed.
@@ -310,6 +314,9 @@ pub struct FunnelData {
     pub summary: Summary,
     /// The proof on the true dynamics.
     pub proof: ProofRecord,
+    /// The proved basin: states outside F whose flow provably reaches F safely
+    /// ([`crate::basin`]); empty when none was built.
+    pub basin: Basin,
 }
 
 fn finite_nonneg(v: f64) -> bool {
@@ -427,6 +434,15 @@ impl FunnelData {
             return Err(FunnelError::BadSummary {
                 field: "certified_area_deg2_s",
             });
+        }
+        if !finite_nonneg(s.funnel_area_deg2_s) {
+            return Err(FunnelError::BadSummary {
+                field: "funnel_area_deg2_s",
+            });
+        }
+        self.basin.validate().map_err(FunnelError::InvalidBasin)?;
+        if !self.basin.is_empty() && !self.proof.parameter_box.is_exact() {
+            return Err(FunnelError::InvalidBasin(crate::basin::BasinError::Record));
         }
         if s.true_area_deg2_s.is_some_and(|v| !finite_nonneg(v)) {
             return Err(FunnelError::BadSummary {

@@ -23,6 +23,7 @@ use super::{
     Certificate, Coordinates, Funnel, FunnelData, FunnelError, Header, MonomialOrder, ProofRecord,
     Summary,
 };
+use crate::basin::Basin;
 use crate::coords::StateMap;
 use crate::model::{Airframe, ParameterBox};
 use crate::poly::Poly2;
@@ -119,6 +120,7 @@ fn placeholder() -> Funnel {
         },
         summary: Summary {
             certified_area_deg2_s: 0.0,
+            funnel_area_deg2_s: 0.0,
             true_area_deg2_s: None,
             coverage: None,
         },
@@ -130,6 +132,7 @@ fn placeholder() -> Funnel {
             time_s: 0.0,
             parameter_box: ParameterBox::exact(),
         },
+        basin: Basin::empty(),
     };
     let packed = Packed::new(&data);
     Funnel {
@@ -253,9 +256,10 @@ impl<'de> InPlace<'de> for DataInPlace<'_> {
         "certificate",
         "summary",
         "proof",
+        "basin",
     ];
     fn read<A: SeqAccess<'de>>(self, seq: &mut A) -> Result<(), A::Error> {
-        const WHAT: &str = "struct FunnelData with 10 elements";
+        const WHAT: &str = "struct FunnelData with 11 elements";
         // Exhaustive: a field added to the schema fails to compile here until it is read.
         let FunnelData {
             header,
@@ -268,6 +272,7 @@ impl<'de> InPlace<'de> for DataInPlace<'_> {
             certificate,
             summary,
             proof,
+            basin,
         } = self.0;
         field(seq, 0, WHAT, Assign(header))?;
         field(seq, 1, WHAT, Assign(coordinates))?;
@@ -278,7 +283,29 @@ impl<'de> InPlace<'de> for DataInPlace<'_> {
         field(seq, 6, WHAT, Elements(barriers))?;
         field(seq, 7, WHAT, Fields(CertificateInPlace(certificate)))?;
         field(seq, 8, WHAT, Assign(summary))?;
-        field(seq, 9, WHAT, Assign(proof))
+        field(seq, 9, WHAT, Assign(proof))?;
+        field(seq, 10, WHAT, Fields(BasinInPlace(basin)))
+    }
+}
+
+/// [`Basin`] decoded into existing storage (its cell list is the artifact's largest vector).
+struct BasinInPlace<'a>(&'a mut Basin);
+
+impl<'de> InPlace<'de> for BasinInPlace<'_> {
+    const NAME: &'static str = "Basin";
+    const FIELDS: &'static [&'static str] = &["region", "depth", "cells", "record"];
+    fn read<A: SeqAccess<'de>>(self, seq: &mut A) -> Result<(), A::Error> {
+        const WHAT: &str = "struct Basin with 4 elements";
+        let Basin {
+            region,
+            depth,
+            cells,
+            record,
+        } = self.0;
+        field(seq, 0, WHAT, Assign(region))?;
+        field(seq, 1, WHAT, Assign(depth))?;
+        field(seq, 2, WHAT, Elements(cells))?;
+        field(seq, 3, WHAT, Assign(record))
     }
 }
 

@@ -342,6 +342,12 @@ impl<'a> InsideFunnel<'a> {
         let shape = evaluate::Shape::of(g, z);
         shape.v.hi() <= g.level() && shape.b.iter().take(g.n_barriers()).all(|b| b.lo() >= 0.0)
     }
+
+    /// Whether some state of the z box may be in F (false when V > level or some B_i < 0
+    /// over all of it).
+    pub fn may_hold(&self, z: &ZBox) -> bool {
+        !evaluate::Shape::of(&self.geometry, z).outside(&self.geometry)
+    }
 }
 
 /// The whole proof, single-threaded, stopping at the first cell that fails.

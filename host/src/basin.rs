@@ -1,0 +1,724 @@
+//! Basin synthesis: the touchdown states outside the proved funnel F whose true flow
+//! provably reaches F safely, proved cell by cell and carried in the artifact
+//! (`perch_shared::basin`, `docs/basin.md`).
+//!
+//! The search, which only chooses what to try (every cell it keeps was proved by
+//! `perch_shared::basin::prove_cell`, the code `perch verify` re-runs):
+//! 1. a fine grid of 2^depth × 2^depth cells over the z rectangle that holds the true ROA,
+//!    tried first in coarse cells of 2^coarse fine cells per side;
+//! 2. each cell is classified by the truth on a 5 × 5 sample of its states: no safe sample
+//!    drops it, mixed samples split it (down to the minimum cell), cells inside F are F's;
+//! 3. the remaining cells are ordered by the time their centre takes to reach F
+//!    (a plain RK4 in z) and proved in bands of that time, one round per band, in parallel
+//!    within a band: a round's cells may land in F or in the cells of earlier rounds;
+//! 4. a cell that fails is split while above the minimum cell, and the split cells are
+//!    tried in later rounds; passes repeat while they prove anything.
+//!
+//! A cell that is not proved is not in the basin; the unproved true-ROA area is reported.
+
+use std::collections::HashMap;
+use std::time::Instant;
+
+use perch_shared::basin::{
+    Basin, BasinCell, BasinRecord, CellOutcome, CellSettings, MAX_BASIN_CELLS, MAX_BASIN_DEPTH,
+    MAX_ROUNDS, METHOD, Target, prove_cell,
+};
+use perch_shared::flow::{IVec, System};
+use perch_shared::funnel::Funnel;
+use perch_shared::model::RAD_PER_DEG;
+use perch_shared::proof::InsideFunnel;
+use rayon::prelude::*;
+
+use crate::truth::{CellLabel, Truth};
+
+/// Settings of the synthesis.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BasinSettings {
+    /// log₂ of the fine cells per axis (default 9: 512).
+    pub depth: u8,
+    /// log₂ of the side of the first cells tried, in fine cells (default 5: a 16 × 16 grid).
+    pub coarse_log2: u8,
+    /// log₂ of the smallest cell's side, in fine cells (default 1).
+    pub min_cell_log2: u8,
+    /// How each cell is proved.
+    pub cell: CellSettings,
+    /// Width of a round's band of time to reach F (s, default 0.02).
+    pub band_s: f64,
+    /// Most passes over the cells that failed (default 4).
+    pub max_passes: usize,
+}
+
+impl Default for BasinSettings {
+    fn default() -> Self {
+        Self {
+            depth: 9,
+            coarse_log2: 5,
+            min_cell_log2: 1,
+            cell: CellSettings::default(),
+            band_s: 0.02,
+            max_passes: 4,
+        }
+    }
+}
+
+/// Why no basin was synthesised.
+#[derive(Debug, thiserror::Error)]
+pub enum BasinError {
+    /// The settings are out of range.
+    #[error("invalid basin settings: {0}")]
+    Settings(&'static str),
+    /// The funnel has a parameter box (the integrator takes one airframe).
+    #[error(
+        "the funnel holds for a box of parameters, and the basin's integrator follows one airframe's flow; a basin over a parameter box is not built"
+    )]
+    ParameterBox,
+    /// The truth holds no safe state to cover.
+    #[error("the true ROA is empty: nothing to cover")]
+    EmptyTruth,
+}
+
+/// What the synthesis did.
+#[derive(Debug, Clone)]
+pub struct BasinReport {
+    /// Cells tried (every attempt, split cells counted again).
+    pub attempts: usize,
+    /// Cells proved.
+    pub proved: usize,
+    /// Rounds used.
+    pub rounds: u8,
+    /// Cells at the minimum size that hold true-ROA states and were not proved, as boxes in
+    /// (q_A °, q̇_A °/s) (their z boxes' corners mapped back), with their share of the truth.
+    pub unproved: Vec<UnprovedCell>,
+    /// Wall time (s).
+    pub time_s: f64,
+    /// Whether the cell capacity cut the synthesis short.
+    pub capacity_reached: bool,
+}
+
+/// A cell with true-ROA states that no proof reached.
+#[derive(Debug, Clone, Copy)]
+pub struct UnprovedCell {
+    /// Its centre in (q_A °, q̇_A °/s).
+    pub centre_deg: [f64; 2],
+    /// Why its last attempt failed.
+    pub reason: CellOutcome,
+}
+
+/// The truth's labels by location: the leaf of the truth's quadtree at a state.
+struct TruthLookup<'a> {
+    truth: &'a Truth,
+    leaves: HashMap<(u32, u32, u32), CellLabel>,
+}
+
+impl<'a> TruthLookup<'a> {
+    fn new(truth: &'a Truth) -> Self {
+        let leaves = truth
+            .cells
+            .iter()
+            .map(|c| ((c.level, c.i, c.j), c.label))
+            .collect();
+        Self { truth, leaves }
+    }
+
+    /// The label of the truth's leaf at (q_A °, q̇_A °/s), `None` outside its grid.
+    fn label(&self, q_deg: f64, r_deg: f64) -> Option<CellLabel> {
+        let g = &self.truth.grid;
+        let (q0, q1) = g.q_a_deg;
+        let (r0, r1) = g.q_a_dot_deg_s;
+        if !(q_deg >= q0 && q_deg < q1 && r_deg >= r0 && r_deg < r1) {
+            return None;
+        }
+        for level in 0..=g.levels {
+            let n = g.base_cells as f64 * f64::from(1u32 << level);
+            let i = ((q_deg - q0) / (q1 - q0) * n) as u32;
+            let j = ((r_deg - r0) / (r1 - r0) * n) as u32;
+            if let Some(l) = self.leaves.get(&(level, i, j)) {
+                return Some(*l);
+            }
+        }
+        None
+    }
+}
+
+/// The artifact's coordinates for the synthesis: the system, the map back to the pitch.
+struct Frame<'a> {
+    funnel: &'a Funnel,
+    sys: System<'a>,
+}
+
+impl<'a> Frame<'a> {
+    fn new(funnel: &'a Funnel) -> Self {
+        let d = funnel.data();
+        Self {
+            funnel,
+            sys: System {
+                airframe: &d.header.airframe,
+                coordinates: d.coordinates,
+                y0: d.equilibrium,
+                d: d.scaling,
+            },
+        }
+    }
+
+    /// (q_A °, q̇_A °/s) of the point z, if the map takes it.
+    fn deg_of(&self, z: [f64; 2]) -> Option<[f64; 2]> {
+        let d = self.funnel.data();
+        let y = [
+            d.equilibrium[0] + d.scaling[0] * z[0],
+            d.equilibrium[1] + d.scaling[1] * z[1],
+        ];
+        let x = self.funnel.state_map().inverse(y)?;
+        Some([x[0] / RAD_PER_DEG, x[1] / RAD_PER_DEG])
+    }
+
+    /// z of the state (q_A °, q̇_A °/s).
+    fn z_of(&self, deg: [f64; 2]) -> Option<[f64; 2]> {
+        let d = self.funnel.data();
+        let y = self
+            .funnel
+            .state_map()
+            .forward([deg[0] * RAD_PER_DEG, deg[1] * RAD_PER_DEG])?;
+        Some([
+            (y[0] - d.equilibrium[0]) / d.scaling[0],
+            (y[1] - d.equilibrium[1]) / d.scaling[1],
+        ])
+    }
+}
+
+/// F, and the fine cells of rounds before `round`.
+struct RoundTarget<'a> {
+    funnel: InsideFunnel<'a>,
+    grid: &'a Basin,
+    ranks: &'a [u8],
+    round: u8,
+}
+
+impl RoundTarget<'_> {
+    /// Whether `test` holds for the rank of the fine cells the z box meets: all of them
+    /// (`every`) or one.
+    fn fine_cells(&self, z: &IVec, every: bool) -> bool {
+        let (Some((i0, i1)), Some((j0, j1))) = (self.grid.span(0, z[0]), self.grid.span(1, z[1]))
+        else {
+            return false;
+        };
+        let n = self.grid.fine_per_axis() as usize;
+        let earlier = |i: u32, j: u32| {
+            self.ranks
+                .get(j as usize * n + i as usize)
+                .is_some_and(|&r| r < self.round)
+        };
+        if every {
+            (j0..j1).all(|j| (i0..i1).all(|i| earlier(i, j)))
+        } else {
+            (j0..j1).any(|j| (i0..i1).any(|i| earlier(i, j)))
+        }
+    }
+}
+
+impl Target for RoundTarget<'_> {
+    fn holds(&self, z: &IVec) -> bool {
+        self.funnel.holds(z) || self.fine_cells(z, true)
+    }
+
+    fn may_hold(&self, z: &IVec) -> bool {
+        self.funnel.may_hold(z) || self.fine_cells(z, false)
+    }
+}
+
+/// A cell waiting for a proof.
+#[derive(Debug, Clone, Copy)]
+struct Candidate {
+    i: u32,
+    j: u32,
+    size_log2: u8,
+    /// The centre's time to reach F (s).
+    time_to_f: f64,
+}
+
+/// The truth's verdict on a cell, from a 5 × 5 sample of its states.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Sampled {
+    AllSafe,
+    Mixed,
+    NoneSafe,
+}
+
+const SAMPLES: usize = 5;
+/// RK4 step of the time-to-F estimate (s) and its limit.
+const ESTIMATE_STEP_S: f64 = 0.002;
+
+fn sample_cell(frame: &Frame<'_>, truth: &TruthLookup<'_>, b: &IVec) -> Sampled {
+    let (mut safe, mut unsafe_) = (0, 0);
+    for a in 0..SAMPLES {
+        for c in 0..SAMPLES {
+            let t = |k: usize| (k as f64 + 0.5) / SAMPLES as f64;
+            let z = [
+                b[0].lo() + t(a) * b[0].width(),
+                b[1].lo() + t(c) * b[1].width(),
+            ];
+            let label = frame
+                .deg_of(z)
+                .and_then(|deg| truth.label(deg[0], deg[1]));
+            match label {
+                Some(CellLabel::Success) => safe += 1,
+                _ => unsafe_ += 1,
+            }
+        }
+    }
+    match (safe, unsafe_) {
+        (_, 0) => Sampled::AllSafe,
+        (0, _) => Sampled::NoneSafe,
+        _ => Sampled::Mixed,
+    }
+}
+
+/// Time for the point z to enter F under a plain RK4 (s), `None` past `horizon`.
+fn time_to_funnel(frame: &Frame<'_>, z0: [f64; 2], horizon: f64) -> Option<f64> {
+    let inside = |z: [f64; 2]| {
+        frame
+            .deg_of(z)
+            .is_some_and(|d| frame.funnel.inside_funnel([d[0] * RAD_PER_DEG, d[1] * RAD_PER_DEG]))
+    };
+    let f = |z: [f64; 2]| frame.sys.field_at(z);
+    let mut z = z0;
+    let mut t = 0.0;
+    let h = ESTIMATE_STEP_S;
+    while t <= horizon {
+        if inside(z) {
+            return Some(t);
+        }
+        let k1 = f(z)?;
+        let k2 = f([z[0] + 0.5 * h * k1[0], z[1] + 0.5 * h * k1[1]])?;
+        let k3 = f([z[0] + 0.5 * h * k2[0], z[1] + 0.5 * h * k2[1]])?;
+        let k4 = f([z[0] + h * k3[0], z[1] + h * k3[1]])?;
+        for k in 0..2 {
+            z[k] += h / 6.0 * (k1[k] + 2.0 * k2[k] + 2.0 * k3[k] + k4[k]);
+        }
+        t += h;
+    }
+    None
+}
+
+/// Share of the true area left outside the region on each side of each axis: the map to
+/// leg-angle coordinates stretches the rate without bound at the straight leg, so a region
+/// that held every safe state would be mostly empty there.
+const REGION_TAIL: f64 = 0.002;
+
+/// The z rectangle that holds the truth's safe cells (their centres mapped), but for
+/// `REGION_TAIL` of their area on each side of each axis, padded by 5 %.
+fn region_of(frame: &Frame<'_>, truth: &Truth) -> Option<[[f64; 2]; 2]> {
+    let g = &truth.grid;
+    let mut points: Vec<([f64; 2], f64)> = Vec::new();
+    for c in truth.cells.iter().filter(|c| c.label == CellLabel::Success) {
+        let n = g.base_cells as f64 * f64::from(1u32 << c.level);
+        let area = (g.q_a_deg.1 - g.q_a_deg.0) / n * (g.q_a_dot_deg_s.1 - g.q_a_dot_deg_s.0) / n;
+        let (q, r) = g.centre(c.level, c.i, c.j);
+        if let Some(z) = frame.z_of([q, r]) {
+            points.push((z, area));
+        }
+    }
+    let total: f64 = points.iter().map(|p| p.1).sum();
+    if !(total > 0.0) {
+        return None;
+    }
+    let mut bounds = [[0.0; 2]; 2];
+    for (k, slot) in bounds.iter_mut().enumerate() {
+        points.sort_by(|a, b| a.0[k].total_cmp(&b.0[k]));
+        let quantile = |share: f64| {
+            let mut acc = 0.0;
+            for (z, a) in &points {
+                acc += a;
+                if acc >= share * total {
+                    return z[k];
+                }
+            }
+            points.last().map_or(0.0, |p| p.0[k])
+        };
+        let (lo, hi) = (quantile(REGION_TAIL), quantile(1.0 - REGION_TAIL));
+        let pad = 0.05 * (hi - lo);
+        *slot = [lo - pad, hi + pad];
+    }
+    if !(bounds[0][0] < bounds[0][1] && bounds[1][0] < bounds[1][1]) {
+        return None;
+    }
+    Some(bounds)
+}
+
+/// The horizon a cell is given: its centre's time to F, half as much again, and 0.1 s (a set
+/// that has not landed by then is not going to; the settings' horizon caps it).
+fn horizon_for(time_to_f: f64) -> f64 {
+    1.5 * time_to_f + 0.1
+}
+
+/// Proves the basin of `funnel` (proved, on one airframe) against `truth`.
+pub fn synthesize(
+    funnel: &Funnel,
+    truth: &Truth,
+    settings: &BasinSettings,
+) -> Result<(Basin, BasinReport), BasinError> {
+    let start = Instant::now();
+    let s = settings;
+    if s.depth > MAX_BASIN_DEPTH || s.coarse_log2 > s.depth || s.min_cell_log2 > s.coarse_log2 {
+        return Err(BasinError::Settings(
+            "need min_cell_log2 <= coarse_log2 <= depth <= 12",
+        ));
+    }
+    if !s.cell.is_valid() || !(s.band_s > 0.0 && s.band_s.is_finite()) {
+        return Err(BasinError::Settings(
+            "cell settings or band out of range",
+        ));
+    }
+    if !funnel.data().proof.parameter_box.is_exact() {
+        return Err(BasinError::ParameterBox);
+    }
+    let frame = Frame::new(funnel);
+    let lookup = TruthLookup::new(truth);
+    let region = region_of(&frame, truth).ok_or(BasinError::EmptyTruth)?;
+    let mut grid = Basin::empty();
+    grid.region = region;
+    grid.depth = s.depth;
+    let n = grid.fine_per_axis();
+    let inside_f = InsideFunnel::new(funnel);
+
+    // Classify the coarse cells, splitting the mixed ones down to the minimum.
+    let coarse = 1u32 << s.coarse_log2;
+    let mut todo: Vec<(u32, u32, u8)> = (0..n / coarse)
+        .flat_map(|a| (0..n / coarse).map(move |b| (a * coarse, b * coarse, s.coarse_log2)))
+        .collect();
+    let mut candidates = Vec::new();
+    while let Some((i, j, size_log2)) = todo.pop() {
+        let side = 1u32 << size_log2;
+        let b = grid.fine_box(i, j, side);
+        if inside_f.holds(&b) {
+            continue;
+        }
+        match sample_cell(&frame, &lookup, &b) {
+            Sampled::NoneSafe if size_log2 == s.min_cell_log2 => continue,
+            Sampled::NoneSafe if size_log2 < s.coarse_log2 => continue,
+            Sampled::AllSafe | Sampled::Mixed if size_log2 == s.min_cell_log2 => {
+                candidates.push((i, j, size_log2));
+            }
+            Sampled::AllSafe => candidates.push((i, j, size_log2)),
+            Sampled::Mixed | Sampled::NoneSafe => {
+                let h = side / 2;
+                for (di, dj) in [(0, 0), (h, 0), (0, h), (h, h)] {
+                    todo.push((i + di, j + dj, size_log2 - 1));
+                }
+            }
+        }
+    }
+
+    let estimate = |(i, j, size_log2): (u32, u32, u8)| -> Option<Candidate> {
+        let b = grid.fine_box(i, j, 1u32 << size_log2);
+        let c = [b[0].midpoint(), b[1].midpoint()];
+        let t = time_to_funnel(&frame, c, s.cell.horizon_s)?;
+        Some(Candidate {
+            i,
+            j,
+            size_log2,
+            time_to_f: t,
+        })
+    };
+    let mut waiting: Vec<Candidate> = candidates.into_par_iter().filter_map(estimate).collect();
+    let mut ranks = vec![u8::MAX; (n as usize) * (n as usize)];
+    let mut proved: Vec<BasinCell> = Vec::new();
+    let mut unproved = Vec::new();
+    let mut attempts = 0usize;
+    let mut round: u8 = 0;
+    let mut capacity_reached = false;
+
+    'passes: for _ in 0..s.max_passes {
+        if waiting.is_empty() {
+            break;
+        }
+        waiting.sort_by(|a, b| a.time_to_f.total_cmp(&b.time_to_f));
+        let mut failed: Vec<(Candidate, CellOutcome)> = Vec::new();
+        let proved_before = proved.len();
+        let mut k = 0;
+        while k < waiting.len() {
+            if round == MAX_ROUNDS {
+                break 'passes;
+            }
+            let band_end = waiting[k].time_to_f + s.band_s;
+            let end = waiting[k..]
+                .iter()
+                .position(|c| c.time_to_f > band_end)
+                .map_or(waiting.len(), |p| k + p);
+            let band = &waiting[k..end];
+            let target = RoundTarget {
+                funnel: inside_f,
+                grid: &grid,
+                ranks: &ranks,
+                round,
+            };
+            let outcomes: Vec<CellOutcome> = band
+                .par_iter()
+                .map(|c| {
+                    let b = grid.fine_box(c.i, c.j, 1u32 << c.size_log2);
+                    prove_cell(&frame.sys, &target, &b, &s.cell, horizon_for(c.time_to_f))
+                })
+                .collect();
+            attempts += band.len();
+            let mut any = false;
+            for (c, o) in band.iter().zip(outcomes) {
+                if o.is_reached() {
+                    if proved.len() == MAX_BASIN_CELLS {
+                        capacity_reached = true;
+                        continue;
+                    }
+                    any = true;
+                    let side = 1usize << c.size_log2;
+                    for dj in 0..side {
+                        let row = (c.j as usize + dj) * n as usize;
+                        for di in 0..side {
+                            if let Some(r) = ranks.get_mut(row + c.i as usize + di) {
+                                *r = round;
+                            }
+                        }
+                    }
+                    proved.push(BasinCell {
+                        i: c.i as u16,
+                        j: c.j as u16,
+                        size_log2: c.size_log2,
+                        round,
+                    });
+                } else {
+                    failed.push((*c, o));
+                }
+            }
+            if any {
+                round += 1;
+            }
+            k = end;
+        }
+        // Split what failed; keep the smallest ones for another pass only if this one proved
+        // anything (a target that grew may now take them).
+        let progressed = proved.len() > proved_before;
+        let mut next = Vec::new();
+        for (c, o) in failed {
+            if c.size_log2 > s.min_cell_log2 {
+                let h = 1u32 << (c.size_log2 - 1);
+                for (di, dj) in [(0, 0), (h, 0), (0, h), (h, h)] {
+                    let part = (c.i + di, c.j + dj, c.size_log2 - 1);
+                    let b = grid.fine_box(part.0, part.1, h);
+                    if inside_f.holds(&b) || sample_cell(&frame, &lookup, &b) == Sampled::NoneSafe
+                    {
+                        continue;
+                    }
+                    next.push(part);
+                }
+            } else if progressed && !matches!(o, CellOutcome::Failed(_)) {
+                next.push((c.i, c.j, c.size_log2));
+            } else {
+                let b = grid.fine_box(c.i, c.j, 1u32 << c.size_log2);
+                if let Some(centre_deg) = frame.deg_of([b[0].midpoint(), b[1].midpoint()]) {
+                    unproved.push(UnprovedCell {
+                        centre_deg,
+                        reason: o,
+                    });
+                }
+            }
+        }
+        waiting = next.into_par_iter().filter_map(estimate).collect();
+    }
+    for c in &waiting {
+        let b = grid.fine_box(c.i, c.j, 1u32 << c.size_log2);
+        if let Some(centre_deg) = frame.deg_of([b[0].midpoint(), b[1].midpoint()]) {
+            unproved.push(UnprovedCell {
+                centre_deg,
+                reason: CellOutcome::Horizon,
+            });
+        }
+    }
+
+    proved.sort_by_key(BasinCell::morton);
+    let rounds = proved.iter().map(|c| c.round + 1).max().unwrap_or(0);
+    let time_s = start.elapsed().as_secs_f64();
+    grid.cells = heapless::Vec::from_slice(&proved).unwrap_or_default();
+    grid.record = BasinRecord {
+        method: heapless::String::try_from(METHOD).unwrap_or_default(),
+        settings: s.cell,
+        rounds,
+        min_cell_log2: s.min_cell_log2,
+        time_s,
+    };
+    Ok((
+        grid,
+        BasinReport {
+            attempts,
+            proved: proved.len(),
+            rounds,
+            unproved,
+            time_s,
+            capacity_reached,
+        },
+    ))
+}
+
+/// A basin attached to an artifact: the synthesis's report and the coverage it gives.
+#[derive(Debug, Clone)]
+pub struct BasinOutcome {
+    /// What the synthesis did.
+    pub report: BasinReport,
+    /// Coverage of the true ROA on the truth's cells, F alone and F ∪ basin.
+    pub coverage: Coverage,
+}
+
+impl std::fmt::Display for BasinOutcome {
+    /// The lines `perch funnel` prints.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let r = &self.report;
+        let c = &self.coverage;
+        let share = |a: f64| 100.0 * a / c.true_area_deg2_s.max(f64::MIN_POSITIVE);
+        writeln!(
+            f,
+            "  basin            {} cells proved in {} rounds ({} attempts, {METHOD}, {:.2} s){}",
+            r.proved,
+            r.rounds,
+            r.attempts,
+            r.time_s,
+            if r.capacity_reached {
+                "; the cell capacity was reached"
+            } else {
+                ""
+            }
+        )?;
+        writeln!(
+            f,
+            "  coverage (truth) {:.1} % F ∪ basin, {:.1} % F alone, of the true area on the truth's cells; {} failing truth cells inside",
+            share(c.certified_deg2_s),
+            share(c.funnel_deg2_s),
+            c.unsound_cells
+        )?;
+        let missing = c.true_area_deg2_s - c.certified_deg2_s;
+        if let Some((lo, hi)) = unproved_extent(&r.unproved) {
+            writeln!(
+                f,
+                "  not certified    {missing:.1} deg²/s of the true ROA; {} unproved cells with true-ROA states, within q_A {:.1}..{:.1}°, q̇_A {:.0}..{:.0}°/s ({})",
+                r.unproved.len(),
+                lo[0],
+                hi[0],
+                lo[1],
+                hi[1],
+                unproved_reasons(&r.unproved)
+            )?;
+        }
+        Ok(())
+    }
+}
+
+/// The bounding box of the unproved cells' centres (deg, deg/s).
+fn unproved_extent(cells: &[UnprovedCell]) -> Option<([f64; 2], [f64; 2])> {
+    let first = cells.first()?;
+    let mut lo = first.centre_deg;
+    let mut hi = first.centre_deg;
+    for c in cells {
+        for k in 0..2 {
+            lo[k] = lo[k].min(c.centre_deg[k]);
+            hi[k] = hi[k].max(c.centre_deg[k]);
+        }
+    }
+    Some((lo, hi))
+}
+
+/// How many unproved cells ended each way, e.g. "612 a margin, 40 the horizon".
+fn unproved_reasons(cells: &[UnprovedCell]) -> String {
+    let mut counts: std::collections::BTreeMap<String, usize> = Default::default();
+    for c in cells {
+        let why = match c.reason {
+            CellOutcome::Failed(perch_shared::flow::StepError::Margin(k)) => {
+                format!("{} margin", k.label())
+            }
+            CellOutcome::Failed(e) => e.to_string(),
+            CellOutcome::Horizon => "horizon".into(),
+            CellOutcome::TooWide => "too wide".into(),
+            CellOutcome::Reached { .. } => "reached".into(),
+        };
+        *counts.entry(why).or_default() += 1;
+    }
+    counts
+        .iter()
+        .map(|(k, n)| format!("{n} {k}"))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// Proves the basin of the proved funnel `data` (on one airframe) and writes it, with the
+/// certified set's area (F ∪ basin, on the membership grid of `region`) and coverage, into
+/// `data`; F's own area stays in `summary.funnel_area_deg2_s`. A parameter box is refused
+/// (the data is left as it was).
+pub fn attach(
+    data: &mut perch_shared::funnel::FunnelData,
+    truth: &Truth,
+    region: &crate::funnel::barrier::Region,
+    settings: &BasinSettings,
+) -> Result<BasinOutcome, BasinError> {
+    let funnel = Funnel::new(data.clone()).map_err(|_| BasinError::Settings("invalid funnel"))?;
+    let (basin, report) = synthesize(&funnel, truth, settings)?;
+    let mut with = data.clone();
+    with.basin = basin;
+    let with_basin =
+        Funnel::new(with.clone()).map_err(|_| BasinError::Settings("invalid basin"))?;
+    let coverage = coverage(&with_basin, &with.basin, truth);
+    let area = crate::funnel::proved::area_deg2_s(&with_basin, region);
+    with.summary.certified_area_deg2_s = area;
+    if let Some(true_area) = with.summary.true_area_deg2_s.filter(|a| *a > 0.0) {
+        with.summary.coverage = Some((area / true_area).clamp(0.0, 1.0));
+    }
+    *data = with;
+    Ok(BasinOutcome { report, coverage })
+}
+
+/// Coverage of the true ROA on the truth's own cells: the safe cells' area whose centre is
+/// in F, in F ∪ basin, and the failing cells whose centre is in F ∪ basin (unsound).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Coverage {
+    /// True area (deg²/s): the safe cells'.
+    pub true_area_deg2_s: f64,
+    /// Of it, in F (deg²/s).
+    pub funnel_deg2_s: f64,
+    /// Of it, in F ∪ basin (deg²/s).
+    pub certified_deg2_s: f64,
+    /// Truth cells that fail but whose centre is in F ∪ basin (must be 0).
+    pub unsound_cells: usize,
+}
+
+/// The coverage of `funnel` with `basin` on the truth's cells.
+pub fn coverage(funnel: &Funnel, basin: &Basin, truth: &Truth) -> Coverage {
+    let g = &truth.grid;
+    let frame = Frame::new(funnel);
+    let mut out = Coverage {
+        true_area_deg2_s: 0.0,
+        funnel_deg2_s: 0.0,
+        certified_deg2_s: 0.0,
+        unsound_cells: 0,
+    };
+    for c in &truth.cells {
+        let n = g.base_cells as f64 * f64::from(1u32 << c.level);
+        let area = (g.q_a_deg.1 - g.q_a_deg.0) / n * (g.q_a_dot_deg_s.1 - g.q_a_dot_deg_s.0) / n;
+        let (q, r) = g.centre(c.level, c.i, c.j);
+        let x = [q * RAD_PER_DEG, r * RAD_PER_DEG];
+        let in_f = funnel.inside_funnel(x);
+        let in_basin = !in_f
+            && frame
+                .z_of([q, r])
+                .is_some_and(|z| basin.contains(z));
+        if c.label == CellLabel::Success {
+            out.true_area_deg2_s += area;
+            if in_f {
+                out.funnel_deg2_s += area;
+            }
+            if in_f || in_basin {
+                out.certified_deg2_s += area;
+            }
+        } else if in_f || in_basin {
+            out.unsound_cells += 1;
+        }
+    }
+    out
+}
+
+/// The z box of an x box in degrees, for tests and pictures.
+pub fn z_point(funnel: &Funnel, deg: [f64; 2]) -> Option<[f64; 2]> {
+    Frame::new(funnel).z_of(deg)
+}
