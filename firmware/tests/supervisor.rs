@@ -1090,13 +1090,16 @@ fn memory_footprint_is_bounded() {
     // estimator's ring of 32 samples is 768 B of it), 8 KiB for
     // a funnel (about 2.6 KiB of polynomials, 2.8 KiB of the packed evaluation table, the
     // certificate record and names), 256 B for a decision. Measured on x86_64: 8680, 7880,
-    // 168 bytes before the estimator; 9584, 7904, 168 with it.
+    // 168 bytes before the estimator; 9584, 7904, 168 with it. Format 5 adds the proved
+    // basin's cells inline, 6 B each at full capacity (`MAX_BASIN_CELLS`, 24 KiB): measured
+    // 34744, 32840, 168.
+    let basin = 6 * perch_firmware::perch_shared::basin::MAX_BASIN_CELLS + 64;
     let sup = std::mem::size_of::<Supervisor>();
     let funnel = std::mem::size_of::<Funnel>();
     let decision = std::mem::size_of::<perch_firmware::Decision>();
     eprintln!("size_of Supervisor = {sup} B, Funnel = {funnel} B, Decision = {decision} B");
     assert!(
-        sup <= 10240 && funnel <= 8192 && decision <= 256,
+        sup <= 10240 + basin && funnel <= 8192 + basin && decision <= 256,
         "{sup} {funnel} {decision}"
     );
 }

@@ -21,7 +21,7 @@ use std::time::Instant;
 
 use perch_shared::basin::{
     Basin, BasinCell, BasinRecord, CellOutcome, CellSettings, MAX_BASIN_CELLS, MAX_BASIN_DEPTH,
-    MAX_ROUNDS, METHOD, Target, prove_cell,
+    MAX_ROUNDS, METHOD, RankedTarget, prove_cell,
 };
 use perch_shared::flow::{IVec, System};
 use perch_shared::funnel::Funnel;
@@ -185,46 +185,6 @@ impl<'a> Frame<'a> {
     }
 }
 
-/// F, and the fine cells of rounds before `round`.
-struct RoundTarget<'a> {
-    funnel: InsideFunnel<'a>,
-    grid: &'a Basin,
-    ranks: &'a [u8],
-    round: u8,
-}
-
-impl RoundTarget<'_> {
-    /// Whether `test` holds for the rank of the fine cells the z box meets: all of them
-    /// (`every`) or one.
-    fn fine_cells(&self, z: &IVec, every: bool) -> bool {
-        let (Some((i0, i1)), Some((j0, j1))) = (self.grid.span(0, z[0]), self.grid.span(1, z[1]))
-        else {
-            return false;
-        };
-        let n = self.grid.fine_per_axis() as usize;
-        let earlier = |i: u32, j: u32| {
-            self.ranks
-                .get(j as usize * n + i as usize)
-                .is_some_and(|&r| r < self.round)
-        };
-        if every {
-            (j0..j1).all(|j| (i0..i1).all(|i| earlier(i, j)))
-        } else {
-            (j0..j1).any(|j| (i0..i1).any(|i| earlier(i, j)))
-        }
-    }
-}
-
-impl Target for RoundTarget<'_> {
-    fn holds(&self, z: &IVec) -> bool {
-        self.funnel.holds(z) || self.fine_cells(z, true)
-    }
-
-    fn may_hold(&self, z: &IVec) -> bool {
-        self.funnel.may_hold(z) || self.fine_cells(z, false)
-    }
-}
-
 /// A cell waiting for a proof.
 #[derive(Debug, Clone, Copy)]
 struct Candidate {
@@ -256,9 +216,7 @@ fn sample_cell(frame: &Frame<'_>, truth: &TruthLookup<'_>, b: &IVec) -> Sampled 
                 b[0].lo() + t(a) * b[0].width(),
                 b[1].lo() + t(c) * b[1].width(),
             ];
-            let label = frame
-                .deg_of(z)
-                .and_then(|deg| truth.label(deg[0], deg[1]));
+            let label = frame.deg_of(z).and_then(|deg| truth.label(deg[0], deg[1]));
             match label {
                 Some(CellLabel::Success) => safe += 1,
                 _ => unsafe_ += 1,
@@ -275,9 +233,11 @@ fn sample_cell(frame: &Frame<'_>, truth: &TruthLookup<'_>, b: &IVec) -> Sampled 
 /// Time for the point z to enter F under a plain RK4 (s), `None` past `horizon`.
 fn time_to_funnel(frame: &Frame<'_>, z0: [f64; 2], horizon: f64) -> Option<f64> {
     let inside = |z: [f64; 2]| {
-        frame
-            .deg_of(z)
-            .is_some_and(|d| frame.funnel.inside_funnel([d[0] * RAD_PER_DEG, d[1] * RAD_PER_DEG]))
+        frame.deg_of(z).is_some_and(|d| {
+            frame
+                .funnel
+                .inside_funnel([d[0] * RAD_PER_DEG, d[1] * RAD_PER_DEG])
+        })
     };
     let f = |z: [f64; 2]| frame.sys.field_at(z);
     let mut z = z0;
@@ -364,9 +324,7 @@ pub fn synthesize(
         ));
     }
     if !s.cell.is_valid() || !(s.band_s > 0.0 && s.band_s.is_finite()) {
-        return Err(BasinError::Settings(
-            "cell settings or band out of range",
-        ));
+        return Err(BasinError::Settings("cell settings or band out of range"));
     }
     if !funnel.data().proof.parameter_box.is_exact() {
         return Err(BasinError::ParameterBox);
@@ -445,7 +403,7 @@ pub fn synthesize(
                 .position(|c| c.time_to_f > band_end)
                 .map_or(waiting.len(), |p| k + p);
             let band = &waiting[k..end];
-            let target = RoundTarget {
+            let target = RankedTarget {
                 funnel: inside_f,
                 grid: &grid,
                 ranks: &ranks,
@@ -501,8 +459,7 @@ pub fn synthesize(
                 for (di, dj) in [(0, 0), (h, 0), (0, h), (h, h)] {
                     let part = (c.i + di, c.j + dj, c.size_log2 - 1);
                     let b = grid.fine_box(part.0, part.1, h);
-                    if inside_f.holds(&b) || sample_cell(&frame, &lookup, &b) == Sampled::NoneSafe
-                    {
+                    if inside_f.holds(&b) || sample_cell(&frame, &lookup, &b) == Sampled::NoneSafe {
                         continue;
                     }
                     next.push(part);
@@ -699,10 +656,7 @@ pub fn coverage(funnel: &Funnel, basin: &Basin, truth: &Truth) -> Coverage {
         let (q, r) = g.centre(c.level, c.i, c.j);
         let x = [q * RAD_PER_DEG, r * RAD_PER_DEG];
         let in_f = funnel.inside_funnel(x);
-        let in_basin = !in_f
-            && frame
-                .z_of([q, r])
-                .is_some_and(|z| basin.contains(z));
+        let in_basin = !in_f && frame.z_of([q, r]).is_some_and(|z| basin.contains(z));
         if c.label == CellLabel::Success {
             out.true_area_deg2_s += area;
             if in_f {

@@ -123,3 +123,58 @@ pub fn describe(funnel: &Funnel, outcome: &Outcome) -> String {
         ),
     }
 }
+
+/// What re-proving an artifact's basin found.
+#[derive(Debug, Clone)]
+pub struct BasinCheck {
+    /// Cells re-proved.
+    pub cells: usize,
+    /// The first cell (in the artifact's order) whose flow could not be shown to reach F or
+    /// an earlier round's cells safely, with how its integration ended.
+    pub failed: Option<(
+        perch_shared::basin::BasinCell,
+        perch_shared::basin::CellOutcome,
+    )>,
+    /// Wall time (s).
+    pub time_s: f64,
+}
+
+/// Re-proves every cell of `funnel`'s basin with `perch_shared::basin::prove_cell` against
+/// F and the cells of earlier rounds, with the settings the artifact records (the horizon
+/// in full): independently of the synthesis, in parallel over the cells.
+pub fn verify_basin(funnel: &Funnel) -> BasinCheck {
+    use perch_shared::basin::{RankedTarget, prove_cell};
+    let start = Instant::now();
+    let data = funnel.data();
+    let b = &data.basin;
+    let n = b.fine_per_axis() as usize;
+    let mut ranks = vec![u8::MAX; n * n];
+    b.fill_ranks(&mut ranks);
+    let sys = perch_shared::flow::System {
+        airframe: &data.header.airframe,
+        coordinates: data.coordinates,
+        y0: data.equilibrium,
+        d: data.scaling,
+    };
+    let inside = perch_shared::proof::InsideFunnel::new(funnel);
+    let settings = b.record.settings;
+    let failed = b
+        .cells
+        .par_iter()
+        .map(|c| {
+            let target = RankedTarget {
+                funnel: inside,
+                grid: b,
+                ranks: &ranks,
+                round: c.round,
+            };
+            let o = prove_cell(&sys, &target, &b.cell_box(c), &settings, settings.horizon_s);
+            (*c, o)
+        })
+        .find_first(|(_, o)| !o.is_reached());
+    BasinCheck {
+        cells: b.cells.len(),
+        failed,
+        time_s: start.elapsed().as_secs_f64(),
+    }
+}

@@ -67,7 +67,7 @@ fn funnel_writes_artifacts_that_evaluate_identically_and_refuse_corruption() {
     }
     let text = String::from_utf8_lossy(&from_json.stdout);
     assert!(
-        text.starts_with("q_a_deg,q_a_dot_deg_s,inside,v,b_nose,b_tail,b_adhesion\n"),
+        text.starts_with("q_a_deg,q_a_dot_deg_s,inside,part,v,b_nose,b_tail,b_adhesion\n"),
         "{text}"
     );
     assert_eq!(text.lines().count(), 41);

@@ -74,7 +74,7 @@ fn a_closed_stdout_ends_every_printing_command_quietly() {
     let mut stdout = std::io::BufReader::new(child.stdout.take().unwrap());
     let mut first = String::new();
     std::io::BufRead::read_line(&mut stdout, &mut first).unwrap();
-    assert!(first.starts_with("q_a_deg,q_a_dot_deg_s,inside,v"));
+    assert!(first.starts_with("q_a_deg,q_a_dot_deg_s,inside,part,v"));
     drop(stdout);
     let out = child.wait_with_output().unwrap();
     assert_quiet(&out, "eval | head -1");

@@ -348,6 +348,27 @@ impl Basin {
         self.covers(&[Interval::point(z[0]), Interval::point(z[1])])
     }
 
+    /// Writes each fine cell's rank into `ranks` (row-major, 2^depth × 2^depth): the round of
+    /// the cell that holds it, `u8::MAX` where none does. Returns `false` (and writes
+    /// nothing) when `ranks` has the wrong length.
+    pub fn fill_ranks(&self, ranks: &mut [u8]) -> bool {
+        let n = self.fine_per_axis() as usize;
+        if ranks.len() != n * n {
+            return false;
+        }
+        ranks.fill(u8::MAX);
+        for c in &self.cells {
+            let side = c.side() as usize;
+            for dj in 0..side {
+                let row = (usize::from(c.j) + dj) * n + usize::from(c.i);
+                if let Some(cells) = ranks.get_mut(row..row + side) {
+                    cells.fill(c.round);
+                }
+            }
+        }
+        true
+    }
+
     /// The area of the cells in z (z₁ · z₂ units).
     pub fn area_z(&self) -> f64 {
         let n = f64::from(self.fine_per_axis());
@@ -368,6 +389,51 @@ pub trait Target {
     /// Whether some state of the z box may be in the target (`false` only when certain); a
     /// set that cannot be in the target is not bisected to look for it.
     fn may_hold(&self, z: &IVec) -> bool;
+}
+
+/// The target of a round-`round` cell: F, and the fine cells whose rank (the round of the
+/// basin cell that holds them, [`Basin::fill_ranks`]) is below `round`.
+#[derive(Debug, Clone, Copy)]
+pub struct RankedTarget<'a> {
+    /// F's box test.
+    pub funnel: crate::proof::InsideFunnel<'a>,
+    /// The fine grid.
+    pub grid: &'a Basin,
+    /// Row-major ranks of the fine cells (`u8::MAX`: in no cell).
+    pub ranks: &'a [u8],
+    /// The round being proved.
+    pub round: u8,
+}
+
+impl RankedTarget<'_> {
+    /// Whether every (`every`) or some fine cell the z box meets is of an earlier round.
+    fn fine_cells(&self, z: &IVec, every: bool) -> bool {
+        let (Some((i0, i1)), Some((j0, j1))) = (self.grid.span(0, z[0]), self.grid.span(1, z[1]))
+        else {
+            return false;
+        };
+        let n = self.grid.fine_per_axis() as usize;
+        let earlier = |i: u32, j: u32| {
+            self.ranks
+                .get(j as usize * n + i as usize)
+                .is_some_and(|&r| r < self.round)
+        };
+        if every {
+            (j0..j1).all(|j| (i0..i1).all(|i| earlier(i, j)))
+        } else {
+            (j0..j1).any(|j| (i0..i1).any(|i| earlier(i, j)))
+        }
+    }
+}
+
+impl Target for RankedTarget<'_> {
+    fn holds(&self, z: &IVec) -> bool {
+        self.funnel.holds(z) || self.fine_cells(z, true)
+    }
+
+    fn may_hold(&self, z: &IVec) -> bool {
+        self.funnel.may_hold(z) || self.fine_cells(z, false)
+    }
 }
 
 /// How one cell is proved.

@@ -224,7 +224,9 @@ fn json_is_readable_and_names_the_schema() {
     let json = serde_json::to_string_pretty(&f).unwrap();
     for key in [
         "\"magic\": \"perch-funnel\"",
-        "\"format_version\": 4",
+        "\"format_version\": 5",
+        "\"basin\"",
+        "\"funnel_area_deg2_s\"",
         "\"parameter_box\"",
         "\"coordinates\": \"Pitch\"",
         "\"monomial_order\": \"GrlexX1GtX2\"",

@@ -403,7 +403,7 @@ pub fn eval_stream(
             "line 1: expected the header q_a_deg,q_a_dot_deg_s, found `{line}`"
         )));
     }
-    let mut header = String::from("q_a_deg,q_a_dot_deg_s,inside,v");
+    let mut header = String::from("q_a_deg,q_a_dot_deg_s,inside,part,v");
     for i in 0..funnel.n_barriers() {
         if let Some(b) = funnel.barrier(i) {
             let _ = write!(header, ",b_{}", b.name);
@@ -433,7 +433,7 @@ pub fn eval_stream(
         };
         let e = funnel.evaluate([q * RAD_PER_DEG, r * RAD_PER_DEG]);
         row.clear();
-        let _ = write!(row, "{q},{r},{},{:e}", e.inside(), e.v);
+        let _ = write!(row, "{q},{r},{},{},{:e}", e.inside(), e.part().name(), e.v);
         for m in e.margins() {
             let _ = write!(row, ",{m:e}");
         }

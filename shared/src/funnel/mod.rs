@@ -56,9 +56,9 @@
 use heapless::{String, Vec};
 use serde::{Deserialize, Serialize};
 
+use crate::basin::Basin;
 pub use crate::coords::Coordinates;
 use crate::coords::StateMap;
-use crate::basin::Basin;
 use crate::model::{AIRFRAME_FIELDS, Airframe, ModelError, ParameterBox};
 use crate::poly::Poly2;
 
