@@ -13,10 +13,14 @@
 //! - plus a `NAMED_VALUE_FLOAT` named [`V_NAME`] (`"PERCH_V"`) with the upper bound of V over
 //!   the judged box (NaN when none was evaluated);
 //! - plus a `STATUSTEXT` a ground station shows as it is (QGroundControl, MAVProxy,
-//!   pymavlink need no dialect): `"PERCH GO inside-funnel V=0.421"` (severity INFO) or
-//!   `"PERCH NOGO <reason name> V=1.734"` (severity WARNING; `V=nan` when none was
-//!   evaluated), [`STATUS_PREFIX`] then the verdict, the stable reason name of
-//!   [`Reason::name_of_code`] and sup V with three decimals ([`status_text`]).
+//!   pymavlink need no dialect): `"PERCH GO inside-funnel V=0.421"` or
+//!   `"PERCH NOGO <reason name> V=1.734"` (`V=nan` when none was evaluated),
+//!   [`STATUS_PREFIX`] then the verdict, the stable reason name of [`Reason::name_of_code`]
+//!   and sup V with three decimals ([`status_text`]), with a severity chosen per decision
+//!   ([`severity_of`]): QGroundControl speaks NOTICE or worse and pops up ERROR or worse, so
+//!   a NO-GO at touchdown is ERROR (spoken and shown: the aircraft is on the wall in a state
+//!   nobody certified), an early go-around WARNING (spoken), a GO at touchdown NOTICE
+//!   (spoken: the crew hears both outcomes).
 //!
 //! Never panics: encoding writes into a caller buffer and reports a short buffer as an error.
 
@@ -335,7 +339,12 @@ impl Decision {
     }
 
     fn status_message(&self) -> STATUSTEXT_DATA {
-        status_message(self.verdict, self.reason.code(), self.v_upper)
+        status_message(
+            Some(self.kind),
+            self.verdict,
+            self.reason.code(),
+            self.v_upper,
+        )
     }
 
     /// The MAVLink messages of this decision, in sending order (see module docs).
@@ -428,15 +437,39 @@ pub fn v_message(time_boot_ms: u32, v_upper: f64) -> NAMED_VALUE_FLOAT_DATA {
     }
 }
 
-/// The `STATUSTEXT` of a decision from its parts (hosts that keep only the verdict, the reason
-/// code and sup V — a decision record — encode the same message through this).
-pub fn status_message(verdict: Verdict, reason_code: i32, v_upper: f64) -> STATUSTEXT_DATA {
+/// The `STATUSTEXT` severity of a decision: `kind` is `None` for a record that is no
+/// firmware decision (a host's watchdog NO-GO or standing status).
+///
+/// | decision | severity | QGroundControl |
+/// |---|---|---|
+/// | contact verdict NO-GO | ERROR (3) | spoken and popped up |
+/// | early go-around (NO-GO) | WARNING (4) | spoken |
+/// | contact verdict GO | NOTICE (5) | spoken |
+/// | no firmware decision, NO-GO (watchdog) | WARNING (4) | spoken |
+/// | no firmware decision, GO (a latched GO restated) | INFO (6) | shown in the log |
+pub fn severity_of(kind: Option<DecisionKind>, verdict: Verdict) -> MavSeverity {
+    match (kind, verdict) {
+        (Some(DecisionKind::ContactVerdict), Verdict::NoGo) => MavSeverity::MAV_SEVERITY_ERROR,
+        (Some(DecisionKind::ContactVerdict), Verdict::Go) => MavSeverity::MAV_SEVERITY_NOTICE,
+        (Some(DecisionKind::EarlyGoAround), _) | (None, Verdict::NoGo) => {
+            MavSeverity::MAV_SEVERITY_WARNING
+        }
+        (None, Verdict::Go) => MavSeverity::MAV_SEVERITY_INFO,
+    }
+}
+
+/// The `STATUSTEXT` of a decision from its parts (hosts that keep only the kind, the verdict,
+/// the reason code and sup V — a decision record — encode the same message through this);
+/// the severity is [`severity_of`].
+pub fn status_message(
+    kind: Option<DecisionKind>,
+    verdict: Verdict,
+    reason_code: i32,
+    v_upper: f64,
+) -> STATUSTEXT_DATA {
     let text = status_text(verdict, reason_code, v_upper);
     STATUSTEXT_DATA {
-        severity: match verdict {
-            Verdict::Go => MavSeverity::MAV_SEVERITY_INFO,
-            Verdict::NoGo => MavSeverity::MAV_SEVERITY_WARNING,
-        },
+        severity: severity_of(kind, verdict),
         text: mavlink::types::CharArray::from(text.as_str()),
     }
 }
@@ -548,6 +581,21 @@ mod tests {
             assert!(t.contains(r.name()), "{t}");
             assert!(t.len() <= 50);
         }
+    }
+
+    #[test]
+    fn severities_are_chosen_per_decision() {
+        use DecisionKind::{ContactVerdict, EarlyGoAround};
+        let sev = |k, v| severity_of(k, v) as u8;
+        // MAVLink severities: lower is worse. QGroundControl speaks <= NOTICE (5) and pops
+        // up <= ERROR (3).
+        assert_eq!(sev(Some(ContactVerdict), Verdict::NoGo), 3);
+        assert!(sev(Some(EarlyGoAround), Verdict::NoGo) <= 4);
+        assert!(sev(Some(ContactVerdict), Verdict::Go) <= 5);
+        assert!(sev(None, Verdict::NoGo) <= 4);
+        assert_eq!(sev(None, Verdict::Go), 6);
+        let m = status_message(Some(ContactVerdict), Verdict::NoGo, 1, 2.0);
+        assert_eq!(m.severity, MavSeverity::MAV_SEVERITY_ERROR);
     }
 
     #[test]

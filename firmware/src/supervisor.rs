@@ -313,8 +313,7 @@ impl Supervisor {
     /// not tracked).
     fn track_sequence(&mut self, frame: &RawFrame<'_>, now_us: u64) {
         let sender = (frame.system_id, frame.component_id);
-        let is_attitude = frame.message_id
-            == <mavlink::dialects::common::ATTITUDE_QUATERNION_DATA as mavlink::MessageData>::ID;
+        let is_attitude = crate::input::is_attitude_message(frame.message_id);
         match self.rt.last_sequence {
             Some((s, last, before_us)) if s == sender && frame.sequence != last.wrapping_add(1) => {
                 if let Some(slot) = self.rt.gaps_us.get_mut(self.rt.gaps_head) {

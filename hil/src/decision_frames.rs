@@ -24,6 +24,18 @@ pub const DECISION_SYSTEM_ID: u8 = 1;
 
 /// The MAVLink v2 frames of one decision record, sequence numbers from `*sequence` on.
 pub fn frames_of(rec: &DecisionRecord, sequence: &mut u8) -> Vec<Vec<u8>> {
+    frames_for(rec, DECISION_SYSTEM_ID, (DECISION_SYSTEM_ID, 1), sequence)
+}
+
+/// The MAVLink v2 frames of one decision record from `system_id` (component
+/// [`DECISION_COMPONENT_ID`]), an early go-around addressed to `autopilot` (system,
+/// component), sequence numbers from `*sequence` on.
+pub fn frames_for(
+    rec: &DecisionRecord,
+    system_id: u8,
+    autopilot: (u8, u8),
+    sequence: &mut u8,
+) -> Vec<Vec<u8>> {
     let verdict = match rec.verdict() {
         Verdict::Go => perch_firmware::Verdict::Go,
         Verdict::NoGo => perch_firmware::Verdict::NoGo,
@@ -32,8 +44,8 @@ pub fn frames_of(rec: &DecisionRecord, sequence: &mut u8) -> Vec<Vec<u8>> {
     let mut msgs = Vec::with_capacity(4);
     if rec.event() == DecisionEvent::EarlyGoAround {
         msgs.push(MavMessage::COMMAND_LONG(go_around_command(
-            DECISION_SYSTEM_ID,
-            1,
+            autopilot.0,
+            autopilot.1,
         )));
     }
     msgs.push(MavMessage::NAMED_VALUE_INT(verdict_message(
@@ -41,7 +53,13 @@ pub fn frames_of(rec: &DecisionRecord, sequence: &mut u8) -> Vec<Vec<u8>> {
         verdict_value(verdict, code),
     )));
     msgs.push(MavMessage::NAMED_VALUE_FLOAT(v_message(0, rec.v_upper)));
+    let kind = match rec.event() {
+        DecisionEvent::EarlyGoAround => Some(perch_firmware::DecisionKind::EarlyGoAround),
+        DecisionEvent::ContactVerdict => Some(perch_firmware::DecisionKind::ContactVerdict),
+        DecisionEvent::Status | DecisionEvent::Watchdog => None,
+    };
     msgs.push(MavMessage::STATUSTEXT(status_message(
+        kind,
         verdict,
         code,
         rec.v_upper,
@@ -51,7 +69,7 @@ pub fn frames_of(rec: &DecisionRecord, sequence: &mut u8) -> Vec<Vec<u8>> {
             let mut raw = MAVLinkV2MessageRaw::new();
             raw.serialize_message(
                 MavHeader {
-                    system_id: u32::from(DECISION_SYSTEM_ID),
+                    system_id: u32::from(system_id),
                     component_id: DECISION_COMPONENT_ID,
                     sequence: *sequence,
                 },

@@ -15,6 +15,7 @@ pub mod error;
 pub mod funnel_io;
 pub mod link;
 pub mod log_census;
+pub mod mav;
 pub mod plot;
 pub mod reason;
 pub mod record;

@@ -52,6 +52,9 @@ pub struct ReplayRun {
     pub recorded_decisions: Option<PathBuf>,
     /// Replay the log this many times in a row (decisions are written once, from the first).
     pub repeat: u32,
+    /// Mirror the replayed telemetry and the decisions to a ground station on this MAVLink
+    /// link.
+    pub gcs: Option<String>,
 }
 
 /// Assigns flight ids and frame indices to log records by the supervisor's session rule: the
@@ -94,6 +97,10 @@ pub fn replay_frames(records: &[TlogRecord]) -> Result<Vec<TelemetryFrame>, RunE
 /// Checks every argument of a replay before any work: the pace, the repeat count, the funnel,
 /// and that every output can be written.
 fn check(r: &ReplayRun) -> Result<(), RunError> {
+    if let Some(url) = &r.gcs {
+        // Opened and closed here, so a bad string or a port in use exits 2 before any work.
+        drop(crate::mav::open_link(url).map_err(|e| RunError::Input(format!("--gcs {e}")))?);
+    }
     if !r.fast {
         check_speed(r.speed.unwrap_or(1.0)).map_err(RunError::Input)?;
         if r.repeat != 1 {
@@ -266,6 +273,15 @@ fn replay_in(r: &ReplayRun, prefix: &str, census: &LogCensus) -> Result<(), RunE
     sup_args.extend(r.firmware_flags.iter().cloned());
     let mut supervisor =
         ChildGuard::spawn("supervisor", &with_prefix(sup_args, prefix), Stdio::null())?;
+    let mut mirror = match &r.gcs {
+        Some(url) => Some(ChildGuard::spawn(
+            "mirror",
+            &with_prefix(vec!["mirror".into(), "--gcs".into(), url.clone()], prefix),
+            Stdio::null(),
+        )?),
+        None => None,
+    };
+    let subscribers = 1 + usize::from(mirror.is_some());
     let node = format!("perch_replay_{}", std::process::id());
     let t = Transport::open(&node, Some(prefix))?;
     // Only decisions are kept (a status record per frame would grow with the log).
@@ -294,7 +310,8 @@ fn replay_in(r: &ReplayRun, prefix: &str, census: &LogCensus) -> Result<(), RunE
     let sessions;
     match (r.fast, r.speed) {
         (true, _) => {
-            let mut link = LockstepLink::connect(&t, 1, Duration::from_secs(10), answered)?;
+            let mut link =
+                LockstepLink::connect(&t, subscribers, Duration::from_secs(10), answered)?;
             // Later passes are shifted in time and flight id, so each is a fresh session.
             let span_us = census.span_us.map_or(0, |(lo, hi)| hi - lo);
             let pass_shift_us = span_us + 2 * SESSION_GAP_US;
@@ -322,7 +339,7 @@ fn replay_in(r: &ReplayRun, prefix: &str, census: &LogCensus) -> Result<(), RunE
         (false, speed) => {
             let speed = speed.unwrap_or(1.0);
             // Make sure the supervisor is listening before pacing starts.
-            LockstepLink::connect(&t, 1, Duration::from_secs(10), answered)?;
+            LockstepLink::connect(&t, subscribers, Duration::from_secs(10), answered)?;
             let mut link = PacedLink::new(&t, speed)?;
             sessions = for_each_frame(&r.tlog, |f| {
                 let answer = link.send(f)?;
@@ -336,6 +353,9 @@ fn replay_in(r: &ReplayRun, prefix: &str, census: &LogCensus) -> Result<(), RunE
     }
     let wall = started.elapsed().as_secs_f64();
     supervisor.terminate();
+    if let Some(m) = mirror.as_mut() {
+        m.terminate();
+    }
     let bytes = report::jsonl(lines.iter())?;
     match &r.decisions {
         Some(p) => report::write_atomic(p, &bytes)?,

@@ -42,7 +42,8 @@ pub struct DecisionLine {
     pub q_a_dot_radius_deg_s: Option<f64>,
     /// V at the centre.
     pub v: Option<f64>,
-    /// sup V over the box.
+    /// sup V over the box (also when the box is not known: a decision read from a MAVLink
+    /// link).
     pub v_upper: Option<f64>,
     /// Smallest barrier lower bound over the box.
     pub margin: Option<f64>,
@@ -70,7 +71,9 @@ impl DecisionLine {
             q_a_radius_deg: deg(r.q_a_radius_rad),
             q_a_dot_radius_deg_s: deg(r.q_a_dot_radius_rad_s),
             v: if state { finite(r.v_value) } else { None },
-            v_upper: if state { finite(r.v_upper) } else { None },
+            // sup V also without the box: a decision read back from a MAVLink link carries
+            // PERCH_V and no box (the firmware evaluates V only on a box, so it is NaN then).
+            v_upper: finite(r.v_upper),
             margin: if state { finite(r.margin) } else { None },
         }
     }

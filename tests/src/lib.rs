@@ -32,3 +32,41 @@ pub fn assert_grid_inside_perches(o: &FunnelOutcome, n: usize, offset: f64) -> u
     }
     inside
 }
+
+/// The Python ground-station tools of the MAVLink tests, from the project's own
+/// `scripts/py-venv.sh` (a venv under the target directory with pinned pymavlink and MAVProxy).
+#[derive(Debug, Clone)]
+pub struct PythonTools {
+    /// The venv's interpreter (imports pymavlink).
+    pub python: std::path::PathBuf,
+    /// `mavproxy.py`.
+    pub mavproxy: std::path::PathBuf,
+    /// `mavlogdump.py`.
+    pub mavlogdump: std::path::PathBuf,
+}
+
+/// Makes (once) and returns the tools' venv `target_dir/py-tools-venv`. Panics, so the calling
+/// test FAILS, when the venv cannot be made or pymavlink or MAVProxy cannot be installed: a
+/// missing tool is never a silent pass.
+pub fn python_tools(target_dir: &std::path::Path) -> PythonTools {
+    let venv = target_dir.join("py-tools-venv");
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scripts/py-venv.sh");
+    let out = std::process::Command::new("bash")
+        .arg(&script)
+        .arg(&venv)
+        .output()
+        .unwrap_or_else(|e| panic!("run {}: {e}", script.display()));
+    assert!(
+        out.status.success(),
+        "FAILED to provide pymavlink and MAVProxy ({}): {}{}",
+        script.display(),
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let bin = venv.join("bin");
+    PythonTools {
+        python: bin.join("python"),
+        mavproxy: bin.join("mavproxy.py"),
+        mavlogdump: bin.join("mavlogdump.py"),
+    }
+}

@@ -1112,40 +1112,10 @@ fn check_decisions_in_the_log(dir: &Path, f: &Path, tlog: &Path, decisions: &[Va
         );
         assert!(text.starts_with(&want), "{text} vs {want}");
     }
-    // pymavlink, from a venv the test makes (under the target directory)
-    let venv = bin()
-        .parent()
-        .and_then(Path::parent)
-        .expect("target dir")
-        .join("pymavlink-venv");
-    let python = venv.join("bin").join("python");
-    if !python.exists() {
-        let ok = Command::new("python3")
-            .args(["-m", "venv", s(&venv)])
-            .status()
-            .is_ok_and(|st| st.success());
-        if !ok {
-            eprintln!("SKIPPED pymavlink check: python3 -m venv failed");
-            return;
-        }
-    }
-    let has = Command::new(&python)
-        .args(["-c", "import pymavlink"])
-        .status()
-        .is_ok_and(|st| st.success());
-    if !has {
-        let pip = Command::new(venv.join("bin").join("pip"))
-            .args(["install", "--quiet", "pymavlink"])
-            .output()
-            .expect("run pip");
-        if !pip.status.success() {
-            eprintln!(
-                "SKIPPED pymavlink check: PyPI unreachable or pip failed: {}",
-                String::from_utf8_lossy(&pip.stderr)
-            );
-            return;
-        }
-    }
+    // pymavlink, from the project's venv (scripts/py-venv.sh; a missing one FAILS the test)
+    let python =
+        perch_tests::python_tools(bin().parent().and_then(Path::parent).expect("target dir"))
+            .python;
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/read_decisions.py");
     let out = Command::new(&python)
         .arg(&script)
@@ -1165,7 +1135,13 @@ fn check_decisions_in_the_log(dir: &Path, f: &Path, tlog: &Path, decisions: &[Va
     for (d, p) in decisions.iter().zip(&seen) {
         let go = d["verdict"] == "GO";
         assert_eq!(p["verdict_value"].as_i64() == Some(1), go, "{d} {p}");
-        assert_eq!(p["severity"].as_i64(), Some(if go { 6 } else { 4 }));
+        // ERROR for a NO-GO at touchdown, WARNING for a go-around, NOTICE for a GO.
+        let severity = match (d["event"].as_str(), go) {
+            (Some("contact-verdict"), false) => 3,
+            (Some("contact-verdict"), true) => 5,
+            _ => 4,
+        };
+        assert_eq!(p["severity"].as_i64(), Some(severity), "{d} {p}");
         assert!(p["text"].as_str().unwrap().starts_with("PERCH "));
         assert!(p["v"].is_number());
     }

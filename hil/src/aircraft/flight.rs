@@ -36,6 +36,9 @@ pub enum LinkError {
         /// The bound.
         timeout_ms: u64,
     },
+    /// A MAVLink link failed (I/O on its socket).
+    #[error("MAVLink link: {0}")]
+    Mavlink(String),
     /// A shutdown was requested.
     #[error("interrupted by a termination signal")]
     Interrupted,

@@ -15,6 +15,7 @@ use super::truth::{SharedSimTruth, TouchdownState};
 use crate::campaign::{Command as FlightCommand, Stratum, latency_summary};
 use crate::error::{RunError, io_err};
 use crate::link::{DEFAULT_ANSWER_TIMEOUT_MS, DirectLink, LockstepLink, PacedLink};
+use crate::mav::aircraft_link::MavlinkLink;
 use crate::report::{self, AircraftSummary, DecisionLine, is_decision};
 use crate::sensors::SensorFile;
 use crate::supervisor::{FirmwareEngine, SupervisorCore};
@@ -82,6 +83,8 @@ pub struct AircraftRun {
     pub approach: ApproachConfig,
     /// Fly the airframe of this funnel artifact's header; default: the nominal airframe.
     pub airframe_of: Option<PathBuf>,
+    /// Fly on this MAVLink link (lockstep) instead of iceoryx2.
+    pub mavlink: Option<String>,
 }
 
 /// The flights' commands, flight ids counting from the offset (a file keeps its own).
@@ -130,6 +133,11 @@ pub fn run(r: &AircraftRun) -> Result<(), RunError> {
     telemetry.validate().map_err(RunError::Input)?;
     let approach = r.approach;
     approach.validate().map_err(RunError::Input)?;
+    // A MAVLink link is opened before any work: a bad string or a port in use exits 2.
+    let socket = match &r.mavlink {
+        Some(url) if r.in_process.is_none() => Some(crate::mav::open_link(url)?),
+        _ => None,
+    };
     let commands = commands(r)?;
     let airframe = match &r.airframe_of {
         Some(path) => file::load(path)?.funnel.data().header.airframe,
@@ -160,9 +168,14 @@ pub fn run(r: &AircraftRun) -> Result<(), RunError> {
         let wall = started.elapsed().as_secs_f64();
         return write_outputs(r, reports, 0, wall, false);
     }
+    let connect = Duration::from_secs_f64(r.connect_timeout_s.max(0.0));
+    let answer = Duration::from_millis(DEFAULT_ANSWER_TIMEOUT_MS);
+    if let Some(socket) = socket {
+        let link = MavlinkLink::connect(socket, telemetry.system_id, connect, answer)?;
+        return fly_on_mavlink(r, &commands, link, &fly_one);
+    }
     let node = format!("perch_aircraft_{}", std::process::id());
     let t = Transport::open(&node, prefix.as_deref())?;
-    let connect = Duration::from_secs_f64(r.connect_timeout_s.max(0.0));
     enum AnyLink<'t> {
         Lockstep(LockstepLink),
         Paced(PacedLink<'t>),
@@ -172,7 +185,7 @@ pub fn run(r: &AircraftRun) -> Result<(), RunError> {
             &t,
             r.wait_subscribers,
             connect,
-            Duration::from_millis(DEFAULT_ANSWER_TIMEOUT_MS),
+            answer,
         )?),
         Some(speed) => {
             crate::link::check_speed(speed).map_err(RunError::Input)?;
@@ -243,6 +256,38 @@ pub fn run(r: &AircraftRun) -> Result<(), RunError> {
         out = Err(RunError::Interrupted);
     }
     out
+}
+
+/// Flies `commands` one after the other on a lockstep MAVLink link and writes the reports.
+fn fly_on_mavlink<F>(
+    r: &AircraftRun,
+    commands: &[FlightCommand],
+    mut link: MavlinkLink,
+    fly_one: &F,
+) -> Result<(), RunError>
+where
+    F: Fn(&FlightCommand, &mut dyn Link) -> Result<FlightReport, LinkError>,
+{
+    let started = Instant::now();
+    let mut reports = Vec::with_capacity(commands.len());
+    let mut interrupted = false;
+    for (done, c) in commands.iter().enumerate() {
+        match fly_one(c, &mut link) {
+            Ok(report) => reports.push(report),
+            Err(LinkError::Interrupted) => {
+                interrupted = true;
+                break;
+            }
+            Err(e) => return Err(e.into()),
+        }
+        if r.progress {
+            let mut out = std::io::stdout().lock();
+            let _ = writeln!(out, "progress {} {}", done + 1, commands.len());
+            let _ = out.flush();
+        }
+    }
+    let wall = started.elapsed().as_secs_f64();
+    write_outputs(r, reports, link.watchdog, wall, interrupted)
 }
 
 /// Flies `commands` against in-process firmware engines, `ip.threads` workers each with its

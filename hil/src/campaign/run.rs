@@ -63,6 +63,33 @@ pub struct CampaignRun {
     pub window: Option<String>,
     /// Skip the picture (and its truth grid).
     pub no_plot: bool,
+    /// How the supervisor and aircraft processes talk (not `in_process`).
+    pub transport: CampaignTransport,
+    /// Mirror the telemetry and the decisions to a ground station on this MAVLink link, the
+    /// aircraft paced at `gcs_speed` × real time (iceoryx2 only).
+    pub gcs: Option<String>,
+    /// Pace of a mirrored campaign (× real time).
+    pub gcs_speed: f64,
+}
+
+/// How a campaign's supervisor and aircraft processes talk.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum CampaignTransport {
+    /// iceoryx2 shared memory (the default, and the reference).
+    #[default]
+    Iceoryx2,
+    /// MAVLink over UDP on a free loopback port (`supervisor --mavlink udpin:… --clock
+    /// source`, `aircraft --mavlink udpout:…`).
+    Udp,
+}
+
+/// A free UDP port on 127.0.0.1 (bound and released: the supervisor binds it next, and a
+/// port taken in between makes it exit 2 naming the port).
+fn free_udp_port() -> Result<u16, RunError> {
+    std::net::UdpSocket::bind(("127.0.0.1", 0))
+        .and_then(|s| s.local_addr())
+        .map(|a| a.port())
+        .map_err(|e| RunError::Input(format!("no free UDP port on 127.0.0.1: {e}")))
 }
 
 /// The files of a campaign's output set.
@@ -112,8 +139,24 @@ fn check(c: &CampaignRun) -> Result<Checked, RunError> {
         None => crate::sensors::DEFAULT_TOML.to_owned(),
     };
     let sensors = SensorFile::parse(&sensors_text).map_err(RunError::Input)?;
+    if let Some(url) = &c.gcs {
+        if c.transport == CampaignTransport::Udp || c.in_process.is_some() {
+            return Err(RunError::Input(
+                "--gcs mirrors iceoryx2 traffic: not with --transport udp or --in-process".into(),
+            ));
+        }
+        crate::link::check_speed(c.gcs_speed)
+            .map_err(|e| RunError::Input(format!("--gcs-speed: {e}")))?;
+        // Opened and closed here, so a bad string or a port in use exits 2 before any work.
+        drop(crate::mav::open_link(url).map_err(|e| RunError::Input(format!("--gcs {e}")))?);
+    }
     if let Some(tlog) = &c.record {
         report::check_writable_file("--record", tlog)?;
+        if c.transport == CampaignTransport::Udp {
+            return Err(RunError::Input(
+                "--record records iceoryx2 telemetry: not with --transport udp".into(),
+            ));
+        }
     }
     Ok(Checked {
         funnel,
@@ -243,6 +286,7 @@ fn campaign_in(
             },
             approach: ApproachConfig::default(),
             airframe_of: Some(c.funnel.clone()),
+            mavlink: None,
         })?;
     } else {
         fly_over_iceoryx2(c, prefix, &paths)?;
@@ -279,6 +323,18 @@ fn fly_over_iceoryx2(c: &CampaignRun, prefix: &str, paths: &Paths) -> Result<(),
     ];
     sup_args.extend(c.firmware_flags.iter().cloned());
     sup_args.extend(["--sensors".to_owned(), path_arg(sensors_path)]);
+    let udp_port = match c.transport {
+        CampaignTransport::Udp => Some(free_udp_port()?),
+        CampaignTransport::Iceoryx2 => None,
+    };
+    if let Some(port) = udp_port {
+        sup_args.extend([
+            "--mavlink".to_owned(),
+            format!("udpin:127.0.0.1:{port}"),
+            "--clock".to_owned(),
+            "source".to_owned(),
+        ]);
+    }
     let mut supervisor =
         ChildGuard::spawn("supervisor", &with_prefix(sup_args, prefix), Stdio::null())?;
     let mut recorder = match &c.record {
@@ -292,6 +348,14 @@ fn fly_over_iceoryx2(c: &CampaignRun, prefix: &str, paths: &Paths) -> Result<(),
         )?),
         None => None,
     };
+    let mut mirror = match &c.gcs {
+        Some(url) => Some(ChildGuard::spawn(
+            "mirror",
+            &with_prefix(vec!["mirror".into(), "--gcs".into(), url.clone()], prefix),
+            Stdio::null(),
+        )?),
+        None => None,
+    };
     let mut air_args = vec![
         "aircraft".into(),
         "--commands".into(),
@@ -301,7 +365,7 @@ fn fly_over_iceoryx2(c: &CampaignRun, prefix: &str, paths: &Paths) -> Result<(),
         "--sensors".into(),
         path_arg(sensors_path),
         "--wait-subscribers".into(),
-        (1 + usize::from(recorder.is_some())).to_string(),
+        (1 + usize::from(recorder.is_some()) + usize::from(mirror.is_some())).to_string(),
         "--report".into(),
         path_arg(flights_path),
         "--decisions".into(),
@@ -315,6 +379,12 @@ fn fly_over_iceoryx2(c: &CampaignRun, prefix: &str, paths: &Paths) -> Result<(),
     ];
     if let Some(n) = &c.noise {
         air_args.extend(["--noise".to_owned(), noise_to_string(n)]);
+    }
+    if let Some(port) = udp_port {
+        air_args.extend(["--mavlink".to_owned(), format!("udpout:127.0.0.1:{port}")]);
+    }
+    if mirror.is_some() {
+        air_args.extend(["--speed".to_owned(), c.gcs_speed.to_string()]);
     }
     let mut aircraft =
         ChildGuard::spawn("aircraft", &with_prefix(air_args, prefix), Stdio::piped())?;
@@ -365,6 +435,9 @@ fn fly_over_iceoryx2(c: &CampaignRun, prefix: &str, paths: &Paths) -> Result<(),
         if let Some(r) = recorder.as_mut() {
             r.signal_terminate();
         }
+        if let Some(m) = mirror.as_mut() {
+            m.signal_terminate();
+        }
         aircraft.terminate();
         return Err(RunError::Interrupted);
     } else {
@@ -372,6 +445,9 @@ fn fly_over_iceoryx2(c: &CampaignRun, prefix: &str, paths: &Paths) -> Result<(),
     };
     // The recorder drains its buffer on SIGTERM; a failure means the log is incomplete.
     let recorded = recorder.as_mut().map(ChildGuard::terminate);
+    if let Some(m) = mirror.as_mut() {
+        m.terminate();
+    }
     supervisor.terminate();
     if let Some(rec) = recorded
         && !rec.is_some_and(|s| s.success())
@@ -421,10 +497,10 @@ fn finish(
         funnel_model_id: funnel.data().header.model_id.as_str().to_owned(),
         noise: faults,
         sensors: *sensors,
-        mode: if c.in_process.is_some() {
-            "in-process"
-        } else {
-            "iceoryx2"
+        mode: match (c.in_process.is_some(), c.transport) {
+            (true, _) => "in-process",
+            (false, CampaignTransport::Iceoryx2) => "iceoryx2",
+            (false, CampaignTransport::Udp) => "udp",
         }
         .to_owned(),
         approach: ApproachConfig::default(),

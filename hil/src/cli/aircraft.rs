@@ -83,6 +83,11 @@ pub struct AircraftArgs {
     /// judged on the airframe the funnel is for.
     #[arg(long)]
     pub airframe_of: Option<PathBuf>,
+    /// Fly on this MAVLink link instead of iceoryx2 (lockstep: each frame waits for the
+    /// supervisor's TIMESYNC answer): udpout:ADDR:PORT, udpin:ADDR:PORT, tcpout:, tcpin:. The
+    /// supervisor needs `--clock source`. A bad string or a port in use exits 2 before any work.
+    #[arg(long, value_name = "URL", conflicts_with = "speed")]
+    pub mavlink: Option<String>,
 }
 
 /// Parses `Q_DEG,QDOT_DEG_S`.
@@ -156,5 +161,6 @@ pub fn run(a: &AircraftArgs) -> Result<(), RunError> {
             ..ApproachConfig::default()
         },
         airframe_of: a.airframe_of.clone(),
+        mavlink: a.mavlink.clone(),
     })
 }

@@ -59,6 +59,18 @@ pub struct CampaignArgs {
     /// Skip the picture (and its truth grid).
     #[arg(long)]
     pub no_plot: bool,
+    /// How the supervisor and aircraft processes talk: iceoryx2 (default) or udp (MAVLink on
+    /// a free loopback port; same decisions).
+    #[arg(long, value_enum, default_value_t = campaign_run::CampaignTransport::Iceoryx2, conflicts_with = "in_process")]
+    pub transport: campaign_run::CampaignTransport,
+    /// Mirror the telemetry and the decisions to a ground station on this MAVLink link (e.g.
+    /// udpout:127.0.0.1:14550 for QGroundControl); the campaign then flies paced, at
+    /// `--gcs-speed` × real time. A bad string or a port in use exits 2 before any work.
+    #[arg(long, value_name = "URL", conflicts_with = "in_process")]
+    pub gcs: Option<String>,
+    /// Pace of a `--gcs` campaign (× real time).
+    #[arg(long, default_value_t = 1.0, requires = "gcs")]
+    pub gcs_speed: f64,
 }
 
 /// Runs `perch-sitl campaign`.
@@ -83,5 +95,8 @@ pub fn run(c: &CampaignArgs) -> Result<(), RunError> {
         quiet: c.quiet,
         window: c.window.clone(),
         no_plot: c.no_plot,
+        transport: c.transport,
+        gcs: c.gcs.clone(),
+        gcs_speed: c.gcs_speed,
     })
 }

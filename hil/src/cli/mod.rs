@@ -1,6 +1,6 @@
 //! The `perch-sitl` command line: `aircraft`, `supervisor`, `campaign`, `record`, `replay`,
-//! `test-funnel` and `clean`, one module each with its arguments and a thin `run` that hands them to the
-//! room doing the work. This module only dispatches and turns the outcome into an exit status.
+//! `test-funnel`, `clean` and `mirror`, one module each with its arguments and a thin `run`
+//! that hands them to the room doing the work. This module only dispatches and turns the outcome into an exit status.
 //!
 //! Every subcommand validates its arguments before any work, ends cleanly on SIGINT/SIGTERM
 //! (exit status 130), reports bad input as an error (never a panic; exit status 2, other
@@ -18,6 +18,7 @@ use crate::transport;
 pub mod aircraft;
 pub mod campaign;
 pub mod clean;
+pub mod mirror;
 pub mod record;
 pub mod replay;
 pub mod supervisor;
@@ -49,6 +50,8 @@ pub enum Cmd {
     TestFunnel(test_funnel::TestFunnelArgs),
     /// Remove what dead runs left in shared memory (nothing of live runs).
     Clean(clean::CleanArgs),
+    /// Show a run's telemetry and decisions to a ground station on a MAVLink link.
+    Mirror(mirror::MirrorArgs),
 }
 
 /// Options every process shares.
@@ -96,6 +99,7 @@ pub fn run(cmd: Cmd) -> Result<(), RunError> {
         Cmd::Replay(r) => replay::run(&r),
         Cmd::TestFunnel(t) => test_funnel::run(&t),
         Cmd::Clean(c) => clean::run(&c),
+        Cmd::Mirror(m) => mirror::run(&m),
     }
 }
 

@@ -44,6 +44,11 @@ pub struct ReplayArgs {
     /// once, from the first pass).
     #[arg(long, default_value_t = 1)]
     pub repeat: u32,
+    /// Mirror the replayed telemetry and the decisions to a ground station on this MAVLink
+    /// link (e.g. udpout:127.0.0.1:14550), at `--speed` (default real time). A bad string or a
+    /// port in use exits 2 before any work.
+    #[arg(long, value_name = "URL")]
+    pub gcs: Option<String>,
 }
 
 /// Runs `perch-sitl replay`.
@@ -61,5 +66,6 @@ pub fn run(r: &ReplayArgs) -> Result<(), RunError> {
         summary: r.summary.clone(),
         repeat: r.repeat,
         recorded_decisions: r.recorded_decisions.clone(),
+        gcs: r.gcs.clone(),
     })
 }

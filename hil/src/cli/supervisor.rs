@@ -130,10 +130,40 @@ pub struct SupervisorArgs {
     /// Write the run's statistics here on exit (JSON).
     #[arg(long)]
     pub stats: Option<PathBuf>,
+    /// Live MAVLink link options (`--mavlink URL` instead of iceoryx2).
+    #[command(flatten)]
+    pub link: MavlinkArgs,
+}
+
+/// `supervisor --mavlink`: the firmware on a live MAVLink link (see `docs/gcs.md`).
+#[derive(Debug, Clone, Args)]
+pub struct MavlinkArgs {
+    /// Serve on this MAVLink link instead of iceoryx2: udpin:ADDR:PORT, udpout:ADDR:PORT,
+    /// tcpin:ADDR:PORT, tcpout:ADDR:PORT (serial:DEV:BAUD is refused: route it through
+    /// MAVProxy). A bad string or a port in use exits 2 before any work.
+    #[arg(long, value_name = "URL")]
+    pub mavlink: Option<String>,
+    /// Time of a frame on the link: `wall` (arrival; live autopilots) or `source` (the
+    /// perch-sitl aircraft's SYSTEM_TIME from component 25 before each frame).
+    #[arg(long, value_enum, default_value_t = crate::mav::Clock::Wall, requires = "mavlink")]
+    pub clock: crate::mav::Clock,
+    /// MAVLink system id of the autopilot to supervise; frames of other systems are dropped
+    /// and counted.
+    #[arg(long, default_value_t = 1, requires = "mavlink")]
+    pub source_system: u8,
+    /// The supervisor's own system id (its frames come from component 191 of it).
+    #[arg(long, default_value_t = 1, requires = "mavlink")]
+    pub system_id: u8,
+    /// Say on stderr when the link has carried nothing for this long (s).
+    #[arg(long, default_value_t = 5.0, requires = "mavlink")]
+    pub no_traffic_s: f64,
 }
 
 /// Runs `perch-sitl supervisor`.
 pub fn run(s: &SupervisorArgs) -> Result<(), RunError> {
+    if let Some(url) = &s.link.mavlink {
+        return run_mavlink(s, url);
+    }
     supervisor::serve(&SupervisorRun {
         service_prefix: s.common.service_prefix.clone(),
         funnel: s.funnel.clone(),
@@ -145,4 +175,39 @@ pub fn run(s: &SupervisorArgs) -> Result<(), RunError> {
         },
         stats: s.stats.clone(),
     })
+}
+
+/// `perch-sitl supervisor --mavlink URL`.
+fn run_mavlink(s: &SupervisorArgs, url: &str) -> Result<(), RunError> {
+    if !(s.link.no_traffic_s.is_finite() && s.link.no_traffic_s > 0.0) {
+        return Err(RunError::Input(format!(
+            "--no-traffic-s {}: must be a positive number of seconds",
+            s.link.no_traffic_s
+        )));
+    }
+    // `serve` opens the link before it reads the funnel: a bad string or a port in use is
+    // refused before any work.
+    let firmware = s.firmware.config()?;
+    let sensors = SensorFile::load(s.firmware.sensors.as_deref())?;
+    crate::mav::serve(
+        &SupervisorRun {
+            service_prefix: None,
+            funnel: s.funnel.clone(),
+            firmware,
+            options: SupervisorOptions::default(),
+            stats: s.stats.clone(),
+        },
+        url,
+        crate::mav::HostOptions {
+            clock: s.link.clock,
+            source_system: s.link.source_system,
+            own_system: s.link.system_id,
+            stale_ms: s.stale_ms,
+            no_traffic_s: s.link.no_traffic_s,
+            rates: crate::mav::NeededRates {
+                attitude_hz: sensors.attitude.rate_hz,
+                range_hz: sensors.range.rate_hz,
+            },
+        },
+    )
 }

@@ -1,0 +1,206 @@
+//! The MAVLink frames the link layer itself reads and writes around the firmware's decisions:
+//! splitting received bytes into CRC-valid frames, the supervisor's HEARTBEAT (component 191,
+//! MAV_TYPE_ONBOARD_CONTROLLER), TIMESYNC answers, MAV_CMD_SET_MESSAGE_INTERVAL requests, link
+//! STATUSTEXTs, and the simulation clock a SITL aircraft sends (`SYSTEM_TIME` from
+//! [`SIM_CLOCK_COMPONENT_ID`]).
+//!
+//! Never decides anything: decision frames are `crate::decision_frames`' (the firmware's
+//! encoding).
+
+use mavlink::dialects::common::{
+    COMMAND_LONG_DATA, HEARTBEAT_DATA, MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavSeverity,
+    MavState, MavType, STATUSTEXT_DATA, SYSTEM_TIME_DATA, TIMESYNC_DATA,
+};
+use mavlink::{MAVLinkV2MessageRaw, MavHeader, MessageData};
+use perch_firmware::FrameDecoder;
+
+/// Component id of the SITL aircraft's simulation clock (`SYSTEM_TIME` before every frame,
+/// `TIMESYNC` after it): MAV_COMP_ID_USER1. Its own component keeps the telemetry's sequence
+/// numbers (component 1) free of gaps.
+pub const SIM_CLOCK_COMPONENT_ID: u8 = 25;
+/// `SYSTEM_TIME`'s message id.
+pub const SYSTEM_TIME_ID: u32 = SYSTEM_TIME_DATA::ID;
+/// `TIMESYNC`'s message id.
+pub const TIMESYNC_ID: u32 = TIMESYNC_DATA::ID;
+/// `HEARTBEAT`'s message id.
+pub const HEARTBEAT_ID: u32 = HEARTBEAT_DATA::ID;
+
+/// One CRC-valid frame, copied out of the decoder.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct OwnedFrame {
+    /// Sequence number.
+    pub sequence: u8,
+    /// Sender system.
+    pub system_id: u8,
+    /// Sender component.
+    pub component_id: u8,
+    /// Message id.
+    pub message_id: u32,
+    /// The whole frame as received.
+    pub bytes: Vec<u8>,
+}
+
+impl OwnedFrame {
+    /// The message, parsed with the common dialect (`None` if it does not parse).
+    pub fn parse(&self) -> Option<MavMessage> {
+        let payload_len = usize::from(*self.bytes.get(1)?);
+        let payload = self.bytes.get(10..10 + payload_len)?;
+        <MavMessage as mavlink::Message>::parse(
+            mavlink::MavlinkVersion::V2,
+            self.message_id,
+            payload,
+        )
+        .ok()
+    }
+}
+
+/// Splits a byte stream into CRC-valid MAVLink v2 frames (the firmware's decoder, so garbage
+/// and bad CRCs are dropped and counted exactly as on the aircraft).
+#[derive(Debug, Clone, Default)]
+pub struct Splitter {
+    decoder: FrameDecoder,
+}
+
+impl Splitter {
+    /// Appends the frames completed by `bytes` to `out`.
+    pub fn push(&mut self, bytes: &[u8], out: &mut Vec<OwnedFrame>) {
+        self.decoder.push(bytes, |f| {
+            out.push(OwnedFrame {
+                sequence: f.sequence,
+                system_id: f.system_id,
+                component_id: f.component_id,
+                message_id: f.message_id,
+                bytes: f.bytes.to_vec(),
+            });
+        });
+    }
+
+    /// What the decoder dropped so far.
+    pub fn counters(&self) -> perch_firmware::DecoderCounters {
+        self.decoder.counters()
+    }
+}
+
+/// Serialises `msg` as one MAVLink v2 frame from `(system, component)`, advancing `sequence`.
+pub fn frame<D: MessageData>(system: u8, component: u8, sequence: &mut u8, msg: &D) -> Vec<u8> {
+    let mut raw = MAVLinkV2MessageRaw::new();
+    raw.serialize_message_data(
+        MavHeader {
+            system_id: u32::from(system),
+            component_id: component,
+            sequence: *sequence,
+        },
+        msg,
+    );
+    *sequence = sequence.wrapping_add(1);
+    raw.raw_bytes().to_vec()
+}
+
+/// The supervisor's HEARTBEAT: an onboard controller, no autopilot of its own.
+pub fn supervisor_heartbeat() -> HEARTBEAT_DATA {
+    HEARTBEAT_DATA {
+        custom_mode: 0,
+        mavtype: MavType::MAV_TYPE_ONBOARD_CONTROLLER,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+        base_mode: MavModeFlag::empty(),
+        system_status: MavState::MAV_STATE_ACTIVE,
+        mavlink_version: 3,
+    }
+}
+
+/// True for a HEARTBEAT of an autopilot (a vehicle's flight controller, not a ground station,
+/// an onboard computer or a component without an autopilot).
+pub fn is_autopilot(hb: &HEARTBEAT_DATA) -> bool {
+    hb.autopilot != MavAutopilot::MAV_AUTOPILOT_INVALID
+        && !matches!(
+            hb.mavtype,
+            MavType::MAV_TYPE_GCS | MavType::MAV_TYPE_ONBOARD_CONTROLLER
+        )
+}
+
+/// `COMMAND_LONG MAV_CMD_SET_MESSAGE_INTERVAL`: send `message_id` every `interval_us`.
+pub fn set_message_interval(
+    target_system: u8,
+    target_component: u8,
+    message_id: u32,
+    interval_us: u32,
+) -> COMMAND_LONG_DATA {
+    COMMAND_LONG_DATA {
+        param1: message_id as f32,
+        param2: interval_us as f32,
+        param3: 0.0,
+        param4: 0.0,
+        param5: 0.0,
+        param6: 0.0,
+        param7: 0.0,
+        command: MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+        target_system,
+        target_component,
+        confirmation: 0,
+    }
+}
+
+/// A STATUSTEXT of at most 50 bytes (longer text is cut at a character boundary).
+pub fn status_text(severity: MavSeverity, text: &str) -> STATUSTEXT_DATA {
+    let mut end = text.len().min(50);
+    while !text.is_char_boundary(end) {
+        end -= 1;
+    }
+    STATUSTEXT_DATA {
+        severity,
+        text: mavlink::types::CharArray::from(&text[..end]),
+    }
+}
+
+/// The simulation clock before a frame: `SYSTEM_TIME` with the frame's receive time.
+pub fn sim_clock(receive_time_us: u64) -> SYSTEM_TIME_DATA {
+    SYSTEM_TIME_DATA {
+        time_unix_usec: receive_time_us,
+        time_boot_ms: 0,
+    }
+}
+
+/// A TIMESYNC request (`tc1 = 0`) carrying `ts1_ns`.
+pub fn timesync_request(ts1_ns: i64) -> TIMESYNC_DATA {
+    TIMESYNC_DATA {
+        tc1: 0,
+        ts1: ts1_ns,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn frames_split_back_and_parse() {
+        let mut seq = 250u8;
+        let mut bytes = frame(1, 191, &mut seq, &supervisor_heartbeat());
+        bytes.extend_from_slice(b"garbage");
+        bytes.extend(frame(1, 25, &mut seq, &sim_clock(1234)));
+        assert_eq!(seq, 252);
+        let mut s = Splitter::default();
+        let mut out = Vec::new();
+        s.push(&bytes, &mut out);
+        assert_eq!(out.len(), 2);
+        assert_eq!(
+            (out[0].component_id, out[0].message_id),
+            (191, HEARTBEAT_ID)
+        );
+        let Some(MavMessage::SYSTEM_TIME(t)) = out[1].parse() else {
+            panic!("{:?}", out[1])
+        };
+        assert_eq!(t.time_unix_usec, 1234);
+        assert!(s.counters().garbage_bytes >= 7);
+        assert!(!is_autopilot(&supervisor_heartbeat()));
+        let long = "x".repeat(80);
+        assert_eq!(
+            status_text(MavSeverity::MAV_SEVERITY_INFO, &long)
+                .text
+                .to_str()
+                .unwrap()
+                .len(),
+            50
+        );
+    }
+}
