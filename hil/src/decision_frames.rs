@@ -8,14 +8,17 @@
 //! decides anything and never reads a decision out of telemetry frames (only frames from
 //! [`DECISION_COMPONENT_ID`] are decision frames).
 
-use mavlink::dialects::common::{MavCmd, MavMessage};
+use core::fmt::Write;
+
+use mavlink::dialects::common::{MavCmd, MavMessage, STATUSTEXT_DATA};
 use mavlink::{MAVLinkV2MessageRaw, MavHeader, Message};
 use perch_firmware::decision::{
-    V_NAME, VERDICT_NAME, go_around_command, status_message, v_message, verdict_message,
-    verdict_value,
+    STATUS_PREFIX, V_NAME, VERDICT_NAME, go_around_command, severity_of, status_message, v_message,
+    verdict_message, verdict_value,
 };
 
-use crate::wire::{DecisionEvent, DecisionRecord, Verdict};
+use crate::reason;
+use crate::wire::{DecisionEvent, DecisionRecord, DecisionSource, Verdict};
 
 /// Component id of the supervisor's decision frames: MAV_COMP_ID_ONBOARD_COMPUTER.
 pub const DECISION_COMPONENT_ID: u8 = 191;
@@ -52,18 +55,33 @@ pub fn frames_for(
         0,
         verdict_value(verdict, code),
     )));
-    msgs.push(MavMessage::NAMED_VALUE_FLOAT(v_message(0, rec.v_upper)));
     let kind = match rec.event() {
         DecisionEvent::EarlyGoAround => Some(perch_firmware::DecisionKind::EarlyGoAround),
         DecisionEvent::ContactVerdict => Some(perch_firmware::DecisionKind::ContactVerdict),
         DecisionEvent::Status | DecisionEvent::Watchdog => None,
     };
-    msgs.push(MavMessage::STATUSTEXT(status_message(
-        kind,
-        verdict,
-        code,
-        rec.v_upper,
-    )));
+    if rec.source() == DecisionSource::Watchdog {
+        // A host's watchdog NO-GO: no box, no V, and a reason the firmware has no name for.
+        msgs.push(MavMessage::NAMED_VALUE_FLOAT(v_message(0, f64::NAN)));
+        let mut text: heapless::String<50> = heapless::String::new();
+        let _ = write!(
+            text,
+            "{STATUS_PREFIX}NOGO {} V=nan",
+            reason::name(rec.reason)
+        );
+        msgs.push(MavMessage::STATUSTEXT(STATUSTEXT_DATA {
+            severity: severity_of(None, perch_firmware::Verdict::NoGo),
+            text: mavlink::types::CharArray::from(text.as_str()),
+        }));
+    } else {
+        msgs.push(MavMessage::NAMED_VALUE_FLOAT(v_message(0, rec.v_upper)));
+        msgs.push(MavMessage::STATUSTEXT(status_message(
+            kind,
+            verdict,
+            code,
+            rec.v_upper,
+        )));
+    }
     msgs.iter()
         .map(|m| {
             let mut raw = MAVLinkV2MessageRaw::new();

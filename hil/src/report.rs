@@ -161,6 +161,10 @@ pub struct AircraftSummary {
     pub corrupted: u64,
     /// Frame-to-decision latency.
     pub latency: LatencySummary,
+    /// The same, over the frames whose answer held a decision (an early go-around or a contact
+    /// verdict: the touchdown frames).
+    #[serde(default)]
+    pub decision_latency: LatencySummary,
     /// Wall time of the flights (s).
     pub wall_time_s: f64,
     /// Frames published per second of wall time.

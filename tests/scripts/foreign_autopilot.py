@@ -71,7 +71,7 @@ class Autopilot:
             elif kind == "NAMED_VALUE_INT" and m.name == "PERCH_VRD":
                 self.pending["verdict_value"] = m.value
             elif kind == "NAMED_VALUE_FLOAT" and m.name == "PERCH_V":
-                self.pending["v"] = m.value
+                self.pending["v"] = m.value if math.isfinite(m.value) else None
             elif kind == "STATUSTEXT" and m.text.startswith("PERCH "):
                 self.pending["text"] = m.text
                 self.pending["severity"] = m.severity

@@ -5,6 +5,7 @@ Usage: read_decisions.py FILE.tlog  ->  one JSON line per decision on stdout:
 Only standard common-dialect messages are used: STATUSTEXT, NAMED_VALUE_INT, NAMED_VALUE_FLOAT.
 """
 import json
+import math
 import sys
 
 from pymavlink import mavutil
@@ -21,7 +22,7 @@ def main(path):
         if kind == "NAMED_VALUE_INT" and msg.name == "PERCH_VRD":
             pending["verdict_value"] = msg.value
         elif kind == "NAMED_VALUE_FLOAT" and msg.name == "PERCH_V":
-            pending["v"] = msg.value
+            pending["v"] = msg.value if math.isfinite(msg.value) else None  # NaN is no JSON
         elif kind == "STATUSTEXT" and msg.text.startswith("PERCH "):
             pending["text"] = msg.text
             pending["severity"] = msg.severity

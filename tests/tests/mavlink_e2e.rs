@@ -293,7 +293,9 @@ fn an_idle_link_says_so_and_sigint_ends_it_at_once() {
     std::thread::sleep(Duration::from_millis(1500));
     let (took, out) = sup.interrupt();
     let t = text(&out);
-    assert_eq!(out.status.code(), Some(130), "{t}");
+    // A signal is the supervisor's normal stop (as over iceoryx2): its statistics, status 0.
+    assert!(out.status.success(), "{t}");
+    assert!(t.contains("supervisor: stopped"), "{t}");
     assert!(took < Duration::from_secs(1), "SIGINT took {took:?}");
     assert!(t.contains("no MAVLink traffic on"), "{t}");
 }
@@ -361,8 +363,8 @@ fn a_garbage_flood_then_one_real_touchdown_is_judged() {
             &hb,
         );
         sock.send_to(raw.raw_bytes(), ("127.0.0.1", port)).unwrap();
-        if seq % 100 == 0 {
-            std::thread::sleep(Duration::from_millis(1));
+        if seq % 10 == 0 {
+            std::thread::sleep(Duration::from_millis(1)); // no loss in the receive buffer
         }
     }
     let (q, qd) = centre();

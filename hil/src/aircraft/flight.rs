@@ -100,6 +100,9 @@ pub struct FlightReport {
     /// Frame-to-decision latencies of this flight (ns), one per frame answered.
     #[serde(skip)]
     pub latencies_ns: Vec<u64>,
+    /// The latencies of the frames whose answer held a decision (ns).
+    #[serde(skip)]
+    pub decision_latencies_ns: Vec<u64>,
     /// All records the supervisor produced for this flight's frames, in order.
     #[serde(skip)]
     pub decisions: Vec<DecisionRecord>,
@@ -188,6 +191,7 @@ pub fn fly(
         dropped: 0,
         corrupted: 0,
         latencies_ns: Vec::new(),
+        decision_latencies_ns: Vec::new(),
         decisions: Vec::new(),
     };
     let mut early: Option<DecisionRecord> = None;
@@ -261,6 +265,8 @@ pub fn fly(
             let wire = wire_frame(plan.flight_id, frame_index, &frame)?;
             frame_index += 1;
             let answers = link.send(wire)?;
+            let answered_before = report.latencies_ns.len();
+            let mut decided = false;
             let mut answered = false;
             for d in answers {
                 if d.source() != DecisionSource::Frame || d.flight_id != plan.flight_id {
@@ -273,6 +279,10 @@ pub fn fly(
                         .latencies_ns
                         .push(now.saturating_sub(d.frame_published_mono_ns));
                 }
+                decided |= matches!(
+                    d.event(),
+                    DecisionEvent::EarlyGoAround | DecisionEvent::ContactVerdict
+                );
                 match d.event() {
                     DecisionEvent::EarlyGoAround if early.is_none() && contact.is_none() => {
                         early = Some(d)
@@ -281,6 +291,9 @@ pub fn fly(
                     _ => {}
                 }
                 report.decisions.push(d);
+            }
+            if decided && let Some(l) = report.latencies_ns.get(answered_before) {
+                report.decision_latencies_ns.push(*l);
             }
         }
         // Obey a go-around the moment it is commanded: from this tick's state on.

@@ -374,9 +374,11 @@ fn write_outputs_with(
     wall: f64,
 ) -> Result<(), RunError> {
     let mut latencies: Vec<u64> = Vec::new();
+    let mut decision_latencies: Vec<u64> = Vec::new();
     let mut decisions: Vec<DecisionRecord> = Vec::new();
     for report in &mut reports {
         latencies.append(&mut report.latencies_ns);
+        decision_latencies.append(&mut report.decision_latencies_ns);
         decisions.extend(report.decisions.iter().filter(|r| is_decision(r)).copied());
     }
     decisions.extend(late_decisions);
@@ -398,6 +400,7 @@ fn write_outputs_with(
         0.0
     };
     summary.latency = latency_summary(&mut latencies);
+    summary.decision_latency = latency_summary(&mut decision_latencies);
     if let Some(p) = &r.report {
         report::write_atomic(p, &report::jsonl(reports.iter())?)?;
     }
@@ -412,7 +415,7 @@ fn write_outputs_with(
         report::write_atomic(p, &text)?;
     }
     eprintln!(
-        "aircraft: {} flights, {} frames ({} dropped, {} corrupted), latency p50 {:.1} us p99 {:.1} us max {:.1} us, {:.0} frames/s",
+        "aircraft: {} flights, {} frames ({} dropped, {} corrupted), latency p50 {:.1} us p99 {:.1} us max {:.1} us (decision frames p50 {:.1} us p99 {:.1} us), {:.0} frames/s",
         summary.flights,
         summary.frames,
         summary.dropped,
@@ -420,6 +423,8 @@ fn write_outputs_with(
         summary.latency.p50_us,
         summary.latency.p99_us,
         summary.latency.max_us,
+        summary.decision_latency.p50_us,
+        summary.decision_latency.p99_us,
         summary.frames_per_second
     );
     Ok(())

@@ -112,8 +112,12 @@ impl MavlinkLink {
             return Ok(false);
         }
         self.frames.clear();
-        self.splitter
-            .push(self.buf.get(..n).unwrap_or(&[]), &mut self.frames);
+        let bytes = self.buf.get(..n).unwrap_or(&[]);
+        if self.socket.is_datagram() {
+            self.splitter.push_datagram(bytes, &mut self.frames);
+        } else {
+            self.splitter.push(bytes, &mut self.frames);
+        }
         let mut answered = false;
         for f in &self.frames {
             if f.component_id != DECISION_COMPONENT_ID {

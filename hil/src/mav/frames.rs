@@ -59,10 +59,51 @@ impl OwnedFrame {
 #[derive(Debug, Clone, Default)]
 pub struct Splitter {
     decoder: FrameDecoder,
+    /// Bytes of datagrams that ended inside a frame candidate, dropped.
+    cut_bytes: u64,
+    /// Counters of decoders replaced by [`Splitter::push_datagram`].
+    carried: perch_firmware::DecoderCounters,
+}
+
+fn add(
+    a: perch_firmware::DecoderCounters,
+    b: perch_firmware::DecoderCounters,
+) -> perch_firmware::DecoderCounters {
+    perch_firmware::DecoderCounters {
+        frames_ok: a.frames_ok.saturating_add(b.frames_ok),
+        bad_crc: a.bad_crc.saturating_add(b.bad_crc),
+        unknown_id: a.unknown_id.saturating_add(b.unknown_id),
+        unsupported_flags: a.unsupported_flags.saturating_add(b.unsupported_flags),
+        garbage_bytes: a.garbage_bytes.saturating_add(b.garbage_bytes),
+    }
 }
 
 impl Splitter {
-    /// Appends the frames completed by `bytes` to `out`.
+    /// Appends the frames of one datagram to `out`. MAVLink never spans datagrams, so what is
+    /// left of an unfinished candidate at the end is dropped (and counted): a garbage datagram
+    /// cannot swallow the start of the next, real one.
+    pub fn push_datagram(&mut self, bytes: &[u8], out: &mut Vec<OwnedFrame>) {
+        self.push(bytes, out);
+        let left = self.decoder.buffered();
+        if left > 0 {
+            self.cut_bytes += left as u64;
+            self.flush_partial();
+        }
+    }
+
+    /// Drops an unfinished candidate, keeping the counters.
+    fn flush_partial(&mut self) {
+        let kept = self.decoder.counters();
+        self.decoder = FrameDecoder::new();
+        self.carried = add(self.carried, kept);
+    }
+
+    /// Bytes of datagrams that ended inside a frame candidate.
+    pub fn cut_bytes(&self) -> u64 {
+        self.cut_bytes
+    }
+
+    /// Appends the frames completed by `bytes` (a stream: TCP) to `out`.
     pub fn push(&mut self, bytes: &[u8], out: &mut Vec<OwnedFrame>) {
         self.decoder.push(bytes, |f| {
             out.push(OwnedFrame {
@@ -77,7 +118,7 @@ impl Splitter {
 
     /// What the decoder dropped so far.
     pub fn counters(&self) -> perch_firmware::DecoderCounters {
-        self.decoder.counters()
+        add(self.carried, self.decoder.counters())
     }
 }
 
@@ -192,6 +233,15 @@ mod tests {
         };
         assert_eq!(t.time_unix_usec, 1234);
         assert!(s.counters().garbage_bytes >= 7);
+        // A datagram that ends inside a frame does not swallow the next one.
+        let mut seq = 0u8;
+        let hb = frame(1, 1, &mut seq, &supervisor_heartbeat());
+        out.clear();
+        s.push_datagram(&[0xFD, 0x09, 0x00], &mut out);
+        s.push_datagram(&hb, &mut out);
+        assert_eq!(out.len(), 1, "{out:?}");
+        assert_eq!(s.cut_bytes(), 3);
+        assert!(s.counters().frames_ok >= 3);
         assert!(!is_autopilot(&supervisor_heartbeat()));
         let long = "x".repeat(80);
         assert_eq!(

@@ -379,7 +379,12 @@ pub fn run<E: DecisionEngine>(
         host.stats.datagrams += 1;
         host.stats.bytes += n as u64;
         frames_in.clear();
-        splitter.push(buf.get(..n).unwrap_or(&[]), &mut frames_in);
+        let bytes = buf.get(..n).unwrap_or(&[]);
+        if host.socket.is_datagram() {
+            splitter.push_datagram(bytes, &mut frames_in);
+        } else {
+            splitter.push(bytes, &mut frames_in);
+        }
         for f in &frames_in {
             if f.system_id == options.source_system {
                 last_source_frame = Some(arrival);
@@ -389,7 +394,7 @@ pub fn run<E: DecisionEngine>(
         }
     }
     let c = splitter.counters();
-    host.stats.link_garbage_bytes = u64::from(c.garbage_bytes);
+    host.stats.link_garbage_bytes = u64::from(c.garbage_bytes) + splitter.cut_bytes();
     host.stats.supervisor.frames = core.frames();
     host.stats.supervisor.sessions = core.sessions();
     host.stats.supervisor.engine = core.engine().counters();

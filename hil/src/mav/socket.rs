@@ -142,6 +142,11 @@ impl MavSocket {
         }
     }
 
+    /// True for UDP (each read is one whole datagram), false for a TCP stream.
+    pub fn is_datagram(&self) -> bool {
+        matches!(self.kind, Kind::Udp { .. })
+    }
+
     /// True once there is someone to send to.
     pub fn has_peer(&self) -> bool {
         match &self.kind {
