@@ -263,6 +263,18 @@ fn for_each_frame(
     Ok(sessions.sessions())
 }
 
+/// Writes the decision lines to `path`, or to stdout without one.
+fn write_decisions(path: Option<&Path>, lines: &[DecisionLine]) -> Result<(), RunError> {
+    let bytes = report::jsonl(lines.iter())?;
+    match path {
+        Some(p) => report::write_atomic(p, &bytes)?,
+        None => std::io::stdout()
+            .write_all(&bytes)
+            .map_err(io_err(Path::new("<stdout>")))?,
+    }
+    Ok(())
+}
+
 fn replay_in(r: &ReplayRun, prefix: &str, census: &LogCensus) -> Result<(), RunError> {
     let mut sup_args = vec![
         "supervisor".into(),
@@ -273,14 +285,7 @@ fn replay_in(r: &ReplayRun, prefix: &str, census: &LogCensus) -> Result<(), RunE
     sup_args.extend(r.firmware_flags.iter().cloned());
     let mut supervisor =
         ChildGuard::spawn("supervisor", &with_prefix(sup_args, prefix), Stdio::null())?;
-    let mut mirror = match &r.gcs {
-        Some(url) => Some(ChildGuard::spawn(
-            "mirror",
-            &with_prefix(vec!["mirror".into(), "--gcs".into(), url.clone()], prefix),
-            Stdio::null(),
-        )?),
-        None => None,
-    };
+    let mut mirror = crate::campaign::children::spawn_mirror(r.gcs.as_deref(), prefix)?;
     let subscribers = 1 + usize::from(mirror.is_some());
     let node = format!("perch_replay_{}", std::process::id());
     let t = Transport::open(&node, Some(prefix))?;
@@ -353,16 +358,8 @@ fn replay_in(r: &ReplayRun, prefix: &str, census: &LogCensus) -> Result<(), RunE
     }
     let wall = started.elapsed().as_secs_f64();
     supervisor.terminate();
-    if let Some(m) = mirror.as_mut() {
-        m.terminate();
-    }
-    let bytes = report::jsonl(lines.iter())?;
-    match &r.decisions {
-        Some(p) => report::write_atomic(p, &bytes)?,
-        None => std::io::stdout()
-            .write_all(&bytes)
-            .map_err(io_err(Path::new("<stdout>")))?,
-    }
+    let _ = mirror.as_mut().map(ChildGuard::terminate);
+    write_decisions(r.decisions.as_deref(), &lines)?;
     let go = lines.iter().filter(|l| l.verdict == Verdict::Go).count();
     let summary = ReplaySummary {
         records: census.telemetry,

@@ -265,36 +265,7 @@ pub fn fly(
             let wire = wire_frame(plan.flight_id, frame_index, &frame)?;
             frame_index += 1;
             let answers = link.send(wire)?;
-            let answered_before = report.latencies_ns.len();
-            let mut decided = false;
-            let mut answered = false;
-            for d in answers {
-                if d.source() != DecisionSource::Frame || d.flight_id != plan.flight_id {
-                    continue;
-                }
-                if d.frame_last == 1 && d.frame_published_mono_ns > 0 && !answered {
-                    answered = true;
-                    let now = crate::transport::monotonic_ns_or_zero();
-                    report
-                        .latencies_ns
-                        .push(now.saturating_sub(d.frame_published_mono_ns));
-                }
-                decided |= matches!(
-                    d.event(),
-                    DecisionEvent::EarlyGoAround | DecisionEvent::ContactVerdict
-                );
-                match d.event() {
-                    DecisionEvent::EarlyGoAround if early.is_none() && contact.is_none() => {
-                        early = Some(d)
-                    }
-                    DecisionEvent::ContactVerdict if contact.is_none() => contact = Some(d),
-                    _ => {}
-                }
-                report.decisions.push(d);
-            }
-            if decided && let Some(l) = report.latencies_ns.get(answered_before) {
-                report.decision_latencies_ns.push(*l);
-            }
+            take_answers(&mut report, answers, &mut early, &mut contact);
         }
         // Obey a go-around the moment it is commanded: from this tick's state on.
         if go_around_at.is_none()
@@ -328,6 +299,47 @@ pub fn fly(
         report.judged = judged_state(&d);
     }
     Ok(report)
+}
+
+/// Files one frame's answers in `report`: the frame-to-answer latency (and again among the
+/// decision latencies when the answer held a decision), the first early go-around before any
+/// contact verdict, the first contact verdict, and every record of this flight.
+fn take_answers(
+    report: &mut FlightReport,
+    answers: Vec<DecisionRecord>,
+    early: &mut Option<DecisionRecord>,
+    contact: &mut Option<DecisionRecord>,
+) {
+    let answered_before = report.latencies_ns.len();
+    let mut decided = false;
+    let mut answered = false;
+    for d in answers {
+        if d.source() != DecisionSource::Frame || d.flight_id != report.flight_id {
+            continue;
+        }
+        if d.frame_last == 1 && d.frame_published_mono_ns > 0 && !answered {
+            answered = true;
+            let now = crate::transport::monotonic_ns_or_zero();
+            report
+                .latencies_ns
+                .push(now.saturating_sub(d.frame_published_mono_ns));
+        }
+        decided |= matches!(
+            d.event(),
+            DecisionEvent::EarlyGoAround | DecisionEvent::ContactVerdict
+        );
+        match d.event() {
+            DecisionEvent::EarlyGoAround if early.is_none() && contact.is_none() => {
+                *early = Some(d)
+            }
+            DecisionEvent::ContactVerdict if contact.is_none() => *contact = Some(d),
+            _ => {}
+        }
+        report.decisions.push(d);
+    }
+    if decided && let Some(l) = report.latencies_ns.get(answered_before) {
+        report.decision_latencies_ns.push(*l);
+    }
 }
 
 /// Wraps an encoded frame for the wire.

@@ -189,20 +189,7 @@ pub fn run(r: &AircraftRun) -> Result<(), RunError> {
         )?),
         Some(speed) => {
             crate::link::check_speed(speed).map_err(RunError::Input)?;
-            // wait for subscribers, then pace
-            let start = Instant::now();
-            while t.telemetry_subscribers() < r.wait_subscribers {
-                if start.elapsed() > connect {
-                    return Err(RunError::Link(LinkError::NoPeer {
-                        waited_ms: connect.as_millis() as u64,
-                        subscribers: t.telemetry_subscribers(),
-                        wanted: r.wait_subscribers,
-                    }));
-                }
-                if !t.cycle(Duration::from_millis(5)) {
-                    return Err(RunError::Interrupted);
-                }
-            }
+            wait_for_subscribers(&t, r.wait_subscribers, connect)?;
             AnyLink::Paced(PacedLink::new(&t, speed)?)
         }
     };
@@ -256,6 +243,25 @@ pub fn run(r: &AircraftRun) -> Result<(), RunError> {
         out = Err(RunError::Interrupted);
     }
     out
+}
+
+/// Waits up to `connect` for `wanted` telemetry subscribers (a paced aircraft publishes into
+/// the void otherwise).
+fn wait_for_subscribers(t: &Transport, wanted: usize, connect: Duration) -> Result<(), RunError> {
+    let start = Instant::now();
+    while t.telemetry_subscribers() < wanted {
+        if start.elapsed() > connect {
+            return Err(RunError::Link(LinkError::NoPeer {
+                waited_ms: connect.as_millis() as u64,
+                subscribers: t.telemetry_subscribers(),
+                wanted,
+            }));
+        }
+        if !t.cycle(Duration::from_millis(5)) {
+            return Err(RunError::Interrupted);
+        }
+    }
+    Ok(())
 }
 
 /// Flies `commands` one after the other on a lockstep MAVLink link and writes the reports.

@@ -155,3 +155,18 @@ pub fn with_prefix(mut args: Vec<String>, prefix: &str) -> Vec<String> {
 pub fn path_arg(p: &Path) -> String {
     p.display().to_string()
 }
+/// A `perch-sitl mirror --gcs URL` child under `prefix` when `gcs` is given (`--gcs` of a
+/// campaign or a replay): it subscribes to the run's telemetry and decisions like a recorder.
+pub fn spawn_mirror(gcs: Option<&str>, prefix: &str) -> Result<Option<ChildGuard>, RunError> {
+    gcs.map(|url| {
+        ChildGuard::spawn(
+            "mirror",
+            &with_prefix(
+                vec!["mirror".into(), "--gcs".into(), url.to_owned()],
+                prefix,
+            ),
+            Stdio::null(),
+        )
+    })
+    .transpose()
+}

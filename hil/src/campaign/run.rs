@@ -27,7 +27,7 @@ use crate::supervisor::SupervisorStats;
 use crate::telemetry::{Faults, TelemetryConfig, noise_to_string};
 use crate::transport;
 
-use super::children::{ChildGuard, path_arg, with_prefix};
+use super::children::{ChildGuard, path_arg, spawn_mirror, with_prefix};
 use super::scoring::{self, Window};
 
 /// One campaign: what to fly, where to write, and the options handed to the children.
@@ -306,14 +306,53 @@ fn campaign_in(
     )
 }
 
+/// The `aircraft` child's arguments: the campaign's commands, seed and sensor model, its
+/// report paths, `subscribers` to wait for, the MAVLink link on `udp_port` if any, and paced
+/// at `--gcs-speed` when `paced` (a mirrored campaign).
+fn aircraft_args(
+    c: &CampaignRun,
+    paths: &Paths,
+    subscribers: usize,
+    udp_port: Option<u16>,
+    paced: bool,
+) -> Vec<String> {
+    let mut air_args = vec![
+        "aircraft".into(),
+        "--commands".into(),
+        path_arg(&paths.commands),
+        "--seed".into(),
+        c.seed.to_string(),
+        "--sensors".into(),
+        path_arg(&paths.sensors),
+        "--wait-subscribers".into(),
+        subscribers.to_string(),
+        "--report".into(),
+        path_arg(&paths.flights),
+        "--decisions".into(),
+        path_arg(&paths.decisions),
+        "--summary".into(),
+        path_arg(&paths.summary),
+        format!("--wall-heading-deg={}", c.wall_heading_deg),
+        "--airframe-of".into(),
+        path_arg(&c.funnel),
+        "--progress".into(),
+    ];
+    if let Some(n) = &c.noise {
+        air_args.extend(["--noise".to_owned(), noise_to_string(n)]);
+    }
+    if let Some(port) = udp_port {
+        air_args.extend(["--mavlink".to_owned(), format!("udpout:127.0.0.1:{port}")]);
+    }
+    if paced {
+        air_args.extend(["--speed".to_owned(), c.gcs_speed.to_string()]);
+    }
+    air_args
+}
+
 /// Flies the campaign's commands through a supervisor, an aircraft and (with `--record`) a
 /// recorder, each its own process under `prefix`; every child is stopped before this returns.
 fn fly_over_iceoryx2(c: &CampaignRun, prefix: &str, paths: &Paths) -> Result<(), RunError> {
-    let (commands_path, sensors_path, sup_stats) =
-        (&paths.commands, &paths.sensors, &paths.sup_stats);
-    let (flights_path, decisions_path, summary_path) =
-        (&paths.flights, &paths.decisions, &paths.summary);
-
+    let (sensors_path, sup_stats) = (&paths.sensors, &paths.sup_stats);
     let mut sup_args = vec![
         "supervisor".into(),
         "--funnel".into(),
@@ -348,44 +387,9 @@ fn fly_over_iceoryx2(c: &CampaignRun, prefix: &str, paths: &Paths) -> Result<(),
         )?),
         None => None,
     };
-    let mut mirror = match &c.gcs {
-        Some(url) => Some(ChildGuard::spawn(
-            "mirror",
-            &with_prefix(vec!["mirror".into(), "--gcs".into(), url.clone()], prefix),
-            Stdio::null(),
-        )?),
-        None => None,
-    };
-    let mut air_args = vec![
-        "aircraft".into(),
-        "--commands".into(),
-        path_arg(commands_path),
-        "--seed".into(),
-        c.seed.to_string(),
-        "--sensors".into(),
-        path_arg(sensors_path),
-        "--wait-subscribers".into(),
-        (1 + usize::from(recorder.is_some()) + usize::from(mirror.is_some())).to_string(),
-        "--report".into(),
-        path_arg(flights_path),
-        "--decisions".into(),
-        path_arg(decisions_path),
-        "--summary".into(),
-        path_arg(summary_path),
-        format!("--wall-heading-deg={}", c.wall_heading_deg),
-        "--airframe-of".into(),
-        path_arg(&c.funnel),
-        "--progress".into(),
-    ];
-    if let Some(n) = &c.noise {
-        air_args.extend(["--noise".to_owned(), noise_to_string(n)]);
-    }
-    if let Some(port) = udp_port {
-        air_args.extend(["--mavlink".to_owned(), format!("udpout:127.0.0.1:{port}")]);
-    }
-    if mirror.is_some() {
-        air_args.extend(["--speed".to_owned(), c.gcs_speed.to_string()]);
-    }
+    let mut mirror = spawn_mirror(c.gcs.as_deref(), prefix)?;
+    let subscribers = 1 + usize::from(recorder.is_some()) + usize::from(mirror.is_some());
+    let air_args = aircraft_args(c, paths, subscribers, udp_port, mirror.is_some());
     let mut aircraft =
         ChildGuard::spawn("aircraft", &with_prefix(air_args, prefix), Stdio::piped())?;
     let bar = if c.quiet {
