@@ -87,15 +87,11 @@ impl MavSocket {
                 fixed_peer: false,
             },
             LinkUrl::UdpOut(addr) => {
-                let local: SocketAddr = if addr.is_ipv4() {
-                    ([0, 0, 0, 0], 0).into()
-                } else {
-                    (std::net::Ipv6Addr::UNSPECIFIED, 0).into()
-                };
-                let local = if addr.ip().is_loopback() && addr.is_ipv4() {
-                    ([127, 0, 0, 1], 0).into()
-                } else {
-                    local
+                // An ephemeral port, on loopback for a loopback peer.
+                let local: SocketAddr = match addr {
+                    SocketAddr::V4(a) if a.ip().is_loopback() => ([127, 0, 0, 1], 0).into(),
+                    SocketAddr::V4(_) => ([0, 0, 0, 0], 0).into(),
+                    SocketAddr::V6(_) => (std::net::Ipv6Addr::UNSPECIFIED, 0).into(),
                 };
                 Kind::Udp {
                     socket: UdpSocket::bind(local).map_err(&err)?,
