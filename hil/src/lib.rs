@@ -3,7 +3,8 @@
 //! Software in the loop for the touchdown supervisor: a simulated aircraft streams real MAVLink
 //! v2 frames through iceoryx2 shared memory to a process hosting `perch-firmware`, touches down
 //! on the true post-touchdown dynamics, and every decision is scored against what happened.
-//! Recorded `.tlog` files replay through the same path. Nothing in here decides GO / NO-GO:
+//! Recorded `.tlog` files replay through the same path, and [`mav`] puts the same supervisor
+//! and aircraft on live MAVLink links (UDP, TCP) for ground stations and real autopilots. Nothing in here decides GO / NO-GO:
 //! that is the firmware's job, and this crate only carries its inputs and outputs.
 
 pub mod aircraft;
