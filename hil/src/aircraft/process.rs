@@ -15,6 +15,7 @@ use super::truth::{SharedSimTruth, TouchdownState};
 use crate::campaign::{Command as FlightCommand, Stratum, latency_summary};
 use crate::error::{RunError, io_err};
 use crate::link::{DEFAULT_ANSWER_TIMEOUT_MS, DirectLink, LockstepLink, PacedLink};
+use crate::mav::aircraft_link::MavlinkLink;
 use crate::report::{self, AircraftSummary, DecisionLine, is_decision};
 use crate::sensors::SensorFile;
 use crate::supervisor::{FirmwareEngine, SupervisorCore};
@@ -82,6 +83,8 @@ pub struct AircraftRun {
     pub approach: ApproachConfig,
     /// Fly the airframe of this funnel artifact's header; default: the nominal airframe.
     pub airframe_of: Option<PathBuf>,
+    /// Fly on this MAVLink link (lockstep) instead of iceoryx2.
+    pub mavlink: Option<String>,
 }
 
 /// The flights' commands, flight ids counting from the offset (a file keeps its own).
@@ -130,6 +133,11 @@ pub fn run(r: &AircraftRun) -> Result<(), RunError> {
     telemetry.validate().map_err(RunError::Input)?;
     let approach = r.approach;
     approach.validate().map_err(RunError::Input)?;
+    // A MAVLink link is opened before any work: a bad string or a port in use exits 2.
+    let socket = match &r.mavlink {
+        Some(url) if r.in_process.is_none() => Some(crate::mav::open_link(url)?),
+        _ => None,
+    };
     let commands = commands(r)?;
     let airframe = match &r.airframe_of {
         Some(path) => file::load(path)?.funnel.data().header.airframe,
@@ -160,9 +168,14 @@ pub fn run(r: &AircraftRun) -> Result<(), RunError> {
         let wall = started.elapsed().as_secs_f64();
         return write_outputs(r, reports, 0, wall, false);
     }
+    let connect = Duration::from_secs_f64(r.connect_timeout_s.max(0.0));
+    let answer = Duration::from_millis(DEFAULT_ANSWER_TIMEOUT_MS);
+    if let Some(socket) = socket {
+        let link = MavlinkLink::connect(socket, telemetry.system_id, connect, answer)?;
+        return fly_on_mavlink(r, &commands, link, &fly_one);
+    }
     let node = format!("perch_aircraft_{}", std::process::id());
     let t = Transport::open(&node, prefix.as_deref())?;
-    let connect = Duration::from_secs_f64(r.connect_timeout_s.max(0.0));
     enum AnyLink<'t> {
         Lockstep(LockstepLink),
         Paced(PacedLink<'t>),
@@ -172,24 +185,11 @@ pub fn run(r: &AircraftRun) -> Result<(), RunError> {
             &t,
             r.wait_subscribers,
             connect,
-            Duration::from_millis(DEFAULT_ANSWER_TIMEOUT_MS),
+            answer,
         )?),
         Some(speed) => {
             crate::link::check_speed(speed).map_err(RunError::Input)?;
-            // wait for subscribers, then pace
-            let start = Instant::now();
-            while t.telemetry_subscribers() < r.wait_subscribers {
-                if start.elapsed() > connect {
-                    return Err(RunError::Link(LinkError::NoPeer {
-                        waited_ms: connect.as_millis() as u64,
-                        subscribers: t.telemetry_subscribers(),
-                        wanted: r.wait_subscribers,
-                    }));
-                }
-                if !t.cycle(Duration::from_millis(5)) {
-                    return Err(RunError::Interrupted);
-                }
-            }
+            wait_for_subscribers(&t, r.wait_subscribers, connect)?;
             AnyLink::Paced(PacedLink::new(&t, speed)?)
         }
     };
@@ -243,6 +243,57 @@ pub fn run(r: &AircraftRun) -> Result<(), RunError> {
         out = Err(RunError::Interrupted);
     }
     out
+}
+
+/// Waits up to `connect` for `wanted` telemetry subscribers (a paced aircraft publishes into
+/// the void otherwise).
+fn wait_for_subscribers(t: &Transport, wanted: usize, connect: Duration) -> Result<(), RunError> {
+    let start = Instant::now();
+    while t.telemetry_subscribers() < wanted {
+        if start.elapsed() > connect {
+            return Err(RunError::Link(LinkError::NoPeer {
+                waited_ms: connect.as_millis() as u64,
+                subscribers: t.telemetry_subscribers(),
+                wanted,
+            }));
+        }
+        if !t.cycle(Duration::from_millis(5)) {
+            return Err(RunError::Interrupted);
+        }
+    }
+    Ok(())
+}
+
+/// Flies `commands` one after the other on a lockstep MAVLink link and writes the reports.
+fn fly_on_mavlink<F>(
+    r: &AircraftRun,
+    commands: &[FlightCommand],
+    mut link: MavlinkLink,
+    fly_one: &F,
+) -> Result<(), RunError>
+where
+    F: Fn(&FlightCommand, &mut dyn Link) -> Result<FlightReport, LinkError>,
+{
+    let started = Instant::now();
+    let mut reports = Vec::with_capacity(commands.len());
+    let mut interrupted = false;
+    for (done, c) in commands.iter().enumerate() {
+        match fly_one(c, &mut link) {
+            Ok(report) => reports.push(report),
+            Err(LinkError::Interrupted) => {
+                interrupted = true;
+                break;
+            }
+            Err(e) => return Err(e.into()),
+        }
+        if r.progress {
+            let mut out = std::io::stdout().lock();
+            let _ = writeln!(out, "progress {} {}", done + 1, commands.len());
+            let _ = out.flush();
+        }
+    }
+    let wall = started.elapsed().as_secs_f64();
+    write_outputs(r, reports, link.watchdog, wall, interrupted)
 }
 
 /// Flies `commands` against in-process firmware engines, `ip.threads` workers each with its
@@ -329,9 +380,11 @@ fn write_outputs_with(
     wall: f64,
 ) -> Result<(), RunError> {
     let mut latencies: Vec<u64> = Vec::new();
+    let mut decision_latencies: Vec<u64> = Vec::new();
     let mut decisions: Vec<DecisionRecord> = Vec::new();
     for report in &mut reports {
         latencies.append(&mut report.latencies_ns);
+        decision_latencies.append(&mut report.decision_latencies_ns);
         decisions.extend(report.decisions.iter().filter(|r| is_decision(r)).copied());
     }
     decisions.extend(late_decisions);
@@ -353,6 +406,7 @@ fn write_outputs_with(
         0.0
     };
     summary.latency = latency_summary(&mut latencies);
+    summary.decision_latency = latency_summary(&mut decision_latencies);
     if let Some(p) = &r.report {
         report::write_atomic(p, &report::jsonl(reports.iter())?)?;
     }
@@ -367,7 +421,7 @@ fn write_outputs_with(
         report::write_atomic(p, &text)?;
     }
     eprintln!(
-        "aircraft: {} flights, {} frames ({} dropped, {} corrupted), latency p50 {:.1} us p99 {:.1} us max {:.1} us, {:.0} frames/s",
+        "aircraft: {} flights, {} frames ({} dropped, {} corrupted), latency p50 {:.1} us p99 {:.1} us max {:.1} us (decision frames p50 {:.1} us p99 {:.1} us), {:.0} frames/s",
         summary.flights,
         summary.frames,
         summary.dropped,
@@ -375,6 +429,8 @@ fn write_outputs_with(
         summary.latency.p50_us,
         summary.latency.p99_us,
         summary.latency.max_us,
+        summary.decision_latency.p50_us,
+        summary.decision_latency.p99_us,
         summary.frames_per_second
     );
     Ok(())
