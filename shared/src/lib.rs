@@ -18,6 +18,8 @@ pub mod coords;
 pub mod dual;
 pub mod enclosure;
 pub mod funnel;
+#[cfg(feature = "std")]
+pub mod input;
 pub mod interval;
 pub mod model;
 #[cfg(feature = "std")]

@@ -1,5 +1,6 @@
 //! Output sets (feature `std`): the files one command writes into one directory (`perch
-//! funnel`, `perch truth`, `perch-sitl campaign`), published whole or not at all, by one run at
+//! funnel`, `perch truth`, `perch sign`, `perch sweep merge`, `perch optimize`, `perch-sitl
+//! campaign`), published whole or not at all, by one run at
 //! a time; and the exclusive [`RunLock`] behind it, also used for other resources one run owns
 //! (a `perch-sitl` service prefix).
 //!
@@ -18,6 +19,9 @@
 //! between the two renames); any other `.<name>.old` or `.<name>.new` is a leftover and is
 //! removed. So a failure, an interrupt or a full disk leaves the previous set in place, and
 //! the next run removes whatever a SIGKILL left.
+//!
+//! [`LockedDir`] is the same rule for a directory written in place (a resumable sweep): the
+//! lock and the refusal of foreign files, without the staging directory.
 //!
 //! Dropping an unpublished set removes its staging directory. This module never removes a
 //! directory that holds anything but files of its set, and never writes into the output
@@ -185,6 +189,12 @@ impl OutputSet {
         &self.out
     }
 
+    /// The staging directory every file of the set is written into (for writers that take a
+    /// directory; [`OutputSet::path`] names one file in it).
+    pub fn staging(&self) -> &Path {
+        &self.staging
+    }
+
     /// Publishes the staged set: every file of it must be there.
     pub fn publish(mut self) -> Result<(), OutputError> {
         for name in self.names {
@@ -241,6 +251,16 @@ impl Drop for OutputSet {
 
 /// `out` is absent, or a directory holding only files named in `names` or `optional`.
 fn check_out(out: &Path, names: &[&str], optional: &[&str]) -> Result<(), String> {
+    check_out_with_dirs(out, names, optional, &[])
+}
+
+/// [`check_out`], where `dirs` name subdirectories `out` may also hold.
+fn check_out_with_dirs(
+    out: &Path,
+    names: &[&str],
+    optional: &[&str],
+    dirs: &[&str],
+) -> Result<(), String> {
     let meta = match std::fs::symlink_metadata(out) {
         Ok(m) => m,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
@@ -259,7 +279,13 @@ fn check_out(out: &Path, names: &[&str], optional: &[&str]) -> Result<(), String
             .iter()
             .chain(optional)
             .any(|n| name == **n || text.starts_with(&format!(".{n}.tmp-")));
-        if !ours || !entry.file_type().is_ok_and(|t| t.is_file()) {
+        let our_dir = dirs.iter().any(|d| name == **d);
+        let kind_ok = if our_dir {
+            entry.file_type().is_ok_and(|t| t.is_dir())
+        } else {
+            entry.file_type().is_ok_and(|t| t.is_file())
+        };
+        if !(ours || our_dir) || !kind_ok {
             return Err(format!(
                 "holds {:?}, which is not one of its output files ({}); refusing to replace it",
                 name,
@@ -299,6 +325,60 @@ fn remove_set(dir: &Path, names: &[&str], optional: &[&str]) -> Result<(), Outpu
         }
     }
     std::fs::remove_dir(dir).map_err(io("cannot remove", dir))
+}
+
+/// An output directory one run writes in place (a resumable sweep: its journal grows line by
+/// line and must survive a kill), under the same rules as an [`OutputSet`] but for the
+/// publication: refused if it is a file or holds anything but its files (`names`) and
+/// subdirectories (`dirs`); locked by `.<name>.lock` beside it for the value's lifetime, so
+/// a second run into it is refused at once with the holder's PID. Each file in it is
+/// replaced whole (the workspace's atomic writer) or appended one whole line at a time.
+#[derive(Debug)]
+pub struct LockedDir {
+    out: PathBuf,
+    /// Held for the value's lifetime.
+    _lock: RunLock,
+}
+
+impl LockedDir {
+    /// Validates `out`, takes its lock and creates it; before any work.
+    pub fn take(
+        out: &Path,
+        names: &'static [&'static str],
+        dirs: &'static [&'static str],
+    ) -> Result<LockedDir, OutputError> {
+        let unusable = |reason: String| OutputError::Unusable {
+            path: out.to_path_buf(),
+            reason,
+        };
+        let Some(name) = out.file_name().map(|n| n.to_string_lossy().into_owned()) else {
+            return Err(unusable("not a directory name".into()));
+        };
+        let parent = match out.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+            _ => PathBuf::from("."),
+        };
+        check_out_with_dirs(out, names, &[], dirs).map_err(unusable)?;
+        std::fs::create_dir_all(&parent).map_err(|e| {
+            unusable(format!(
+                "cannot create its parent {}: {e}",
+                parent.display()
+            ))
+        })?;
+        let lock = take_lock(out, &parent.join(format!(".{name}.lock")))?;
+        // checked again under the lock: another run may have written it meanwhile
+        check_out_with_dirs(out, names, &[], dirs).map_err(unusable)?;
+        std::fs::create_dir_all(out).map_err(io("cannot create", out))?;
+        Ok(LockedDir {
+            out: out.to_path_buf(),
+            _lock: lock,
+        })
+    }
+
+    /// The directory.
+    pub fn path(&self) -> &Path {
+        &self.out
+    }
 }
 
 /// Why a [`RunLock`] could not be taken.
@@ -514,6 +594,29 @@ mod tests {
         drop(set);
         assert_eq!(std::fs::read_to_string(out.join("a.txt")).unwrap(), "old");
         assert_eq!(listing(tmp.path()), [".out.lock", "out"]);
+    }
+
+    #[test]
+    fn a_locked_dir_refuses_foreign_files_and_a_second_holder_and_keeps_its_own_dirs() {
+        let tmp = tempfile::tempdir().unwrap();
+        let out = tmp.path().join("sweep");
+        let held = LockedDir::take(&out, NAMES, &["funnels"]).unwrap();
+        assert!(out.is_dir());
+        std::fs::create_dir(out.join("funnels")).unwrap();
+        std::fs::write(out.join("a.txt"), "x").unwrap();
+        let e = LockedDir::take(&out, NAMES, &["funnels"]).unwrap_err();
+        assert!(matches!(e, OutputError::Busy { .. }), "{e}");
+        drop(held);
+        assert_eq!(
+            LockedDir::take(&out, NAMES, &["funnels"]).unwrap().path(),
+            out
+        );
+        // a subdirectory not named, or a file named like a directory, is foreign
+        let e = LockedDir::take(&out, NAMES, &[]).unwrap_err();
+        assert!(e.is_input() && e.to_string().contains("funnels"), "{e}");
+        std::fs::write(out.join("thesis.tex"), "x").unwrap();
+        let e = LockedDir::take(&out, NAMES, &["funnels"]).unwrap_err();
+        assert!(e.is_input() && e.to_string().contains("thesis.tex"), "{e}");
     }
 
     #[test]

@@ -74,6 +74,9 @@ pub enum FileError {
     Encode(FunnelError),
     /// The funnel could not be written as JSON (the serialiser's message).
     EncodeJson(String),
+    /// The file is not a regular file, or larger than an artifact or key can be
+    /// ([`crate::input`]).
+    Input(crate::input::InputError),
     /// A key file is not what it should be.
     Key {
         /// The file.
@@ -100,6 +103,7 @@ impl core::fmt::Display for FileError {
             FileError::Encode(e) => write!(f, "cannot encode the funnel: {e}"),
             FileError::EncodeJson(e) => write!(f, "cannot write the funnel as JSON: {e}"),
             FileError::Key { path, detail } => write!(f, "{}: {detail}", path.display()),
+            FileError::Input(e) => write!(f, "{e}"),
         }
     }
 }
@@ -281,6 +285,7 @@ pub fn examine(bytes: &[u8]) -> Result<Examined, (Encoding, String)> {
         }
         Encoding::Json => {
             let json: JsonIn = serde_json::from_slice(bytes).map_err(|e| fail(e.to_string()))?;
+            refuse_unknown_fields(bytes, &json.data).map_err(fail)?;
             let canonical = canonical_bytes(&json.data).map_err(|e| fail(e.to_string()))?;
             let envelope = match &json.integrity {
                 None => Envelope::Broken(FunnelError::MissingDigest),
@@ -292,6 +297,43 @@ pub fn examine(bytes: &[u8]) -> Result<Examined, (Encoding, String)> {
             })
         }
     }
+}
+
+/// Refuses a JSON artifact holding a field the schema does not know, at any depth (`"Level"`
+/// beside `level`, `"mass_g"` in the airframe): the seal covers the canonical binary, so such
+/// text would sit unsigned inside a "signed" file. The known fields are those `data`
+/// serialises to (the envelope's own `integrity` is checked by its type); the error names the
+/// field's path.
+fn refuse_unknown_fields(bytes: &[u8], data: &FunnelData) -> Result<(), String> {
+    fn walk(input: &serde_json::Value, known: &serde_json::Value, at: &str) -> Result<(), String> {
+        use serde_json::Value;
+        match (input, known) {
+            (Value::Object(i), Value::Object(k)) => {
+                for (key, value) in i {
+                    let path = if at.is_empty() {
+                        key.clone()
+                    } else {
+                        format!("{at}.{key}")
+                    };
+                    match k.get(key) {
+                        Some(known) => walk(value, known, &path)?,
+                        None if at.is_empty() && key == "integrity" => {}
+                        None => return Err(format!("unknown field `{path}`")),
+                    }
+                }
+                Ok(())
+            }
+            (Value::Array(i), Value::Array(k)) => i
+                .iter()
+                .zip(k)
+                .enumerate()
+                .try_for_each(|(n, (i, k))| walk(i, k, &format!("{at}[{n}]"))),
+            _ => Ok(()),
+        }
+    }
+    let input: serde_json::Value = serde_json::from_slice(bytes).map_err(|e| e.to_string())?;
+    let known = serde_json::to_value(data).map_err(|e| e.to_string())?;
+    walk(&input, &known, "")
 }
 
 /// The JSON envelope's verdict on the canonical bytes of its content.
@@ -339,19 +381,26 @@ pub fn parse_undigested_json(bytes: &[u8]) -> Result<Funnel, String> {
     if json.integrity.is_some() {
         return Err("it has an integrity digest: load it normally".into());
     }
+    refuse_unknown_fields(bytes, &json.data)?;
     Funnel::new(json.data).map_err(|e| e.to_string())
 }
 
-fn read(path: &Path) -> Result<Vec<u8>, FileError> {
-    std::fs::read(path).map_err(|source| FileError::Io {
-        path: path.to_path_buf(),
-        source,
+/// Reads an artifact or key file through the one bounded input reader.
+fn read(path: &Path, limit_bytes: u64, what: &'static str) -> Result<Vec<u8>, FileError> {
+    crate::input::read_bounded(path, limit_bytes, what).map_err(|e| match e {
+        crate::input::InputError::Io { path, source } => FileError::Io { path, source },
+        other => FileError::Input(other),
     })
+}
+
+/// Reads a funnel artifact file (bounded by [`crate::input::ARTIFACT_MAX_BYTES`]).
+fn read_artifact(path: &Path) -> Result<Vec<u8>, FileError> {
+    read(path, crate::input::ARTIFACT_MAX_BYTES, "funnel artifact")
 }
 
 /// Reads and validates a funnel artifact, binary or JSON by its magic bytes.
 pub fn load(path: &Path) -> Result<Loaded, FileError> {
-    let bytes = read(path)?;
+    let bytes = read_artifact(path)?;
     match parse(&bytes) {
         Ok(p) => Ok(Loaded {
             funnel: p.funnel,
@@ -369,7 +418,7 @@ pub fn load(path: &Path) -> Result<Loaded, FileError> {
 
 /// Reads and [`examine`]s a funnel artifact without trusting its envelope.
 pub fn examine_file(path: &Path) -> Result<Examined, FileError> {
-    let bytes = read(path)?;
+    let bytes = read_artifact(path)?;
     examine(&bytes).map_err(|(encoding, detail)| FileError::Refused {
         path: path.to_path_buf(),
         encoding,
@@ -466,23 +515,75 @@ fn key_refused(path: &Path, what: &str) -> FileError {
 
 /// Reads a public key file (`perch keygen` writes `KEY.pub`).
 pub fn read_public_key(path: &Path) -> Result<[u8; signature::PUBLIC_KEY_LEN], FileError> {
-    let text = String::from_utf8(read(path)?).map_err(|_| key_refused(path, "public"))?;
+    let bytes = read(path, crate::input::KEY_MAX_BYTES, "key file")?;
+    let text = String::from_utf8(bytes).map_err(|_| key_refused(path, "public"))?;
     signature::parse_key_line(&text, signature::PUBLIC_KEY_FILE_PREFIX)
         .ok_or_else(|| key_refused(path, "public"))
 }
 
-/// Reads a secret key file (`perch keygen` writes it, mode 0600).
+/// Reads a secret key file (`perch keygen` writes it, mode 0600). A key that its group or
+/// others may read is refused, as OpenSSH refuses one, naming the `chmod 600` that fixes it.
 pub fn read_secret_key(path: &Path) -> Result<[u8; SECRET_KEY_LEN], FileError> {
-    let text = String::from_utf8(read(path)?).map_err(|_| key_refused(path, "secret"))?;
+    use std::os::unix::fs::PermissionsExt as _;
+    // read first: a FIFO, a device or a huge file is refused as such, before its mode
+    let bytes = read(path, crate::input::KEY_MAX_BYTES, "key file")?;
+    let mode = std::fs::metadata(path)
+        .map_err(|source| FileError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?
+        .permissions()
+        .mode();
+    if mode & OTHERS_MAY_ACCESS != 0 {
+        return Err(FileError::Key {
+            path: path.to_path_buf(),
+            detail: format!(
+                "the secret key is readable by others (mode {:04o}): refusing to use it; run `chmod 600 {}`",
+                mode & 0o7777,
+                path.display()
+            ),
+        });
+    }
+    let text = String::from_utf8(bytes).map_err(|_| key_refused(path, "secret"))?;
     signature::parse_key_line(&text, signature::SECRET_KEY_FILE_PREFIX)
         .ok_or_else(|| key_refused(path, "secret"))
+}
+
+/// Permission bits of a file's group and others (a secret key has none of them).
+const OTHERS_MAY_ACCESS: u32 = 0o077;
+
+/// Refuses to replace `path` when it holds a perch secret key: no output of any command
+/// overwrites a key (`perch keygen` itself never overwrites). An error of kind
+/// `AlreadyExists` naming the file; `Ok` when `path` is absent or anything else.
+pub fn refuse_to_replace_a_secret_key(path: &Path) -> std::io::Result<()> {
+    let Ok(mut f) = crate::input::open_file(path) else {
+        return Ok(());
+    };
+    let prefix = signature::SECRET_KEY_FILE_PREFIX.as_bytes();
+    let mut head = Vec::with_capacity(prefix.len());
+    let _ = std::io::Read::read_to_end(
+        &mut std::io::Read::take(&mut f, prefix.len() as u64),
+        &mut head,
+    );
+    if head == prefix {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::AlreadyExists,
+            format!(
+                "{} holds a perch secret key: refusing to replace it with an output (choose another path)",
+                path.display()
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// Writes `bytes` to `path` atomically, creating the parent directory if needed: a temporary
 /// file in the same directory, written and flushed to disk, renamed over `path`, then the
 /// directory flushed so the rename itself survives a crash. On failure the temporary file is
-/// removed and any previous file at `path` is untouched.
+/// removed and any previous file at `path` is untouched. Never replaces a secret key file
+/// ([`refuse_to_replace_a_secret_key`]).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    refuse_to_replace_a_secret_key(path)?;
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d,
         _ => Path::new("."),
