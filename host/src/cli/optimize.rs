@@ -6,8 +6,10 @@ use std::path::PathBuf;
 
 use perch_shared::funnel::file::{self, Encoding, write_atomic};
 
+use perch_shared::output_set::OutputSet;
+
 use super::CliError;
-use super::truth::AirframeArgs;
+use super::truth::{AirframeArgs, output_error};
 use crate::funnel::pipeline;
 use crate::sweep::optimize::{self, Objective, OptimizeSettings};
 use crate::sweep::rows::{SpecRecord, SweepDir};
@@ -36,10 +38,24 @@ pub struct OptimizeArgs {
     /// always written at this resolution too).
     #[arg(long, value_enum, default_value_t = Resolution::Full)]
     pub resolution: Resolution,
-    /// Output directory.
+    /// Output directory (published whole, as `perch funnel`'s).
     #[arg(long, default_value = "out/optimize")]
     pub out: PathBuf,
 }
+
+/// The files of `perch optimize`'s output set.
+pub const OPTIMIZE_FILES: &[&str] = &[
+    "best.json",
+    "funnel.json",
+    "funnel.bin",
+    "funnel.png",
+    "funnel.svg",
+    "sweep.csv",
+    "sweep.jsonl",
+    "sweep-spec.json",
+    "sweep.png",
+    "sweep.svg",
+];
 
 fn failed(e: impl ToString) -> CliError {
     CliError::Failed(e.to_string())
@@ -69,6 +85,14 @@ pub fn run(args: &OptimizeArgs) -> Result<(), CliError> {
     if vary.iter().any(|r| r.lo >= r.hi) {
         return Err(CliError::Input("--vary needs LO < HI".into()));
     }
+    if !(args.tolerance.is_finite() && args.tolerance >= 0.0) {
+        return Err(CliError::Input(format!(
+            "--tolerance must be a finite area ≥ 0 (deg²/s), got {}",
+            args.tolerance
+        )));
+    }
+    // The output directory is checked and locked before any work, and published whole.
+    let set = OutputSet::prepare(&args.out, OPTIMIZE_FILES).map_err(output_error)?;
     let settings = OptimizeSettings {
         base,
         vary: vary.clone(),
@@ -105,8 +129,7 @@ pub fn run(args: &OptimizeArgs) -> Result<(), CliError> {
         },
         resolution: args.resolution,
     };
-    let dir = SweepDir::new(&args.out);
-    std::fs::create_dir_all(&args.out).map_err(failed)?;
+    let dir = SweepDir::new(set.staging());
     let record = SpecRecord {
         spec: trace_spec.clone(),
         shard: Shard::ALL,
@@ -118,19 +141,16 @@ pub fn run(args: &OptimizeArgs) -> Result<(), CliError> {
     )
     .map_err(failed)?;
     dir.write_tables(&keys, &best.trace).map_err(failed)?;
-    crate::sweep::plot::write_sweep_picture(&trace_spec, &best.trace, &args.out).map_err(failed)?;
+    crate::sweep::plot::write_sweep_picture(&trace_spec, &best.trace, set.staging())
+        .map_err(failed)?;
     for (name, enc) in [
         ("funnel.json", Encoding::Json),
         ("funnel.bin", Encoding::Binary),
     ] {
-        file::save(&args.out.join(name), &outcome.funnel, enc).map_err(failed)?;
+        file::save(&set.path(name), &outcome.funnel, enc).map_err(failed)?;
     }
-    crate::funnel::plot::write_pictures(
-        &outcome,
-        &args.out.join("funnel.png"),
-        &args.out.join("funnel.svg"),
-    )
-    .map_err(failed)?;
+    crate::funnel::plot::write_pictures(&outcome, &set.path("funnel.png"), &set.path("funnel.svg"))
+        .map_err(failed)?;
     let summary = outcome.funnel.data().summary;
     let best_json = serde_json::json!({
         "objective": format!("{:?}", args.objective),
@@ -143,10 +163,11 @@ pub fn run(args: &OptimizeArgs) -> Result<(), CliError> {
         "termination": best.termination,
     });
     write_atomic(
-        &args.out.join("best.json"),
+        &set.path("best.json"),
         &serde_json::to_vec_pretty(&best_json).map_err(failed)?,
     )
     .map_err(failed)?;
+    set.publish().map_err(output_error)?;
 
     println!("best design ({:?}, Nelder–Mead)", args.objective);
     for (k, v) in keys.iter().zip(&best.values) {

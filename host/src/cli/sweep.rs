@@ -9,7 +9,6 @@ use super::CliError;
 use super::truth::AirframeArgs;
 use crate::airframe;
 use crate::sweep::merge;
-use crate::sweep::rows::RowsError;
 use crate::sweep::run::{self, RunOptions};
 use crate::sweep::spec::{self, Plan, Resolution, Shard, SpecFile, SweepSpec};
 
@@ -79,25 +78,18 @@ fn input(e: impl ToString) -> CliError {
 /// The sweep these arguments describe.
 pub fn build_spec(args: &SweepArgs) -> Result<SweepSpec, CliError> {
     let (file, mut sets, plan, resolution) = if let Some(path) = &args.spec {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| input(format!("cannot read {}: {e}", path.display())))?;
-        let f: SpecFile = toml::from_str(&text)
+        let text = perch_shared::input::read_text_bounded(
+            path,
+            perch_shared::input::TEXT_MAX_BYTES,
+            "sweep file",
+        )
+        .map_err(input)?;
+        let f: SpecFile = spec::parse_spec_file(&text)
             .map_err(|e| input(format!("{} is not a sweep file: {e}", path.display())))?;
         let sets: Vec<String> = f.set.iter().map(|(k, v)| format!("{k}={v}")).collect();
-        let plan = match (f.grid.is_empty(), f.lhs) {
-            (false, None) => Plan::Grid(f.grid),
-            (true, Some(l)) => Plan::Lhs {
-                n: l.n,
-                seed: l.seed,
-                vary: l.vary,
-            },
-            _ => {
-                return Err(input(format!(
-                    "{}: give either [[grid]] axes or an [lhs] table",
-                    path.display()
-                )));
-            }
-        };
+        let plan = f
+            .plan()
+            .map_err(|e| input(format!("{}: {e}", path.display())))?;
         (
             f.airframe.or(args.airframe.airframe.clone()),
             sets,
@@ -178,10 +170,14 @@ pub fn run(args: &SweepArgs) -> Result<(), CliError> {
     };
     let result = run::run_sweep(&spec, &designs, &options, &progress);
     bar.finish_and_clear();
-    let s = result.map_err(|e| match e {
-        // Another sweep's directory is the user's mistake, not a failed computation.
-        run::RunError::Rows(RowsError::OtherSweep { .. }) => CliError::Input(e.to_string()),
-        other => CliError::Failed(other.to_string()),
+    let s = result.map_err(|e| {
+        // Another sweep's directory, a journal not of this sweep, a busy or foreign --out:
+        // the user's mistake, not a failed computation.
+        if e.is_input() {
+            CliError::Input(e.to_string())
+        } else {
+            CliError::Failed(e.to_string())
+        }
     })?;
     let failed = s.rows.iter().filter(|r| r.failed_in.is_some()).count();
     println!(
@@ -240,9 +236,12 @@ pub fn run(args: &SweepArgs) -> Result<(), CliError> {
 }
 
 fn run_merge(m: &MergeArgs) -> Result<(), CliError> {
-    let (spec, rows) = merge::merge(&m.dirs, &m.out).map_err(|e| match e {
-        merge::MergeError::Rows(_) | merge::MergeError::Plot(_) => CliError::Failed(e.to_string()),
-        other => CliError::Input(other.to_string()),
+    let (spec, rows) = merge::merge(&m.dirs, &m.out).map_err(|e| {
+        if e.is_input() {
+            CliError::Input(e.to_string())
+        } else {
+            CliError::Failed(e.to_string())
+        }
     })?;
     println!(
         "merged {} shard directories: {} of {} designs",

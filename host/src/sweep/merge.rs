@@ -8,7 +8,9 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use super::rows::{Row, RowsError, SpecRecord, SweepDir, load_journal};
+use perch_shared::output_set::{OutputError, OutputSet};
+
+use super::rows::{Row, RowsError, SWEEP_FILES, SpecRecord, SweepDir, load_checked_journal};
 use super::spec::{Shard, SweepSpec};
 
 /// Why a merge was refused.
@@ -52,6 +54,14 @@ pub enum MergeError {
         /// The shards they belong to (`I/N`, comma-separated), or `none (unfinished shards)`.
         shards: String,
     },
+    /// `--out` holds another sweep than the merged one.
+    #[error(
+        "--out {0} holds a different sweep (its sweep-spec.json is not the merged sweep's): refusing to replace it; use another --out or remove it"
+    )]
+    OutHoldsOtherSweep(PathBuf),
+    /// `--out` is unusable (a file, a directory of other files) or held by another run.
+    #[error(transparent)]
+    Output(#[from] OutputError),
     /// Reading or writing.
     #[error(transparent)]
     Rows(#[from] RowsError),
@@ -60,9 +70,24 @@ pub enum MergeError {
     Plot(#[from] crate::plot::PlotError),
 }
 
+impl MergeError {
+    /// True for errors of the user's input (exit status 2); false for failed I/O and drawing.
+    pub fn is_input(&self) -> bool {
+        match self {
+            MergeError::Rows(e) => e.is_input(),
+            MergeError::Output(e) => e.is_input(),
+            MergeError::Plot(_) => false,
+            _ => true,
+        }
+    }
+}
+
 /// Merges the shard directories `dirs` into `out`; returns the spec and the merged rows.
+/// `out` is an output set of the sweep's files (`shared::output_set`): locked and checked
+/// before anything is read, published whole, and never a replacement of another sweep.
 pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<(SweepSpec, Vec<Row>), MergeError> {
     let first = dirs.first().ok_or(MergeError::NoInput)?;
+    let set = OutputSet::prepare_with_optional(out, &[], SWEEP_FILES)?;
     let mut spec: Option<(SweepSpec, String)> = None;
     let mut shards: Vec<Shard> = Vec::new();
     let mut rows: BTreeMap<usize, (Row, &PathBuf)> = BTreeMap::new();
@@ -79,10 +104,11 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<(SweepSpec, Vec<Row>), Merg
                     b: d.clone(),
                 });
             }
-            _ => spec = Some((record.spec, record.settings)),
+            _ => spec = Some((record.spec.clone(), record.settings.clone())),
         }
         shards.push(record.shard);
-        for row in load_journal(&SweepDir::new(d).journal(), false)? {
+        let journal = SweepDir::new(d).journal();
+        for row in load_checked_journal(&journal, false, &record.spec, record.shard)? {
             if let Some((_, other)) = rows.get(&row.design) {
                 return Err(MergeError::Overlap {
                     design: row.design,
@@ -117,16 +143,18 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<(SweepSpec, Vec<Row>), Merg
         });
     }
     let rows: Vec<Row> = rows.into_values().map(|(r, _)| r).collect();
-    let dir = SweepDir::new(out);
     let record = SpecRecord {
         spec: spec.clone(),
         shard: Shard::ALL,
         settings,
     };
-    std::fs::create_dir_all(out).map_err(|e| RowsError::Io {
-        path: out.to_path_buf(),
-        message: e.to_string(),
-    })?;
+    // A merge again into its own output is the same sweep; any other sweep there is kept.
+    if let Some(existing) = SweepDir::new(out).read_spec()?
+        && existing != record
+    {
+        return Err(MergeError::OutHoldsOtherSweep(out.to_path_buf()));
+    }
+    let dir = SweepDir::new(set.staging());
     let json = serde_json::to_vec_pretty(&record).map_err(|e| RowsError::Io {
         path: dir.spec_path(),
         message: e.to_string(),
@@ -138,7 +166,8 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<(SweepSpec, Vec<Row>), Merg
         }
     })?;
     dir.write_tables(&spec.keys(), &rows)?;
-    super::plot::write_sweep_picture(&spec, &rows, out)?;
+    super::plot::write_sweep_picture(&spec, &rows, set.staging())?;
+    set.publish()?;
     Ok((spec, rows))
 }
 

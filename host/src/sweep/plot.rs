@@ -45,9 +45,27 @@ impl PlotAxis {
         format!("{v:.2e}")
     }
 
-    /// The plotted range, padded by half a grid step (or 5 %).
+    /// The plotted range, padded by half a grid step (or 5 %). With no finite value (a shard
+    /// with no design, a failed row without its parameter) it is the grid's, or [0, 1]: never
+    /// the empty (+inf, −inf) a chart's ticks would loop over.
     fn range(&self, values: &[f64]) -> (f64, f64) {
-        let ps: Vec<f64> = values.iter().map(|&v| self.to_plot(v)).collect();
+        let mut ps: Vec<f64> = values
+            .iter()
+            .map(|&v| self.to_plot(v))
+            .filter(|p| p.is_finite())
+            .collect();
+        if ps.is_empty() {
+            ps = self
+                .grid
+                .iter()
+                .flatten()
+                .map(|&v| self.to_plot(v))
+                .filter(|p| p.is_finite())
+                .collect();
+        }
+        if ps.is_empty() {
+            ps = vec![0.0, 1.0];
+        }
         let (lo, hi) = ps
             .iter()
             .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &p| {

@@ -103,6 +103,18 @@ pub struct Row {
     pub times: RowTimes,
 }
 
+/// The files of a sweep's directory (`perch sweep`, `perch sweep merge`).
+pub const SWEEP_FILES: &[&str] = &[
+    "sweep.csv",
+    "sweep.jsonl",
+    "sweep-spec.json",
+    "sweep.png",
+    "sweep.svg",
+];
+
+/// The subdirectories a sweep's directory may hold (`--keep-funnels`).
+pub const SWEEP_DIRS: &[&str] = &["funnels"];
+
 /// Number of trailing timing columns of `sweep.csv` (the only ones that differ between runs).
 pub const TIMING_COLUMNS: usize = 4;
 
@@ -206,6 +218,19 @@ pub enum RowsError {
         /// What happened.
         message: String,
     },
+    /// A journal line that is not a row of this sweep's shard: a design outside the spec or
+    /// the shard, a second row for a design, or values that are not the design's.
+    #[error(
+        "{path} line {line}: {reason}: the journal is not this sweep's; remove it or use another --out"
+    )]
+    BadRow {
+        /// The journal.
+        path: PathBuf,
+        /// The line (1-based).
+        line: usize,
+        /// What is wrong.
+        reason: String,
+    },
     /// The directory holds another sweep (or another shard).
     #[error(
         "{dir} holds a different sweep (its sweep-spec.json differs from this command's): use another --out or remove it"
@@ -214,6 +239,17 @@ pub enum RowsError {
         /// The directory.
         dir: PathBuf,
     },
+}
+
+impl RowsError {
+    /// True for errors of the user's input (exit status 2): another sweep's directory, a
+    /// journal that is not this sweep's.
+    pub fn is_input(&self) -> bool {
+        matches!(
+            self,
+            RowsError::OtherSweep { .. } | RowsError::BadRow { .. }
+        )
+    }
 }
 
 fn io(path: &Path, e: impl ToString) -> RowsError {
@@ -244,11 +280,19 @@ impl SweepDir {
     /// The spec record, if the directory has one.
     pub fn read_spec(&self) -> Result<Option<SpecRecord>, RowsError> {
         let path = self.spec_path();
-        match std::fs::read(&path) {
+        match perch_shared::input::read_bounded(
+            &path,
+            perch_shared::input::TEXT_MAX_BYTES,
+            "sweep spec record",
+        ) {
             Ok(bytes) => serde_json::from_slice(&bytes)
                 .map(Some)
                 .map_err(|e| io(&path, format!("not a sweep spec record: {e}"))),
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+            Err(perch_shared::input::InputError::Io { source, .. })
+                if source.kind() == std::io::ErrorKind::NotFound =>
+            {
+                Ok(None)
+            }
             Err(e) => Err(io(&path, e)),
         }
     }
@@ -258,7 +302,9 @@ impl SweepDir {
     pub fn open(&self, record: &SpecRecord) -> Result<Vec<Row>, RowsError> {
         std::fs::create_dir_all(&self.dir).map_err(|e| io(&self.dir, e))?;
         match self.read_spec()? {
-            Some(existing) if &existing == record => load_journal(&self.journal(), true),
+            Some(existing) if &existing == record => {
+                load_checked_journal(&self.journal(), true, &record.spec, record.shard)
+            }
             Some(_) => Err(RowsError::OtherSweep {
                 dir: self.dir.clone(),
             }),
@@ -322,9 +368,98 @@ impl Journal {
 /// during a write leaves: with `repair` it is cut off the file (the design runs again),
 /// without it is ignored. Any other line that does not parse is an error.
 pub fn load_journal(path: &Path, repair: bool) -> Result<Vec<Row>, RowsError> {
-    let bytes = match std::fs::read(path) {
+    Ok(load_numbered(path, repair)?
+        .into_iter()
+        .map(|(_, r)| r)
+        .collect())
+}
+
+/// [`load_journal`], every row checked to be one of `shard`'s designs of `spec`, once, with
+/// that design's values: a row for design 99 of a 4-design sweep, a second row for a design
+/// (duplicated or conflicting) or a row whose values are not its design's is refused
+/// ([`RowsError::BadRow`], naming the line), never resumed or merged.
+pub fn load_checked_journal(
+    path: &Path,
+    repair: bool,
+    spec: &SweepSpec,
+    shard: Shard,
+) -> Result<Vec<Row>, RowsError> {
+    let rows = load_numbered(path, repair)?;
+    check_rows(&rows, path, spec, shard)?;
+    Ok(rows.into_iter().map(|(_, r)| r).collect())
+}
+
+/// Checks numbered journal rows against `shard` of `spec` (see [`load_checked_journal`]).
+pub fn check_rows(
+    rows: &[(usize, Row)],
+    path: &Path,
+    spec: &SweepSpec,
+    shard: Shard,
+) -> Result<(), RowsError> {
+    let keys = spec.keys();
+    let total = spec.len();
+    let designs = if rows.is_empty() {
+        Vec::new()
+    } else {
+        spec.designs()
+            .map_err(|e| io(path, format!("the sweep's spec: {e}")))?
+    };
+    let mut seen = std::collections::BTreeSet::new();
+    for (line, row) in rows {
+        let bad = |reason: String| RowsError::BadRow {
+            path: path.to_path_buf(),
+            line: *line,
+            reason,
+        };
+        let d = row.design;
+        if d >= total {
+            return Err(bad(format!(
+                "design {d} is not in the sweep ({total} designs)"
+            )));
+        }
+        if !shard.contains(d) {
+            return Err(bad(format!(
+                "design {d} is not shard {}/{}'s",
+                shard.index, shard.count
+            )));
+        }
+        if !seen.insert(d) {
+            return Err(bad(format!("a second row for design {d}")));
+        }
+        let expected: BTreeMap<String, f64> = keys
+            .iter()
+            .cloned()
+            .zip(designs[d].values.iter().copied())
+            .collect();
+        let same = row.params.len() == expected.len()
+            && expected.iter().all(|(k, v)| {
+                row.params
+                    .get(k)
+                    .is_some_and(|r| r.to_bits() == v.to_bits())
+            });
+        if !same {
+            return Err(bad(format!(
+                "design {d}'s values are not the spec's ({})",
+                super::spec::describe(&keys, &designs[d].values)
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// The rows of a journal with their line numbers (1-based); see [`load_journal`].
+fn load_numbered(path: &Path, repair: bool) -> Result<Vec<(usize, Row)>, RowsError> {
+    let bytes = match perch_shared::input::read_bounded(
+        path,
+        perch_shared::input::TABLE_MAX_BYTES,
+        "sweep journal",
+    ) {
         Ok(b) => b,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+        Err(perch_shared::input::InputError::Io { source, .. })
+            if source.kind() == std::io::ErrorKind::NotFound =>
+        {
+            return Ok(Vec::new());
+        }
         Err(e) => return Err(io(path, e)),
     };
     let whole = bytes.iter().rposition(|&b| b == b'\n').map_or(0, |p| p + 1);
@@ -336,11 +471,22 @@ pub fn load_journal(path: &Path, repair: bool) -> Result<Vec<Row>, RowsError> {
         f.set_len(whole as u64).map_err(|e| io(path, e))?;
         f.sync_all().map_err(|e| io(path, e))?;
     }
-    let text = std::str::from_utf8(&bytes[..whole]).map_err(|e| io(path, e))?;
+    parse_journal(&bytes[..whole], path)
+}
+
+/// The rows of a journal's whole lines (`bytes` as read, up to its last newline), with their
+/// line numbers (1-based); `path` names the journal in errors. Blank lines are skipped; any
+/// other line that is not a row is an error naming it. Never panics, whatever the bytes.
+pub fn parse_journal(bytes: &[u8], path: &Path) -> Result<Vec<(usize, Row)>, RowsError> {
+    let text = std::str::from_utf8(bytes).map_err(|e| io(path, e))?;
     text.lines()
         .enumerate()
         .filter(|(_, l)| !l.trim().is_empty())
-        .map(|(n, l)| serde_json::from_str(l).map_err(|e| io(path, format!("line {}: {e}", n + 1))))
+        .map(|(n, l)| {
+            serde_json::from_str(l)
+                .map(|r| (n + 1, r))
+                .map_err(|e| io(path, format!("line {}: {e}", n + 1)))
+        })
         .collect()
 }
 

@@ -17,7 +17,9 @@ use perch_shared::model::Airframe;
 use perch_shared::sim::SimSettings;
 use rayon::prelude::*;
 
-use super::rows::{Journal, Phase, Proof, Row, RowTimes, RowsError, SpecRecord, SweepDir};
+use super::rows::{
+    Journal, Phase, Proof, Row, RowTimes, RowsError, SWEEP_DIRS, SWEEP_FILES, SpecRecord, SweepDir,
+};
 use super::spec::{Design, Resolution, Shard, SweepSpec};
 use crate::funnel::barrier::BarrierSettings;
 use crate::funnel::pipeline::{
@@ -26,6 +28,7 @@ use crate::funnel::pipeline::{
 use crate::funnel::proved::LevelSearch;
 use crate::roa::AlgorithmSettings;
 use crate::truth::TruthSettings;
+use perch_shared::output_set::{LockedDir, OutputError};
 
 /// The pipeline settings of a resolution.
 ///
@@ -221,6 +224,20 @@ pub enum RunError {
     /// The picture.
     #[error(transparent)]
     Plot(#[from] crate::plot::PlotError),
+    /// The output directory is unusable or held by another run.
+    #[error(transparent)]
+    Output(#[from] OutputError),
+}
+
+impl RunError {
+    /// True for errors of the user's input (exit status 2).
+    pub fn is_input(&self) -> bool {
+        match self {
+            RunError::Rows(e) => e.is_input(),
+            RunError::Output(e) => e.is_input(),
+            _ => false,
+        }
+    }
 }
 
 /// Runs this shard's designs of `spec` not yet in the journal of `options.out`; `progress` is
@@ -231,6 +248,8 @@ pub fn run_sweep(
     options: &RunOptions,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<RunSummary, RunError> {
+    // One run per directory, and never into a directory of other files (`shared::output_set`).
+    let _lock = LockedDir::take(&options.out, SWEEP_FILES, SWEEP_DIRS)?;
     let dir = SweepDir::new(&options.out);
     let record = SpecRecord {
         spec: spec.clone(),

@@ -39,6 +39,39 @@ pub enum SpecError {
     },
 }
 
+/// Most designs a sweep may hold (all axes' counts multiplied, or a hypercube's N): every
+/// design is laid out before the first runs, and a design takes about a CPU-second at the
+/// fastest resolution, so a larger sweep is a typing error, refused with exit status 2 (never
+/// an allocation that aborts, a product that wraps, or a loop that never ends).
+pub const MAX_DESIGNS: usize = 1_000_000;
+
+/// The one checked parser of a sweep size (an axis' N, a hypercube's N): a whole number from
+/// 1 to [`MAX_DESIGNS`], or an error naming `what` and the bound.
+pub fn parse_count(text: &str, what: &str) -> Result<usize, SpecError> {
+    let t = text.trim();
+    if !t.is_empty() && t.bytes().all(|b| b.is_ascii_digit()) {
+        // all digits: a number too large for usize is too large for a sweep too
+        let n = t.parse::<usize>().unwrap_or(usize::MAX);
+        return check_count(n, what).map(|()| n);
+    }
+    Err(SpecError::Parse(format!(
+        "{what}: `{text}` is not a whole number of designs"
+    )))
+}
+
+/// `n` is from 1 to [`MAX_DESIGNS`].
+fn check_count(n: usize, what: &str) -> Result<(), SpecError> {
+    if n == 0 {
+        return Err(SpecError::Parse(format!("{what}: N must be ≥ 1")));
+    }
+    if n > MAX_DESIGNS {
+        return Err(SpecError::Parse(format!(
+            "{what}: {n} designs, more than a sweep may hold ({MAX_DESIGNS})"
+        )));
+    }
+    Ok(())
+}
+
 /// One axis of a full-factorial grid: `n` values from `lo` to `hi` (both included).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -191,11 +224,12 @@ impl SweepSpec {
         };
         match &self.plan {
             Plan::Grid(axes) => {
+                let mut total: usize = 1;
                 for a in axes {
                     finite(&a.key, a.lo, a.hi)?;
-                    if a.n == 0 {
-                        return Err(SpecError::Parse(format!("`{}`: N must be ≥ 1", a.key)));
-                    }
+                    check_count(a.n, &format!("`{}`", a.key))?;
+                    total = total.saturating_mul(a.n);
+                    check_count(total, "the grid (all axes' N multiplied)")?;
                     if a.log && a.lo <= 0.0 {
                         return Err(SpecError::Parse(format!(
                             "`{}`: a log-spaced axis needs LO > 0",
@@ -205,14 +239,13 @@ impl SweepSpec {
                 }
             }
             Plan::Lhs { n, vary, .. } => {
-                if *n == 0 {
-                    return Err(SpecError::Parse("--lhs N must be ≥ 1".into()));
-                }
+                check_count(*n, "--lhs")?;
                 for r in vary {
                     finite(&r.key, r.lo, r.hi)?;
                 }
             }
             Plan::List { keys, designs } => {
+                check_count(designs.len(), "the listed designs")?;
                 if designs.iter().any(|d| d.len() != keys.len()) {
                     return Err(SpecError::Parse(
                         "a listed design has the wrong length".into(),
@@ -226,7 +259,7 @@ impl SweepSpec {
     /// Number of designs in the plan.
     pub fn len(&self) -> usize {
         match &self.plan {
-            Plan::Grid(axes) => axes.iter().map(|a| a.n).product(),
+            Plan::Grid(axes) => axes.iter().fold(1usize, |p, a| p.saturating_mul(a.n)),
             Plan::Lhs { n, .. } => *n,
             Plan::List { designs, .. } => designs.len(),
         }
@@ -237,19 +270,20 @@ impl SweepSpec {
         self.len() == 0
     }
 
-    /// The values of design `index`, in key order.
-    fn values(&self, index: usize, lhs: &[Vec<f64>]) -> Vec<f64> {
+    /// The values of design `index`, in key order; `columns` are the grid axes' values or
+    /// the hypercube's columns.
+    fn values(&self, index: usize, columns: &[Vec<f64>]) -> Vec<f64> {
         match &self.plan {
             Plan::Grid(axes) => {
                 let mut rest = index;
                 let mut v = vec![0.0; axes.len()];
                 for (k, a) in axes.iter().enumerate().rev() {
-                    v[k] = a.values()[rest % a.n];
+                    v[k] = columns[k][rest % a.n];
                     rest /= a.n;
                 }
                 v
             }
-            Plan::Lhs { .. } => lhs.iter().map(|col| col[index]).collect(),
+            Plan::Lhs { .. } => columns.iter().map(|col| col[index]).collect(),
             Plan::List { designs, .. } => designs[index].clone(),
         }
     }
@@ -259,13 +293,14 @@ impl SweepSpec {
         self.check()?;
         let keys = self.keys();
         let fields: Vec<AirframeField> = keys.iter().map(|k| field(k)).collect::<Result<_, _>>()?;
-        let lhs = match &self.plan {
+        let columns = match &self.plan {
             Plan::Lhs { n, seed, vary } => latin_hypercube(*n, *seed, vary),
-            _ => Vec::new(),
+            Plan::Grid(axes) => axes.iter().map(Axis::values).collect(),
+            Plan::List { .. } => Vec::new(),
         };
         (0..self.len())
             .map(|index| {
-                let values = self.values(index, &lhs);
+                let values = self.values(index, &columns);
                 let mut airframe = self.base;
                 for (f, v) in fields.iter().zip(&values) {
                     f.set_user_value(&mut airframe, *v);
@@ -355,7 +390,11 @@ pub fn parse_axis(text: &str) -> Result<Axis, SpecError> {
         key: key.trim().into(),
         lo: num(lo)?,
         hi: num(hi)?,
-        n: n.parse().map_err(|_| bad())?,
+        n: if n.is_empty() || !n.bytes().all(|b| b.is_ascii_digit()) {
+            return Err(bad());
+        } else {
+            parse_count(n, &format!("`--grid {text}`"))?
+        },
         log,
     })
 }
@@ -391,6 +430,28 @@ pub struct SpecFile {
     pub grid: Vec<Axis>,
     /// A Latin hypercube.
     pub lhs: Option<LhsFile>,
+}
+
+/// Parses the text of a TOML sweep file (`perch sweep --spec`); the error names what is wrong.
+pub fn parse_spec_file(text: &str) -> Result<SpecFile, SpecError> {
+    toml::from_str(text).map_err(|e| SpecError::Parse(e.to_string()))
+}
+
+impl SpecFile {
+    /// The plan of the file: its `[[grid]]` axes or its `[lhs]` table, exactly one of them.
+    pub fn plan(&self) -> Result<Plan, SpecError> {
+        match (self.grid.is_empty(), &self.lhs) {
+            (false, None) => Ok(Plan::Grid(self.grid.clone())),
+            (true, Some(l)) => Ok(Plan::Lhs {
+                n: l.n,
+                seed: l.seed,
+                vary: l.vary.clone(),
+            }),
+            _ => Err(SpecError::Parse(
+                "give either [[grid]] axes or an [lhs] table".into(),
+            )),
+        }
+    }
 }
 
 /// The `[lhs]` table of a sweep file.
@@ -433,9 +494,15 @@ impl Shard {
         Ok(Shard { index, count })
     }
 
-    /// The shard of a Slurm job array task, from `SLURM_ARRAY_TASK_ID` and either
-    /// `SLURM_ARRAY_TASK_MIN`/`SLURM_ARRAY_TASK_MAX` or `SLURM_ARRAY_TASK_COUNT`; None outside
-    /// an array. `get` reads one variable (the process environment in `perch sweep`).
+    /// The shard of a Slurm job array task; None outside an array. `get` reads one variable
+    /// (the process environment in `perch sweep`).
+    ///
+    /// The slice count is `SLURM_ARRAY_TASK_COUNT` (the number of tasks, whatever the array's
+    /// shape), else the tasks `SLURM_ARRAY_TASK_MIN` to `SLURM_ARRAY_TASK_MAX` by
+    /// `SLURM_ARRAY_TASK_STEP` (default 1) make; the task's slice is its place in that range.
+    /// An array whose tasks are not that regular range (a list such as `--array=1,5,7`, whose
+    /// count disagrees with its range) is refused, naming `--shard`: a slice taken from the
+    /// wrong count would leave designs no task runs.
     pub fn from_slurm_env(
         get: impl Fn(&str) -> Option<String>,
     ) -> Result<Option<Shard>, SpecError> {
@@ -452,25 +519,52 @@ impl Shard {
             return Ok(None);
         };
         let min = num("SLURM_ARRAY_TASK_MIN")?.unwrap_or(0);
-        let count = match (num("SLURM_ARRAY_TASK_MAX")?, num("SLURM_ARRAY_TASK_COUNT")?) {
-            (Some(max), _) if max >= min => max - min + 1,
-            (_, Some(c)) => c,
-            _ => {
+        let step = num("SLURM_ARRAY_TASK_STEP")?.unwrap_or(1);
+        if step == 0 {
+            return Err(SpecError::Parse(
+                "SLURM_ARRAY_TASK_STEP=0: an array's step is at least 1".into(),
+            ));
+        }
+        let max = num("SLURM_ARRAY_TASK_MAX")?;
+        let by_range = match max {
+            Some(max) if max >= min => Some((max - min) / step + 1),
+            Some(max) => {
+                return Err(SpecError::Parse(format!(
+                    "SLURM_ARRAY_TASK_MAX={max} is below SLURM_ARRAY_TASK_MIN={min}"
+                )));
+            }
+            None => None,
+        };
+        let count = match (num("SLURM_ARRAY_TASK_COUNT")?, by_range) {
+            (Some(0), _) => {
+                return Err(SpecError::Parse(
+                    "SLURM_ARRAY_TASK_COUNT=0: an array has at least one task".into(),
+                ));
+            }
+            (Some(c), Some(r)) if c != r => {
+                return Err(SpecError::Parse(format!(
+                    "SLURM_ARRAY_TASK_COUNT={c}, but {min} to {} by {step} is {r} tasks: the array is not a regular range (a list?); give each task --shard I/{c}",
+                    max.unwrap_or(min)
+                )));
+            }
+            (Some(c), _) => c,
+            (None, Some(r)) => r,
+            (None, None) => {
                 return Err(SpecError::Parse(
                     "SLURM_ARRAY_TASK_ID is set but neither SLURM_ARRAY_TASK_MAX nor SLURM_ARRAY_TASK_COUNT is".into(),
                 ));
             }
         };
-        if id < min || id - min >= count {
-            return Err(SpecError::Parse(format!(
-                "SLURM_ARRAY_TASK_ID={id} is outside the array ({min} to {})",
-                min + count - 1
-            )));
+        let offset = id.checked_sub(min);
+        match offset {
+            Some(o) if o % step == 0 && o / step < count => Ok(Some(Shard {
+                index: o / step,
+                count,
+            })),
+            _ => Err(SpecError::Parse(format!(
+                "SLURM_ARRAY_TASK_ID={id} is not a task of the array ({count} tasks from {min} by {step})"
+            ))),
         }
-        Ok(Some(Shard {
-            index: id - min,
-            count,
-        }))
     }
 
     /// Whether design `index` is this shard's.
@@ -540,6 +634,53 @@ mod tests {
         assert!(err.contains("LO > 0"), "{err}");
     }
 
+    /// Sizes beyond the bound, or whose product overflows, are refused as input (they used to
+    /// panic with "capacity overflow", abort on a failed allocation, wrap to 0 designs or
+    /// spin).
+    #[test]
+    fn huge_sizes_are_refused_not_allocated() {
+        let e = parse_axis("mass_kg=0.3:0.5:9223372036854775807")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("more than a sweep may hold"), "{e}");
+        assert!(parse_axis("mass_kg=0.3:0.5:99999999999999999999999").is_err());
+        assert!(parse_axis("mass_kg=0.3:0.5:1000000000000").is_err());
+        let axis = |key: &str, n| Axis {
+            key: key.into(),
+            lo: 0.3,
+            hi: 0.5,
+            n,
+            log: false,
+        };
+        let four = grid(vec![
+            axis("mass_kg", 65_536),
+            axis("stiffness_nm_per_deg", 65_536),
+            axis("damping_nms_per_deg", 65_536),
+            axis("inertia_kgm2", 65_536),
+        ]);
+        let e = four.check().unwrap_err().to_string();
+        assert!(e.contains("more than a sweep may hold"), "{e}");
+        assert_eq!(four.len(), usize::MAX);
+        let square = grid(vec![
+            axis("mass_kg", 100_000),
+            axis("stiffness_nm_per_deg", 100_000),
+        ]);
+        assert!(square.designs().is_err());
+        let lhs = SweepSpec {
+            base: Airframe::nominal(),
+            plan: Plan::Lhs {
+                n: 100_000_000_000,
+                seed: 0,
+                vary: vec![parse_range("mass_kg=0.3:0.5").unwrap()],
+            },
+            resolution: Resolution::Fast,
+        };
+        assert!(lhs.designs().is_err());
+        assert_eq!(parse_count("3", "x").unwrap(), 3);
+        assert!(parse_count("0", "x").is_err());
+        assert!(parse_count("-1", "x").is_err());
+    }
+
     #[test]
     fn latin_hypercubes_fill_every_stratum_and_repeat_with_the_seed() {
         let vary = vec![
@@ -585,6 +726,48 @@ mod tests {
         .unwrap();
         assert_eq!(s, Some(Shard { index: 3, count: 4 }));
         assert!(Shard::from_slurm_env(env(&[("SLURM_ARRAY_TASK_ID", "3")])).is_err());
+        // `--array=0-3:3`: tasks 0 and 3 are slices 0/2 and 1/2 (not 0/4 and 3/4).
+        for (id, index) in [("0", 0), ("3", 1)] {
+            let s = Shard::from_slurm_env(env(match id {
+                "0" => &[
+                    ("SLURM_ARRAY_TASK_ID", "0"),
+                    ("SLURM_ARRAY_TASK_MIN", "0"),
+                    ("SLURM_ARRAY_TASK_MAX", "3"),
+                    ("SLURM_ARRAY_TASK_STEP", "3"),
+                    ("SLURM_ARRAY_TASK_COUNT", "2"),
+                ],
+                _ => &[
+                    ("SLURM_ARRAY_TASK_ID", "3"),
+                    ("SLURM_ARRAY_TASK_MIN", "0"),
+                    ("SLURM_ARRAY_TASK_MAX", "3"),
+                    ("SLURM_ARRAY_TASK_STEP", "3"),
+                    ("SLURM_ARRAY_TASK_COUNT", "2"),
+                ],
+            }))
+            .unwrap();
+            assert_eq!(s, Some(Shard { index, count: 2 }));
+        }
+        // A list (`--array=1,5,7`): its count is not its range's; refused, naming --shard.
+        let e = Shard::from_slurm_env(env(&[
+            ("SLURM_ARRAY_TASK_ID", "5"),
+            ("SLURM_ARRAY_TASK_MIN", "1"),
+            ("SLURM_ARRAY_TASK_MAX", "7"),
+            ("SLURM_ARRAY_TASK_COUNT", "3"),
+        ]))
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("--shard I/3"), "{e}");
+        // COUNT=0 is refused without an underflowing range in the message.
+        let e = Shard::from_slurm_env(env(&[
+            ("SLURM_ARRAY_TASK_ID", "0"),
+            ("SLURM_ARRAY_TASK_COUNT", "0"),
+        ]))
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("at least one task") && !e.contains("18446744073709551615"),
+            "{e}"
+        );
         let shards: Vec<usize> = (0..10)
             .filter(|&i| Shard { index: 1, count: 4 }.contains(i))
             .collect();
