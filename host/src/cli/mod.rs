@@ -2,7 +2,8 @@
 //! owns standard output.
 //!
 //! Exit status: 0 on success, 2 for bad input (unknown keys, parse errors, non-physical
-//! values), 1 for a computation that failed (a solver that did not certify, an I/O error).
+//! values), 1 for a computation that failed (a solver that did not certify, an I/O error),
+//! 3 for `perch verify`'s proved content in an envelope that refuses it.
 //!
 //! Standard output is written in one place, [`write_stdout`]: the `print!` and `println!`
 //! macros defined here shadow std's in every subcommand module (they are declared before
@@ -87,7 +88,8 @@ pub enum Command {
     Sweep(sweep::SweepArgs),
     /// The design within bounds with the largest certified (or true) area.
     Optimize(optimize::OptimizeArgs),
-    /// Re-prove a funnel artifact on the true dynamics (exit 0 proved, 1 refuted, 2 bad input).
+    /// Re-prove a funnel artifact on the true dynamics (exit 0 proved with a whole envelope,
+    /// 1 refuted, 2 bad input, 3 proved but refused by its envelope).
     Verify(verify::VerifyArgs),
     /// A new Ed25519 signing key: KEY (secret, mode 0600) and KEY.pub; never overwrites.
     Keygen(keygen::KeygenArgs),
@@ -104,7 +106,14 @@ pub enum CliError {
     /// The computation failed: exit status 1.
     #[error("{0}")]
     Failed(String),
+    /// `perch verify`: the content is proved but its envelope (digest, seal) refuses it:
+    /// exit status [`ENVELOPE_REFUSED_EXIT`].
+    #[error("{0}")]
+    Envelope(String),
 }
+
+/// Exit status of `perch verify` for proved content in an envelope that refuses it.
+pub const ENVELOPE_REFUSED_EXIT: i32 = 3;
 
 impl CliError {
     /// The process exit status for this error.
@@ -112,6 +121,7 @@ impl CliError {
         match self {
             CliError::Input(_) => 2,
             CliError::Failed(_) => 1,
+            CliError::Envelope(_) => ENVELOPE_REFUSED_EXIT,
         }
     }
 }

@@ -3,13 +3,15 @@
 //!
 //! Uses only `perch_shared` (the loader and the prover, through [`crate::proof`]), never the
 //! synthesis code. It judges the content itself, whoever signed it and whether its envelope
-//! (digest, seal) holds: the last line says what the envelope says. Exit 0 `proved`; 1
-//! refuted or undecided, with the condition and the box; 2 for an unreadable or invalid
-//! artifact.
+//! (digest, seal) holds: the last line says what the envelope says. The content and the
+//! envelope are reported separately, and exit 0 needs both: 0 `proved` with a whole envelope;
+//! 1 refuted or undecided, with the condition and the box (whatever the envelope); 3 proved
+//! content in an envelope that refuses it (a JSON edited after it was written, a broken
+//! seal), which every loader refuses; 2 for an unreadable or invalid artifact.
 
 use std::path::PathBuf;
 
-use perch_shared::funnel::file;
+use perch_shared::funnel::file::{self, Envelope};
 
 use super::CliError;
 use crate::proof;
@@ -46,12 +48,17 @@ pub fn run(args: &VerifyArgs) -> Result<(), CliError> {
         p.time_s
     );
     println!("envelope {}", examined.envelope);
-    if r.outcome.is_proved() {
-        Ok(())
-    } else {
-        Err(CliError::Failed(format!(
+    if !r.outcome.is_proved() {
+        return Err(CliError::Failed(format!(
             "{}: {line}",
             args.funnel.display()
-        )))
+        )));
+    }
+    match &examined.envelope {
+        Envelope::Signed(_) | Envelope::Unsigned => Ok(()),
+        Envelope::Broken(why) => Err(CliError::Envelope(format!(
+            "{}: the content is proved, but its envelope refuses it ({why}): the supervisor and every loader will refuse this file",
+            args.funnel.display()
+        ))),
     }
 }
