@@ -125,6 +125,9 @@ pub fn check_writable_file(flag: &str, path: &Path) -> Result<(), RunError> {
     if path.is_dir() {
         return Err(bad("is a directory".into()));
     }
+    // No output replaces a secret key (`perch_shared::funnel::file`).
+    perch_shared::funnel::file::refuse_to_replace_a_secret_key(path)
+        .map_err(|e| bad(e.to_string()))?;
     let Some(name) = path.file_name() else {
         return Err(bad("not a file name".into()));
     };

@@ -14,7 +14,7 @@ use perch_firmware::SensorModel;
 use rand::{RngExt, SeedableRng};
 
 use crate::aircraft::flight_seed;
-use crate::error::{RunError, io_err};
+use crate::error::RunError;
 use crate::telemetry::{DEG_PER_RAD, Faults, TelemetryConfig};
 
 /// The built-in default file.
@@ -140,7 +140,12 @@ impl SensorFile {
         let Some(path) = path else {
             return Ok(Self::builtin());
         };
-        let text = std::fs::read_to_string(path).map_err(io_err(path))?;
+        let text = perch_shared::input::read_text_bounded(
+            path,
+            perch_shared::input::TEXT_MAX_BYTES,
+            "sensor file",
+        )
+        .map_err(|e| RunError::Input(e.to_string()))?;
         Self::parse(&text).map_err(|e| RunError::Input(format!("{}: {e}", path.display())))
     }
 

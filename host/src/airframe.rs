@@ -137,9 +137,17 @@ pub fn resolve(file: Option<&Path>, sets: &[String]) -> Result<Airframe, Airfram
     let mut af = Airframe::nominal();
     if let Some(path) = file {
         let shown = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| AirframeError::Read {
+        let text = perch_shared::input::read_text_bounded(
+            path,
+            perch_shared::input::TEXT_MAX_BYTES,
+            "airframe file",
+        )
+        .map_err(|e| AirframeError::Read {
             path: shown.clone(),
-            source,
+            source: match e {
+                perch_shared::input::InputError::Io { source, .. } => source,
+                other => std::io::Error::new(std::io::ErrorKind::InvalidInput, other.to_string()),
+            },
         })?;
         apply_toml(&mut af, &text, &shown)?;
     }

@@ -107,8 +107,12 @@ fn check(c: &CampaignRun) -> Result<Checked, RunError> {
     crate::supervisor::FirmwareEngine::new(c.firmware, &artifact).map_err(RunError::Input)?;
     crate::supervisor::report_signer(&c.funnel, &c.firmware, &artifact);
     let sensors_text = match &c.sensors {
-        Some(p) => std::fs::read_to_string(p)
-            .map_err(|e| RunError::Input(format!("--sensors {}: {e}", p.display())))?,
+        Some(p) => perch_shared::input::read_text_bounded(
+            p,
+            perch_shared::input::TEXT_MAX_BYTES,
+            "sensor file",
+        )
+        .map_err(|e| RunError::Input(format!("--sensors: {e}")))?,
         None => crate::sensors::DEFAULT_TOML.to_owned(),
     };
     let sensors = SensorFile::parse(&sensors_text).map_err(RunError::Input)?;

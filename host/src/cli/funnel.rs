@@ -299,8 +299,9 @@ pub fn load_funnel(path: &Path) -> Result<Funnel, CliError> {
 /// with status 2 naming the line; the rows before it have been written.
 pub fn run_eval(args: &EvalArgs) -> Result<(), CliError> {
     let funnel = load_funnel(&args.funnel)?;
-    let points = std::fs::File::open(&args.points)
-        .map_err(|e| CliError::Input(format!("cannot read {}: {e}", args.points.display())))?;
+    // Opened without blocking and only if a regular file (`perch_shared::input`).
+    let points =
+        perch_shared::input::open_file(&args.points).map_err(|e| CliError::Input(e.to_string()))?;
     let input = std::io::BufReader::with_capacity(1 << 16, points);
     let mut out = std::io::BufWriter::with_capacity(1 << 16, std::io::stdout().lock());
     let result = eval_stream(&funnel, input, &mut out).and_then(|()| {

@@ -84,8 +84,12 @@ struct RoaReport {
 
 /// Runs `perch roa`.
 pub fn run(args: &RoaArgs) -> Result<(), CliError> {
-    let text = std::fs::read_to_string(&args.system)
-        .map_err(|e| CliError::Input(format!("cannot read {}: {e}", args.system.display())))?;
+    let text = perch_shared::input::read_text_bounded(
+        &args.system,
+        perch_shared::input::TEXT_MAX_BYTES,
+        "polynomial system",
+    )
+    .map_err(|e| CliError::Input(e.to_string()))?;
     let system = PolySystem::from_json(&text)
         .map_err(|e| CliError::Input(format!("{}: {e}", args.system.display())))?;
     if !(args.decay_rate.is_finite() && args.decay_rate >= 0.0) {
