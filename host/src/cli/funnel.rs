@@ -46,8 +46,15 @@ pub struct FunnelArgs {
     pub sign: Option<PathBuf>,
 }
 
-/// The parameter box of `--uncertain` around `af`, or an input error naming the problem.
-fn parameter_box(af: &Airframe, texts: &[String]) -> Result<ParameterBox, CliError> {
+/// The parameter box of `--uncertain` around `af`, or an input error naming the problem. A
+/// key both `--set` and `--uncertain` is refused (the box would replace the `--set` value
+/// silently); a corner of the box that makes another parameter non-physical (a leg too long
+/// for the tail) names the box's keys as the cause.
+fn parameter_box(
+    af: &Airframe,
+    sets: &[String],
+    texts: &[String],
+) -> Result<ParameterBox, CliError> {
     let parsed = texts
         .iter()
         .map(|t| {
@@ -55,7 +62,24 @@ fn parameter_box(af: &Airframe, texts: &[String]) -> Result<ParameterBox, CliErr
                 .map_err(|e| CliError::Input(format!("--uncertain {t}: {e}")))
         })
         .collect::<Result<Vec<_>, _>>()?;
-    ParameterBox::new(af, &parsed).map_err(|e| CliError::Input(format!("--uncertain: {e}")))
+    let keys: Vec<&str> = parsed.iter().map(|p| p.key.field().key).collect();
+    for set in sets {
+        let key = set.split_once('=').map_or(set.as_str(), |(k, _)| k).trim();
+        if keys.contains(&key) {
+            return Err(CliError::Input(format!(
+                "--set {set} and --uncertain {key}=…: the box replaces the --set value; give the key once"
+            )));
+        }
+    }
+    ParameterBox::new(af, &parsed).map_err(|e| match e {
+        perch_shared::model::uncertain::UncertainError::NonPhysical(other) if !keys.contains(&other) => {
+            CliError::Input(format!(
+                "--uncertain {}: at a corner of the box, {other} leaves its physical range (it depends on the box's parameters): narrow the interval",
+                texts.join(" --uncertain ")
+            ))
+        }
+        e => CliError::Input(format!("--uncertain: {e}")),
+    })
 }
 
 /// The files of `perch funnel`'s output set.
@@ -76,7 +100,7 @@ pub fn run(args: &FunnelArgs) -> Result<(), CliError> {
             args.taylor_order
         )));
     }
-    let parameter_box = parameter_box(&af, &args.uncertain)?;
+    let parameter_box = parameter_box(&af, &args.airframe.set, &args.uncertain)?;
     if let Some(key) = perch_shared::proof::geometry_parameter(&parameter_box)
         && args.coordinates == CoordinateChoice::Leg
     {
@@ -131,9 +155,12 @@ pub fn run(args: &FunnelArgs) -> Result<(), CliError> {
 
     let s = o.funnel.data().summary;
     let sdp = o.algorithm.steps.len();
+    // the airframe the artifact is certified for (a box's centre with --uncertain)
     println!(
         "certified funnel (m_A = {} kg, V degree {}, Taylor order {})",
-        af.mass_kg, args.v_degree, args.taylor_order
+        o.funnel.data().header.airframe.mass_kg,
+        args.v_degree,
+        args.taylor_order
     );
     println!("  certified area   {:.1} deg²/s", s.certified_area_deg2_s);
     let tried: Vec<String> = o
