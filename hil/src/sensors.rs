@@ -150,6 +150,21 @@ impl SensorFile {
     }
 
     fn check(&self) -> Result<(), String> {
+        // Durations are converted to whole microseconds with a floor at 0: a negative or
+        // non-finite one would be turned into another value silently, so it is refused.
+        let e = &self.estimator;
+        for (name, ms) in [
+            ("estimator.window_ms", e.window_ms),
+            ("estimator.pitch_window_ms", e.pitch_window_ms),
+            ("estimator.contact_guard_ms", e.contact_guard_ms),
+            ("estimator.contact_latency_ms", e.contact_latency_ms),
+        ] {
+            if !(ms.is_finite() && ms >= 0.0) {
+                return Err(format!(
+                    "{name} = {ms}: a duration must be finite and ≥ 0 ms"
+                ));
+            }
+        }
         if !(self.miss_probability > 0.0 && self.miss_probability < 1.0) {
             return Err(format!(
                 "miss_probability {} outside (0, 1)",
@@ -261,6 +276,14 @@ mod tests {
         );
         let bad_conf = DEFAULT_TOML.replace("miss_probability = 1e-7", "miss_probability = 0");
         assert!(SensorFile::parse(&bad_conf).is_err());
+        // Issue 26, finding 15: a negative duration was floored to 0 and accepted.
+        let guard = DEFAULT_TOML
+            .lines()
+            .find(|l| l.trim_start().starts_with("contact_guard_ms"))
+            .unwrap();
+        let bad_guard = DEFAULT_TOML.replace(guard, "contact_guard_ms = -1");
+        let e = SensorFile::parse(&bad_guard).unwrap_err();
+        assert!(e.contains("contact_guard_ms = -1"), "{e}");
     }
 
     #[test]
