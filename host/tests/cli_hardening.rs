@@ -632,3 +632,66 @@ fn f15_optimize_bad_input_exits_2() {
     assert_exit(&o, 2, "not a directory", "optimize --out FILE");
     assert_eq!(std::fs::read(&file_out).unwrap(), b"x");
 }
+
+/// Finding 8 and 15's `--uncertain leg_length_m=0.01:10`: a key given to both `--set` and
+/// `--uncertain` is refused (the `--set` was dropped silently), and a corner of the box that
+/// makes another parameter non-physical names the box as the cause, not only the other key.
+/// Both exit before any work.
+#[test]
+fn f08_f15_uncertain_boxes_name_the_right_airframe() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("f");
+    let o = perch(&[
+        "funnel",
+        "--set",
+        "mass_kg=0.2",
+        "--uncertain",
+        "mass_kg=0.39:0.41",
+        "--out",
+        s(&out),
+    ]);
+    assert_exit(
+        &o,
+        2,
+        "--set mass_kg=0.2 and --uncertain mass_kg",
+        "--set and --uncertain",
+    );
+    let o = perch(&[
+        "funnel",
+        "--uncertain",
+        "leg_length_m=0.01:10",
+        "--out",
+        s(&out),
+    ]);
+    assert_exit(
+        &o,
+        2,
+        "--uncertain leg_length_m=0.01:10: at a corner",
+        "a long leg",
+    );
+    assert!(!out.exists());
+}
+
+/// Finding 8: with `--uncertain`, the summary names the airframe the artifact is certified
+/// for, the box's centre (0.55 kg here), not the `--set`/nominal one (it printed 0.4 kg).
+#[test]
+fn f08_the_summary_names_the_certified_airframe() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("robust");
+    let c = command(&["funnel", "--uncertain", "mass_kg=0.5:0.6", "--out", s(&out)]);
+    let o = finish(c, Duration::from_secs(900), "a robust funnel");
+    assert!(o.status.success(), "{}", text(&o));
+    let header_mass = file::load(&out.join("funnel.json"))
+        .unwrap()
+        .funnel
+        .data()
+        .header
+        .airframe
+        .mass_kg;
+    assert!((header_mass - 0.55).abs() < 1e-12, "{header_mass}");
+    assert!(
+        text(&o).contains(&format!("m_A = {header_mass} kg")),
+        "{}",
+        text(&o)
+    );
+}

@@ -631,6 +631,33 @@ mod tests {
         dir
     }
 
+    /// Issue 26, finding 9: no output replaces a secret key, and a key others may read is
+    /// refused naming `chmod 600`.
+    #[test]
+    fn secret_keys_are_never_replaced_and_must_be_private() {
+        use std::os::unix::fs::PermissionsExt as _;
+        let dir = scratch("secret");
+        std::fs::create_dir_all(&dir).unwrap();
+        let key = dir.join("k");
+        let line = std::format!("{}{}\n", signature::SECRET_KEY_FILE_PREFIX, "ab".repeat(32));
+        std::fs::write(&key, &line).unwrap();
+        std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o600)).unwrap();
+        assert!(read_secret_key(&key).is_ok());
+        let e = write_atomic(&key, b"{}").unwrap_err();
+        assert_eq!(e.kind(), std::io::ErrorKind::AlreadyExists);
+        assert!(e.to_string().contains("secret key"), "{e}");
+        assert_eq!(std::fs::read_to_string(&key).unwrap(), line);
+        std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o644)).unwrap();
+        let e = read_secret_key(&key).unwrap_err().to_string();
+        assert!(e.contains("chmod 600"), "{e}");
+        // anything else is replaced as before
+        let other = dir.join("o");
+        std::fs::write(&other, "perch-ed25519-public-key 00").unwrap();
+        write_atomic(&other, b"new").unwrap();
+        assert_eq!(std::fs::read(&other).unwrap(), b"new");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
     #[test]
     fn writes_replace_whole_files_and_leave_no_temporaries() {
         let dir = scratch("atomic");
