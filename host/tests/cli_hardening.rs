@@ -673,12 +673,23 @@ fn f08_f15_uncertain_boxes_name_the_right_airframe() {
 }
 
 /// Finding 8: with `--uncertain`, the summary names the airframe the artifact is certified
-/// for, the box's centre (0.55 kg here), not the `--set`/nominal one (it printed 0.4 kg).
+/// for, the box's centre (0.45 kg here), not the `--set`/nominal one (it printed 0.4 kg). A
+/// narrow box and one coordinate system keep the robust run short.
 #[test]
 fn f08_the_summary_names_the_certified_airframe() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("robust");
-    let c = command(&["funnel", "--uncertain", "mass_kg=0.5:0.6", "--out", s(&out)]);
+    let c = command(&[
+        "funnel",
+        "--uncertain",
+        "mass_kg=0.44:0.46",
+        "--coordinates",
+        "pitch",
+        "--max-iterations",
+        "10",
+        "--out",
+        s(&out),
+    ]);
     let o = finish(c, Duration::from_secs(900), "a robust funnel");
     assert!(o.status.success(), "{}", text(&o));
     let header_mass = file::load(&out.join("funnel.json"))
@@ -688,7 +699,7 @@ fn f08_the_summary_names_the_certified_airframe() {
         .header
         .airframe
         .mass_kg;
-    assert!((header_mass - 0.55).abs() < 1e-12, "{header_mass}");
+    assert!((header_mass - 0.45).abs() < 1e-12, "{header_mass}");
     assert!(
         text(&o).contains(&format!("m_A = {header_mass} kg")),
         "{}",
