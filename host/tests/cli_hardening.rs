@@ -173,6 +173,15 @@ fn f01_sign_takes_the_output_lock_and_publishes_the_whole_set() {
         listing(dir.path()),
         [".funnel.lock", "funnel", "k", "k.pub"]
     );
+    // A directory holding other files too is signed as a loose pair, its files kept.
+    let mixed = funnel_set(dir.path(), "mixed");
+    std::fs::write(mixed.join("notes.txt"), "mine").unwrap();
+    let o = perch(&["sign", s(&mixed), "--key", s(&key)]);
+    assert!(o.status.success(), "{}", text(&o));
+    for f in ["funnel.json", "funnel.bin"] {
+        assert!(file::load(&mixed.join(f)).unwrap().seal.is_some(), "{f}");
+    }
+    assert_eq!(std::fs::read(mixed.join("notes.txt")).unwrap(), b"mine");
 }
 
 /// Finding 11: when one file of the set cannot be written, nothing of the set changes (it

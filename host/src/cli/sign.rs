@@ -68,7 +68,12 @@ enum Target {
 impl Target {
     fn of(path: &Path) -> Result<Target, CliError> {
         if path.is_dir() {
-            return Ok(Target::Set(path.to_path_buf()));
+            if holds_only_funnel_files(path) {
+                return Ok(Target::Set(path.to_path_buf()));
+            }
+            // a directory of other files too: its pair, as a loose one
+            let files = vec![path.join("funnel.json"), path.join("funnel.bin")];
+            return Ok(Target::Loose(files, path.join(".funnel.sign.lock")));
         }
         if !path.is_file() {
             return Err(CliError::Input(format!(
