@@ -20,6 +20,8 @@ pub mod dual;
 pub mod enclosure;
 pub mod flow;
 pub mod funnel;
+#[cfg(feature = "std")]
+pub mod input;
 pub mod interval;
 pub mod model;
 #[cfg(feature = "std")]

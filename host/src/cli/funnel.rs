@@ -50,8 +50,15 @@ pub struct FunnelArgs {
     pub no_basin: bool,
 }
 
-/// The parameter box of `--uncertain` around `af`, or an input error naming the problem.
-fn parameter_box(af: &Airframe, texts: &[String]) -> Result<ParameterBox, CliError> {
+/// The parameter box of `--uncertain` around `af`, or an input error naming the problem. A
+/// key both `--set` and `--uncertain` is refused (the box would replace the `--set` value
+/// silently); a corner of the box that makes another parameter non-physical (a leg too long
+/// for the tail) names the box's keys as the cause.
+fn parameter_box(
+    af: &Airframe,
+    sets: &[String],
+    texts: &[String],
+) -> Result<ParameterBox, CliError> {
     let parsed = texts
         .iter()
         .map(|t| {
@@ -59,7 +66,24 @@ fn parameter_box(af: &Airframe, texts: &[String]) -> Result<ParameterBox, CliErr
                 .map_err(|e| CliError::Input(format!("--uncertain {t}: {e}")))
         })
         .collect::<Result<Vec<_>, _>>()?;
-    ParameterBox::new(af, &parsed).map_err(|e| CliError::Input(format!("--uncertain: {e}")))
+    let keys: Vec<&str> = parsed.iter().map(|p| p.key.field().key).collect();
+    for set in sets {
+        let key = set.split_once('=').map_or(set.as_str(), |(k, _)| k).trim();
+        if keys.contains(&key) {
+            return Err(CliError::Input(format!(
+                "--set {set} and --uncertain {key}=…: the box replaces the --set value; give the key once"
+            )));
+        }
+    }
+    ParameterBox::new(af, &parsed).map_err(|e| match e {
+        perch_shared::model::uncertain::UncertainError::NonPhysical(other) if !keys.contains(&other) => {
+            CliError::Input(format!(
+                "--uncertain {}: at a corner of the box, {other} leaves its physical range (it depends on the box's parameters): narrow the interval",
+                texts.join(" --uncertain ")
+            ))
+        }
+        e => CliError::Input(format!("--uncertain: {e}")),
+    })
 }
 
 /// The files of `perch funnel`'s output set.
@@ -80,7 +104,7 @@ pub fn run(args: &FunnelArgs) -> Result<(), CliError> {
             args.taylor_order
         )));
     }
-    let parameter_box = parameter_box(&af, &args.uncertain)?;
+    let parameter_box = parameter_box(&af, &args.airframe.set, &args.uncertain)?;
     if let Some(key) = perch_shared::proof::geometry_parameter(&parameter_box)
         && args.coordinates == CoordinateChoice::Leg
     {
@@ -138,9 +162,12 @@ pub fn run(args: &FunnelArgs) -> Result<(), CliError> {
 
     let s = o.funnel.data().summary;
     let sdp = o.algorithm.steps.len();
+    // the airframe the artifact is certified for (a box's centre with --uncertain)
     println!(
         "certified funnel (m_A = {} kg, V degree {}, Taylor order {})",
-        af.mass_kg, args.v_degree, args.taylor_order
+        o.funnel.data().header.airframe.mass_kg,
+        args.v_degree,
+        args.taylor_order
     );
     println!(
         "  certified area   {:.1} deg²/s (F ∪ basin; the funnel F alone {:.1})",
@@ -314,8 +341,9 @@ pub fn load_funnel(path: &Path) -> Result<Funnel, CliError> {
 /// with status 2 naming the line; the rows before it have been written.
 pub fn run_eval(args: &EvalArgs) -> Result<(), CliError> {
     let funnel = load_funnel(&args.funnel)?;
-    let points = std::fs::File::open(&args.points)
-        .map_err(|e| CliError::Input(format!("cannot read {}: {e}", args.points.display())))?;
+    // Opened without blocking and only if a regular file (`perch_shared::input`).
+    let points =
+        perch_shared::input::open_file(&args.points).map_err(|e| CliError::Input(e.to_string()))?;
     let input = std::io::BufReader::with_capacity(1 << 16, points);
     let mut out = std::io::BufWriter::with_capacity(1 << 16, std::io::stdout().lock());
     let result = eval_stream(&funnel, input, &mut out).and_then(|()| {

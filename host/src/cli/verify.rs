@@ -2,15 +2,19 @@
 //! state of the funnel the true system perches without violating a constraint.
 //!
 //! Uses only `perch_shared` (the loader, the prover and the basin's cell proof, through
-//! [`crate::proof`]), never the synthesis code. Then every basin cell is re-proved: its flow
-//! reaches the funnel or the cells of earlier rounds safely. It judges the content itself, whoever signed it and whether its envelope
-//! (digest, seal) holds: the last line says what the envelope says. Exit 0 `proved`; 1
-//! refuted or undecided, with the condition and the box; 2 for an unreadable or invalid
-//! artifact.
+//! [`crate::proof`]), never the synthesis code. After F's proof every basin cell is
+//! re-proved: its flow reaches the funnel or the cells of earlier rounds safely. It judges
+//! the content itself, whoever signed it and whether its envelope (digest, seal) holds: the
+//! last line says what the envelope says. The content and the envelope are reported
+//! separately, and exit 0 needs both: 0 `proved` (funnel and basin) with a whole envelope; 1
+//! refuted or undecided, with the condition and the box, or a basin cell not re-proved
+//! (whatever the envelope); 3 proved content in an envelope that refuses it (a JSON edited
+//! after it was written, a broken seal), which every loader refuses; 2 for an unreadable or
+//! invalid artifact.
 
 use std::path::PathBuf;
 
-use perch_shared::funnel::file;
+use perch_shared::funnel::file::{self, Envelope};
 
 use super::CliError;
 use crate::proof;
@@ -74,13 +78,18 @@ pub fn run(args: &VerifyArgs) -> Result<(), CliError> {
     };
     println!("{basin_line}");
     println!("envelope {}", examined.envelope);
-    if b.failed.is_none() {
-        Ok(())
-    } else {
-        Err(CliError::Failed(format!(
+    if b.failed.is_some() {
+        return Err(CliError::Failed(format!(
             "{}: {basin_line}",
             args.funnel.display()
-        )))
+        )));
+    }
+    match &examined.envelope {
+        Envelope::Signed(_) | Envelope::Unsigned => Ok(()),
+        Envelope::Broken(why) => Err(CliError::Envelope(format!(
+            "{}: the content is proved, but its envelope refuses it ({why}): the supervisor and every loader will refuse this file",
+            args.funnel.display()
+        ))),
     }
 }
 
