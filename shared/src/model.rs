@@ -48,7 +48,8 @@ impl<S: Scalar> WithParameter<f64> for S {}
 mod airframe;
 pub mod uncertain;
 pub use airframe::{
-    AIRFRAME_FIELDS, Airframe, AirframeField, AirframeOf, PhysicalRange, RAD_PER_DEG, UserUnit,
+    AIRFRAME_FIELD_COUNT, AIRFRAME_FIELDS, Airframe, AirframeField, AirframeOf, FieldRole,
+    PhysicalRange, RAD_PER_DEG, UserUnit,
 };
 pub use uncertain::{ParameterBox, UncertainParameter};
 

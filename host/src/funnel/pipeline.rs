@@ -507,14 +507,6 @@ fn coordinate_candidates(
     }
 }
 
-/// The parameters that enter only the constraint margins, never the dynamics.
-const MARGIN_ONLY: [&str; 4] = [
-    "adhesion_alpha",
-    "friction_mu",
-    "max_force_c",
-    "max_force_n",
-];
-
 /// The airframes the barriers are fitted for: every vertex of the box around `af` (just `af`
 /// for an exact airframe). Each barrier is fitted to the smallest of their margins; the proof
 /// covers the whole box whatever the barriers were fitted for, and this keeps it from cutting
@@ -535,7 +527,7 @@ fn vertex_field_airframes(af: &Airframe, parameter_box: &ParameterBox) -> Vec<Ai
         let mut v = parameter_box.vertex(af, i);
         for p in parameter_box.parameters.iter() {
             let field = p.key.field();
-            if MARGIN_ONLY.contains(&field.key) {
+            if field.role == perch_shared::model::FieldRole::MarginOnly {
                 field.set(&mut v, field.get(af));
             }
         }

@@ -1,8 +1,11 @@
 //! The airframe: its thirteen physical parameters in SI ([`Airframe`], Table I's values as
 //! [`Airframe::nominal`]) and the one table of them ([`AIRFRAME_FIELDS`]): each field's SI
-//! name, the key a user types with its unit and the exact conversion, its physical range, and
-//! accessors. The host's airframe keys, [`Airframe::validate`] and the funnel artifact's
-//! airframe hash and header checks all read this table; none keeps a list of its own.
+//! name, the key a user types with its unit and the exact conversion, its physical range, its
+//! role ([`FieldRole`]: dynamics, geometry or margin-only), and accessors. The struct, its
+//! field numbering and the table are generated from one row per field. The host's airframe
+//! keys, [`Airframe::validate`], the proof's coordinate choice, the synthesis's vertex fields
+//! and the funnel artifact's airframe hash and header checks all read this table; none keeps
+//! a list of its own.
 //!
 //! The struct is generic over the parameter's scalar ([`AirframeOf`]): [`Airframe`] is the
 //! exact airframe (f64, what every file and user sees); an airframe of intervals is a box of
@@ -16,39 +19,88 @@ use serde::{Deserialize, Serialize};
 /// Radians per degree.
 pub const RAD_PER_DEG: f64 = core::f64::consts::PI / 180.0;
 
-/// Physical parameters of an airframe and its landing gear, all in SI units.
-///
-/// Table I gives the hip damping and stiffness per degree and the hip rest angle in degrees;
-/// every conversion between those user units and SI is [`UserUnit`]'s, through
-/// [`AIRFRAME_FIELDS`], and nowhere else.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct AirframeOf<P> {
+/// Declares the airframe from its one table: each row is a field's doc, SI name, the key a
+/// user types, the key's unit, the field's physical range and its role. From the rows come the
+/// struct [`AirframeOf`], [`AirframeOf::map_fields`] (each field's index counted, never
+/// written) and [`AIRFRAME_FIELDS`], so adding a field is adding one row.
+macro_rules! airframe_table {
+    ($(
+        $(#[doc = $doc:literal])*
+        $field:ident: $key:literal, $unit:ident, $range:ident, $role:ident;
+    )*) => {
+        /// Physical parameters of an airframe and its landing gear, all in SI units.
+        ///
+        /// Table I gives the hip damping and stiffness per degree and the hip rest angle in
+        /// degrees; every conversion between those user units and SI is [`UserUnit`]'s,
+        /// through [`AIRFRAME_FIELDS`], and nowhere else.
+        #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+        pub struct AirframeOf<P> {
+            $(
+                $(#[doc = $doc])*
+                pub $field: P,
+            )*
+        }
+
+        impl<P: Copy> AirframeOf<P> {
+            /// The airframe with `f(index, value)` applied to every field, `index` the
+            /// field's place in [`AIRFRAME_FIELDS`] (declaration order).
+            pub fn map_fields<Q>(&self, mut f: impl FnMut(usize, P) -> Q) -> AirframeOf<Q> {
+                // Struct expressions evaluate their fields in the order written: the table's.
+                let mut index = 0..;
+                let mut next = || index.next().unwrap_or(usize::MAX);
+                AirframeOf {
+                    $($field: f(next(), self.$field),)*
+                }
+            }
+        }
+
+        /// The number of airframe fields (rows of the table).
+        pub const AIRFRAME_FIELD_COUNT: usize = [$(stringify!($field)),*].len();
+
+        /// Every airframe parameter, in [`Airframe`] declaration order (Table I's): the one
+        /// list the user keys, their unit conversions, their roles, [`Airframe::validate`]
+        /// and the funnel artifact's airframe hash and header checks all read.
+        pub const AIRFRAME_FIELDS: [AirframeField; AIRFRAME_FIELD_COUNT] = [$(
+            AirframeField {
+                si_name: stringify!($field),
+                key: $key,
+                unit: UserUnit::$unit,
+                range: PhysicalRange::$range,
+                role: FieldRole::$role,
+                get: |af| af.$field,
+                set: |af, v| af.$field = v,
+            },
+        )*];
+    };
+}
+
+airframe_table! {
     /// Airplane mass m_A (kg).
-    pub mass_kg: P,
+    mass_kg: "mass_kg", Si, Positive, Dynamics;
     /// Moment of inertia about the centre of mass, I_Azz (kg m²).
-    pub inertia_kgm2: P,
+    inertia_kgm2: "inertia_kgm2", Si, Positive, Dynamics;
     /// Hip damping b_h (N m s / rad).
-    pub damping_nms_per_rad: P,
+    damping_nms_per_rad: "damping_nms_per_deg", PerDegree, NonNegative, Dynamics;
     /// Hip stiffness k_h (N m / rad).
-    pub stiffness_nm_per_rad: P,
+    stiffness_nm_per_rad: "stiffness_nm_per_deg", PerDegree, Positive, Dynamics;
     /// Leg length l_f, hip to foot (m).
-    pub leg_length_m: P,
+    leg_length_m: "leg_length_m", Si, Positive, Geometry;
     /// Signed hip-to-centre-of-mass offset l_h along x_A (m): COM = hip + l_h x̂_A (eq. 1).
-    pub hip_offset_m: P,
+    hip_offset_m: "hip_offset_m", Si, Finite, Geometry;
     /// Distance l_t from the centre of mass to the tail along −x̂_A (m).
-    pub tail_length_m: P,
+    tail_length_m: "tail_length_m", Si, TailBehindHip, Geometry;
     /// Gravitational acceleration g (m/s²).
-    pub gravity_mps2: P,
+    gravity_mps2: "gravity_mps2", Si, Positive, Dynamics;
     /// Natural (unloaded) hip angle q_h0 (rad).
-    pub hip_rest_rad: P,
+    hip_rest_rad: "hip_rest_deg", Degrees, HalfTurn, Dynamics;
     /// Spine adhesion limit α (dimensionless): −f_n ≤ α f_s.
-    pub adhesion_alpha: P,
+    adhesion_alpha: "adhesion_alpha", Si, NonNegative, MarginOnly;
     /// Static friction coefficient μ: −f_s ≤ μ f_n.
-    pub friction_mu: P,
+    friction_mu: "friction_mu", Si, NonNegative, MarginOnly;
     /// Max-force ellipse axis ratio c: √((f_n/c)² + f_s²) ≤ f_max.
-    pub max_force_c: P,
+    max_force_c: "max_force_c", Si, Positive, MarginOnly;
     /// Max-force ellipse bound f_max (N).
-    pub max_force_n: P,
+    max_force_n: "max_force_n", Si, Positive, MarginOnly;
 }
 
 /// The exact airframe: every parameter one f64.
@@ -98,26 +150,6 @@ impl<P: Copy> AirframeOf<P> {
             }
         });
         out
-    }
-
-    /// The airframe with `f(index, value)` applied to every field, `index` the field's place
-    /// in [`AIRFRAME_FIELDS`] (declaration order).
-    pub fn map_fields<Q>(&self, mut f: impl FnMut(usize, P) -> Q) -> AirframeOf<Q> {
-        AirframeOf {
-            mass_kg: f(0, self.mass_kg),
-            inertia_kgm2: f(1, self.inertia_kgm2),
-            damping_nms_per_rad: f(2, self.damping_nms_per_rad),
-            stiffness_nm_per_rad: f(3, self.stiffness_nm_per_rad),
-            leg_length_m: f(4, self.leg_length_m),
-            hip_offset_m: f(5, self.hip_offset_m),
-            tail_length_m: f(6, self.tail_length_m),
-            gravity_mps2: f(7, self.gravity_mps2),
-            hip_rest_rad: f(8, self.hip_rest_rad),
-            adhesion_alpha: f(9, self.adhesion_alpha),
-            friction_mu: f(10, self.friction_mu),
-            max_force_c: f(11, self.max_force_c),
-            max_force_n: f(12, self.max_force_n),
-        }
     }
 }
 
@@ -196,7 +228,23 @@ impl PhysicalRange {
     }
 }
 
-/// One airframe parameter: its SI field, the key a user types with its unit, and its range.
+/// What an airframe field enters. Each row of [`AIRFRAME_FIELDS`] says it once; the proof's
+/// coordinate choice and the synthesis's vertex fields read it, and a test checks every row
+/// against the model (perturbing the field changes exactly what its role says).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FieldRole {
+    /// Enters the equations of motion (so also the contact forces and margins), not the
+    /// kinematics.
+    Dynamics,
+    /// Enters the kinematics, κ = −(l_t − l_h)/l_f, and so the leg angle's coordinate map
+    /// φ = acos(κ cos q_A), as well as the dynamics.
+    Geometry,
+    /// Enters only the Table II constraint margins, never the motion.
+    MarginOnly,
+}
+
+/// One airframe parameter: its SI field, the key a user types with its unit, its range and
+/// its role.
 #[derive(Debug, Clone, Copy)]
 pub struct AirframeField {
     /// The field's name in [`Airframe`] (SI), e.g. `damping_nms_per_rad`.
@@ -207,6 +255,8 @@ pub struct AirframeField {
     pub unit: UserUnit,
     /// The physical range of the SI value.
     pub range: PhysicalRange,
+    /// What the field enters: the dynamics, the geometry, or the margins only.
+    pub role: FieldRole,
     get: fn(&Airframe) -> f64,
     set: fn(&mut Airframe, f64),
 }
@@ -237,49 +287,6 @@ impl AirframeField {
         AIRFRAME_FIELDS.iter().find(|f| f.key == key).copied()
     }
 }
-
-/// One row of [`AIRFRAME_FIELDS`]: the SI name is the field's own, so they cannot disagree.
-macro_rules! airframe_field {
-    ($field:ident, $key:literal, $unit:ident, $range:ident) => {
-        AirframeField {
-            si_name: stringify!($field),
-            key: $key,
-            unit: UserUnit::$unit,
-            range: PhysicalRange::$range,
-            get: |af| af.$field,
-            set: |af, v| af.$field = v,
-        }
-    };
-}
-
-/// Every airframe parameter, in [`Airframe`] declaration order (Table I's): the one list the
-/// user keys, their unit conversions, [`Airframe::validate`] and the funnel artifact's
-/// airframe hash and header checks all read.
-pub const AIRFRAME_FIELDS: [AirframeField; 13] = [
-    airframe_field!(mass_kg, "mass_kg", Si, Positive),
-    airframe_field!(inertia_kgm2, "inertia_kgm2", Si, Positive),
-    airframe_field!(
-        damping_nms_per_rad,
-        "damping_nms_per_deg",
-        PerDegree,
-        NonNegative
-    ),
-    airframe_field!(
-        stiffness_nm_per_rad,
-        "stiffness_nm_per_deg",
-        PerDegree,
-        Positive
-    ),
-    airframe_field!(leg_length_m, "leg_length_m", Si, Positive),
-    airframe_field!(hip_offset_m, "hip_offset_m", Si, Finite),
-    airframe_field!(tail_length_m, "tail_length_m", Si, TailBehindHip),
-    airframe_field!(gravity_mps2, "gravity_mps2", Si, Positive),
-    airframe_field!(hip_rest_rad, "hip_rest_deg", Degrees, HalfTurn),
-    airframe_field!(adhesion_alpha, "adhesion_alpha", Si, NonNegative),
-    airframe_field!(friction_mu, "friction_mu", Si, NonNegative),
-    airframe_field!(max_force_c, "max_force_c", Si, Positive),
-    airframe_field!(max_force_n, "max_force_n", Si, Positive),
-];
 
 #[cfg(test)]
 mod tests {
@@ -330,6 +337,44 @@ mod tests {
         let numbered = Airframe::nominal().map_fields(|i, _| i as f64);
         for (i, field) in AIRFRAME_FIELDS.iter().enumerate() {
             assert_eq!(field.get(&numbered), i as f64, "{}", field.key);
+        }
+    }
+
+    /// Each row's role is what the model reads: a field perturbed by 10 % changes the leg
+    /// ratio κ only for geometry, the motion for geometry and dynamics, and for a margin-only
+    /// field none of that but some Table II margin. A new row with a wrong role fails here,
+    /// and a row is all a new field needs (the table above generates the struct, the field
+    /// numbering and the table). The test reads the model, which the airframe itself never
+    /// does.
+    #[test]
+    fn every_row_s_role_is_what_the_model_reads() {
+        use crate::model::{Constraint, Margins, vector_field};
+        let nominal = Airframe::nominal();
+        // States (rad, rad/s) inside the kinematic range of every perturbed airframe, moving,
+        // so that damping shows, and on both sides of the rest pitch.
+        let states = [(95.0, -40.0), (100.0, 25.0), (92.0, -120.0)]
+            .map(|(q_deg, rate_deg_s)| [q_deg * DEG, rate_deg_s * DEG]);
+        let motion = |af: &Airframe| states.map(|x| vector_field(af, &x).unwrap());
+        let margins = |af: &Airframe| {
+            states.map(|[q, r]| {
+                let m = Margins::at(af, q, r).unwrap();
+                Constraint::ALL.map(|c| m.get(c))
+            })
+        };
+        for field in &AIRFRAME_FIELDS {
+            let mut af = nominal;
+            field.set(&mut af, 1.1 * field.get(&nominal));
+            assert!(af.validate().is_ok(), "{} perturbed", field.key);
+            let geometry = af.leg_ratio() != nominal.leg_ratio();
+            let moves = motion(&af) != motion(&nominal);
+            let margin = margins(&af) != margins(&nominal);
+            let seen = match (geometry, moves, margin) {
+                (true, true, _) => FieldRole::Geometry,
+                (false, true, _) => FieldRole::Dynamics,
+                (false, false, true) => FieldRole::MarginOnly,
+                other => panic!("{}: κ, motion, margins changed: {other:?}", field.key),
+            };
+            assert_eq!(field.role, seen, "{}", field.key);
         }
     }
 

@@ -18,7 +18,7 @@ use core::fmt;
 use crate::coords::Coordinates;
 use crate::funnel::Funnel;
 use crate::interval::Interval;
-use crate::model::{Constraint, ParameterBox};
+use crate::model::{Constraint, FieldRole, ParameterBox};
 
 mod bound;
 mod evaluate;
@@ -56,18 +56,18 @@ pub enum Condition {
     UnsupportedParameters,
 }
 
-/// The airframe keys that enter the kinematics, and so the leg angle's coordinate map
-/// φ = acos(κ cos q_A), κ = −(l_t − l_h)/l_f. In the pitch they are ordinary interval
-/// parameters; in the leg angle the funnel's coordinates would depend on them.
-pub const GEOMETRY_KEYS: [&str; 3] = ["leg_length_m", "hip_offset_m", "tail_length_m"];
-
-/// The first geometric parameter ([`GEOMETRY_KEYS`]) the box makes uncertain, if any.
+/// The user key of the first geometric parameter ([`FieldRole::Geometry`]: it enters the
+/// kinematics, and so the leg angle's coordinate map φ = acos(κ cos q_A),
+/// κ = −(l_t − l_h)/l_f) the box makes uncertain, if any. In the pitch such parameters are
+/// ordinary interval parameters; in the leg angle the funnel's coordinates would depend on
+/// them.
 pub fn geometry_parameter(parameter_box: &ParameterBox) -> Option<&'static str> {
     parameter_box
         .parameters
         .iter()
-        .map(|p| p.key.field().key)
-        .find(|k| GEOMETRY_KEYS.contains(k))
+        .map(|p| p.key.field())
+        .find(|f| f.role == FieldRole::Geometry)
+        .map(|f| f.key)
 }
 
 impl fmt::Display for Condition {
