@@ -246,7 +246,11 @@ mod tests {
             let perched = dq * dq + dv * dv <= 64.0;
             TrueOutcome {
                 perched,
-                label: if perched { "success" } else { "tail" }.into(),
+                label: if perched {
+                    perch_shared::sim::Fate::Success
+                } else {
+                    perch_shared::sim::Fate::Failed(perch_shared::model::Constraint::Tail)
+                },
                 time_s: 1.0,
             }
         }

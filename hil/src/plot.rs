@@ -14,9 +14,12 @@ use plotters::prelude::*;
 use perch_shared::funnel::Funnel;
 use perch_shared::model::RAD_PER_DEG;
 
+use perch_shared::funnel::file;
+
 use crate::aircraft::{FlightReport, TouchdownTruth};
 use crate::campaign::{Confusion, Window};
-use crate::wire::Verdict;
+use crate::reason;
+use crate::wire::{DecisionEvent, Verdict};
 
 static FONT: &[u8] = include_bytes!("../../host/assets/DejaVuSans.ttf");
 static REGISTER: Once = Once::new();
@@ -58,14 +61,36 @@ pub fn campaign_png(
         path: path.display().to_string(),
         message: m,
     };
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".partial.png");
-    let tmp = std::path::PathBuf::from(tmp);
+    // The bitmap backend writes its PNG to a path only (it picks the encoder from the
+    // extension): it draws to a scratch file beside `path`, whose bytes are read back and
+    // written with the one atomic writer (`perch_shared::funnel::file::write_atomic`).
+    let dir = path.parent().unwrap_or_else(|| Path::new("."));
+    let stem = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let scratch = dir.join(format!(".{stem}.draw-{}.png", std::process::id()));
+    let drawn = draw_campaign(&scratch, funnel, truth, window, flights, confusion, title);
+    let bytes = drawn.and_then(|()| std::fs::read(&scratch).map_err(|e| e.to_string()));
+    let _ = std::fs::remove_file(&scratch);
+    file::write_atomic(path, &bytes.map_err(err)?).map_err(|e| err(e.to_string()))
+}
+
+/// Draws the campaign picture as a PNG to `scratch`.
+fn draw_campaign(
+    scratch: &Path,
+    funnel: &Funnel,
+    truth: &dyn TouchdownTruth,
+    window: Window,
+    flights: &[FlightReport],
+    confusion: &Confusion,
+    title: &str,
+) -> Result<(), String> {
     {
-        let whole = BitMapBackend::new(&tmp, SIZE).into_drawing_area();
-        whole.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+        let whole = BitMapBackend::new(scratch, SIZE).into_drawing_area();
+        whole.fill(&WHITE).map_err(|e| e.to_string())?;
         let (root, right) = whole.split_horizontally(LEFT_WIDTH);
-        lost_go_panel(&right, funnel, flights).map_err(err)?;
+        lost_go_panel(&right, funnel, flights)?;
         let (x0, x1) = (window.q_a_deg[0], window.q_a_deg[1]);
         let (y0, y1) = (window.q_a_dot_deg_s[0], window.q_a_dot_deg_s[1]);
         let mut chart = ChartBuilder::on(&root)
@@ -74,14 +99,14 @@ pub fn campaign_png(
             .x_label_area_size(45)
             .y_label_area_size(60)
             .build_cartesian_2d(x0..x1, y0..y1)
-            .map_err(|e| err(e.to_string()))?;
+            .map_err(|e| e.to_string())?;
         chart
             .configure_mesh()
             .x_desc("touchdown pitch q_A (deg)")
             .y_desc("touchdown pitch rate (deg/s)")
             .label_style(("sans-serif", 15))
             .draw()
-            .map_err(|e| err(e.to_string()))?;
+            .map_err(|e| e.to_string())?;
         // Truth (light green where it perches) and funnel (blue) on one grid.
         let (dx, dy) = ((x1 - x0) / TRUTH_GRID as f64, (y1 - y0) / TRUTH_GRID as f64);
         let mut cells = Vec::new();
@@ -102,13 +127,13 @@ pub fn campaign_png(
                 ));
             }
         }
-        chart.draw_series(cells).map_err(|e| err(e.to_string()))?;
+        chart.draw_series(cells).map_err(|e| e.to_string())?;
         chart
             .draw_series(std::iter::once(Rectangle::new(
                 [(x0, y0), (x0, y0)],
                 RGBColor(205, 235, 200).filled(),
             )))
-            .map_err(|e| err(e.to_string()))?
+            .map_err(|e| e.to_string())?
             .label("truly safe (true ROA)")
             .legend(|(x, y)| {
                 Rectangle::new(
@@ -121,7 +146,7 @@ pub fn campaign_png(
                 [(x0, y0), (x0, y0)],
                 RGBColor(150, 185, 235).filled(),
             )))
-            .map_err(|e| err(e.to_string()))?
+            .map_err(|e| e.to_string())?
             .label("funnel")
             .legend(|(x, y)| {
                 Rectangle::new(
@@ -183,7 +208,7 @@ pub fn campaign_png(
                         Cross::new((x, y), 4, style).into_dyn()
                     }
                 }))
-                .map_err(|e| err(e.to_string()))?
+                .map_err(|e| e.to_string())?
                 .label(format!("{name}: {count}"))
                 .legend(move |(x, y)| {
                     let style = if verdict == Verdict::Go {
@@ -198,10 +223,10 @@ pub fn campaign_png(
                     }
                 });
         }
-        legend(&mut chart).map_err(err)?;
-        whole.present().map_err(|e| err(e.to_string()))?;
+        legend(&mut chart)?;
+        whole.present().map_err(|e| e.to_string())?;
     }
-    std::fs::rename(&tmp, path).map_err(|e| err(e.to_string()))
+    Ok(())
 }
 
 /// The right panel: touchdowns whose true state is inside the funnel, GO (green dots) or
@@ -267,34 +292,15 @@ fn lost_go_panel<DB: DrawingBackend>(
         }
     }
     chart.draw_series(cells).map_err(|x| e(&x))?;
-    let why = |f: &FlightReport| -> &'static str {
-        match (f.verdict, f.decided_by) {
-            (Verdict::Go, _) => "GO",
-            (_, crate::wire::DecisionEvent::EarlyGoAround) => "early go-around",
-            _ => match f.reason.as_str() {
-                "outside-level" => "box past the V level",
-                "barrier" => "box across a barrier",
-                "sensor-mismatch" => "sensor mismatch",
-                _ => "other NO-GO",
-            },
-        }
-    };
-    let classes: [(&str, RGBColor); 6] = [
-        ("GO", RGBColor(20, 140, 40)),
-        ("box past the V level", RGBColor(230, 140, 0)),
-        ("box across a barrier", RGBColor(150, 50, 200)),
-        ("early go-around", RGBColor(220, 0, 0)),
-        ("sensor mismatch", RGBColor(120, 70, 20)),
-        ("other NO-GO", RGBColor(90, 90, 90)),
-    ];
-    for (name, colour) in classes {
+    for class in LostGo::ALL {
+        let (name, colour) = (class.name(), class.colour());
         let pts: Vec<(f64, f64)> = inside
             .iter()
-            .filter(|f| why(f) == name)
+            .filter(|f| LostGo::of(f) == class)
             .map(|f| (f.actual.q_a_deg, f.actual.q_a_dot_deg_s))
             .collect();
         let count = pts.len();
-        let size = if name == "GO" { 2 } else { 4 };
+        let size = if class == LostGo::Go { 2 } else { 4 };
         chart
             .draw_series(
                 pts.into_iter()
@@ -305,6 +311,66 @@ fn lost_go_panel<DB: DrawingBackend>(
             .legend(move |(x, y)| Circle::new((x + 6, y), 4, colour.filled()));
     }
     legend(&mut chart)
+}
+
+/// Why a touchdown inside the funnel was, or was not, GO: the right panel's classes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum LostGo {
+    Go,
+    OutsideLevel,
+    Barrier,
+    EarlyGoAround,
+    SensorMismatch,
+    OtherNoGo,
+}
+
+impl LostGo {
+    /// The classes in legend order.
+    const ALL: [LostGo; 6] = [
+        LostGo::Go,
+        LostGo::OutsideLevel,
+        LostGo::Barrier,
+        LostGo::EarlyGoAround,
+        LostGo::SensorMismatch,
+        LostGo::OtherNoGo,
+    ];
+
+    /// A flight's class, from its verdict, its decision's kind and its reason code.
+    fn of(f: &FlightReport) -> Self {
+        match (f.verdict, f.decided_by) {
+            (Verdict::Go, _) => LostGo::Go,
+            (_, DecisionEvent::EarlyGoAround) => LostGo::EarlyGoAround,
+            _ => match f.reason.kind() {
+                reason::Kind::OutsideLevel => LostGo::OutsideLevel,
+                reason::Kind::Barrier => LostGo::Barrier,
+                reason::Kind::SensorMismatch => LostGo::SensorMismatch,
+                reason::Kind::Inside | reason::Kind::Other => LostGo::OtherNoGo,
+            },
+        }
+    }
+
+    /// The legend's name.
+    fn name(self) -> &'static str {
+        match self {
+            LostGo::Go => "GO",
+            LostGo::OutsideLevel => "box past the V level",
+            LostGo::Barrier => "box across a barrier",
+            LostGo::EarlyGoAround => "early go-around",
+            LostGo::SensorMismatch => "sensor mismatch",
+            LostGo::OtherNoGo => "other NO-GO",
+        }
+    }
+
+    fn colour(self) -> RGBColor {
+        match self {
+            LostGo::Go => RGBColor(20, 140, 40),
+            LostGo::OutsideLevel => RGBColor(230, 140, 0),
+            LostGo::Barrier => RGBColor(150, 50, 200),
+            LostGo::EarlyGoAround => RGBColor(220, 0, 0),
+            LostGo::SensorMismatch => RGBColor(120, 70, 20),
+            LostGo::OtherNoGo => RGBColor(90, 90, 90),
+        }
+    }
 }
 
 type Chart<'a, DB> = ChartContext<

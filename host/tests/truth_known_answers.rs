@@ -1,7 +1,7 @@
 //! Known answers of the true ROA against the paper (Section III-A, Fig. 5 left).
 
-use perch_host::truth::{self, TruthSettings};
-use perch_shared::model::Airframe;
+use perch_host::truth::{self, BoundarySide, TruthSettings};
+use perch_shared::model::{Airframe, Constraint};
 
 fn truth_of(mass_kg: f64) -> truth::Truth {
     let af = Airframe {
@@ -11,10 +11,10 @@ fn truth_of(mass_kg: f64) -> truth::Truth {
     truth::compute(&af, &TruthSettings::default(), &|_, _, _| {}).expect("truth")
 }
 
-fn share(t: &truth::Truth, name: &str) -> f64 {
+fn share(t: &truth::Truth, side: BoundarySide) -> f64 {
     t.boundary
         .iter()
-        .find(|b| b.constraint == name)
+        .find(|b| b.constraint == side)
         .map(|b| b.share)
         .unwrap_or(0.0)
 }
@@ -35,14 +35,19 @@ fn areas_match_the_paper_within_one_percent() {
         );
         assert!(t.converged, "m = {mass} did not converge");
         assert_eq!(t.undecided, 0);
-        for bounding in ["nose", "tail", "adhesion"] {
+        for bounding in [Constraint::Nose, Constraint::Tail, Constraint::Adhesion] {
+            let bounding = BoundarySide::Constraint(bounding);
             assert!(
                 share(&t, bounding) > 0.05,
                 "m = {mass}: {bounding} does not bound the ROA: {:?}",
                 t.boundary
             );
         }
-        for inactive in ["sliding", "max_force", "grid_edge"] {
+        for inactive in [
+            BoundarySide::Constraint(Constraint::Sliding),
+            BoundarySide::Constraint(Constraint::MaxForce),
+            BoundarySide::GridEdge,
+        ] {
             assert_eq!(
                 share(&t, inactive),
                 0.0,

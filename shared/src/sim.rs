@@ -75,13 +75,93 @@ impl Outcome {
         matches!(self, Outcome::Perched { .. })
     }
 
+    /// Its [`Fate`]: the outcome without its times and states.
+    pub fn fate(&self) -> Fate {
+        match self {
+            Outcome::Perched { .. } => Fate::Success,
+            Outcome::Failed { constraint, .. } => Fate::Failed(*constraint),
+            Outcome::Undecided { .. } => Fate::Undecided,
+        }
+    }
+
     /// The label used in files: `success` or the failed constraint's label.
     pub fn label(&self) -> &'static str {
+        self.fate().label()
+    }
+}
+
+/// What a touchdown truly led to: perched, failed with a Table II constraint, or undecided
+/// (counted as not perched). The one truth outcome the host's truth (its cell labels), the
+/// SITL campaign's scoring, its plots and its reports share. Serialised as its file label
+/// ([`Fate::label`]: `success`, `nose`, `tail`, `adhesion`, `sliding`, `max_force`,
+/// `undecided`), and read back only from one of those.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Fate {
+    /// Perched.
+    Success,
+    /// Failed with this constraint first.
+    Failed(Constraint),
+    /// Neither within the time budget.
+    Undecided,
+}
+
+impl Fate {
+    /// Every fate, in a fixed order.
+    pub const ALL: [Fate; 2 + Constraint::ALL.len()] = [
+        Fate::Success,
+        Fate::Failed(Constraint::Nose),
+        Fate::Failed(Constraint::Tail),
+        Fate::Failed(Constraint::Adhesion),
+        Fate::Failed(Constraint::Sliding),
+        Fate::Failed(Constraint::MaxForce),
+        Fate::Undecided,
+    ];
+
+    /// The label used in files (`labels.csv`, `flights.jsonl`, `campaign.json`).
+    pub const fn label(self) -> &'static str {
         match self {
-            Outcome::Perched { .. } => "success",
-            Outcome::Failed { constraint, .. } => constraint.label(),
-            Outcome::Undecided { .. } => "undecided",
+            Fate::Success => "success",
+            Fate::Failed(c) => c.label(),
+            Fate::Undecided => "undecided",
         }
+    }
+
+    /// The fate a file label names, if any.
+    pub fn from_label(label: &str) -> Option<Fate> {
+        Fate::ALL.into_iter().find(|f| f.label() == label)
+    }
+
+    /// True for [`Fate::Success`].
+    pub fn is_success(self) -> bool {
+        self == Fate::Success
+    }
+}
+
+impl core::fmt::Display for Fate {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(self.label())
+    }
+}
+
+impl serde::Serialize for Fate {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.label())
+    }
+}
+
+impl<'de> serde::Deserialize<'de> for Fate {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct LabelVisitor;
+        impl serde::de::Visitor<'_> for LabelVisitor {
+            type Value = Fate;
+            fn expecting(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+                f.write_str("a truth label such as \"success\" or \"nose\"")
+            }
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<Fate, E> {
+                Fate::from_label(v).ok_or_else(|| E::invalid_value(serde::de::Unexpected::Str(v), &self))
+            }
+        }
+        d.deserialize_str(LabelVisitor)
     }
 }
 
@@ -503,6 +583,23 @@ mod energy_tests {
             (lost - dissipated).abs() < 1e-6 * lost,
             "lost {lost}, dissipated {dissipated}"
         );
+    }
+
+    /// Every fate is written as its file label and read back from it; every constraint has
+    /// its fate; nothing else reads back.
+    #[test]
+    fn fates_round_trip_through_their_labels() {
+        extern crate std;
+        for c in Constraint::ALL {
+            assert!(Fate::ALL.contains(&Fate::Failed(c)));
+        }
+        for (i, fate) in Fate::ALL.iter().enumerate() {
+            let text = serde_json::to_string(fate).unwrap();
+            assert_eq!(text, std::format!("\"{}\"", fate.label()));
+            assert_eq!(serde_json::from_str::<Fate>(&text).unwrap(), *fate);
+            assert!(Fate::ALL[..i].iter().all(|f| f.label() != fate.label()));
+        }
+        assert!(serde_json::from_str::<Fate>("\"perched\"").is_err());
     }
 
     #[test]

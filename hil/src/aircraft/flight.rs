@@ -82,8 +82,8 @@ pub struct FlightReport {
     pub verdict: Verdict,
     /// Which decision that was: `contact-verdict`, `early-go-around` or `status` (none came).
     pub decided_by: DecisionEvent,
-    /// Reason name of that decision.
-    pub reason: String,
+    /// Reason code of that decision (written as its name).
+    pub reason: crate::reason::Code,
     /// The judged touchdown box centre behind that decision, if any.
     pub judged: Option<TouchdownState>,
     /// What the aircraft did.
@@ -178,7 +178,7 @@ pub fn fly(
         outcome: outcome.clone(),
         verdict: Verdict::NoGo,
         decided_by: DecisionEvent::Status,
-        reason: String::from("no-contact-verdict"),
+        reason: crate::reason::Code(crate::reason::NO_CONTACT_VERDICT),
         judged: None,
         action: Action::Landed,
         frames: 0,
@@ -308,7 +308,7 @@ pub fn fly(
     if let Some(d) = scored {
         report.verdict = d.verdict();
         report.decided_by = d.event();
-        report.reason = crate::reason::name(d.reason).to_owned();
+        report.reason = crate::reason::Code(d.reason);
         report.judged = judged_state(&d);
     }
     Ok(report)

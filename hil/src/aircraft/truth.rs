@@ -3,7 +3,7 @@
 //! of the post-touchdown dynamics (`perch_shared::sim`); tests give their own.
 
 use perch_shared::model::{self, Airframe, Equilibrium};
-use perch_shared::sim::{self, Outcome, SimSettings};
+use perch_shared::sim::{self, Fate, Outcome, SimSettings};
 
 use crate::telemetry::DEG_PER_RAD;
 
@@ -28,9 +28,9 @@ impl TouchdownState {
 pub struct TrueOutcome {
     /// Converged to the perch without violating a constraint.
     pub perched: bool,
-    /// `success`, the failed constraint (`nose`, `tail`, `adhesion`, `sliding`, `max_force`) or
-    /// `undecided` (counted as not perched).
-    pub label: String,
+    /// Success, the failed constraint or undecided (counted as not perched); written as its
+    /// label (`success`, `nose`, `tail`, `adhesion`, `sliding`, `max_force`, `undecided`).
+    pub label: Fate,
     /// When it settled or failed (s after contact).
     pub time_s: f64,
 }
@@ -85,7 +85,7 @@ impl TouchdownTruth for SharedSimTruth {
             observer(0.0, x0);
             return TrueOutcome {
                 perched: false,
-                label: model::Constraint::Nose.label().to_owned(),
+                label: Fate::Failed(model::Constraint::Nose),
                 time_s: 0.0,
             };
         }
@@ -103,7 +103,7 @@ impl TouchdownTruth for SharedSimTruth {
         };
         TrueOutcome {
             perched: outcome.is_perched(),
-            label: outcome.label().to_owned(),
+            label: outcome.fate(),
             time_s,
         }
     }
@@ -122,7 +122,7 @@ mod nose_tests {
                 &mut |_, _| {},
             );
             assert!(!o.perched, "{q_deg} {qd_deg_s}");
-            assert_eq!(o.label, "nose");
+            assert_eq!(o.label, Fate::Failed(model::Constraint::Nose));
         }
         let o = t.simulate([97.0 / DEG_PER_RAD, 0.0], &mut |_, _| {});
         assert!(o.perched);

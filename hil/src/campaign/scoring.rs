@@ -371,7 +371,7 @@ pub fn score(flights: &[FlightReport], commands: &[Command], funnel: &Funnel) ->
         }
         if !perched {
             *s.failures_by_constraint
-                .entry(f.outcome.label.clone())
+                .entry(f.outcome.label.label().to_owned())
                 .or_default() += 1;
         }
         *s.actions.entry(kebab(&f.action)).or_default() += 1;
@@ -395,7 +395,8 @@ mod tests {
     use super::*;
     use crate::aircraft::TrueOutcome;
     use crate::funnel_io::{TestFunnelSpec, test_funnel_at_scale};
-    use perch_shared::model::Airframe;
+    use perch_shared::model::{Airframe, Constraint};
+    use perch_shared::sim::Fate;
 
     struct Band;
     impl TouchdownTruth for Band {
@@ -404,7 +405,11 @@ mod tests {
             let perched = (90.0..105.0).contains(&q) && x[1].abs() < 1.5;
             TrueOutcome {
                 perched,
-                label: if perched { "success" } else { "nose" }.into(),
+                label: if perched {
+                    Fate::Success
+                } else {
+                    Fate::Failed(Constraint::Nose)
+                },
                 time_s: 1.0,
             }
         }

@@ -262,7 +262,7 @@ pub fn bounding_constraints(t: &Truth) -> Vec<Constraint> {
             *c != Constraint::Nose
                 && t.boundary
                     .iter()
-                    .any(|b| b.constraint == c.label() && b.share > 0.0)
+                    .any(|b| b.constraint.constraint() == Some(*c) && b.share > 0.0)
         })
         .collect()
 }

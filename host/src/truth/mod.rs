@@ -13,7 +13,7 @@
 use std::time::Instant;
 
 use perch_shared::model::{self, Airframe, Constraint, Equilibrium, ModelError, RAD_PER_DEG};
-use perch_shared::sim::{self, Direction, Outcome, SimSettings};
+use perch_shared::sim::{self, Direction, SimSettings};
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -59,58 +59,28 @@ impl Default for TruthSettings {
     }
 }
 
-/// What a cell's centre did.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum CellLabel {
-    /// Perched.
-    Success,
-    /// Failed with this constraint (serialised as its file label, `nose` …).
-    Failed(#[serde(serialize_with = "serialize_label")] Constraint),
-    /// Neither within the time budget (counted as failure).
-    Undecided,
+/// What a cell's centre did: the shared truth outcome ([`perch_shared::sim::Fate`]), written
+/// to `labels.csv` as its label.
+pub use perch_shared::sim::Fate as CellLabel;
+
+/// A cell label's code in the painted finest grid (0 is "no leaf").
+fn label_code(label: CellLabel) -> u8 {
+    match label {
+        CellLabel::Success => 1,
+        CellLabel::Failed(c) => 2 + c as u8,
+        CellLabel::Undecided => 250,
+    }
 }
 
-/// A constraint as the truth's files name it ([`Constraint::label`]).
-fn serialize_label<S: serde::Serializer>(c: &Constraint, s: S) -> Result<S::Ok, S::Error> {
-    s.serialize_str(c.label())
-}
-
-impl CellLabel {
-    /// The label written to `labels.csv`.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            CellLabel::Success => "success",
-            CellLabel::Failed(c) => c.label(),
-            CellLabel::Undecided => "undecided",
-        }
-    }
-
-    fn from_outcome(o: &Outcome) -> Self {
-        match o {
-            Outcome::Perched { .. } => CellLabel::Success,
-            Outcome::Failed { constraint, .. } => CellLabel::Failed(*constraint),
-            Outcome::Undecided { .. } => CellLabel::Undecided,
-        }
-    }
-
-    fn code(self) -> u8 {
-        match self {
-            CellLabel::Success => 1,
-            CellLabel::Failed(c) => 2 + c as u8,
-            CellLabel::Undecided => 250,
-        }
-    }
-
-    fn from_code(code: u8) -> Option<Self> {
-        match code {
-            1 => Some(CellLabel::Success),
-            250 => Some(CellLabel::Undecided),
-            c if c >= 2 => Constraint::ALL
-                .get(usize::from(c - 2))
-                .map(|&k| CellLabel::Failed(k)),
-            _ => None,
-        }
+/// The cell label of a code of the painted grid, `None` for "no leaf".
+fn label_of_code(code: u8) -> Option<CellLabel> {
+    match code {
+        1 => Some(CellLabel::Success),
+        250 => Some(CellLabel::Undecided),
+        c if c >= 2 => Constraint::ALL
+            .get(usize::from(c - 2))
+            .map(|&k| CellLabel::Failed(k)),
+        _ => None,
     }
 }
 
@@ -174,11 +144,63 @@ pub struct LevelReport {
     pub rel_change: Option<f64>,
 }
 
+/// What lies across a stretch of the ROA boundary, on its failing side.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum BoundarySide {
+    /// Cells that fail with this constraint (off the grid along q_A: the nose below 90°, the
+    /// tail beyond the straight-leg limit).
+    Constraint(Constraint),
+    /// Undecided cells.
+    Undecided,
+    /// The edge of the rate range.
+    GridEdge,
+}
+
+impl BoundarySide {
+    /// The name in `truth.json`: the constraint's label, `undecided` or `grid_edge`.
+    pub fn label(self) -> &'static str {
+        match self {
+            BoundarySide::Constraint(c) => c.label(),
+            BoundarySide::Undecided => CellLabel::Undecided.label(),
+            BoundarySide::GridEdge => "grid_edge",
+        }
+    }
+
+    /// The side a neighbouring leaf's label makes (`None` for a successful one).
+    fn of_label(label: CellLabel) -> Option<Self> {
+        match label {
+            CellLabel::Success => None,
+            CellLabel::Failed(c) => Some(BoundarySide::Constraint(c)),
+            CellLabel::Undecided => Some(BoundarySide::Undecided),
+        }
+    }
+
+    /// The constraint, if the side is one.
+    pub fn constraint(self) -> Option<Constraint> {
+        match self {
+            BoundarySide::Constraint(c) => Some(c),
+            BoundarySide::Undecided | BoundarySide::GridEdge => None,
+        }
+    }
+}
+
+impl std::fmt::Display for BoundarySide {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.label())
+    }
+}
+
+impl Serialize for BoundarySide {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.label())
+    }
+}
+
 /// Which constraint bounds a share of the ROA boundary.
 #[derive(Debug, Clone, Serialize)]
 pub struct BoundaryStretch {
-    /// The constraint (the label of the failing side).
-    pub constraint: String,
+    /// What is on the failing side (written as its label).
+    pub constraint: BoundarySide,
     /// Share of the boundary's length, measured in finest-cell edges.
     pub share: f64,
     /// Pitch extent of this stretch (deg).
@@ -276,7 +298,7 @@ fn simulate_cell(
     centre: (f64, f64),
 ) -> CellLabel {
     let x = [centre.0 * RAD_PER_DEG, centre.1 * RAD_PER_DEG];
-    CellLabel::from_outcome(&sim::simulate(af, eq, x, s, |_, _| {}))
+    sim::simulate(af, eq, x, s, |_, _| {}).fate()
 }
 
 fn evaluate(
@@ -315,7 +337,7 @@ impl Painted {
             let span = 1usize << (level - c.level.min(level));
             let (i0, j0) = (c.i as usize * span, c.j as usize * span);
             for i in i0..i0 + span {
-                codes[i * n + j0..i * n + j0 + span].fill(c.label.code());
+                codes[i * n + j0..i * n + j0 + span].fill(label_code(c.label));
             }
         }
         Self { n, codes }
@@ -325,7 +347,7 @@ impl Painted {
         if i < 0 || j < 0 || i >= self.n as i64 || j >= self.n as i64 {
             return None;
         }
-        CellLabel::from_code(self.codes[i as usize * self.n + j as usize])
+        label_of_code(self.codes[i as usize * self.n + j as usize])
     }
 }
 
@@ -549,7 +571,8 @@ fn boundary_stretches(p: &Painted, grid: &GridSpec) -> Vec<BoundaryStretch> {
     let (dq, dr) = grid.finest_cell;
     // Per constraint: edges, pitch extent, rate extent.
     type Stretch = (usize, (f64, f64), (f64, f64));
-    let mut by: BTreeMap<&'static str, Stretch> = BTreeMap::new();
+    // Keyed by the side's label: stretches of equal share stay in the order of their names.
+    let mut by: BTreeMap<&'static str, (BoundarySide, Stretch)> = BTreeMap::new();
     let mut total = 0usize;
     for i in 0..p.n as i64 {
         for j in 0..p.n as i64 {
@@ -557,18 +580,20 @@ fn boundary_stretches(p: &Painted, grid: &GridSpec) -> Vec<BoundaryStretch> {
                 continue;
             }
             for (di, dj) in [(-1, 0), (1, 0), (0, -1), (0, 1)] {
-                let name = match p.get(i + di, j + dj) {
-                    Some(CellLabel::Success) => continue,
-                    Some(l) => l.as_str(),
+                let side = match p.get(i + di, j + dj) {
+                    Some(l) => match BoundarySide::of_label(l) {
+                        Some(side) => side,
+                        None => continue,
+                    },
                     // Off the grid along q_A: the wall (nose) below 90°, the straight leg
                     // (the tail must leave the wall) beyond the limit.
-                    None if di < 0 => Constraint::Nose.label(),
-                    None if di > 0 => Constraint::Tail.label(),
-                    None => "grid_edge",
+                    None if di < 0 => BoundarySide::Constraint(Constraint::Nose),
+                    None if di > 0 => BoundarySide::Constraint(Constraint::Tail),
+                    None => BoundarySide::GridEdge,
                 };
                 let q = grid.q_a_deg.0 + (i as f64 + 0.5 + 0.5 * di as f64) * dq;
                 let r = grid.q_a_dot_deg_s.0 + (j as f64 + 0.5 + 0.5 * dj as f64) * dr;
-                let e = by.entry(name).or_insert((0, (q, q), (r, r)));
+                let (_, e) = by.entry(side.label()).or_insert((side, (0, (q, q), (r, r))));
                 e.0 += 1;
                 e.1 = (e.1.0.min(q), e.1.1.max(q));
                 e.2 = (e.2.0.min(r), e.2.1.max(r));
@@ -578,8 +603,8 @@ fn boundary_stretches(p: &Painted, grid: &GridSpec) -> Vec<BoundaryStretch> {
     }
     let mut out: Vec<_> = by
         .into_iter()
-        .map(|(name, (count, q, r))| BoundaryStretch {
-            constraint: name.to_string(),
+        .map(|(_, (side, (count, q, r)))| BoundaryStretch {
+            constraint: side,
             share: count as f64 / total.max(1) as f64,
             q_a_deg: q,
             q_a_dot_deg_s: r,

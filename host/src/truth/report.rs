@@ -177,7 +177,7 @@ pub fn to_csv(truth: &Truth) -> String {
     out.push_str("q_a_deg,q_a_dot_deg_s,label\n");
     for c in &truth.cells {
         let (q, r) = truth.grid.centre(c.level, c.i, c.j);
-        let _ = writeln!(out, "{q:.6},{r:.6},{}", c.label.as_str());
+        let _ = writeln!(out, "{q:.6},{r:.6},{}", c.label.label());
     }
     out
 }
