@@ -37,8 +37,9 @@ pub const V_NAME: &str = "PERCH_V";
 pub const STATUS_PREFIX: &str = "PERCH ";
 /// Largest number of MAVLink frames one decision encodes to.
 pub const MAX_DECISION_FRAMES: usize = 4;
-/// Largest encoding of one decision, bytes (4 unsigned frames of at most 280 bytes).
-pub const MAX_DECISION_BYTES: usize = MAX_DECISION_FRAMES * 280;
+/// Largest encoding of one decision, bytes (4 frames of at most the largest standard v2
+/// frame, [`BUFFER_LEN`](crate::decoder::BUFFER_LEN) = 280 bytes).
+pub const MAX_DECISION_BYTES: usize = MAX_DECISION_FRAMES * crate::decoder::BUFFER_LEN;
 
 /// GO or NO-GO.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

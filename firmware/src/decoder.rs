@@ -18,20 +18,21 @@
 //! are skipped as garbage.
 
 use mavlink::dialects::common::MavMessage;
-use mavlink::{MavlinkVersion, Message};
+use mavlink::{MavlinkVersion, Message, consts};
 
 /// MAVLink v2 start-of-frame marker.
-pub const STX_V2: u8 = 0xFD;
-/// Marker + 9 header bytes.
-const HEADER_LEN: usize = 10;
+pub const STX_V2: u8 = mavlink::MAV_STX_V2;
+/// Marker + 9 header bytes (no 32-bit system id).
+const HEADER_LEN: usize = consts::STX_SIZE + consts::v2::MIN_HEADER_SIZE;
 /// CRC-16 length.
-const CHECKSUM_LEN: usize = 2;
+const CHECKSUM_LEN: usize = consts::CHECKSUM_SIZE;
 /// Signature length of a signed frame.
-const SIGNATURE_LEN: usize = 13;
+const SIGNATURE_LEN: usize = consts::v2::SIGNATURE_SIZE;
 /// Incompatibility flag: the frame is signed.
-const IFLAG_SIGNED: u8 = 0x01;
-/// Decoder buffer: the largest standard v2 frame (marker, header, 255 payload, CRC, signature).
-pub const BUFFER_LEN: usize = HEADER_LEN + 255 + CHECKSUM_LEN + SIGNATURE_LEN;
+const IFLAG_SIGNED: u8 = consts::v2::IFLAG_SIGNED;
+/// Decoder buffer: the largest standard v2 frame (marker, header, 255 payload, CRC, signature;
+/// 280 bytes).
+pub const BUFFER_LEN: usize = HEADER_LEN + consts::MAX_PAYLOAD_LEN + CHECKSUM_LEN + SIGNATURE_LEN;
 
 /// What the decoder saw and dropped, since boot.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]

@@ -19,6 +19,7 @@ use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use mavlink::Message;
+use mavlink::consts::{CHECKSUM_SIZE, STX_SIZE};
 use mavlink::dialects::common::MavMessage;
 
 use crate::wire::MAX_FRAME_BYTES;
@@ -26,9 +27,9 @@ use crate::wire::MAX_FRAME_BYTES;
 /// Bytes of the timestamp before each frame.
 pub const TIMESTAMP_BYTES: usize = 8;
 /// MAVLink 1 start byte.
-pub const STX_V1: u8 = 0xFE;
+pub const STX_V1: u8 = mavlink::MAV_STX;
 /// MAVLink 2 start byte.
-pub const STX_V2: u8 = 0xFD;
+pub const STX_V2: u8 = mavlink::MAV_STX_V2;
 /// A record whose CRC does not check is still accepted as a record (not as garbage) when its
 /// timestamp is within this distance of the previous good record: logs are chronological, and
 /// garbage that happens to start with a start byte almost never has a nearby timestamp.
@@ -115,7 +116,7 @@ fn frame_len(bytes: &[u8]) -> Result<usize, String> {
     let stx = *bytes.first().ok_or("no frame after the timestamp")?;
     let len = usize::from(*bytes.get(1).ok_or("frame header cut short")?);
     match stx {
-        STX_V1 => Ok(1 + 5 + len + 2),
+        STX_V1 => Ok(STX_SIZE + mavlink::consts::v1::HEADER_SIZE + len + CHECKSUM_SIZE),
         STX_V2 => {
             let flags = *bytes.get(2).ok_or("frame header cut short")?;
             let unknown = flags & !mavlink::consts::v2::SUPPORTED_IFLAGS;
@@ -125,16 +126,16 @@ fn frame_len(bytes: &[u8]) -> Result<usize, String> {
                 ));
             }
             let header = if flags & mavlink::consts::v2::IFLAG_SYSID32 != 0 {
-                12
+                mavlink::consts::v2::MAX_HEADER_SIZE
             } else {
-                9
+                mavlink::consts::v2::MIN_HEADER_SIZE
             };
             let signature = if flags & mavlink::consts::v2::IFLAG_SIGNED != 0 {
                 mavlink::consts::v2::SIGNATURE_SIZE
             } else {
                 0
             };
-            Ok(1 + header + len + 2 + signature)
+            Ok(STX_SIZE + header + len + CHECKSUM_SIZE + signature)
         }
         other => Err(format!(
             "byte {other:#04x} is not a MAVLink start byte (0xFE or 0xFD)"
@@ -152,7 +153,7 @@ pub fn frame_crc_ok(frame: &[u8]) -> bool {
             let Some(&id) = frame.get(5) else {
                 return false;
             };
-            (u32::from(id), 1, frame.len().saturating_sub(2))
+            (u32::from(id), STX_SIZE, frame.len().saturating_sub(CHECKSUM_SIZE))
         }
         STX_V2 => {
             let Some(flags) = frame.get(2) else {
@@ -169,7 +170,7 @@ pub fn frame_crc_ok(frame: &[u8]) -> bool {
             } else {
                 0
             };
-            (msgid, 1, frame.len().saturating_sub(2 + sig))
+            (msgid, STX_SIZE, frame.len().saturating_sub(CHECKSUM_SIZE + sig))
         }
         _ => return false,
     };
