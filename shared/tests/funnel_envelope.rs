@@ -270,3 +270,33 @@ fn malformed_integrity_fields_are_named() {
         );
     }
 }
+
+/// The fuzz seeds (`shared/fuzz/seeds/signed_artifact`, the nominal funnel sealed by the fuzz
+/// target's fixed key) still load: both encodings parse to one funnel under one seal by that
+/// key, and the binary passes the firmware's check with only that key trusted. The fuzz
+/// target's set-up expects exactly this; an artifact format change that orphans the seeds
+/// fails here, in the default suite, not only under the nightly fuzzer.
+#[test]
+fn the_fuzz_seeds_still_load() {
+    const FUZZ_SECRET: [u8; 32] = [0x6b; 32];
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fuzz/seeds/signed_artifact");
+    let read = |name: &str| std::fs::read(dir.join(name)).unwrap();
+    let (bin, json) = (read("nominal.signed.bin"), read("nominal.signed.json"));
+    let from_bin = file::parse(&bin).unwrap();
+    let from_json = file::parse(&json).unwrap();
+    assert_eq!(from_bin.funnel, from_json.funnel);
+    let key = signature::public_key_of(&FUZZ_SECRET);
+    for (name, bytes) in [("bin", &bin), ("json", &json)] {
+        match envelope_of(bytes) {
+            Envelope::Signed(seal) => assert_eq!(seal.public_key, key, "{name}"),
+            other => panic!("the {name} seed is not signed: {other:?}"),
+        }
+    }
+    assert_eq!(from_bin.seal, from_json.seal);
+    let accepted = trust(&FUZZ_SECRET).check(&bin).unwrap();
+    assert!(matches!(accepted.signer, Signer::Trusted(_)));
+    assert_eq!(
+        accepted.canonical,
+        &file::encode_binary(&from_bin.funnel).unwrap()[..]
+    );
+}

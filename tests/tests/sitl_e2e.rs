@@ -1526,14 +1526,15 @@ fn kill_campaigns(kills: u32) {
     );
 }
 
+/// Two kills in the default suite; the loop of 50 is the soak's.
 #[test]
 fn killed_campaigns_leave_a_whole_set_no_process_and_nothing_in_shared_memory() {
-    kill_campaigns(8);
+    kill_campaigns(2);
 }
 
-/// The acceptance run: 50 kills (about two minutes).
+/// The soak: 50 kills (about two minutes; `scripts/soak.sh` runs it).
 #[test]
-#[ignore = "50 kills take minutes: cargo test --release -p perch-tests --test sitl_e2e -- --ignored"]
+#[ignore = "soak, minutes: scripts/soak.sh"]
 fn fifty_killed_campaigns_leave_a_whole_set_no_process_and_nothing_in_shared_memory() {
     kill_campaigns(50);
 }

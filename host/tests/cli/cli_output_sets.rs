@@ -227,8 +227,23 @@ fn processes_naming(needle: &str) -> Vec<String> {
     found
 }
 
+/// Four kills in the default suite: two anywhere in a run, two in its last 30 %.
 #[test]
 fn sigkill_at_random_moments_leaves_a_whole_old_or_new_set() {
+    sigkill_funnel_runs(4);
+}
+
+/// The soak: 50 kills (`scripts/soak.sh` runs it).
+#[test]
+#[ignore = "soak, minutes: scripts/soak.sh"]
+fn fifty_sigkills_at_random_moments_leave_a_whole_old_or_new_set() {
+    sigkill_funnel_runs(50);
+}
+
+/// SIGKILLs `kills` runs of `perch funnel` into one directory at pseudo-random moments (a
+/// fixed sequence, so a failure repeats): after each, the directory holds a whole old or new
+/// set and no process is left; a last run removes what the kills left.
+fn sigkill_funnel_runs(kills: usize) {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("killed");
     let needle = out.to_string_lossy().into_owned();
@@ -252,7 +267,7 @@ fn sigkill_at_random_moments_leaves_a_whole_old_or_new_set() {
     };
     let mut published = 0;
     let mut expected_mass = 0.4;
-    for i in 0..50 {
+    for i in 0..kills {
         let mass = if i % 2 == 0 { "0.2" } else { "0.4" };
         let at = if i % 2 == 0 {
             next() * run_s
@@ -303,5 +318,5 @@ fn sigkill_at_random_moments_leaves_a_whole_old_or_new_set() {
     assert!(last.status.success());
     assert_whole_funnel_set(&out, "after the kills");
     assert_eq!(listing(dir.path()), [".killed.lock", "killed"]);
-    eprintln!("50 kills, {published} runs finished before their kill");
+    eprintln!("{kills} kills, {published} runs finished before their kill");
 }
