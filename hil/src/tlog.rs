@@ -153,7 +153,11 @@ pub fn frame_crc_ok(frame: &[u8]) -> bool {
             let Some(&id) = frame.get(5) else {
                 return false;
             };
-            (u32::from(id), STX_SIZE, frame.len().saturating_sub(CHECKSUM_SIZE))
+            (
+                u32::from(id),
+                STX_SIZE,
+                frame.len().saturating_sub(CHECKSUM_SIZE),
+            )
         }
         STX_V2 => {
             let Some(flags) = frame.get(2) else {
@@ -170,7 +174,11 @@ pub fn frame_crc_ok(frame: &[u8]) -> bool {
             } else {
                 0
             };
-            (msgid, STX_SIZE, frame.len().saturating_sub(CHECKSUM_SIZE + sig))
+            (
+                msgid,
+                STX_SIZE,
+                frame.len().saturating_sub(CHECKSUM_SIZE + sig),
+            )
         }
         _ => return false,
     };

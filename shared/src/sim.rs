@@ -158,7 +158,8 @@ impl<'de> serde::Deserialize<'de> for Fate {
                 f.write_str("a truth label such as \"success\" or \"nose\"")
             }
             fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<Fate, E> {
-                Fate::from_label(v).ok_or_else(|| E::invalid_value(serde::de::Unexpected::Str(v), &self))
+                Fate::from_label(v)
+                    .ok_or_else(|| E::invalid_value(serde::de::Unexpected::Str(v), &self))
             }
         }
         d.deserialize_str(LabelVisitor)

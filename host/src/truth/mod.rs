@@ -593,7 +593,9 @@ fn boundary_stretches(p: &Painted, grid: &GridSpec) -> Vec<BoundaryStretch> {
                 };
                 let q = grid.q_a_deg.0 + (i as f64 + 0.5 + 0.5 * di as f64) * dq;
                 let r = grid.q_a_dot_deg_s.0 + (j as f64 + 0.5 + 0.5 * dj as f64) * dr;
-                let (_, e) = by.entry(side.label()).or_insert((side, (0, (q, q), (r, r))));
+                let (_, e) = by
+                    .entry(side.label())
+                    .or_insert((side, (0, (q, q), (r, r))));
                 e.0 += 1;
                 e.1 = (e.1.0.min(q), e.1.1.max(q));
                 e.2 = (e.2.0.min(r), e.2.1.max(r));
