@@ -362,7 +362,7 @@ pub fn validate(
 
 /// [`validate`] for one airframe of a parameter box (a vertex), whose equilibrium is not
 /// z = 0: its V̇ is not checked below `core_level` (the core of the robust synthesis, which
-/// the proof's local argument covers; never below [`DECREASE_FLOOR`]).
+/// the proof's local argument covers; never below `DECREASE_FLOOR`).
 pub fn validate_outside(
     af: &Airframe,
     t: &Truth,

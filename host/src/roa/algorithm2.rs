@@ -25,8 +25,8 @@
 //! growth (`docs/sos-notes.md`). Multipliers that meet the equilibrium in (8) have no
 //! constant term. Never returns an iterate whose certificate did not validate.
 //!
-//! The conditions of one program are built in [`conditions`], the two steps (one SDP each)
-//! in [`steps`]; this file runs the alternation, its extrapolation and the robust start.
+//! The conditions of one program are built in `conditions`, the two steps (one SDP each)
+//! in `steps`; this file runs the alternation, its extrapolation and the robust start.
 
 mod conditions;
 mod steps;

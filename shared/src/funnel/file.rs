@@ -1,7 +1,7 @@
 //! Funnel artifact files (feature `std`): the one place where a funnel meets the file system.
 //!
 //! - [`load`] reads a file and picks the encoding by its first bytes: the binary artifact
-//!   starts with [`MAGIC`](super::MAGIC), anything else is read as JSON. Both end in the one
+//!   starts with [`MAGIC`], anything else is read as JSON. Both end in the one
 //!   validating loader of [`Funnel`], so an extension never decides what is trusted.
 //! - [`save`] encodes a funnel in the encoding asked for and writes it with [`write_atomic`].
 //! - [`write_atomic`] is the one atomic writer of the workspace: a temporary file beside the
@@ -33,7 +33,7 @@ pub enum Encoding {
 
 impl Encoding {
     /// The encoding of an artifact's bytes, by its magic: binary if it starts with
-    /// [`MAGIC`](super::MAGIC), JSON otherwise.
+    /// [`MAGIC`], JSON otherwise.
     pub fn sniff(bytes: &[u8]) -> Self {
         if bytes.starts_with(&MAGIC) {
             Encoding::Binary
