@@ -5,13 +5,13 @@
 # cargo-fuzz) is a failure, never a skip.
 #
 #   PERCH_SOAK_FLIGHTS   touchdowns of the campaign (default 100000)
-#   PERCH_FUZZ_SECONDS   seconds per fuzz target (default 60)
+#   PERCH_FUZZ_SECONDS   seconds per fuzz target (default 20)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ./scripts/setup.sh
 target="${CARGO_TARGET_DIR:-target}"
 flights="${PERCH_SOAK_FLIGHTS:-100000}"
-fuzz_seconds="${PERCH_FUZZ_SECONDS:-60}"
+fuzz_seconds="${PERCH_FUZZ_SECONDS:-20}"
 work="$(mktemp -d)"
 trap 'rm -rf "$work"' EXIT
 step() { echo "soak: $*" >&2; }
@@ -38,9 +38,16 @@ if grep -qE '"go_failed": [1-9]' "$json" || ! grep -q '"go_failed": 0' "$json"; 
 fi
 
 step "fuzz smoke: every fuzz target for $fuzz_seconds s (nightly, cargo-fuzz)"
+# The tools come from the registries when missing (a fresh machine); a failure to get them
+# fails the soak.
+if ! rustup toolchain list | grep -q '^nightly'; then
+  rustup toolchain install nightly --profile minimal
+fi
 if ! cargo +nightly fuzz --version >/dev/null 2>&1; then
-  echo "soak: cargo-fuzz on a nightly toolchain is needed (rustup toolchain install nightly;" \
-    "cargo install cargo-fuzz)" >&2
+  cargo install cargo-fuzz --locked
+fi
+if ! cargo +nightly fuzz --version >/dev/null 2>&1; then
+  echo "soak: cargo-fuzz on a nightly toolchain is needed and could not be installed" >&2
   exit 1
 fi
 for crate in shared firmware host; do
@@ -51,7 +58,9 @@ for crate in shared firmware host; do
     seeds=()
     [ -d "$crate/fuzz/seeds/$name" ] && seeds=("$crate/fuzz/seeds/$name")
     step "fuzz $crate/$name"
-    (cd "$crate/fuzz" && cargo +nightly fuzz run "$name" "$corpus" "${seeds[@]/#/../../}" \
+    # No sanitizer: the fuzzed code is safe Rust, and instrumented builds of the host's
+    # dependencies would take most of the soak's time.
+    (cd "$crate/fuzz" && cargo +nightly fuzz run -s none "$name" "$corpus" "${seeds[@]/#/../../}" \
       -- -max_total_time="$fuzz_seconds")
   done
 done

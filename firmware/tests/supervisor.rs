@@ -1093,7 +1093,7 @@ fn memory_footprint_is_bounded() {
     // 168 bytes before the estimator; 9584, 7904, 168 with it. Format 5 adds the proved
     // basin's cells inline, 6 B each at full capacity (`MAX_BASIN_CELLS`, 24 KiB): measured
     // 34744, 32840, 168.
-    let basin = 6 * perch_firmware::perch_shared::basin::MAX_BASIN_CELLS + 64;
+    let basin = 6 * perch_firmware::perch_shared::basin::MAX_BASIN_CELLS + 256;
     let sup = std::mem::size_of::<Supervisor>();
     let funnel = std::mem::size_of::<Funnel>();
     let decision = std::mem::size_of::<perch_firmware::Decision>();

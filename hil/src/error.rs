@@ -68,6 +68,16 @@ pub enum RunError {
     /// Interrupted by a signal.
     #[error("interrupted")]
     Interrupted,
+    /// A replay ran through its log and the supervisor made no decision (outputs written).
+    #[error(
+        "the replay made no decision: {sessions} sessions of {records} records reached no GO or NO-GO (is the log's funnel or trust what it was recorded with?)"
+    )]
+    NoDecision {
+        /// Sessions replayed.
+        sessions: u64,
+        /// Telemetry records replayed.
+        records: u64,
+    },
     /// A campaign found GO on touchdowns that truly failed (outputs are written).
     #[error("SOUNDNESS VIOLATION: GO on truly failing touchdowns, flights {0:?}")]
     Soundness(Vec<u32>),

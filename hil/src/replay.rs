@@ -390,6 +390,12 @@ fn replay_in(r: &ReplayRun, prefix: &str, census: &LogCensus) -> Result<(), RunE
         summary.latency.samples,
         summary.frames_per_second
     );
+    if summary.decisions == 0 {
+        return Err(RunError::NoDecision {
+            sessions: summary.sessions,
+            records: summary.records,
+        });
+    }
     Ok(())
 }
 

@@ -20,7 +20,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 use iceoryx2_bb_posix::clock::{ClockType, Time};
-use iceoryx2_bb_posix::signal::SignalHandler;
+use iceoryx2_bb_posix::signal::{NonFatalFetchableSignal, SignalHandler};
 
 use crate::wire::{DecisionRecord, TelemetryFrame};
 
@@ -339,10 +339,38 @@ fn cleanup_dead_nodes(node: &Node<ipc::Service>) -> u64 {
 
 static SHUTDOWN: AtomicBool = AtomicBool::new(false);
 
+/// The number of the terminating signal that arrived first (0: none yet).
+static SIGNAL: AtomicI32 = AtomicI32::new(0);
+
+/// SIGINT's and SIGTERM's numbers (POSIX).
+const SIGINT: i32 = 2;
+const SIGTERM: i32 = 15;
+
+/// Reads the handler's last signal: true, with the signal latched, for SIGINT or SIGTERM.
+fn termination_signal() -> bool {
+    let number = match SignalHandler::last_signal() {
+        Some(NonFatalFetchableSignal::Interrupt) => SIGINT,
+        Some(NonFatalFetchableSignal::Terminate) => SIGTERM,
+        _ => return false,
+    };
+    let _ = SIGNAL.compare_exchange(0, number, Ordering::Relaxed, Ordering::Relaxed);
+    true
+}
+
+/// The exit status of a run ended by a signal: 128 + its number (130 for SIGINT, 143 for
+/// SIGTERM), 130 when the shutdown came from a dead parent.
+pub fn interrupted_exit_status() -> u8 {
+    let number = match SIGNAL.load(Ordering::Relaxed) {
+        0 => SIGINT,
+        n => n,
+    };
+    u8::try_from(128 + number).unwrap_or(130)
+}
+
 /// Installs the SIGINT/SIGTERM handler (idempotent).
 pub fn install_signal_handler() {
     // The first call of any `SignalHandler` function registers the capture handler.
-    if SignalHandler::termination_requested() {
+    if termination_signal() {
         request_shutdown();
     }
 }
@@ -366,7 +394,7 @@ pub fn shutdown_requested() -> bool {
     if SHUTDOWN.load(Ordering::Relaxed) {
         return true;
     }
-    if SignalHandler::termination_requested() {
+    if termination_signal() {
         request_shutdown();
         return true;
     }

@@ -105,13 +105,15 @@ pub struct UnprovedCell {
 }
 
 /// The truth's labels by location: the leaf of the truth's quadtree at a state.
-struct TruthLookup<'a> {
+#[derive(Debug)]
+pub struct TruthLookup<'a> {
     truth: &'a Truth,
     leaves: HashMap<(u32, u32, u32), CellLabel>,
 }
 
 impl<'a> TruthLookup<'a> {
-    fn new(truth: &'a Truth) -> Self {
+    /// The lookup of `truth`'s leaves.
+    pub fn new(truth: &'a Truth) -> Self {
         let leaves = truth
             .cells
             .iter()
@@ -121,7 +123,7 @@ impl<'a> TruthLookup<'a> {
     }
 
     /// The label of the truth's leaf at (q_A °, q̇_A °/s), `None` outside its grid.
-    fn label(&self, q_deg: f64, r_deg: f64) -> Option<CellLabel> {
+    pub fn label(&self, q_deg: f64, r_deg: f64) -> Option<CellLabel> {
         let g = &self.truth.grid;
         let (q0, q1) = g.q_a_deg;
         let (r0, r1) = g.q_a_dot_deg_s;

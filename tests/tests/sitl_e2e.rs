@@ -654,6 +654,25 @@ mod foreign {
         })
     }
 
+    /// A stretch of attitude telemetry (and heartbeats) with no landed state at all: nothing
+    /// in it asks the supervisor for a decision.
+    pub fn attitude_only(out: &mut Vec<u8>, start_us: u64, pitch_deg: f64) {
+        let mut seq = 0u8;
+        out.extend_from_slice(&start_us.to_be_bytes());
+        out.extend_from_slice(&v2(1, 1, seq, &heartbeat(MavType::MAV_TYPE_FIXED_WING)));
+        for k in 1..=150u64 {
+            seq = seq.wrapping_add(1);
+            let t_us = start_us + k * 10_000;
+            out.extend_from_slice(&t_us.to_be_bytes());
+            out.extend_from_slice(&v2(
+                1,
+                1,
+                seq,
+                &attitude((t_us / 1000) as u32, pitch_deg, 0.0),
+            ));
+        }
+    }
+
     pub fn attitude(t_ms: u32, pitch_deg: f64, rate_deg_s: f64) -> MavMessage {
         let h = 0.5 * pitch_deg.to_radians();
         MavMessage::ATTITUDE_QUATERNION(ATTITUDE_QUATERNION_DATA {
@@ -743,6 +762,62 @@ mod foreign {
             );
         }
     }
+}
+
+/// Issue 26, finding 15: a replay whose log leads the supervisor to no decision at all is a
+/// failure (exit 1, the reason named), not a silent success; its outputs are still written.
+#[test]
+fn a_replay_that_makes_no_decision_exits_1() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = funnel_in(dir.path());
+    let mut bytes = Vec::new();
+    foreign::attitude_only(&mut bytes, foreign::T0_US, 97.0);
+    let tlog = dir.path().join("no-landing.tlog");
+    std::fs::write(&tlog, &bytes).unwrap();
+    let decisions = dir.path().join("d.jsonl");
+    let out = Proc::spawn(
+        "replay without a landing",
+        &[
+            "replay",
+            s(&tlog),
+            "--funnel",
+            s(&f),
+            "--public-key",
+            &public_key_of(&f),
+            "--fast",
+            "--decisions",
+            s(&decisions),
+        ],
+        None,
+    )
+    .finish(Duration::from_secs(120));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("made no decision"), "{err}");
+    assert!(decisions.exists());
+}
+
+/// Issue 26, finding 15: SIGTERM ends a campaign with the conventional 143 (128 + 15), SIGINT
+/// with 130.
+#[test]
+fn sigterm_ends_a_campaign_with_143() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = funnel_in(dir.path());
+    let out = dir.path().join("set");
+    let p = Proc::spawn("campaign", &campaign_args(&f, &out, "5000", &[]), None);
+    std::thread::sleep(Duration::from_millis(2500));
+    let status = Command::new("kill")
+        .args(["-TERM", &p.pid().to_string()])
+        .status()
+        .expect("run kill");
+    assert!(status.success());
+    let o = p.finish(Duration::from_secs(30));
+    assert_eq!(
+        o.status.code(),
+        Some(143),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
 }
 
 #[test]

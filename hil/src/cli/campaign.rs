@@ -27,8 +27,8 @@ pub struct CampaignArgs {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Faults, overriding the aircraft's noise from the sensor model (fault injection): `none`
-    /// or key=value list (pitch, pitch-bias [deg]; rate, rate-bias [deg/s]; range, range-bias
-    /// [m]; velocity, velocity-bias [m/s]; drop, corrupt [probability]), e.g. the declared
+    /// or key=value list (pitch, pitch-bias in deg; rate, rate-bias in deg/s; range, range-bias
+    /// in m; velocity, velocity-bias in m/s; drop, corrupt as probabilities), e.g. the declared
     /// default as a fixed set: `pitch=0.1,rate=0.5,range=0.01,velocity=0.05,drop=0.002,corrupt=0.002`.
     /// Default: the sensor model's noise (`--sensors`), a bias per flight within its bounds, and
     /// 0.2 % dropped and 0.2 % corrupted frames.

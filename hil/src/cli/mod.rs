@@ -3,7 +3,7 @@
 //! that hands them to the room doing the work. This module only dispatches and turns the outcome into an exit status.
 //!
 //! Every subcommand validates its arguments before any work, ends cleanly on SIGINT/SIGTERM
-//! (exit status 130), reports bad input as an error (never a panic; exit status 2, other
+//! (exit status 130 for SIGINT, 143 for SIGTERM), reports bad input as an error (never a panic; exit status 2, other
 //! failures 1) and writes its files atomically. Processes started by `campaign` and `replay`
 //! are always terminated before they return, and die with their parent (see
 //! `crate::campaign::children`).
@@ -76,7 +76,7 @@ pub fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) if e.is_interrupt() => {
             eprintln!("perch-sitl: interrupted");
-            ExitCode::from(130)
+            ExitCode::from(transport::interrupted_exit_status())
         }
         Err(e) => {
             eprintln!("perch-sitl: error: {e}");

@@ -35,7 +35,7 @@ fn draw<DB: DrawingBackend>(
     let mut chart = ChartBuilder::on(&root)
         .caption(
             format!(
-                "Proved funnel, m_A = {:.3} kg{}: {:.0} deg²/s, {:.0} % of the {}true ROA",
+                "Certified (F ∪ basin), m_A = {:.3} kg{}: {:.0} deg²/s, {:.0} % of the {}true ROA",
                 o.truth.airframe.mass_kg,
                 if o.robust.is_some() {
                     " (box centre)"
@@ -84,39 +84,59 @@ fn draw<DB: DrawingBackend>(
         Some((xd[0] / RAD_PER_DEG, xd[1] / RAD_PER_DEG))
     });
     chart.draw_series(arrows).map_err(err)?;
-    // The certified region: {V ≤ 1} ∩ S on a fine grid, as vertical runs.
-    let (n, m) = (360usize, 360usize);
-    let (dq, dr) = ((x.1 - x.0) / n as f64, (y.1 - y.0) / m as f64);
-    let mut runs = Vec::new();
-    for i in 0..n {
-        let q = x.0 + (i as f64 + 0.5) * dq;
-        let mut start: Option<usize> = None;
-        for j in 0..=m {
-            let inside = j < m
-                && o.funnel
-                    .inside([q * RAD_PER_DEG, (y.0 + (j as f64 + 0.5) * dr) * RAD_PER_DEG]);
-            match (inside, start) {
-                (true, None) => start = Some(j),
-                (false, Some(j0)) => {
-                    runs.push([
-                        (q - 0.5 * dq, y.0 + j0 as f64 * dr),
-                        (q + 0.5 * dq, y.0 + j as f64 * dr),
-                    ]);
-                    start = None;
-                }
-                _ => {}
-            }
-        }
-    }
+    // The certified set on a fine grid, as vertical runs: the proved funnel F, the proved
+    // basin, and the true ROA that neither certifies.
+    let grid = ((x, y), (360usize, 360usize));
+    let f_runs = runs_where(grid, &|q, r| {
+        o.funnel.inside_funnel([q * RAD_PER_DEG, r * RAD_PER_DEG])
+    });
     let green = RGBColor(40, 150, 60).mix(0.55);
     chart
-        .draw_series(runs.into_iter().map(|r| Rectangle::new(r, green.filled())))
+        .draw_series(
+            f_runs
+                .into_iter()
+                .map(|r| Rectangle::new(r, green.filled())),
+        )
         .map_err(err)?
         .label(format!(
-            "proved funnel: {:.0} deg²/s",
-            summary.certified_area_deg2_s
+            "proved funnel F: {:.0} deg²/s",
+            summary.funnel_area_deg2_s
         ))
         .legend(move |(a, b)| Rectangle::new([(a, b - 6), (a + 18, b + 6)], green.filled()));
+    if !o.funnel.data().basin.is_empty() {
+        let basin_runs = runs_where(grid, &|q, r| {
+            o.funnel.evaluate([q * RAD_PER_DEG, r * RAD_PER_DEG]).part()
+                == perch_shared::funnel::Part::Basin
+        });
+        let blue = RGBColor(40, 90, 200).mix(0.45);
+        chart
+            .draw_series(
+                basin_runs
+                    .into_iter()
+                    .map(|r| Rectangle::new(r, blue.filled())),
+            )
+            .map_err(err)?
+            .label(format!(
+                "proved basin (reaches F): F ∪ basin {:.0} deg²/s",
+                summary.certified_area_deg2_s
+            ))
+            .legend(move |(a, b)| Rectangle::new([(a, b - 6), (a + 18, b + 6)], blue.filled()));
+        let truth = crate::basin::TruthLookup::new(&o.truth);
+        let missed = runs_where(grid, &|q, r| {
+            truth.label(q, r) == Some(crate::truth::CellLabel::Success)
+                && !o.funnel.inside([q * RAD_PER_DEG, r * RAD_PER_DEG])
+        });
+        let orange = RGBColor(230, 140, 30).mix(0.55);
+        chart
+            .draw_series(
+                missed
+                    .into_iter()
+                    .map(|r| Rectangle::new(r, orange.filled())),
+            )
+            .map_err(err)?
+            .label("true ROA not certified")
+            .legend(move |(a, b)| Rectangle::new([(a, b - 6), (a + 18, b + 6)], orange.filled()));
+    }
     // The proved funnel's V = level line (green), and the approximated barriers.
     let v = o.funnel.data().v.clone();
     let proved_level = o.funnel.data().level;
@@ -198,4 +218,32 @@ impl Picture for FunnelPicture<'_> {
 /// Writes `funnel.png` and `funnel.svg`, both atomically.
 pub fn write_pictures(o: &FunnelOutcome, png: &Path, svg: &Path) -> Result<(), PlotError> {
     write_picture(&FunnelPicture(o), png, svg)
+}
+
+/// The points of an `n × m` grid over `(x, y)` where `inside(q °, q̇ °/s)` holds, as vertical
+/// runs of cells.
+type Grid = (((f64, f64), (f64, f64)), (usize, usize));
+
+fn runs_where(((x, y), (n, m)): Grid, inside: &dyn Fn(f64, f64) -> bool) -> Vec<[(f64, f64); 2]> {
+    let (dq, dr) = ((x.1 - x.0) / n as f64, (y.1 - y.0) / m as f64);
+    let mut runs = Vec::new();
+    for i in 0..n {
+        let q = x.0 + (i as f64 + 0.5) * dq;
+        let mut start: Option<usize> = None;
+        for j in 0..=m {
+            let hit = j < m && inside(q, y.0 + (j as f64 + 0.5) * dr);
+            match (hit, start) {
+                (true, None) => start = Some(j),
+                (false, Some(j0)) => {
+                    runs.push([
+                        (q - 0.5 * dq, y.0 + j0 as f64 * dr),
+                        (q + 0.5 * dq, y.0 + j as f64 * dr),
+                    ]);
+                    start = None;
+                }
+                _ => {}
+            }
+        }
+    }
+    runs
 }

@@ -61,7 +61,12 @@ use perch_shared::output_set::{LockedDir, OutputError};
 ///
 /// The README reports what `Fast` saves and costs, measured.
 pub fn funnel_settings(resolution: Resolution) -> FunnelSettings {
-    let full = FunnelSettings::default();
+    // Sweeps certify F alone for now: the basin's synthesis takes seconds per design
+    // (`docs/basin.md`, "Speed"), several times a fast design's whole budget.
+    let full = FunnelSettings {
+        basin: None,
+        ..FunnelSettings::default()
+    };
     match resolution {
         Resolution::Full => full,
         Resolution::Fast => FunnelSettings {

@@ -61,7 +61,8 @@ fn funnels_are_proved_and_edited_ones_refuted() {
         let json: serde_json::Value =
             serde_json::from_slice(&std::fs::read(out.join("funnel.json")).unwrap()).unwrap();
         assert_eq!(json["proof"]["proved"], true);
-        assert_eq!(json["header"]["format_version"], 4);
+        assert_eq!(json["header"]["format_version"], 5);
+        assert!(!json["basin"]["cells"].as_array().unwrap().is_empty());
     }
 
     let good: serde_json::Value =

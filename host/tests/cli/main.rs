@@ -3,6 +3,7 @@
 //! binary and reads what it writes.
 
 mod cli_funnel;
+mod cli_hardening;
 mod cli_output_sets;
 mod cli_signing;
 mod cli_stdout;
