@@ -280,7 +280,7 @@ fn region_of(frame: &Frame<'_>, truth: &Truth) -> Option<[[f64; 2]; 2]> {
         }
     }
     let total: f64 = points.iter().map(|p| p.1).sum();
-    if !(total > 0.0) {
+    if total.is_nan() || total <= 0.0 {
         return None;
     }
     let mut bounds = [[0.0; 2]; 2];
@@ -325,7 +325,7 @@ pub fn synthesize(
             "need min_cell_log2 <= coarse_log2 <= depth <= 12",
         ));
     }
-    if !s.cell.is_valid() || !(s.band_s > 0.0 && s.band_s.is_finite()) {
+    if !(s.cell.is_valid() && s.band_s > 0.0 && s.band_s.is_finite()) {
         return Err(BasinError::Settings("cell settings or band out of range"));
     }
     if !funnel.data().proof.parameter_box.is_exact() {

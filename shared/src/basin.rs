@@ -211,11 +211,12 @@ impl Basin {
         } else {
             r.method.as_str() == METHOD
         };
-        if !method_ok
-            || !(r.time_s.is_finite() && r.time_s >= 0.0)
-            || r.min_cell_log2 > self.depth
-            || !s.is_valid()
-        {
+        let record_ok = method_ok
+            && r.time_s.is_finite()
+            && r.time_s >= 0.0
+            && r.min_cell_log2 <= self.depth
+            && s.is_valid();
+        if !record_ok {
             return Err(BasinError::Record);
         }
         let n = self.fine_per_axis();
@@ -515,9 +516,13 @@ fn lands(target: &impl Target, set: &FlowSet, splits: u8) -> bool {
         return false;
     }
     // Split the frame coordinate of larger extent |A e_k| · width(r_k).
-    let a = set.frame;
-    let len = |k: usize| libm::hypot(a[0][k], a[1][k]) * set.extent[k].width();
-    let k = if len(0) >= len(1) { 0 } else { 1 };
+    let [[a00, a01], [a10, a11]] = set.frame;
+    let [r0, r1] = set.extent;
+    let k = if libm::hypot(a00, a10) * r0.width() >= libm::hypot(a01, a11) * r1.width() {
+        0
+    } else {
+        1
+    };
     let Some(&r) = set.extent.get(k) else {
         return false;
     };

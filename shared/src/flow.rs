@@ -3,18 +3,21 @@
 //! funnel artifact's normalised coordinates z = D⁻¹ (y − y0) (`docs/basin.md`).
 //!
 //! A C¹ Lohner method of order 2, laid out as CAPD's:
-//! 1. **A-priori enclosure** B of every trajectory from the set X over [0, h], by Picard
-//!    iteration: a box with X + [0, h]·f(B) ⊆ B holds every solution from X on [0, h].
-//! 2. **Taylor step** of the set's centre c with its Lagrange remainder on B:
-//!    φ_h(c) ∈ c + h f(c) + h²/2 (Df f)(c) + h³/6 (D²f[f, f] + Df Df f)(B).
-//! 3. **The flow's Jacobian** over X from the variational equation J′ = Df(x) J, J(0) = I:
-//!    J(h) ∈ I + h Df(X) + h²/2 ((D²f[f])(B) + Df(B)²) J([0, h]), with |J(t)| ≤ exp(h‖Df(B)‖∞)
-//!    (Grönwall) for J([0, h]).
-//! 4. **Wrapping control**: the set is kept as c + A r, r in a box R; the image
-//!    φ_h(c) + J A R is re-expressed in a new orthonormal frame Q (Lohner's QR form, the
-//!    column of larger extent first), r′ = Q⁻¹ (φ_h(c) − c′) + (Q⁻¹ J A) R with Q⁻¹ an
-//!    interval inverse, so the rotation of the flow about the rest state does not inflate
-//!    the enclosure step after step.
+//! 1. **A-priori enclosure** B of every trajectory from the set X over `[0, h]`, by
+//!    ε-inflated Picard iteration: a box with `X + [0, h]·f(B) ⊆ B` holds every solution from
+//!    X on `[0, h]` (f over B in its mean-value form).
+//! 2. **Taylor step** of the set's centre c with its Lagrange remainder on the centre's own
+//!    a-priori enclosure B_c:
+//!    `φ_h(c) ∈ c + h f(c) + h²/2 (Df f)(c) + h³/6 (D²f(f, f) + Df Df f)(B_c)`.
+//! 3. **The flow's Jacobian** over X from the variational equation `J′ = Df(x) J`, `J(0) = I`:
+//!    `J(h) ∈ I + h Df(X) + h²/2 P (I + (J − I))` with `P = D²f(f) + Df²` on B,
+//!    `J − I ∈ [0, h]·Df(B)·J([0, h])` and `|J(t)| ≤ exp(h‖Df(B)‖∞)` (Grönwall).
+//! 4. **Wrapping control**: the set is kept as `c + A r`, r in a box R; the image
+//!    `φ_h(c) + J A R` is re-expressed in a frame that follows the flow (`A′ = mid(J) A`, so
+//!    `Q⁻¹ J A ≈ I`), re-orthogonalised by QR (the column of larger extent first) once it grows
+//!    ill-conditioned: `r′ = Q⁻¹ (φ_h(c) − c′) + (Q⁻¹ J A) R` with Q⁻¹ an interval inverse, so
+//!    the rotation of the flow about the rest state does not inflate the enclosure step after
+//!    step.
 //!
 //! Every Table II margin and the kinematic domain are checked on each step's a-priori
 //! enclosure B with the one margin formula (`model::Margins::from_forces`, through
@@ -159,8 +162,19 @@ fn mat_vec(m: &IMat, v: IVec) -> IVec {
 }
 
 fn mat_mul(a: &IMat, b: &IMat) -> IMat {
-    let e = |i: usize, j: usize| a[i][0] * b[0][j] + a[i][1] * b[1][j];
-    [[e(0, 0), e(0, 1)], [e(1, 0), e(1, 1)]]
+    let [[a00, a01], [a10, a11]] = *a;
+    let [[b00, b01], [b10, b11]] = *b;
+    [
+        [a00 * b00 + a01 * b10, a00 * b01 + a01 * b11],
+        [a10 * b00 + a11 * b10, a10 * b01 + a11 * b11],
+    ]
+}
+
+/// Entry by entry, `f(a_ij, b_ij)`.
+fn zip_mat(a: &IMat, b: &IMat, f: impl Fn(Interval, Interval) -> Interval) -> IMat {
+    let [[a00, a01], [a10, a11]] = *a;
+    let [[b00, b01], [b10, b11]] = *b;
+    [[f(a00, b00), f(a01, b01)], [f(a10, b10), f(a11, b11)]]
 }
 
 fn point_mat(a: &[[f64; 2]; 2]) -> IMat {
@@ -178,7 +192,7 @@ fn along(hessians: &[IMat; 2], v: IVec) -> IMat {
 }
 
 fn mat_add(a: &IMat, b: &IMat) -> IMat {
-    core::array::from_fn(|i| core::array::from_fn(|j| a[i][j] + b[i][j]))
+    zip_mat(a, b, |x, y| x + y)
 }
 
 /// ‖A‖²_F / |det A| ≥ σ_max / σ_min: how far a frame is from orthogonal (∞ when singular).
@@ -214,10 +228,10 @@ fn inverse(a: &[[f64; 2]; 2]) -> Option<IMat> {
 /// `m` of larger extent `|m e_k| · width(r_k)`, the second turned by +90° and signed toward
 /// the other column.
 fn qr_frame(m: &[[f64; 2]; 2], extent: &IVec) -> [[f64; 2]; 2] {
-    let col = |k: usize| [m[0][k], m[1][k]];
-    let len = |c: [f64; 2]| libm::hypot(c[0], c[1]);
+    let [[m00, m01], [m10, m11]] = *m;
+    let len = |[x, y]: [f64; 2]| libm::hypot(x, y);
     let (a, b) = {
-        let (c0, c1) = (col(0), col(1));
+        let (c0, c1) = ([m00, m10], [m01, m11]);
         if len(c0) * extent[0].width() >= len(c1) * extent[1].width() {
             (c0, c1)
         } else {
@@ -294,10 +308,11 @@ impl System<'_> {
             .field(Dual::<Interval, 2>::variables(*z))
             .map_err(|_| StepError::Domain)?;
         let offset = [z[0] - m[0], z[1] - m[1]];
-        let f: IVec = core::array::from_fn(|i| {
-            let g = over[i].grad;
-            (at_m[i] + (g[0] * offset[0] + g[1] * offset[1])).intersect(over[i].value)
-        });
+        let mean_value = |c: Interval, d: &Dual<Interval, 2>| {
+            let [g0, g1] = d.grad;
+            (c + (g0 * offset[0] + g1 * offset[1])).intersect(d.value)
+        };
+        let f: IVec = [mean_value(at_m[0], &over[0]), mean_value(at_m[1], &over[1])];
         if bounded(&f) {
             Ok(f)
         } else {
@@ -453,10 +468,12 @@ impl System<'_> {
             mat_vec(&along(&hb_c, f_bc), f_bc),
             mat_vec(&m_bc, mat_vec(&m_bc, f_bc)),
         );
-        let centre_next: IVec = core::array::from_fn(|i| {
-            let (fc, x2, x3) = (f_c[i], x2_c[i], x3_bc[i]);
-            fc * hi + x2 * h2 + x3 * h3 + c[i]
-        });
+        let taylor =
+            |fc: Interval, x2: Interval, x3: Interval, ci: f64| fc * hi + x2 * h2 + x3 * h3 + ci;
+        let centre_next: IVec = [
+            taylor(f_c[0], x2_c[0], x3_bc[0], c[0]),
+            taylor(f_c[1], x2_c[1], x3_bc[1], c[1]),
+        ];
 
         // The Jacobian over X: J(h) = I + h Df(x0) + h²/2 J″(ξ), J″ = P J with
         // P = D²f[f] + Df² on B, and J(ξ) = I + (J(ξ) − I), J − I ∈ [0, h]·Df(B)·J([0, h]).
@@ -482,9 +499,10 @@ impl System<'_> {
         let j_minus_i = mat_mul(&span_m, &j_bound);
         let p = mat_add(&hf_b, &mm_b);
         let second = mat_add(&p, &mat_mul(&p, &j_minus_i));
-        let jac: IMat = core::array::from_fn(|i| {
-            core::array::from_fn(|j| identity[i][j] + m_x[i][j] * hi + second[i][j] * h2)
-        });
+        let jac: IMat = mat_add(
+            &zip_mat(&identity, &m_x, |e, m| e + m * hi),
+            &second.map(|row| row.map(|v| v * h2)),
+        );
 
         // The image in a new frame: the flow's own (A′ = mid(J) A, so Q⁻¹ J A ≈ I and the
         // box of r barely wraps), re-orthogonalised (QR) when it grows ill-conditioned.

@@ -374,9 +374,16 @@ mod tests {
         assert_eq!(full.taylor_order, fast.taylor_order);
         assert_eq!(
             format!("{:?}", full),
-            format!("{:?}", FunnelSettings::default()),
-            "full is perch funnel's settings"
+            format!(
+                "{:?}",
+                FunnelSettings {
+                    basin: None,
+                    ..FunnelSettings::default()
+                }
+            ),
+            "full is perch funnel's settings without the basin"
         );
+        assert!(full.basin.is_none() && fast.basin.is_none());
         assert!(fast.validation_grid < full.validation_grid);
     }
 
