@@ -7,7 +7,7 @@
 //! - `perch verify`'s basin check re-proves it, and refutes it once a cell outside the true
 //!   ROA is added, also when the tampered artifact is re-sealed by a new key;
 //! - the coverage of the true ROA on the truth's cells is at least the floor measured when the
-//!   basin was built (nominal 0.95: measured 0.969; b_h 0.003: 0.70, measured 0.73), with no
+//!   basin was built (nominal 0.95: measured 0.969; b_h 0.003: 0.75, measured 0.806), with no
 //!   failing truth cell inside.
 
 use perch_host::funnel::pipeline::{self, FunnelOutcome, FunnelSettings};
@@ -121,6 +121,12 @@ fn with_cell_outside_the_roa(o: &FunnelOutcome) -> Funnel {
         .find(|c| free(c) && truth_fails(c))
         .expect("a failing state in the basin's grid");
     let mut cells: Vec<BasinCell> = data.basin.cells.iter().copied().collect();
+    if cells.len() == data.basin.cells.capacity() {
+        // At capacity: drop a cell of the last round (no cell leans on it) to make room.
+        let last = cells.iter().map(|c| c.round).max().unwrap_or(0);
+        let k = cells.iter().position(|c| c.round == last).unwrap();
+        cells.remove(k);
+    }
     cells.push(added);
     cells.sort_by_key(|c| morton(u32::from(c.i), u32::from(c.j)));
     data.basin.cells.clear();
@@ -194,7 +200,7 @@ fn the_high_damping_basin_perches_reproves_and_refutes_a_cell_outside_the_roa() 
         damping_nms_per_rad: 0.003 / RAD_PER_DEG,
         ..Airframe::nominal()
     };
-    check_design(&af, 0.70, 2);
+    check_design(&af, 0.75, 2);
 }
 
 /// The synthesis never keeps a cell the truth marks as failing at its centre, whatever the

@@ -394,7 +394,11 @@ fn a_garbage_flood_then_one_real_touchdown_is_judged() {
     let st = read_json(&stats);
     assert!(st["datagrams"].as_u64().unwrap() > 1000, "{st}");
     assert!(st["link_garbage_bytes"].as_u64().unwrap() > 100_000, "{st}");
-    assert_eq!(st["foreign_system_frames"].as_u64(), Some(1000), "{st}");
+    // Every foreign frame that arrived was counted and ignored. UDP may drop a datagram when
+    // the receive buffer overflows on a loaded machine (seen once: 999 at load average 10),
+    // so a few may never arrive; none may be counted twice.
+    let foreign = st["foreign_system_frames"].as_u64().unwrap();
+    assert!((990..=1000).contains(&foreign), "{st}");
     assert!(st["decisions_sent"].as_u64().unwrap() >= 1, "{st}");
 }
 
