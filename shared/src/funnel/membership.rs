@@ -145,6 +145,17 @@ pub enum Part {
 }
 
 impl Part {
+    /// F first: inside F by F's own rule, else the basin if it holds the state (or box).
+    fn of(funnel: Membership, in_basin: bool) -> Self {
+        if funnel == Membership::Inside {
+            Part::Funnel
+        } else if in_basin {
+            Part::Basin
+        } else {
+            Part::Outside
+        }
+    }
+
     /// The name in `perch eval`'s `part` column.
     pub const fn name(self) -> &'static str {
         match self {
@@ -202,13 +213,7 @@ impl Evaluation {
 
     /// Which part of F ∪ basin the state is in ([`Evaluation::membership`] is F's own rule).
     pub fn part(&self) -> Part {
-        if self.membership() == Membership::Inside {
-            Part::Funnel
-        } else if self.in_basin {
-            Part::Basin
-        } else {
-            Part::Outside
-        }
+        Part::of(self.membership(), self.in_basin)
     }
 }
 
@@ -262,13 +267,7 @@ impl BoxEvaluation {
 
     /// Which part of F ∪ basin holds the whole box, if one does.
     pub fn part(&self) -> Part {
-        if self.membership() == Membership::Inside {
-            Part::Funnel
-        } else if self.in_basin {
-            Part::Basin
-        } else {
-            Part::Outside
-        }
+        Part::of(self.membership(), self.in_basin)
     }
 }
 
