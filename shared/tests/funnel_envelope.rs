@@ -299,4 +299,6 @@ fn the_fuzz_seeds_still_load() {
         accepted.canonical,
         &file::encode_binary(&from_bin.funnel).unwrap()[..]
     );
+    // The seed is the real nominal funnel with its proved basin (format 5).
+    assert!(!from_bin.funnel.data().basin.is_empty());
 }
