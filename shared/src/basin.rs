@@ -313,35 +313,56 @@ impl Basin {
         sum
     }
 
-    /// Whether every state of the z box lies in a cell.
-    pub fn covers(&self, z: &IVec) -> bool {
-        if self.cells.is_empty() {
-            return false;
-        }
-        let (Some(si), Some(sj)) = (self.span(0, z[0]), self.span(1, z[1])) else {
-            return false;
+    /// Both answers about a z box in one pass over the cells: whether every state of it lies
+    /// in a cell (`covers`), and whether some state may (`touches`, false only when certainly
+    /// none does). The box judgement of the firmware asks both for every leaf.
+    pub fn meet(&self, z: &IVec) -> Meet {
+        let none = Meet {
+            covers: false,
+            touches: false,
         };
-        let need = u64::from(si.1 - si.0) * u64::from(sj.1 - sj.0);
-        self.overlap(si, sj, need) == need
-    }
-
-    /// Whether some state of the z box may lie in a cell (false only when certainly not).
-    pub fn overlaps(&self, z: &IVec) -> bool {
         if self.cells.is_empty() {
-            return false;
+            return none;
+        }
+        if !(z[0].is_bounded() && z[1].is_bounded()) {
+            return Meet {
+                covers: false,
+                touches: true,
+            };
         }
         let n = self.fine_per_axis();
         let clamp = |axis: usize, s: Interval| {
             let (lo, hi) = (self.edge(axis, 0), self.edge(axis, n));
             Interval::new(s.lo().max(lo), s.hi().min(hi))
         };
-        match (clamp(0, z[0]), clamp(1, z[1])) {
-            (Some(a), Some(b)) => match (self.span(0, a), self.span(1, b)) {
-                (Some(si), Some(sj)) => self.overlap(si, sj, 1) > 0,
-                _ => true,
-            },
-            _ => !(z[0].is_bounded() && z[1].is_bounded()),
+        let (Some(a), Some(b)) = (clamp(0, z[0]), clamp(1, z[1])) else {
+            return none;
+        };
+        let (Some(si), Some(sj)) = (self.span(0, a), self.span(1, b)) else {
+            return Meet {
+                covers: false,
+                touches: true,
+            };
+        };
+        // The box inside the region: its span is the clamped one, and the cells (disjoint)
+        // cover it exactly when their overlaps sum to its fine-cell count.
+        let inside = a == z[0] && b == z[1];
+        let need = u64::from(si.1 - si.0) * u64::from(sj.1 - sj.0);
+        let sum = self.overlap(si, sj, need);
+        Meet {
+            covers: inside && sum == need,
+            touches: sum > 0,
         }
+    }
+
+    /// Whether every state of the z box lies in a cell.
+    pub fn covers(&self, z: &IVec) -> bool {
+        self.meet(z).covers
+    }
+
+    /// Whether some state of the z box may lie in a cell (false only when certainly not).
+    pub fn overlaps(&self, z: &IVec) -> bool {
+        self.meet(z).touches
     }
 
     /// Whether the point z lies in a cell.
@@ -359,15 +380,22 @@ impl Basin {
         }
         ranks.fill(u8::MAX);
         for c in &self.cells {
-            let side = c.side() as usize;
-            for dj in 0..side {
-                let row = (usize::from(c.j) + dj) * n + usize::from(c.i);
-                if let Some(cells) = ranks.get_mut(row..row + side) {
-                    cells.fill(c.round);
-                }
-            }
+            self.mark_rank(ranks, c);
         }
         true
+    }
+
+    /// Writes `c`'s round into the rank of each fine cell it holds (`ranks` row-major,
+    /// 2^depth × 2^depth; fine cells beyond it are left alone).
+    pub fn mark_rank(&self, ranks: &mut [u8], c: &BasinCell) {
+        let n = self.fine_per_axis() as usize;
+        let side = c.side() as usize;
+        for dj in 0..side {
+            let row = (usize::from(c.j) + dj) * n + usize::from(c.i);
+            if let Some(cells) = ranks.get_mut(row..row + side) {
+                cells.fill(c.round);
+            }
+        }
     }
 
     /// The area of the cells in z (z₁ · z₂ units).
@@ -381,6 +409,15 @@ impl Basin {
             .map(|c| f64::from(c.side()) * f64::from(c.side()) * fine)
             .sum()
     }
+}
+
+/// What [`Basin::meet`] found about a box.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Meet {
+    /// Every state of the box lies in a cell.
+    pub covers: bool,
+    /// Some state of the box may lie in a cell.
+    pub touches: bool,
 }
 
 /// The set a cell's flow must reach: F, and the cells of earlier rounds.

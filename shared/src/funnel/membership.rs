@@ -372,11 +372,8 @@ impl Funnel {
             *slot = b.poly.eval_box_with(&m, z0, z1);
         }
         let basin = &self.data.basin;
-        let (in_basin, touches_basin) = if basin.is_empty() {
-            (false, false)
-        } else {
-            (basin.covers(&[z0, z1]), basin.overlaps(&[z0, z1]))
-        };
+        let meet = basin.meet(&[z0, z1]);
+        let (in_basin, touches_basin) = (meet.covers, meet.touches);
         BoxEvaluation {
             outside_domain: false,
             v: self.data.v.eval_box_with(&m, z0, z1),
