@@ -312,6 +312,180 @@ fn horizon_for(time_to_f: f64) -> f64 {
     1.5 * time_to_f + 0.1
 }
 
+/// What the search holds fixed: the settings, the coordinates, the truth, the grid, F.
+struct Search<'a> {
+    s: &'a BasinSettings,
+    frame: Frame<'a>,
+    lookup: TruthLookup<'a>,
+    grid: Basin,
+    inside_f: InsideFunnel<'a>,
+}
+
+/// What the search has found so far.
+struct Found {
+    ranks: Vec<u8>,
+    proved: Vec<BasinCell>,
+    unproved: Vec<UnprovedCell>,
+    attempts: usize,
+    round: u8,
+    capacity_reached: bool,
+}
+
+impl Search<'_> {
+    fn cell_box(&self, (i, j, size_log2): (u32, u32, u8)) -> IVec {
+        self.grid.fine_box(i, j, 1u32 << size_log2)
+    }
+
+    /// Worth trying: not inside F, and some sampled state of it truly perches.
+    fn worth_trying(&self, cell: (u32, u32, u8)) -> bool {
+        let b = self.cell_box(cell);
+        !self.inside_f.holds(&b) && sample_cell(&self.frame, &self.lookup, &b) != Sampled::NoneSafe
+    }
+
+    /// The coarse cells worth trying, mixed ones split down to the minimum.
+    fn classify(&self) -> Vec<(u32, u32, u8)> {
+        let s = self.s;
+        let n = self.grid.fine_per_axis();
+        let coarse = 1u32 << s.coarse_log2;
+        let mut todo: Vec<(u32, u32, u8)> = (0..n / coarse)
+            .flat_map(|a| (0..n / coarse).map(move |b| (a * coarse, b * coarse, s.coarse_log2)))
+            .collect();
+        let mut candidates = Vec::new();
+        while let Some(cell) = todo.pop() {
+            let b = self.cell_box(cell);
+            if self.inside_f.holds(&b) {
+                continue;
+            }
+            match sample_cell(&self.frame, &self.lookup, &b) {
+                // A coarse cell's 25 samples may all miss a sliver of the true ROA: split it
+                // once to look closer; a smaller cell with no safe sample is dropped.
+                Sampled::NoneSafe if cell.2 == s.coarse_log2 && cell.2 > s.min_cell_log2 => {
+                    todo.extend(quarters(cell));
+                }
+                Sampled::NoneSafe => {}
+                Sampled::AllSafe => candidates.push(cell),
+                Sampled::Mixed if cell.2 == s.min_cell_log2 => candidates.push(cell),
+                Sampled::Mixed => todo.extend(quarters(cell)),
+            }
+        }
+        candidates
+    }
+
+    /// The cells whose centre reaches F within the horizon, with that time.
+    fn estimate(&self, cells: Vec<(u32, u32, u8)>) -> Vec<Candidate> {
+        cells
+            .into_par_iter()
+            .filter_map(|(i, j, size_log2)| {
+                let b = self.cell_box((i, j, size_log2));
+                let c = [b[0].midpoint(), b[1].midpoint()];
+                let t = time_to_funnel(&self.frame, c, self.s.cell.horizon_s)?;
+                Some(Candidate {
+                    i,
+                    j,
+                    size_log2,
+                    time_to_f: t,
+                })
+            })
+            .collect()
+    }
+
+    /// One pass over `waiting` in bands of time to F, a round per band that proves anything;
+    /// returns the cells that failed, with how.
+    fn pass(&self, waiting: &mut [Candidate], found: &mut Found) -> Vec<(Candidate, CellOutcome)> {
+        waiting.sort_by(|a, b| a.time_to_f.total_cmp(&b.time_to_f));
+        let mut failed = Vec::new();
+        let mut k = 0;
+        while k < waiting.len() && found.round < MAX_ROUNDS {
+            let band_end = waiting[k].time_to_f + self.s.band_s;
+            let end = waiting[k..]
+                .iter()
+                .position(|c| c.time_to_f > band_end)
+                .map_or(waiting.len(), |p| k + p);
+            let band = &waiting[k..end];
+            let target = RankedTarget {
+                funnel: self.inside_f,
+                grid: &self.grid,
+                ranks: &found.ranks,
+                round: found.round,
+            };
+            let outcomes: Vec<CellOutcome> = band
+                .par_iter()
+                .map(|c| {
+                    let b = self.cell_box((c.i, c.j, c.size_log2));
+                    prove_cell(
+                        &self.frame.sys,
+                        &target,
+                        &b,
+                        &self.s.cell,
+                        horizon_for(c.time_to_f),
+                    )
+                })
+                .collect();
+            found.attempts += band.len();
+            let mut any = false;
+            for (c, o) in band.iter().zip(outcomes) {
+                if !o.is_reached() {
+                    failed.push((*c, o));
+                } else if found.proved.len() == MAX_BASIN_CELLS {
+                    found.capacity_reached = true;
+                } else {
+                    any = true;
+                    let cell = BasinCell {
+                        i: c.i as u16,
+                        j: c.j as u16,
+                        size_log2: c.size_log2,
+                        round: found.round,
+                    };
+                    self.grid.mark_rank(&mut found.ranks, &cell);
+                    found.proved.push(cell);
+                }
+            }
+            if any {
+                found.round += 1;
+            }
+            k = end;
+        }
+        failed
+    }
+
+    /// The next pass's cells: the quarters of failed cells above the minimum size, and the
+    /// smallest failed ones again when this pass proved anything (a grown target may take
+    /// them) and they did not fail on safety; the rest are reported unproved.
+    fn split(
+        &self,
+        failed: Vec<(Candidate, CellOutcome)>,
+        progressed: bool,
+        found: &mut Found,
+    ) -> Vec<(u32, u32, u8)> {
+        let mut next = Vec::new();
+        for (c, o) in failed {
+            let cell = (c.i, c.j, c.size_log2);
+            if c.size_log2 > self.s.min_cell_log2 {
+                next.extend(quarters(cell).into_iter().filter(|q| self.worth_trying(*q)));
+            } else if progressed && !matches!(o, CellOutcome::Failed(_)) {
+                next.push(cell);
+            } else {
+                self.report_unproved(cell, o, found);
+            }
+        }
+        next
+    }
+
+    fn report_unproved(&self, cell: (u32, u32, u8), reason: CellOutcome, found: &mut Found) {
+        let b = self.cell_box(cell);
+        if let Some(centre_deg) = self.frame.deg_of([b[0].midpoint(), b[1].midpoint()]) {
+            found.unproved.push(UnprovedCell { centre_deg, reason });
+        }
+    }
+}
+
+/// The four quarters of a cell.
+fn quarters((i, j, size_log2): (u32, u32, u8)) -> [(u32, u32, u8); 4] {
+    let h = 1u32 << size_log2.saturating_sub(1);
+    let q = size_log2.saturating_sub(1);
+    [(i, j, q), (i + h, j, q), (i, j + h, q), (i + h, j + h, q)]
+}
+
 /// Proves the basin of `funnel` (proved, on one airframe) against `truth`.
 pub fn synthesize(
     funnel: &Funnel,
@@ -332,168 +506,46 @@ pub fn synthesize(
         return Err(BasinError::ParameterBox);
     }
     let frame = Frame::new(funnel);
-    let lookup = TruthLookup::new(truth);
     let region = region_of(&frame, truth).ok_or(BasinError::EmptyTruth)?;
     let mut grid = Basin::empty();
     grid.region = region;
     grid.depth = s.depth;
-    let n = grid.fine_per_axis();
-    let inside_f = InsideFunnel::new(funnel);
-
-    // Classify the coarse cells, splitting the mixed ones down to the minimum.
-    let coarse = 1u32 << s.coarse_log2;
-    let mut todo: Vec<(u32, u32, u8)> = (0..n / coarse)
-        .flat_map(|a| (0..n / coarse).map(move |b| (a * coarse, b * coarse, s.coarse_log2)))
-        .collect();
-    let mut candidates = Vec::new();
-    while let Some((i, j, size_log2)) = todo.pop() {
-        let side = 1u32 << size_log2;
-        let b = grid.fine_box(i, j, side);
-        if inside_f.holds(&b) {
-            continue;
-        }
-        match sample_cell(&frame, &lookup, &b) {
-            Sampled::NoneSafe if size_log2 == s.min_cell_log2 => continue,
-            Sampled::NoneSafe if size_log2 < s.coarse_log2 => continue,
-            Sampled::AllSafe | Sampled::Mixed if size_log2 == s.min_cell_log2 => {
-                candidates.push((i, j, size_log2));
-            }
-            Sampled::AllSafe => candidates.push((i, j, size_log2)),
-            Sampled::Mixed | Sampled::NoneSafe => {
-                let h = side / 2;
-                for (di, dj) in [(0, 0), (h, 0), (0, h), (h, h)] {
-                    todo.push((i + di, j + dj, size_log2 - 1));
-                }
-            }
-        }
-    }
-
-    let estimate = |(i, j, size_log2): (u32, u32, u8)| -> Option<Candidate> {
-        let b = grid.fine_box(i, j, 1u32 << size_log2);
-        let c = [b[0].midpoint(), b[1].midpoint()];
-        let t = time_to_funnel(&frame, c, s.cell.horizon_s)?;
-        Some(Candidate {
-            i,
-            j,
-            size_log2,
-            time_to_f: t,
-        })
+    let n = grid.fine_per_axis() as usize;
+    let search = Search {
+        s,
+        frame,
+        lookup: TruthLookup::new(truth),
+        grid,
+        inside_f: InsideFunnel::new(funnel),
     };
-    let mut waiting: Vec<Candidate> = candidates.into_par_iter().filter_map(estimate).collect();
-    let mut ranks = vec![u8::MAX; (n as usize) * (n as usize)];
-    let mut proved: Vec<BasinCell> = Vec::new();
-    let mut unproved = Vec::new();
-    let mut attempts = 0usize;
-    let mut round: u8 = 0;
-    let mut capacity_reached = false;
-
-    'passes: for _ in 0..s.max_passes {
-        if waiting.is_empty() {
+    let mut found = Found {
+        ranks: vec![u8::MAX; n * n],
+        proved: Vec::new(),
+        unproved: Vec::new(),
+        attempts: 0,
+        round: 0,
+        capacity_reached: false,
+    };
+    let mut waiting = search.estimate(search.classify());
+    for _ in 0..s.max_passes {
+        if waiting.is_empty() || found.round == MAX_ROUNDS {
             break;
         }
-        waiting.sort_by(|a, b| a.time_to_f.total_cmp(&b.time_to_f));
-        let mut failed: Vec<(Candidate, CellOutcome)> = Vec::new();
-        let proved_before = proved.len();
-        let mut k = 0;
-        while k < waiting.len() {
-            if round == MAX_ROUNDS {
-                break 'passes;
-            }
-            let band_end = waiting[k].time_to_f + s.band_s;
-            let end = waiting[k..]
-                .iter()
-                .position(|c| c.time_to_f > band_end)
-                .map_or(waiting.len(), |p| k + p);
-            let band = &waiting[k..end];
-            let target = RankedTarget {
-                funnel: inside_f,
-                grid: &grid,
-                ranks: &ranks,
-                round,
-            };
-            let outcomes: Vec<CellOutcome> = band
-                .par_iter()
-                .map(|c| {
-                    let b = grid.fine_box(c.i, c.j, 1u32 << c.size_log2);
-                    prove_cell(&frame.sys, &target, &b, &s.cell, horizon_for(c.time_to_f))
-                })
-                .collect();
-            attempts += band.len();
-            let mut any = false;
-            for (c, o) in band.iter().zip(outcomes) {
-                if o.is_reached() {
-                    if proved.len() == MAX_BASIN_CELLS {
-                        capacity_reached = true;
-                        continue;
-                    }
-                    any = true;
-                    let side = 1usize << c.size_log2;
-                    for dj in 0..side {
-                        let row = (c.j as usize + dj) * n as usize;
-                        for di in 0..side {
-                            if let Some(r) = ranks.get_mut(row + c.i as usize + di) {
-                                *r = round;
-                            }
-                        }
-                    }
-                    proved.push(BasinCell {
-                        i: c.i as u16,
-                        j: c.j as u16,
-                        size_log2: c.size_log2,
-                        round,
-                    });
-                } else {
-                    failed.push((*c, o));
-                }
-            }
-            if any {
-                round += 1;
-            }
-            k = end;
-        }
-        // Split what failed; keep the smallest ones for another pass only if this one proved
-        // anything (a target that grew may now take them).
-        let progressed = proved.len() > proved_before;
-        let mut next = Vec::new();
-        for (c, o) in failed {
-            if c.size_log2 > s.min_cell_log2 {
-                let h = 1u32 << (c.size_log2 - 1);
-                for (di, dj) in [(0, 0), (h, 0), (0, h), (h, h)] {
-                    let part = (c.i + di, c.j + dj, c.size_log2 - 1);
-                    let b = grid.fine_box(part.0, part.1, h);
-                    if inside_f.holds(&b) || sample_cell(&frame, &lookup, &b) == Sampled::NoneSafe {
-                        continue;
-                    }
-                    next.push(part);
-                }
-            } else if progressed && !matches!(o, CellOutcome::Failed(_)) {
-                next.push((c.i, c.j, c.size_log2));
-            } else {
-                let b = grid.fine_box(c.i, c.j, 1u32 << c.size_log2);
-                if let Some(centre_deg) = frame.deg_of([b[0].midpoint(), b[1].midpoint()]) {
-                    unproved.push(UnprovedCell {
-                        centre_deg,
-                        reason: o,
-                    });
-                }
-            }
-        }
-        waiting = next.into_par_iter().filter_map(estimate).collect();
+        let before = found.proved.len();
+        let failed = search.pass(&mut waiting, &mut found);
+        let progressed = found.proved.len() > before;
+        let next = search.split(failed, progressed, &mut found);
+        waiting = search.estimate(next);
     }
     for c in &waiting {
-        let b = grid.fine_box(c.i, c.j, 1u32 << c.size_log2);
-        if let Some(centre_deg) = frame.deg_of([b[0].midpoint(), b[1].midpoint()]) {
-            unproved.push(UnprovedCell {
-                centre_deg,
-                reason: CellOutcome::Horizon,
-            });
-        }
+        search.report_unproved((c.i, c.j, c.size_log2), CellOutcome::Horizon, &mut found);
     }
 
-    proved.sort_by_key(BasinCell::morton);
-    let rounds = proved.iter().map(|c| c.round + 1).max().unwrap_or(0);
+    let Search { mut grid, .. } = search;
+    found.proved.sort_by_key(BasinCell::morton);
+    let rounds = found.proved.iter().map(|c| c.round + 1).max().unwrap_or(0);
     let time_s = start.elapsed().as_secs_f64();
-    grid.cells = heapless::Vec::from_slice(&proved).unwrap_or_default();
+    grid.cells = heapless::Vec::from_slice(&found.proved).unwrap_or_default();
     grid.record = BasinRecord {
         method: heapless::String::try_from(METHOD).unwrap_or_default(),
         settings: s.cell,
@@ -504,12 +556,12 @@ pub fn synthesize(
     Ok((
         grid,
         BasinReport {
-            attempts,
-            proved: proved.len(),
+            attempts: found.attempts,
+            proved: found.proved.len(),
             rounds,
-            unproved,
+            unproved: found.unproved,
             time_s,
-            capacity_reached,
+            capacity_reached: found.capacity_reached,
         },
     ))
 }
