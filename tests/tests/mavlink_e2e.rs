@@ -121,7 +121,9 @@ impl Proc {
             name: self.name.clone(),
             child: Some(child),
         }
-        .finish(Duration::from_secs(10))
+        // MAVProxy (Python) flushes its log and stops its threads on SIGTERM: seen to take
+        // over 10 s once under a full test run; perch's own processes end within 200 ms.
+        .finish(Duration::from_secs(30))
     }
 }
 
