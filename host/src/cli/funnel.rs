@@ -6,12 +6,13 @@ use std::io::{BufRead, Read as _, Write};
 use std::path::{Path, PathBuf};
 
 use perch_shared::funnel::file::{self, Encoding, FileError, write_atomic};
-use perch_shared::funnel::{Coordinates, Funnel};
+use perch_shared::funnel::Funnel;
 use perch_shared::model::{Airframe, ParameterBox, RAD_PER_DEG, UncertainParameter};
 
 use super::CliError;
 use super::truth::{AirframeArgs, output_error, progress_bar};
 use crate::funnel::pipeline::{self, CoordinateChoice, FunnelSettings};
+use crate::funnel::report::FunnelReport;
 use perch_shared::output_set::OutputSet;
 
 /// Arguments of `perch funnel`.
@@ -160,154 +161,16 @@ pub fn run(args: &FunnelArgs) -> Result<(), CliError> {
         .map_err(|e| CliError::Failed(format!("funnel.json: {e}")))?;
     set.publish().map_err(output_error)?;
 
-    let s = o.funnel.data().summary;
-    let sdp = o.algorithm.steps.len();
-    // the airframe the artifact is certified for (a box's centre with --uncertain)
-    println!(
-        "certified funnel (m_A = {} kg, V degree {}, Taylor order {})",
-        o.funnel.data().header.airframe.mass_kg,
-        args.v_degree,
-        args.taylor_order
-    );
-    println!(
-        "  certified area   {:.1} deg²/s (F ∪ basin; the funnel F alone {:.1})",
-        s.certified_area_deg2_s, s.funnel_area_deg2_s
-    );
-    let tried: Vec<String> = o
-        .tried
-        .iter()
-        .map(|(c, r)| match r {
-            Ok(a) => format!("{} {a:.1} deg²/s", coordinates_label(*c)),
-            Err(e) => format!("{} failed ({e})", coordinates_label(*c)),
-        })
-        .collect();
-    println!(
-        "  coordinates      {} (tried: {})",
-        coordinates_label(o.funnel.data().coordinates),
-        tried.join(", ")
-    );
-    println!("  true area        {:.1} deg²/s", o.truth.area_deg2_per_s);
-    match &o.robust {
-        None => println!(
-            "  coverage         {:.1} %",
-            100.0 * s.coverage.unwrap_or(0.0)
-        ),
-        Some(r) => {
-            let keys: Vec<String> = o
-                .funnel
-                .data()
-                .proof
-                .parameter_box
-                .parameters
-                .iter()
-                .map(|p| {
-                    let f = p.key.field();
-                    format!(
-                        "{}={}:{}",
-                        f.key,
-                        f.unit.from_si(p.lo),
-                        f.unit.from_si(p.hi)
-                    )
-                })
-                .collect();
-            println!(
-                "  parameter box    {} (proved for every value; synthesised at the centre)",
-                keys.join(" ")
-            );
-            println!(
-                "  robust true area {:.1} deg²/s ({} parameter samples)",
-                r.truth.area(),
-                r.truth.samples.len()
-            );
-            println!(
-                "  coverage         {:.1} % of the robust true ROA ({:.1} deg²/s of the funnel inside it); {:.1} % of the centre's true area",
-                100.0 * r.coverage,
-                r.inside_deg2_s,
-                100.0 * o.proof.area_after_deg2_s / o.truth.area_deg2_per_s
-            );
-        }
-    }
-    println!(
-        "  unsound states   {} (of {} truth cells inside the funnel)",
-        o.validation.unsound_cells, o.validation.truth_cells_inside
-    );
-    println!(
-        "  level            {:.4} after validation on the true dynamics (at level 1: {} decrease, {} barrier, {} truth, {} domain failures)",
-        o.validation.level,
-        o.validation.decrease_failures,
-        o.validation.barrier_failures,
-        o.validation.truth_failures,
-        o.validation.domain_failures
-    );
-    let barriers: Vec<String> = o
-        .barriers
-        .iter()
-        .map(|b| match &b.report {
-            Some(r) => format!(
-                "{} (gives up {:.1} deg²/s)",
-                b.constraint.label(),
-                r.lost_area_deg2_per_s
-            ),
-            None => format!("{} (exact)", b.constraint.label()),
-        })
-        .collect();
-    println!("  barriers         {}", barriers.join(", "));
-    let pr = &o.proof;
-    let r = &pr.proof.report;
-    println!(
-        "  proof            proved at level {:.4} on the true dynamics ({}, {} boxes, smallest box {:.2e}, {:.3} s; {} attempt(s), {:.3} s in all)",
-        pr.level,
-        perch_shared::proof::METHOD,
-        r.boxes,
-        r.smallest_box,
-        pr.proof.time_s,
-        pr.attempts.len(),
-        pr.total_time_s
-    );
-    println!(
-        "  coverage proof   {:.1} % before the proof, {:.1} % after (membership grid, of the true area)",
-        100.0 * pr.area_before_deg2_s / o.truth.area_deg2_per_s,
-        100.0 * pr.area_after_deg2_s / o.truth.area_deg2_per_s
-    );
-    match &o.basin {
-        None => println!("  basin            not built (--no-basin)"),
-        Some(Err(e)) => println!("  basin            not built: {e}"),
-        Some(Ok(b)) => print!("{b}"),
-    }
-    println!(
-        "  iterations       {} of Algorithm 2, iterate {} chosen; {}",
-        o.algorithm.iterates.len() - 1,
-        o.chosen,
-        o.algorithm.stop_reason
-    );
-    println!("  SDP solves       {sdp}");
-    let t = &o.times;
-    println!(
-        "  time             {total_s:.2} s: truth {:.2}, then {}barriers {:.2}, taylor {:.3}, SOS {:.2}, validation {:.2}",
-        t.truth_s,
-        if o.tried.len() > 1 {
-            "in parallel per coordinate system, the chosen one: "
-        } else {
-            ""
-        },
-        t.barriers_s,
-        t.taylor_s,
-        t.sos_s,
-        t.validation_s
-    );
-    println!(
-        "  wrote            {}/{{funnel.json,funnel.bin,funnel.png,funnel.svg}}, {}",
-        args.out.display(),
-        super::sign::signed_by(seal.as_ref())
-    );
+    let report = FunnelReport {
+        outcome: &o,
+        v_degree: args.v_degree,
+        taylor_order: args.taylor_order,
+        total_s,
+        out: &args.out,
+        signed_by: super::sign::signed_by(seal.as_ref()),
+    };
+    print!("{report}");
     Ok(())
-}
-
-fn coordinates_label(c: Coordinates) -> &'static str {
-    match c {
-        Coordinates::Pitch => "pitch",
-        Coordinates::LegAngle => "leg angle",
-    }
 }
 
 /// Arguments of `perch eval`.

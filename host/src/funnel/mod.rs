@@ -9,5 +9,7 @@ pub mod barrier;
 pub mod pipeline;
 pub mod plot;
 pub mod proved;
+pub mod quadratic;
+pub mod report;
 pub mod taylor;
 pub mod validation;

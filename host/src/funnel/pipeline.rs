@@ -27,6 +27,10 @@ use crate::roa::{self, AlgorithmError, AlgorithmResult, AlgorithmSettings, PolyP
 use crate::truth::robust::{self, RobustSettings, RobustTruth};
 use crate::truth::{self, CellLabel, Truth, TruthSettings};
 
+/// Below this fraction of the true area, a proved polynomial funnel is compared with the
+/// quadratic core ([`super::quadratic`]) and the larger is F.
+const CORE_TRY_COVERAGE: f64 = 0.25;
+
 /// Settings of the whole pipeline.
 #[derive(Debug, Clone)]
 pub struct FunnelSettings {
@@ -54,6 +58,9 @@ pub struct FunnelSettings {
     pub proof_search: proved::LevelSearch,
     /// The proved basin around the proved funnel (default: on; `None` skips it).
     pub basin: Option<crate::basin::BasinSettings>,
+    /// Where no polynomial funnel fits or is proved, the quadratic core of the linearisation
+    /// stands for F ([`super::quadratic`]).
+    pub quadratic_core: bool,
 }
 
 /// The coordinates to certify in.
@@ -139,6 +146,7 @@ impl Default for FunnelSettings {
             parameter_box: ParameterBox::exact(),
             proof_search: proved::LevelSearch::default(),
             basin: Some(crate::basin::BasinSettings::default()),
+            quadratic_core: true,
         }
     }
 }
@@ -174,6 +182,12 @@ pub enum PipelineError {
     #[error("robust truth: {0}")]
     RobustTruth(String),
     /// The parameter box cannot be certified in the coordinates asked for.
+    /// The rest state admits no funnel at all (unstable, or a margin violated there).
+    #[error("{0}")]
+    RestState(#[from] super::quadratic::RestStateError),
+    /// No polynomial funnel fitted, and the quadratic core failed too.
+    #[error("{0}")]
+    Core(String),
     #[error(
         "{0} is uncertain: the leg angle's coordinate map depends on it, so a box of it can be certified only in the pitch (--coordinates pitch)"
     )]
@@ -230,6 +244,9 @@ pub struct FunnelOutcome {
     pub robust: Option<RobustCoverage>,
     /// The proved basin's synthesis, or why none was built (`None`: not asked for).
     pub basin: Option<Result<crate::basin::BasinOutcome, String>>,
+    /// Why no polynomial funnel was written, when F is the quadratic core
+    /// ([`super::quadratic`]); `None` for a polynomial funnel.
+    pub core: Option<String>,
 }
 
 /// A robust funnel against the robust true ROA.
@@ -244,17 +261,17 @@ pub struct RobustCoverage {
 }
 
 /// One coordinate system's certification (everything of [`FunnelOutcome`] but the truth).
-struct Certified {
-    funnel: Funnel,
-    barriers: Vec<Barrier>,
-    scaling: Scaling,
-    region: Region,
-    dynamics: [Poly; 2],
-    algorithm: AlgorithmResult,
-    chosen: usize,
-    validation: Validation,
-    iterate_areas: Vec<Option<f64>>,
-    times: PhaseTimes,
+pub(super) struct Certified {
+    pub(super) funnel: Funnel,
+    pub(super) barriers: Vec<Barrier>,
+    pub(super) scaling: Scaling,
+    pub(super) region: Region,
+    pub(super) dynamics: [Poly; 2],
+    pub(super) algorithm: AlgorithmResult,
+    pub(super) chosen: usize,
+    pub(super) validation: Validation,
+    pub(super) iterate_areas: Vec<Option<f64>>,
+    pub(super) times: PhaseTimes,
 }
 
 /// The constraints that bound the true ROA (and so get a barrier), besides the exact nose:
@@ -441,15 +458,37 @@ fn generate_into(
             }
         }
     }
-    let Some(c) = best else {
-        return Err(first_error.unwrap_or(PipelineError::NoValidIterate));
+    // The polynomial funnel, proved; where none fits or none is proved, the quadratic core.
+    let polynomial = best
+        .ok_or_else(|| first_error.unwrap_or(PipelineError::NoValidIterate))
+        .and_then(|c| prove_certified(c, parameter_box, &settings.proof_search));
+    let (c, funnel, proof, core) = match polynomial {
+        // A polynomial funnel that covers little (the barrier pinned near the rest state) may
+        // be a poorer target for the basin than the core: the larger proved set is F.
+        Ok((c, funnel, proof))
+            if settings.quadratic_core
+                && proof.area_after_deg2_s < CORE_TRY_COVERAGE * t.area_deg2_per_s =>
+        {
+            let why = format!(
+                "the polynomial funnel proved {:.1} deg²/s, {:.1} % of the true area, and the core more",
+                proof.area_after_deg2_s,
+                100.0 * proof.area_after_deg2_s / t.area_deg2_per_s
+            );
+            match core_of(af, &t, candidates, settings, &why) {
+                Ok(core) if core.2.area_after_deg2_s > proof.area_after_deg2_s => {
+                    (core.0, core.1, core.2, Some(why))
+                }
+                _ => (c, funnel, proof, None),
+            }
+        }
+        Ok((c, funnel, proof)) => (c, funnel, proof, None),
+        Err(e) if settings.quadratic_core && e.core_may_help() => {
+            let why = e.to_string();
+            let (c, funnel, proof) = core_of(af, &t, candidates, settings, &why)?;
+            (c, funnel, proof, Some(why))
+        }
+        Err(e) => return Err(e),
     };
-    // The sampled validation was the pre-filter; the proof decides what is written, over the
-    // whole parameter box.
-    let mut with_box = c.funnel.data().clone();
-    with_box.proof.parameter_box = parameter_box.clone();
-    let with_box = Funnel::new(with_box).map_err(|e| ArtifactError::from_message(e.to_string()))?;
-    let (funnel, proof) = proved::prove_and_shrink(&with_box, &c.region, &settings.proof_search)?;
     let mut data = funnel.data().clone();
     data.summary.certified_area_deg2_s = proof.area_after_deg2_s;
     data.summary.funnel_area_deg2_s = proof.area_after_deg2_s;
@@ -499,7 +538,69 @@ fn generate_into(
         tried,
         robust,
         basin,
+        core,
     })
+}
+
+/// The proof on the true dynamics of a certified candidate, over the whole parameter box
+/// (the sampled validation was the pre-filter; the proof decides what is written).
+fn prove_certified(
+    c: Certified,
+    parameter_box: &ParameterBox,
+    search: &proved::LevelSearch,
+) -> Result<(Certified, Funnel, ProofSummary), PipelineError> {
+    let mut with_box = c.funnel.data().clone();
+    with_box.proof.parameter_box = parameter_box.clone();
+    let with_box = Funnel::new(with_box).map_err(|e| ArtifactError::from_message(e.to_string()))?;
+    let (funnel, proof) = proved::prove_and_shrink(&with_box, &c.region, search)?;
+    Ok((c, funnel, proof))
+}
+
+/// The largest proved quadratic core over the coordinates `candidates`; the first error
+/// when none is proved (a rest state that is unstable or unsafe is the same in all).
+fn core_of(
+    af: &Airframe,
+    t: &Truth,
+    candidates: &[Coordinates],
+    settings: &FunnelSettings,
+    why: &str,
+) -> Result<(Certified, Funnel, ProofSummary), PipelineError> {
+    let region = region_of(t, settings.region_padding);
+    let mut best: Option<(Certified, Funnel, ProofSummary)> = None;
+    let mut first_error = None;
+    for &coordinates in candidates {
+        let proved = StateMap::new(coordinates, af)
+            .map_err(PipelineError::Coordinates)
+            .and_then(|map| super::quadratic::certify_core(af, t, map, &region, settings, why))
+            .and_then(|c| prove_certified(c, &settings.parameter_box, &settings.proof_search));
+        match proved {
+            Ok(p) if best.as_ref().is_none_or(|b| p.2.area_after_deg2_s > b.2.area_after_deg2_s) => {
+                best = Some(p);
+            }
+            Ok(_) => {}
+            Err(e) => {
+                first_error.get_or_insert(e);
+            }
+        }
+    }
+    best.ok_or_else(|| {
+        let e = first_error.unwrap_or(PipelineError::NoValidIterate);
+        match e {
+            PipelineError::RestState(_) => e,
+            other => PipelineError::Core(format!("{why}; and the quadratic core: {other}")),
+        }
+    })
+}
+
+impl PipelineError {
+    /// Whether the quadratic core may stand where this polynomial funnel failed: the
+    /// polynomial's own steps (barriers, SOS, validation, proof), not the truth or the input.
+    fn core_may_help(&self) -> bool {
+        matches!(
+            self,
+            Self::Barrier(_) | Self::Algorithm(_) | Self::NoValidIterate | Self::NotProved(_)
+        )
+    }
 }
 
 /// The coordinates to try: `choice`'s, without the leg angle when a parameter that enters

@@ -270,6 +270,12 @@ pub enum StopReason {
         /// The growth asked for (fraction).
         min_growth: f64,
     },
+    /// Algorithm 2 was not run to completion for the written funnel: no polynomial funnel
+    /// fitted, and the funnel is the quadratic core of the linearisation (`funnel::quadratic`).
+    QuadraticCore {
+        /// Why no polynomial funnel was used.
+        why: String,
+    },
 }
 
 impl fmt::Display for StopReason {
@@ -310,6 +316,10 @@ impl fmt::Display for StopReason {
                 "ellipse radius grew {:.2} % in iteration {iteration} (< {:.2} %)",
                 100.0 * radius_growth,
                 100.0 * min_growth
+            ),
+            Self::QuadraticCore { why } => write!(
+                f,
+                "F is the quadratic core of the linearisation, not Algorithm 2's funnel: {why}"
             ),
         }
     }

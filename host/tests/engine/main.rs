@@ -4,6 +4,7 @@
 
 mod funnel_steps;
 mod proof_level_search;
+mod quadratic_core;
 mod roa_barriers_scaling;
 mod roa_known_answers;
 mod sos_alternation_shapes;
