@@ -155,6 +155,8 @@ fn truth_row(keys: &[String], design: &Design, s: &truth::TruthSettings) -> Row 
             .collect(),
         true_area_deg2_s: t.as_ref().ok().map(|t| t.area_deg2_per_s),
         certified_area_deg2_s: None,
+        funnel_area_deg2_s: None,
+        funnel_kind: None,
         coverage: None,
         coordinates: None,
         proved: super::rows::Proof::NotRun,

@@ -154,10 +154,11 @@ fn colour(t: f64) -> RGBColor {
 
 type Metric = fn(&Row) -> Option<f64>;
 
-const METRICS: [(&str, Metric); 3] = [
+const METRICS: [(&str, Metric); 4] = [
     ("true area (deg²/s)", |r| r.true_area_deg2_s),
-    ("certified area (deg²/s)", |r| r.certified_area_deg2_s),
-    ("coverage (%)", |r| r.coverage.map(|c| 100.0 * c)),
+    ("certified F ∪ basin (deg²/s)", |r| r.certified_area_deg2_s),
+    ("coverage of F ∪ basin (%)", |r| r.coverage.map(|c| 100.0 * c)),
+    ("proved funnel F alone (deg²/s)", |r| r.funnel_area_deg2_s),
 ];
 
 /// The base airframe's value of a key, in its unit.
@@ -404,7 +405,8 @@ impl SweepPicture<'_> {
         let blue = RGBColor(30, 90, 200);
         for (name, metric, c) in [
             ("true area", METRICS[0].1, TRUE_ROA_GREEN),
-            ("certified area", METRICS[1].1, blue),
+            ("certified F ∪ basin", METRICS[1].1, blue),
+            ("F alone", METRICS[3].1, RGBColor(140, 140, 140)),
         ] {
             let pts: Vec<(f64, f64)> = rows
                 .iter()

@@ -65,6 +65,26 @@ impl Proof {
     }
 }
 
+/// What a design's proved funnel F is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FunnelKind {
+    /// A sublevel set of Algorithm 2's V cut by the polynomial barriers.
+    Polynomial,
+    /// The quadratic core of the linearisation (no polynomial funnel fitted or was proved).
+    QuadraticCore,
+}
+
+impl FunnelKind {
+    /// Its name in `sweep.csv`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Polynomial => "polynomial",
+            Self::QuadraticCore => "quadratic-core",
+        }
+    }
+}
+
 /// Wall-clock time of one design per phase (s).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct RowTimes {
@@ -87,8 +107,13 @@ pub struct Row {
     pub params: BTreeMap<String, f64>,
     /// Area of the true ROA (deg²/s), if the truth succeeded.
     pub true_area_deg2_s: Option<f64>,
-    /// Area of the certified funnel (deg²/s), if one was certified.
+    /// Area of the certified set F ∪ basin (deg²/s), if a funnel was certified (F alone
+    /// when the sweep builds no basin).
     pub certified_area_deg2_s: Option<f64>,
+    /// Area of the proved funnel F alone (deg²/s), if one was certified.
+    pub funnel_area_deg2_s: Option<f64>,
+    /// What F is: the polynomial funnel, or the quadratic core where none fitted.
+    pub funnel_kind: Option<FunnelKind>,
     /// Certified over true area.
     pub coverage: Option<f64>,
     /// The coordinates the funnel was certified in.
@@ -125,7 +150,7 @@ pub fn csv_header(keys: &[String]) -> String {
         let _ = write!(h, ",{k}");
     }
     h.push_str(
-        ",true_area_deg2_s,certified_area_deg2_s,coverage,coordinates,proved,failed_in,reason,truth_s,funnel_s,proof_s,total_s\n",
+        ",true_area_deg2_s,certified_area_deg2_s,funnel_area_deg2_s,coverage,coordinates,funnel_kind,proved,failed_in,reason,truth_s,funnel_s,proof_s,total_s\n",
     );
     h
 }
@@ -161,10 +186,12 @@ pub fn csv_line(keys: &[String], row: &Row) -> String {
     let t = &row.times;
     let _ = writeln!(
         l,
-        ",{},{},{},{coords},{},{},{},{:.3},{:.3},{:.3},{:.3}",
+        ",{},{},{},{},{coords},{},{},{},{},{:.3},{:.3},{:.3},{:.3}",
         opt(row.true_area_deg2_s),
         opt(row.certified_area_deg2_s),
+        opt(row.funnel_area_deg2_s),
         opt(row.coverage),
+        row.funnel_kind.map(FunnelKind::name).unwrap_or_default(),
         row.proved.name(),
         row.failed_in.map(Phase::name).unwrap_or_default(),
         csv_field(row.reason.as_deref().unwrap_or_default()),
@@ -500,6 +527,8 @@ mod tests {
             params: BTreeMap::from([("mass_kg".to_string(), 0.4)]),
             true_area_deg2_s: Some(1153.1),
             certified_area_deg2_s: None,
+            funnel_area_deg2_s: None,
+            funnel_kind: None,
             coverage: None,
             coordinates: None,
             proved: Proof::NotRun,
@@ -518,7 +547,7 @@ mod tests {
         let n = lines[0].split(',').count();
         assert!(lines.iter().all(|l| l.split(',').count() == n), "{text}");
         assert!(lines[1].starts_with(
-            "0,0.4,1153.1,,,,not_run,funnel,no certified iterate; 'really' second line,"
+            "0,0.4,1153.1,,,,,,not_run,funnel,no certified iterate; 'really' second line,"
         ));
     }
 

@@ -18,10 +18,12 @@ use perch_shared::sim::SimSettings;
 use rayon::prelude::*;
 
 use super::rows::{
-    Journal, Phase, Proof, Row, RowTimes, RowsError, SWEEP_DIRS, SWEEP_FILES, SpecRecord, SweepDir,
+    FunnelKind, Journal, Phase, Proof, Row, RowTimes, RowsError, SWEEP_DIRS, SWEEP_FILES, SpecRecord, SweepDir,
 };
 use super::spec::{Design, Resolution, Shard, SweepSpec};
+use crate::basin::BasinSettings;
 use crate::funnel::barrier::BarrierSettings;
+use perch_shared::basin::CellSettings;
 use crate::funnel::pipeline::{
     self, CoordinateChoice, FunnelOutcome, FunnelSettings, PipelineError,
 };
@@ -59,14 +61,15 @@ use perch_shared::output_set::{LockedDir, OutputError};
 ///   single designs by −26 % to +15 % (the alternation is sensitive to its start;
 ///   `docs/funnel.md`).
 ///
+/// - the basin on a coarser grid: 256 × 256 fine cells instead of 512 × 512, first cells of
+///   16 × 16 of them, two passes over the failed cells instead of four, a 3 s horizon
+///   instead of 6 (`docs/basin.md` has what each costs).
+///
+/// Both certify F ∪ basin, and keep F's own area in the row.
+///
 /// The README reports what `Fast` saves and costs, measured.
 pub fn funnel_settings(resolution: Resolution) -> FunnelSettings {
-    // Sweeps certify F alone for now: the basin's synthesis takes seconds per design
-    // (`docs/basin.md`, "Speed"), several times a fast design's whole budget.
-    let full = FunnelSettings {
-        basin: None,
-        ..FunnelSettings::default()
-    };
+    let full = FunnelSettings::default();
     match resolution {
         Resolution::Full => full,
         Resolution::Fast => FunnelSettings {
@@ -101,8 +104,24 @@ pub fn funnel_settings(resolution: Resolution) -> FunnelSettings {
                 },
                 ..full.truth
             },
+            basin: Some(fast_basin()),
             ..full
         },
+    }
+}
+
+/// The fast resolution's basin (see [`funnel_settings`]).
+fn fast_basin() -> BasinSettings {
+    let full = BasinSettings::default();
+    BasinSettings {
+        depth: 8,
+        coarse_log2: 4,
+        max_passes: 2,
+        cell: CellSettings {
+            horizon_s: 3.0,
+            ..full.cell
+        },
+        ..full
     }
 }
 
@@ -151,6 +170,12 @@ pub fn run_design(
                 params,
                 true_area_deg2_s: Some(o.truth.area_deg2_per_s),
                 certified_area_deg2_s: Some(s.certified_area_deg2_s),
+                funnel_area_deg2_s: Some(s.funnel_area_deg2_s),
+                funnel_kind: Some(if o.core.is_some() {
+                    FunnelKind::QuadraticCore
+                } else {
+                    FunnelKind::Polynomial
+                }),
                 coverage: s.coverage,
                 coordinates: Some(o.funnel.data().coordinates),
                 proved: proof_of(&o),
@@ -176,6 +201,8 @@ pub fn run_design(
                 params,
                 true_area_deg2_s: true_area,
                 certified_area_deg2_s: None,
+                funnel_area_deg2_s: None,
+                funnel_kind: None,
                 coverage: None,
                 coordinates: None,
                 proved,
@@ -374,16 +401,17 @@ mod tests {
         assert_eq!(full.taylor_order, fast.taylor_order);
         assert_eq!(
             format!("{:?}", full),
-            format!(
-                "{:?}",
-                FunnelSettings {
-                    basin: None,
-                    ..FunnelSettings::default()
-                }
-            ),
-            "full is perch funnel's settings without the basin"
+            format!("{:?}", FunnelSettings::default()),
+            "full is perch funnel's settings"
         );
-        assert!(full.basin.is_none() && fast.basin.is_none());
+        // Both build a basin; the fast one on a coarser grid, with fewer passes and a shorter
+        // horizon, the way each cell is proved otherwise the same.
+        let (bf, bs) = (full.basin.unwrap(), fast.basin.unwrap());
+        assert!(bs.depth < bf.depth && bs.max_passes < bf.max_passes);
+        assert!(bs.cell.horizon_s < bf.cell.horizon_s);
+        assert_eq!(bs.cell.max_step_s, bf.cell.max_step_s);
+        assert_eq!(bs.cell.step_norm, bf.cell.step_norm);
+        assert!(full.quadratic_core && fast.quadratic_core);
         assert!(fast.validation_grid < full.validation_grid);
     }
 

@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-use perch_host::sweep::rows::{Proof, Row, RowTimes, SpecRecord, SweepDir};
+use perch_host::sweep::rows::{FunnelKind, Proof, Row, RowTimes, SpecRecord, SweepDir};
 use perch_host::sweep::run::settings_fingerprint;
 use perch_host::sweep::spec::{Plan, Resolution, Shard, SweepSpec, parse_axis};
 use perch_shared::funnel::file::{self, Encoding};
@@ -297,6 +297,8 @@ fn row(spec: &SweepSpec, d: usize, area: f64) -> Row {
         params: spec.keys().into_iter().zip(values).collect(),
         true_area_deg2_s: Some(area),
         certified_area_deg2_s: Some(0.8 * area),
+        funnel_area_deg2_s: Some(0.8 * area),
+        funnel_kind: Some(FunnelKind::Polynomial),
         coverage: Some(0.8),
         coordinates: None,
         proved: Proof::Yes,
