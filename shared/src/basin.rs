@@ -26,9 +26,9 @@ use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use crate::flow::{FlowSet, IVec, StepError, System};
 use crate::interval::Interval;
 
-/// Most cells a basin holds (at most 6 bytes each in the binary artifact at depth ≤ 9, so
-/// 24 KiB; 8 bytes at depth 12).
-pub const MAX_BASIN_CELLS: usize = 4096;
+/// Most cells a basin holds: 2 to 3 bytes each in the binary artifact at depth 9, at most
+/// [`cells_codec::CELL_BYTES_MAX`] ([`cells_codec`]); 6 bytes each in memory (48 KiB).
+pub const MAX_BASIN_CELLS: usize = 8192;
 /// Deepest fine grid: 2^12 = 4096 fine cells per axis.
 pub const MAX_BASIN_DEPTH: u8 = 12;
 /// Most rounds (the round is stored in a byte).
@@ -72,6 +72,192 @@ impl<'de> Deserialize<'de> for BasinCell {
     }
 }
 
+/// The basin cells' serde form.
+///
+/// A human-readable format (JSON) gets the `[i, j, size_log2, round]` tuples. A binary one
+/// (postcard) gets one sequence of bytes: per cell, in Morton order, the LEB128 varint of
+/// `gap << 4 | size_log2`, where `gap` is the Morton distance from the end of the previous
+/// cell (0 for a cell that follows on), then the round byte. Neighbouring cells are close in
+/// Morton order, so a cell takes 2 to 3 bytes at depth 9 (6 as tuples); at most
+/// [`CELL_BYTES_MAX`]. Decoding streams the bytes into the cells without a buffer, and
+/// refuses a varint that runs on, a cell past the capacity, a coordinate past 16 bits or a
+/// sequence that ends inside a cell; [`Basin::validate`] then checks the rest.
+pub mod cells_codec {
+    use super::{BasinCell, MAX_BASIN_CELLS, morton, unmorton};
+    use core::fmt;
+    use heapless::Vec;
+    use serde::de::{self, DeserializeSeed, SeqAccess, Visitor};
+    use serde::ser::{self, SerializeSeq};
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    /// Most bytes one cell takes: a varint of up to 4 bytes (gap < 2^24 at depth 12, shifted
+    /// by 4 bits: 28 bits) and the round.
+    pub const CELL_BYTES_MAX: usize = 5;
+    /// Longest varint accepted (a 32-bit value).
+    const VARINT_MAX_BYTES: usize = 5;
+
+    fn varint_len(mut v: u64) -> usize {
+        let mut n = 1;
+        while v >= 0x80 {
+            v >>= 7;
+            n += 1;
+        }
+        n
+    }
+
+    /// The (gap << 4 | size_log2) words of the cells, or `None` if out of order.
+    fn words(cells: &[BasinCell]) -> impl Iterator<Item = Option<(u64, u8)>> + '_ {
+        let mut end = 0u64;
+        cells.iter().map(move |c| {
+            let start = c.morton();
+            let gap = start.checked_sub(end)?;
+            end = start + u64::from(c.side()) * u64::from(c.side());
+            Some(((gap << 4) | u64::from(c.size_log2 & 0x0f), c.round))
+        })
+    }
+
+    /// Serialises the cells (see the module).
+    pub fn serialize<S: Serializer>(
+        cells: &Vec<BasinCell, MAX_BASIN_CELLS>,
+        s: S,
+    ) -> Result<S::Ok, S::Error> {
+        if s.is_human_readable() {
+            return cells.serialize(s);
+        }
+        let mut len = 0;
+        for w in words(cells) {
+            let (word, _) = w.ok_or_else(|| ser::Error::custom("basin cells out of Morton order"))?;
+            len += varint_len(word) + 1;
+        }
+        let mut seq = s.serialize_seq(Some(len))?;
+        for (word, round) in words(cells).flatten() {
+            let mut v = word;
+            loop {
+                let byte = (v & 0x7f) as u8;
+                v >>= 7;
+                if v == 0 {
+                    seq.serialize_element(&byte)?;
+                    break;
+                }
+                seq.serialize_element(&(byte | 0x80))?;
+            }
+            seq.serialize_element(&round)?;
+        }
+        seq.end()
+    }
+
+    /// Reads the packed cells of `seq` into `cells` (cleared first).
+    fn read_packed<'de, A: SeqAccess<'de>>(
+        seq: &mut A,
+        cells: &mut Vec<BasinCell, MAX_BASIN_CELLS>,
+    ) -> Result<(), A::Error> {
+        cells.clear();
+        let mut end = 0u64;
+        loop {
+            let mut word = 0u64;
+            let mut shift = 0;
+            let Some(mut byte) = seq.next_element::<u8>()? else {
+                return Ok(());
+            };
+            loop {
+                word |= u64::from(byte & 0x7f) << shift;
+                shift += 7;
+                if byte & 0x80 == 0 {
+                    break;
+                }
+                if shift >= 7 * VARINT_MAX_BYTES {
+                    return Err(de::Error::custom("a basin cell's varint runs on"));
+                }
+                byte = seq
+                    .next_element::<u8>()?
+                    .ok_or_else(|| de::Error::custom("the basin's cells end inside a cell"))?;
+            }
+            let round = seq
+                .next_element::<u8>()?
+                .ok_or_else(|| de::Error::custom("the basin's cells end inside a cell"))?;
+            let size_log2 = (word & 0x0f) as u8;
+            let start = end + (word >> 4);
+            let (i, j) = unmorton(start);
+            let (Ok(i), Ok(j)) = (u16::try_from(i), u16::try_from(j)) else {
+                return Err(de::Error::custom(
+                    "a basin cell lies past 16-bit coordinates",
+                ));
+            };
+            end = start + (1u64 << (2 * u32::from(size_log2)));
+            cells
+                .push(BasinCell {
+                    i,
+                    j,
+                    size_log2,
+                    round,
+                })
+                .map_err(|_| de::Error::custom("more basin cells than the capacity"))?;
+        }
+    }
+
+    /// The packed cells of a binary format decoded into existing storage (the firmware's
+    /// in-place decoder: no temporary of the capacity's size, so no human-readable branch).
+    pub struct IntoCells<'a>(pub &'a mut Vec<BasinCell, MAX_BASIN_CELLS>);
+
+    impl<'de> DeserializeSeed<'de> for IntoCells<'_> {
+        type Value = ();
+        fn deserialize<D: Deserializer<'de>>(self, d: D) -> Result<(), D::Error> {
+            d.deserialize_seq(self)
+        }
+    }
+
+    impl<'de> Visitor<'de> for IntoCells<'_> {
+        type Value = ();
+
+        fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+            f.write_str("the basin's packed cells")
+        }
+
+        fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<(), A::Error> {
+            read_packed(&mut seq, self.0)
+        }
+    }
+
+    struct Packed;
+
+    impl<'de> Visitor<'de> for Packed {
+        type Value = Vec<BasinCell, MAX_BASIN_CELLS>;
+
+        fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+            f.write_str("the basin's packed cells")
+        }
+
+        fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Self::Value, A::Error> {
+            let mut cells = Vec::new();
+            read_packed(&mut seq, &mut cells)?;
+            Ok(cells)
+        }
+    }
+
+    /// Deserialises the cells (see the module).
+    pub fn deserialize<'de, D: Deserializer<'de>>(
+        d: D,
+    ) -> Result<Vec<BasinCell, MAX_BASIN_CELLS>, D::Error> {
+        if d.is_human_readable() {
+            Vec::<BasinCell, MAX_BASIN_CELLS>::deserialize(d)
+        } else {
+            d.deserialize_seq(Packed)
+        }
+    }
+
+    #[cfg(test)]
+    mod tests {
+        use super::*;
+
+        #[test]
+        fn morton_round_trips() {
+            for (i, j) in [(0, 0), (1, 0), (0, 1), (511, 3), (4095, 4095), (65535, 1)] {
+                assert_eq!(unmorton(morton(i, j)), (i, j));
+            }
+        }
+    }
+}
+
 /// Interleaves the bits of `i` (even bits) and `j` (odd bits).
 pub fn morton(i: u32, j: u32) -> u64 {
     let spread = |mut x: u64| {
@@ -83,6 +269,20 @@ pub fn morton(i: u32, j: u32) -> u64 {
         (x | (x << 1)) & 0x5555_5555_5555_5555
     };
     spread(u64::from(i)) | (spread(u64::from(j)) << 1)
+}
+
+/// The inverse of [`morton`]: the (i, j) whose bits `code` interleaves.
+pub fn unmorton(code: u64) -> (u32, u32) {
+    let compact = |mut x: u64| {
+        x &= 0x5555_5555_5555_5555;
+        x = (x | (x >> 1)) & 0x3333_3333_3333_3333;
+        x = (x | (x >> 2)) & 0x0f0f_0f0f_0f0f_0f0f;
+        x = (x | (x >> 4)) & 0x00ff_00ff_00ff_00ff;
+        x = (x | (x >> 8)) & 0x0000_ffff_0000_ffff;
+        x = (x | (x >> 16)) & 0x0000_0000_ffff_ffff;
+        x as u32
+    };
+    (compact(code), compact(code >> 1))
 }
 
 impl BasinCell {
@@ -120,7 +320,9 @@ pub struct Basin {
     pub region: [[f64; 2]; 2],
     /// log₂ of the fine cells per axis (≤ [`MAX_BASIN_DEPTH`]).
     pub depth: u8,
-    /// The cells, in strictly increasing Morton order, disjoint.
+    /// The cells, in strictly increasing Morton order, disjoint. Encoded compactly in the
+    /// binary artifact ([`cells_codec`]), as `[i, j, size_log2, round]` tuples in JSON.
+    #[serde(with = "cells_codec")]
     pub cells: Vec<BasinCell, MAX_BASIN_CELLS>,
     /// How it was proved.
     pub record: BasinRecord,

@@ -27,10 +27,11 @@ pub const HEADER_LEN: usize = 16;
 
 /// Upper bound on an encoded artifact (header + body at full capacity); a buffer this long
 /// always suffices for [`Funnel::encode`]: 4608 bytes for F (format 4's bound) plus the basin
-/// at full capacity, 8 bytes a cell at most (two u16 varints of 3 bytes, two bytes) and 128
-/// for its region, depth, length and record. At the default depth 9 a cell takes at most 6
-/// bytes, so a full basin's artifact stays under 32 KiB.
-pub const MAX_ENCODED_LEN: usize = 4608 + 8 * crate::basin::MAX_BASIN_CELLS + 128;
+/// at full capacity, [`crate::basin::cells_codec::CELL_BYTES_MAX`] bytes a cell at most, and
+/// 128 for its region, depth, length and record. A basin's cell takes 2 to 3 bytes at the
+/// default depth 9 (`crate::basin::cells_codec`).
+pub const MAX_ENCODED_LEN: usize =
+    4608 + crate::basin::cells_codec::CELL_BYTES_MAX * crate::basin::MAX_BASIN_CELLS + 128;
 
 const CRC32: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC);
 

@@ -304,7 +304,7 @@ impl<'de> InPlace<'de> for BasinInPlace<'_> {
         } = self.0;
         field(seq, 0, WHAT, Assign(region))?;
         field(seq, 1, WHAT, Assign(depth))?;
-        field(seq, 2, WHAT, Elements(cells))?;
+        field(seq, 2, WHAT, crate::basin::cells_codec::IntoCells(cells))?;
         field(seq, 3, WHAT, Assign(record))
     }
 }
