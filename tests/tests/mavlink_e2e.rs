@@ -1,7 +1,8 @@
 //! End-to-end tests of `perch-sitl` on live MAVLink links (issue 25), loopback only: bad URLs
 //! and ports in use, an idle link and SIGINT, a garbage flood, foreign systems, a UDP campaign
 //! that decides as iceoryx2 and in-process do, a pymavlink script playing a foreign autopilot,
-//! and MAVProxy as the router between the aircraft and the supervisor.
+//! MAVProxy as the router between the aircraft and the supervisor, and serial links
+//! (`serial:DEV:BAUD`) over pseudo-terminal pairs standing in for the cable (no hardware).
 //!
 //! The Python tools come from the project's `scripts/py-venv.sh` (`perch_tests::python_tools`):
 //! when they cannot be installed the tests that need them FAIL. Every child process is ended
@@ -254,7 +255,13 @@ fn bad_urls_and_ports_in_use_exit_2_before_any_work() {
         ("udp:127.0.0.1:14550", "not a MAVLink connection string"),
         ("udpin:127.0.0.1:99999", "port"),
         ("udpin:127.0.0.1", "ADDR:PORT"),
-        ("serial:/dev/ttyS0:57600", "MAVProxy"),
+        ("serial:/dev/ttyUSB0", "serial:DEV:BAUD"),
+        ("serial:/dev/ttyUSB0:fast", "not a number"),
+        (
+            "serial:/dev/perch-no-such-tty:57600",
+            "/dev/perch-no-such-tty: no such device",
+        ),
+        ("serial:/dev/null:57600", "/dev/null: not a terminal"),
         (taken_url.as_str(), "in use"),
     ] {
         // The funnel does not even exist: the link is refused first.
@@ -657,4 +664,356 @@ fn decisions_through_mavproxy_equal_the_iceoryx2_campaign() {
             "{l} {w}"
         );
     }
+}
+
+/// A pseudo-terminal pair standing in for a serial cable: the slave's path is what a
+/// `serial:` link opens; the master is the cable's other end. The test holds the slave open
+/// itself, raw, so nothing is echoed or edited before the program under test opens it and the
+/// master never sees a hang-up between programs.
+struct Pty {
+    master: std::fs::File,
+    slave: String,
+    _held: rustix::fd::OwnedFd,
+}
+
+impl Pty {
+    fn open() -> Pty {
+        use rustix::fs::{Mode, OFlags};
+        use rustix::pty::{OpenptFlags, grantpt, openpt, ptsname, unlockpt};
+        let master = openpt(OpenptFlags::RDWR | OpenptFlags::NOCTTY).expect("openpt");
+        grantpt(&master).expect("grantpt");
+        unlockpt(&master).expect("unlockpt");
+        let slave = ptsname(&master, Vec::new())
+            .expect("ptsname")
+            .into_string()
+            .expect("utf-8 pts name");
+        let held = rustix::fs::open(
+            slave.as_str(),
+            OFlags::RDWR | OFlags::NOCTTY | OFlags::NONBLOCK,
+            Mode::empty(),
+        )
+        .expect("open the pts");
+        let mut t = rustix::termios::tcgetattr(&held).expect("tcgetattr");
+        t.make_raw();
+        rustix::termios::tcsetattr(&held, rustix::termios::OptionalActions::Now, &t)
+            .expect("tcsetattr");
+        Pty {
+            master: master.into(),
+            slave,
+            _held: held,
+        }
+    }
+
+    /// `serial:SLAVE:BAUD`.
+    fn url(&self, baud: u32) -> String {
+        format!("serial:{}:{baud}", self.slave)
+    }
+
+    /// Reads what the master gets within `wait`.
+    fn read_for(&mut self, wait: Duration) -> Vec<u8> {
+        use rustix::event::{PollFd, PollFlags, Timespec, poll};
+        use std::io::Read;
+        let mut out = Vec::new();
+        let mut buf = [0u8; 4096];
+        let end = Instant::now() + wait;
+        while Instant::now() < end {
+            let mut fds = [PollFd::new(&self.master, PollFlags::IN)];
+            let slice = Timespec::try_from(Duration::from_millis(20)).unwrap();
+            if poll(&mut fds, Some(&slice)).unwrap_or(0) > 0 {
+                let n = self.master.read(&mut buf).expect("read the pty master");
+                out.extend_from_slice(&buf[..n]);
+            }
+        }
+        out
+    }
+}
+
+/// Copies bytes between two pty masters (a null-modem cable between two serial ports) until
+/// dropped; the bytes moved each way.
+struct Bridge {
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    thread: Option<std::thread::JoinHandle<(u64, u64)>>,
+}
+
+impl Bridge {
+    fn between(a: &Pty, b: &Pty) -> Bridge {
+        use rustix::event::{PollFd, PollFlags, Timespec, poll};
+        use std::io::{Read, Write};
+        use std::sync::atomic::Ordering;
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let (mut a, mut b) = (
+            a.master.try_clone().expect("dup"),
+            b.master.try_clone().expect("dup"),
+        );
+        let flag = stop.clone();
+        let thread = std::thread::spawn(move || {
+            let mut buf = vec![0u8; 65_536];
+            let (mut ab, mut ba) = (0u64, 0u64);
+            let slice = Timespec::try_from(Duration::from_millis(20)).unwrap();
+            while !flag.load(Ordering::Relaxed) {
+                let mut fds = [
+                    PollFd::new(&a, PollFlags::IN),
+                    PollFd::new(&b, PollFlags::IN),
+                ];
+                if poll(&mut fds, Some(&slice)).unwrap_or(0) == 0 {
+                    continue;
+                }
+                let (ra, rb) = (
+                    fds[0].revents().contains(PollFlags::IN),
+                    fds[1].revents().contains(PollFlags::IN),
+                );
+                if ra {
+                    let n = a.read(&mut buf).expect("read master a");
+                    b.write_all(&buf[..n]).expect("write master b");
+                    ab += n as u64;
+                }
+                if rb {
+                    let n = b.read(&mut buf).expect("read master b");
+                    a.write_all(&buf[..n]).expect("write master a");
+                    ba += n as u64;
+                }
+            }
+            (ab, ba)
+        });
+        Bridge {
+            stop,
+            thread: Some(thread),
+        }
+    }
+
+    fn finish(mut self) -> (u64, u64) {
+        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        self.thread
+            .take()
+            .expect("bridge thread")
+            .join()
+            .expect("bridge thread panicked")
+    }
+}
+
+impl Drop for Bridge {
+    fn drop(&mut self) {
+        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+/// `serial:` links that cannot be used exit 2 naming the device and the problem, before any
+/// work (the funnel does not exist): a missing device, one that is no tty, one in use by a
+/// running supervisor.
+#[test]
+fn serial_devices_that_cannot_be_used_exit_2_before_any_work() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = funnel_in(dir.path());
+    let missing = dir.path().join("no-such-funnel.json");
+    let pty = Pty::open();
+    let url = pty.url(57_600);
+    let first = Proc::sitl(
+        "supervisor",
+        &[
+            "supervisor",
+            "--funnel",
+            s(&f),
+            "--allow-unsigned",
+            "--mavlink",
+            &url,
+        ],
+    );
+    std::thread::sleep(Duration::from_millis(500));
+    let in_use = format!("{}: in use", pty.slave);
+    for (url, says) in [
+        (
+            "serial:/dev/perch-no-such-tty:57600",
+            "serial device /dev/perch-no-such-tty: no such device",
+        ),
+        (
+            "serial:/dev/null:115200",
+            "serial device /dev/null: not a terminal",
+        ),
+        (url.as_str(), in_use.as_str()),
+    ] {
+        for role in ["supervisor", "aircraft"] {
+            let args: Vec<&str> = if role == "supervisor" {
+                vec![
+                    "supervisor",
+                    "--funnel",
+                    s(&missing),
+                    "--allow-unsigned",
+                    "--mavlink",
+                    url,
+                ]
+            } else {
+                vec!["aircraft", "--n", "1", "--mavlink", url]
+            };
+            let start = Instant::now();
+            let out = Proc::sitl(role, &args).finish(Duration::from_secs(10));
+            let t = text(&out);
+            assert_eq!(out.status.code(), Some(2), "{role} {url}: {t}");
+            assert!(t.contains(says), "{role} {url}: {t}");
+            assert!(!t.contains("no-such-funnel"), "{role} {url}: {t}");
+            assert!(start.elapsed() < Duration::from_secs(5), "{role} {url}");
+        }
+    }
+    let out = first.stop();
+    assert!(out.status.success(), "{}", text(&out));
+}
+
+/// An idle serial link says so after `--no-traffic-s`, sends its HEARTBEAT on the line all the
+/// same (a serial peer is always there), and SIGINT or SIGTERM ends it at once.
+#[test]
+fn an_idle_serial_link_says_so_and_a_signal_ends_it_at_once() {
+    use mavlink::dialects::common::{MavMessage, MavType};
+    let dir = tempfile::tempdir().unwrap();
+    let f = funnel_in(dir.path());
+    for signal in ["INT", "TERM"] {
+        let mut pty = Pty::open();
+        let sup = Proc::sitl(
+            "supervisor",
+            &[
+                "supervisor",
+                "--funnel",
+                s(&f),
+                "--allow-unsigned",
+                "--mavlink",
+                &pty.url(57_600),
+                "--no-traffic-s",
+                "0.5",
+            ],
+        );
+        let line = pty.read_for(Duration::from_millis(1500));
+        let pid = sup.child.as_ref().map(Child::id).expect("child");
+        let sent = Command::new("kill")
+            .args([format!("-{signal}"), pid.to_string()])
+            .status()
+            .expect("run kill");
+        assert!(sent.success());
+        let start = Instant::now();
+        let out = sup.finish(Duration::from_secs(10));
+        let took = start.elapsed();
+        let t = text(&out);
+        assert!(out.status.success(), "SIG{signal}: {t}");
+        assert!(t.contains("supervisor: stopped"), "SIG{signal}: {t}");
+        assert!(took < Duration::from_secs(1), "SIG{signal} took {took:?}");
+        assert!(
+            t.contains(&format!("no MAVLink traffic on {}", pty.url(57_600))),
+            "{t}"
+        );
+        // The supervisor's HEARTBEAT (an onboard controller, component 191) came out raw.
+        let mut frames = Vec::new();
+        perch_hil::mav::frames::Splitter::default().push(&line, &mut frames);
+        assert!(
+            frames.iter().any(|f| f.component_id == 191
+                && matches!(f.parse(), Some(MavMessage::HEARTBEAT(hb)) if hb.mavtype == MavType::MAV_TYPE_ONBOARD_CONTROLLER)),
+            "no HEARTBEAT from 191 in {} bytes",
+            line.len()
+        );
+    }
+}
+
+/// Touchdowns flown over a serial link: `aircraft --mavlink serial:B` and
+/// `supervisor --mavlink serial:A --clock source` on two pseudo-terminals bridged as a
+/// null-modem cable. The decisions the aircraft gets back on the line, and its flights, equal
+/// the iceoryx2 campaign's on the same seed, GO and NO-GO among them. `PERCH_SERIAL_N` sets the
+/// number of touchdowns (default 40; the latency figures in docs/gcs.md are from 1000).
+#[test]
+fn serial_touchdowns_decide_as_iceoryx2() {
+    let n: u32 = std::env::var("PERCH_SERIAL_N")
+        .ok()
+        .map_or(40, |v| v.parse().expect("PERCH_SERIAL_N is a number"));
+    let n = n.to_string();
+    let dir = tempfile::tempdir().unwrap();
+    let f = funnel_in(dir.path());
+    let ipc = campaign(dir.path(), &f, "ipc", &n, &[]);
+    let (sup_end, air_end) = (Pty::open(), Pty::open());
+    let bridge = Bridge::between(&sup_end, &air_end);
+    let stats = dir.path().join("supervisor.json");
+    let sup = Proc::sitl(
+        "supervisor",
+        &[
+            "supervisor",
+            "--funnel",
+            s(&f),
+            "--allow-unsigned",
+            "--sensors",
+            s(&ipc.join("sensors.toml")),
+            "--mavlink",
+            &sup_end.url(57_600),
+            "--clock",
+            "source",
+            "--stats",
+            s(&stats),
+        ],
+    );
+    let (decisions, report, summary) = (
+        dir.path().join("decisions.jsonl"),
+        dir.path().join("flights.jsonl"),
+        dir.path().join("aircraft.json"),
+    );
+    let out = Proc::sitl(
+        "aircraft",
+        &[
+            "aircraft",
+            "--commands",
+            s(&ipc.join("commands.json")),
+            "--seed",
+            "21",
+            "--sensors",
+            s(&ipc.join("sensors.toml")),
+            "--airframe-of",
+            s(&f),
+            "--mavlink",
+            &air_end.url(57_600),
+            "--connect-timeout-s",
+            "30",
+            "--decisions",
+            s(&decisions),
+            "--report",
+            s(&report),
+            "--summary",
+            s(&summary),
+        ],
+    )
+    .finish(Duration::from_secs(1200));
+    assert!(out.status.success(), "{}", text(&out));
+    let sup_out = sup.stop();
+    assert!(sup_out.status.success(), "{}", text(&sup_out));
+    let (to_aircraft, to_supervisor) = bridge.finish();
+    let want = read_lines(&ipc.join("decisions.jsonl"));
+    let got = read_lines(&decisions);
+    let link = |v: &[Value]| v.iter().map(on_the_link).collect::<Vec<_>>();
+    assert!(want.len() >= 2, "{} decisions", want.len());
+    assert_eq!(link(&got), link(&want), "serial vs iceoryx2 decisions");
+    let contact = |verdict: &str| {
+        got.iter()
+            .filter(|d| d["event"] == "contact-verdict" && d["verdict"] == verdict)
+            .count()
+    };
+    assert!(contact("GO") >= 1 && contact("NO-GO") >= 1, "{got:?}");
+    let flights = |p: &Path| {
+        read_lines(p)
+            .iter()
+            .map(flight_without_box)
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(
+        flights(&report),
+        flights(&ipc.join("flights.jsonl")),
+        "serial vs iceoryx2 flights"
+    );
+    let st = read_json(&stats);
+    assert_eq!(st["foreign_system_frames"].as_u64(), Some(0), "{st}");
+    assert_eq!(
+        st["decisions_sent"].as_u64(),
+        Some(want.len() as u64),
+        "{st}"
+    );
+    eprintln!(
+        "serial: {n} touchdowns, {} decisions, {to_supervisor} bytes to the supervisor, {to_aircraft} back\nsupervisor decision_latency {}\nsupervisor frame_latency {}\naircraft {}",
+        want.len(),
+        st["decision_latency"],
+        st["frame_latency"],
+        read_json(&summary)
+    );
 }

@@ -84,8 +84,9 @@ pub struct AircraftArgs {
     #[arg(long)]
     pub airframe_of: Option<PathBuf>,
     /// Fly on this MAVLink link instead of iceoryx2 (lockstep: each frame waits for the
-    /// supervisor's TIMESYNC answer): udpout:ADDR:PORT, udpin:ADDR:PORT, tcpout:, tcpin:. The
-    /// supervisor needs `--clock source`. A bad string or a port in use exits 2 before any work.
+    /// supervisor's TIMESYNC answer): udpout:ADDR:PORT, udpin:ADDR:PORT, tcpout:, tcpin:,
+    /// serial:DEV:BAUD. The supervisor needs `--clock source`. A bad string, a port in use or a
+    /// serial device that cannot be used exits 2 before any work.
     #[arg(long, value_name = "URL", conflicts_with = "speed")]
     pub mavlink: Option<String>,
 }

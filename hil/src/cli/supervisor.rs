@@ -139,8 +139,9 @@ pub struct SupervisorArgs {
 #[derive(Debug, Clone, Args)]
 pub struct MavlinkArgs {
     /// Serve on this MAVLink link instead of iceoryx2: udpin:ADDR:PORT, udpout:ADDR:PORT,
-    /// tcpin:ADDR:PORT, tcpout:ADDR:PORT (serial:DEV:BAUD is refused: route it through
-    /// MAVProxy). A bad string or a port in use exits 2 before any work.
+    /// tcpin:ADDR:PORT, tcpout:ADDR:PORT, serial:DEV:BAUD (e.g. serial:/dev/ttyAMA0:921600).
+    /// A bad string, a port in use, or a serial device that is missing, not a tty, in use or
+    /// refuses the baud exits 2 before any work.
     #[arg(long, value_name = "URL")]
     pub mavlink: Option<String>,
     /// Time of a frame on the link: `wall` (arrival; live autopilots) or `source` (the

@@ -1,11 +1,12 @@
 //! Live MAVLink links: the supervisor and the simulated aircraft on the connection strings
-//! this ecosystem uses (`udpin:`, `udpout:`, `tcpin:`, `tcpout:`; `serial:` is refused), so a
+//! this ecosystem uses (`udpin:`, `udpout:`, `tcpin:`, `tcpout:`, `serial:`), so a
 //! ground station (QGroundControl, MAVProxy) can watch and any autopilot (ArduPilot, PX4,
 //! real or simulated) can feed the supervisor. iceoryx2 stays the campaigns' default
 //! transport; this is the same firmware core behind another door.
 //!
 //! - [`url`]: the connection-string grammar (rust-mavlink's), parsed.
-//! - [`socket`]: an open link over `std::net`.
+//! - [`socket`]: an open link (`std::net`, or a serial device).
+//! - [`serial`]: a serial device (a tty) opened raw at its baud, through rustix's termios.
 //! - [`frames`]: the link layer's own frames (HEARTBEAT 191, TIMESYNC, rate requests, clock).
 //! - [`host`]: the supervisor loop on a link.
 //! - [`aircraft_link`]: the aircraft's lockstep link.
@@ -17,6 +18,7 @@ pub mod aircraft_link;
 pub mod frames;
 pub mod host;
 pub mod mirror;
+pub mod serial;
 pub mod socket;
 pub mod url;
 
@@ -30,8 +32,9 @@ pub use host::{Clock, HostOptions, LinkStats, NeededRates};
 pub use socket::{MavSocket, OpenError};
 pub use url::{LinkUrl, UrlError};
 
-/// Parses and opens a link; a bad string, a port in use or a refused connection is bad input
-/// (exit status 2), before any other work.
+/// Parses and opens a link; a bad string, a port in use, a refused connection, or a serial
+/// device that is missing, no tty, in use or refuses the baud is bad input (exit status 2),
+/// before any other work.
 pub fn open_link(url: &str) -> Result<MavSocket, RunError> {
     let parsed = LinkUrl::parse(url).map_err(|e| RunError::Input(format!("--mavlink: {e}")))?;
     MavSocket::open(&parsed).map_err(|e| RunError::Input(format!("--mavlink: {e}")))
@@ -50,9 +53,7 @@ pub fn serve(s: &SupervisorRun, url: &str, options: HostOptions) -> Result<(), R
     eprintln!(
         "supervisor: serving MAVLink on {} (local {}, source system {}, clock {:?}, funnel {})",
         socket.url(),
-        socket
-            .local_addr()
-            .map_or_else(|| "?".to_owned(), |a| a.to_string()),
+        socket.local_name(),
         options.source_system,
         options.clock,
         s.funnel.display()

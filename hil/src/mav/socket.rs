@@ -1,15 +1,19 @@
-//! An open MAVLink link over `std::net`: UDP in or out, TCP in or out, as
-//! [`super::url::LinkUrl`] names it. Bytes in and out, with a read timeout so a caller's loop
-//! can check for a termination request; nothing here parses MAVLink or decides anything.
+//! An open MAVLink link: UDP in or out, TCP in or out (`std::net`), or a serial device
+//! ([`super::serial`]), as [`super::url::LinkUrl`] names it. Bytes in and out, with a read
+//! timeout so a caller's loop can check for a termination request; nothing here parses MAVLink
+//! or decides anything.
 //!
 //! `udpin` answers the last address it heard from (as rust-mavlink and MAVProxy do); until it
 //! has heard anyone, what it is asked to send is dropped and counted. `tcpin` accepts one client
-//! at a time and takes the next one when it hangs up.
+//! at a time and takes the next one when it hangs up. A serial link is a byte stream, as TCP,
+//! with its peer always there: what the device does not take within its write timeout is
+//! dropped and counted.
 
 use std::io::{ErrorKind, Read, Write};
 use std::net::{SocketAddr, TcpListener, TcpStream, UdpSocket};
 use std::time::Duration;
 
+use super::serial::{SerialError, SerialPort};
 use super::url::LinkUrl;
 
 /// Largest datagram read at once (bytes): UDP's maximum payload.
@@ -34,9 +38,14 @@ pub enum OpenError {
         /// The error.
         source: std::io::Error,
     },
-    /// A serial link (refused: see [`super::url`]).
-    #[error(transparent)]
-    Url(#[from] super::url::UrlError),
+    /// A serial device that cannot be used (missing, not a tty, in use, baud refused).
+    #[error("{url}: {source}")]
+    Serial {
+        /// The link.
+        url: String,
+        /// The error.
+        source: SerialError,
+    },
 }
 
 #[derive(Debug)]
@@ -53,6 +62,7 @@ enum Kind {
     TcpOut {
         stream: TcpStream,
     },
+    Serial(SerialPort),
 }
 
 /// One open link.
@@ -60,7 +70,8 @@ enum Kind {
 pub struct MavSocket {
     kind: Kind,
     url: String,
-    /// Sends dropped because no peer was known yet (`udpin`, `tcpin` before a client).
+    /// Sends dropped because no peer was known yet (`udpin`, `tcpin` before a client), or
+    /// because a serial device did not take them within its write timeout.
     pub dropped_sends: u64,
 }
 
@@ -77,7 +88,9 @@ fn open_err(url: &LinkUrl) -> impl Fn(std::io::Error) -> OpenError + '_ {
 
 impl MavSocket {
     /// Opens the link: binds (`udpin`, `tcpin`: a port in use is [`OpenError::InUse`]), or
-    /// binds an ephemeral port and aims at the peer (`udpout`), or connects (`tcpout`).
+    /// binds an ephemeral port and aims at the peer (`udpout`), or connects (`tcpout`), or
+    /// opens the serial device raw at its baud (`serial`: [`OpenError::Serial`] names the
+    /// device and the problem).
     pub fn open(url: &LinkUrl) -> Result<Self, OpenError> {
         let err = open_err(url);
         let kind = match url {
@@ -113,8 +126,13 @@ impl MavSocket {
                 let _ = stream.set_nodelay(true);
                 Kind::TcpOut { stream }
             }
-            LinkUrl::Serial { .. } => {
-                return Err(super::url::UrlError::SerialUnsupported(url.describe()).into());
+            LinkUrl::Serial { device, baud } => {
+                Kind::Serial(SerialPort::open(device, *baud).map_err(|source| {
+                    OpenError::Serial {
+                        url: url.describe(),
+                        source,
+                    }
+                })?)
             }
         };
         Ok(Self {
@@ -129,16 +147,27 @@ impl MavSocket {
         &self.url
     }
 
-    /// The local address (what a peer sends to).
+    /// The local address (what a peer sends to); `None` for a serial device.
     pub fn local_addr(&self) -> Option<SocketAddr> {
         match &self.kind {
             Kind::Udp { socket, .. } => socket.local_addr().ok(),
             Kind::TcpIn { listener, .. } => listener.local_addr().ok(),
             Kind::TcpOut { stream } => stream.local_addr().ok(),
+            Kind::Serial(_) => None,
         }
     }
 
-    /// True for UDP (each read is one whole datagram), false for a TCP stream.
+    /// Where this end of the link is, for a log line: the local address or the device.
+    pub fn local_name(&self) -> String {
+        match &self.kind {
+            Kind::Serial(port) => port.device().to_owned(),
+            _ => self
+                .local_addr()
+                .map_or_else(|| "?".to_owned(), |a| a.to_string()),
+        }
+    }
+
+    /// True for UDP (each read is one whole datagram), false for a stream (TCP, serial).
     pub fn is_datagram(&self) -> bool {
         matches!(self.kind, Kind::Udp { .. })
     }
@@ -148,7 +177,7 @@ impl MavSocket {
         match &self.kind {
             Kind::Udp { peer, .. } => peer.is_some(),
             Kind::TcpIn { stream, .. } => stream.is_some(),
-            Kind::TcpOut { .. } => true,
+            Kind::TcpOut { .. } | Kind::Serial(_) => true,
         }
     }
 
@@ -226,6 +255,7 @@ impl MavSocket {
                     Err(e) => Err(e),
                 }
             }
+            Kind::Serial(port) => port.recv(buf, timeout),
         }
     }
 
@@ -259,6 +289,12 @@ impl MavSocket {
                 }
             },
             Kind::TcpOut { stream } => stream.write_all(bytes),
+            Kind::Serial(port) => {
+                if !port.send(bytes)? {
+                    self.dropped_sends += 1;
+                }
+                Ok(())
+            }
         }
     }
 }
@@ -287,7 +323,16 @@ mod tests {
         assert_eq!(&buf[..n], b"pong");
         // nothing more: a timeout is Ok(0), not an error
         assert_eq!(client.recv(&mut buf, Duration::from_millis(5)).unwrap(), 0);
-        let serial = MavSocket::open(&LinkUrl::parse("serial:/dev/ttyS0:57600").unwrap());
-        assert!(matches!(serial, Err(OpenError::Url(_))));
+        let serial = MavSocket::open(&LinkUrl::parse("serial:/dev/null:57600").unwrap());
+        assert!(
+            matches!(
+                serial,
+                Err(OpenError::Serial {
+                    source: SerialError::NotATty { .. },
+                    ..
+                })
+            ),
+            "{serial:?}"
+        );
     }
 }

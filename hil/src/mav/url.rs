@@ -1,6 +1,7 @@
 //! MAVLink connection strings, in rust-mavlink's grammar (`mavlink::connect`):
 //! `udpin:ADDR:PORT`, `udpout:ADDR:PORT`, `tcpin:ADDR:PORT`, `tcpout:ADDR:PORT` and
-//! `serial:DEV:BAUD`, parsed and opened over `std::net`.
+//! `serial:DEV:BAUD`, parsed; opening them is [`super::socket`] (`std::net`) and
+//! [`super::serial`] (a tty through rustix's termios).
 //!
 //! Why not rust-mavlink's own connection code: it is compiled only with the crate's `std`
 //! feature, and the workspace builds mavlink with `embedded` (the firmware is `no_std`); the two
@@ -8,9 +9,7 @@
 //! grammar here is the crate's, so a string that works with `mavlink::connect`, MAVProxy or
 //! pymavlink's `udpin:`/`udpout:` works here too.
 //!
-//! `serial:` is parsed and refused with a clear error (no serial port code in this build: route
-//! a serial autopilot through MAVProxy, `--master=/dev/ttyUSB0,57600 --out=udpout:…`). This
-//! module never sends or receives anything; opening a link is [`super::socket`].
+//! This module never opens, sends or receives anything.
 
 use std::net::{SocketAddr, ToSocketAddrs};
 
@@ -25,7 +24,7 @@ pub enum LinkUrl {
     TcpIn(SocketAddr),
     /// Connect to a TCP server at this address.
     TcpOut(SocketAddr),
-    /// A serial device and baud rate (parsed, refused when opened).
+    /// A serial device at a baud rate (8N1, raw, no flow control).
     Serial {
         /// Device path.
         device: String,
@@ -50,11 +49,6 @@ pub enum UrlError {
         /// Why.
         detail: String,
     },
-    /// A serial link (not supported by this build).
-    #[error(
-        "{0:?}: serial links are not supported by this build; route the serial autopilot through MAVProxy (mavproxy.py --master=DEV,BAUD --out=udpout:127.0.0.1:PORT) and use udpin:127.0.0.1:PORT"
-    )]
-    SerialUnsupported(String),
 }
 
 impl LinkUrl {
