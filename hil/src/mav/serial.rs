@@ -29,7 +29,7 @@ use rustix::fs::{FlockOperation, Mode, OFlags, flock, open};
 use rustix::io::Errno;
 use rustix::termios::{
     ControlModes, OptionalActions, QueueSelector, SpecialCodeIndex, Termios, ioctl_tiocexcl,
-    tcflush, tcgetattr, tcsetattr,
+    ioctl_tiocnxcl, tcflush, tcgetattr, tcsetattr,
 };
 
 /// Largest relative difference between the baud asked for and the one the device reports
@@ -229,25 +229,39 @@ impl SerialPort {
         let deadline = Instant::now() + WRITE_TIMEOUT;
         let mut rest = bytes;
         while !rest.is_empty() {
-            match self.file.write(rest) {
-                Ok(n) => rest = rest.get(n..).unwrap_or(&[]),
-                Err(e) if e.kind() == ErrorKind::Interrupted => {}
-                Err(e) if e.kind() == ErrorKind::WouldBlock => {
-                    let left = deadline.saturating_duration_since(Instant::now());
-                    if left.is_zero() || !self.wait_for(PollFlags::OUT, left)? {
-                        self.dropped_bytes += rest.len() as u64;
-                        return Ok(false);
-                    }
+            let full = match self.file.write(rest) {
+                Ok(0) => true,
+                Ok(n) => {
+                    rest = rest.get(n..).unwrap_or(&[]);
+                    false
                 }
+                Err(e) if e.kind() == ErrorKind::Interrupted => false,
+                Err(e) if e.kind() == ErrorKind::WouldBlock => true,
                 Err(e) => {
                     return Err(std::io::Error::new(
                         e.kind(),
                         format!("serial device {}: {e}", self.device),
                     ));
                 }
+            };
+            if full {
+                let left = deadline.saturating_duration_since(Instant::now());
+                if left.is_zero() || !self.wait_for(PollFlags::OUT, left)? {
+                    self.dropped_bytes += rest.len() as u64;
+                    return Ok(false);
+                }
             }
         }
         Ok(true)
+    }
+}
+
+impl Drop for SerialPort {
+    /// Leaves the device as other programs expect to find it: not exclusive (the kernel keeps
+    /// the flag while any other program still holds the device open). The lock goes with the
+    /// descriptor.
+    fn drop(&mut self) {
+        let _ = ioctl_tiocnxcl(&self.file);
     }
 }
 
