@@ -915,17 +915,32 @@ fn an_idle_serial_link_says_so_and_a_signal_ends_it_at_once() {
 /// Touchdowns flown over a serial link: `aircraft --mavlink serial:B` and
 /// `supervisor --mavlink serial:A --clock source` on two pseudo-terminals bridged as a
 /// null-modem cable. The decisions the aircraft gets back on the line, and its flights, equal
-/// the iceoryx2 campaign's on the same seed, GO and NO-GO among them. `PERCH_SERIAL_N` sets the
-/// number of touchdowns (default 40; the latency figures in docs/gcs.md are from 1000).
+/// the iceoryx2 campaign's on the same seed, GO and NO-GO among them.
+///
+/// By default the last 40 flights of a 200-flight campaign (seed 21) are flown: in flight 168
+/// a corrupted frame announces a length that runs past the frames behind it, so the stream
+/// stalls on it (on a lockstep link nothing more comes) until the supervisor rescans what it
+/// held (`frames::STREAM_STALL`); before that rescan existed this test timed out there.
+/// `PERCH_SERIAL_N=N` flies all N flights instead (the latency figures in docs/gcs.md).
 #[test]
 fn serial_touchdowns_decide_as_iceoryx2() {
-    let n: u32 = std::env::var("PERCH_SERIAL_N")
+    let all: Option<u32> = std::env::var("PERCH_SERIAL_N")
         .ok()
-        .map_or(40, |v| v.parse().expect("PERCH_SERIAL_N is a number"));
-    let n = n.to_string();
+        .map(|v| v.parse().expect("PERCH_SERIAL_N is a number"));
+    let (n, from): (u32, u32) = all.map_or((200, 160), |n| (n, 0));
     let dir = tempfile::tempdir().unwrap();
     let f = funnel_in(dir.path());
-    let ipc = campaign(dir.path(), &f, "ipc", &n, &[]);
+    let ipc = campaign(dir.path(), &f, "ipc", &n.to_string(), &[]);
+    let in_range = |v: &Value, key: &str| v[key].as_u64().is_some_and(|i| i >= u64::from(from));
+    let commands: Vec<Value> = serde_json::from_slice::<Vec<Value>>(
+        &std::fs::read(ipc.join("commands.json")).expect("commands.json"),
+    )
+    .expect("command list")
+    .into_iter()
+    .filter(|c| in_range(c, "flight_id"))
+    .collect();
+    let flown = dir.path().join("commands.json");
+    std::fs::write(&flown, serde_json::to_vec(&commands).unwrap()).unwrap();
     let (sup_end, air_end) = (Pty::open(), Pty::open());
     let bridge = Bridge::between(&sup_end, &air_end);
     let stats = dir.path().join("supervisor.json");
@@ -956,7 +971,7 @@ fn serial_touchdowns_decide_as_iceoryx2() {
         &[
             "aircraft",
             "--commands",
-            s(&ipc.join("commands.json")),
+            s(&flown),
             "--seed",
             "21",
             "--sensors",
@@ -980,7 +995,10 @@ fn serial_touchdowns_decide_as_iceoryx2() {
     let sup_out = sup.stop();
     assert!(sup_out.status.success(), "{}", text(&sup_out));
     let (to_aircraft, to_supervisor) = bridge.finish();
-    let want = read_lines(&ipc.join("decisions.jsonl"));
+    let want: Vec<Value> = read_lines(&ipc.join("decisions.jsonl"))
+        .into_iter()
+        .filter(|d| in_range(d, "flight"))
+        .collect();
     let got = read_lines(&decisions);
     let link = |v: &[Value]| v.iter().map(on_the_link).collect::<Vec<_>>();
     assert!(want.len() >= 2, "{} decisions", want.len());
@@ -994,9 +1012,11 @@ fn serial_touchdowns_decide_as_iceoryx2() {
     let flights = |p: &Path| {
         read_lines(p)
             .iter()
+            .filter(|f| in_range(f, "flight_id"))
             .map(flight_without_box)
             .collect::<Vec<_>>()
     };
+    assert_eq!(flights(&report).len(), commands.len());
     assert_eq!(
         flights(&report),
         flights(&ipc.join("flights.jsonl")),
@@ -1004,14 +1024,20 @@ fn serial_touchdowns_decide_as_iceoryx2() {
     );
     let st = read_json(&stats);
     assert_eq!(st["foreign_system_frames"].as_u64(), Some(0), "{st}");
+    if all.is_none() {
+        // Flight 168's corrupted frame stalled the stream (the byte stream is seeded).
+        assert!(st["stream_stalls"].as_u64().unwrap() >= 1, "{st}");
+    }
     assert_eq!(
         st["decisions_sent"].as_u64(),
         Some(want.len() as u64),
         "{st}"
     );
     eprintln!(
-        "serial: {n} touchdowns, {} decisions, {to_supervisor} bytes to the supervisor, {to_aircraft} back\nsupervisor decision_latency {}\nsupervisor frame_latency {}\naircraft {}",
+        "serial: {} touchdowns, {} decisions, {to_supervisor} bytes to the supervisor, {to_aircraft} back, {} stream stalls\nsupervisor decision_latency {}\nsupervisor frame_latency {}\naircraft {}",
+        commands.len(),
         want.len(),
+        st["stream_stalls"],
         st["decision_latency"],
         st["frame_latency"],
         read_json(&summary)

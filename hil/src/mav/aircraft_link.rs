@@ -15,7 +15,9 @@ use std::time::{Duration, Instant};
 
 use mavlink::dialects::common::MavMessage;
 
-use super::frames::{self, OwnedFrame, SIM_CLOCK_COMPONENT_ID, Splitter, TIMESYNC_ID};
+use super::frames::{
+    self, OwnedFrame, SIM_CLOCK_COMPONENT_ID, STREAM_STALL, Splitter, TIMESYNC_ID,
+};
 use super::socket::{MAX_DATAGRAM_BYTES, MavSocket};
 use crate::aircraft::{Link, LinkError};
 use crate::decision_frames::{DECISION_COMPONENT_ID, RecordedDecision, read_back};
@@ -40,6 +42,8 @@ pub struct MavlinkLink {
     buf: Vec<u8>,
     frames: Vec<OwnedFrame>,
     decision_frames: Vec<(u64, Vec<u8>)>,
+    /// When bytes last arrived (a stream's stall, [`STREAM_STALL`]).
+    last_bytes: Instant,
     /// Watchdog NO-GOs received (not answers to any frame).
     pub watchdog: u64,
 }
@@ -66,6 +70,7 @@ impl MavlinkLink {
             buf: vec![0u8; MAX_DATAGRAM_BYTES],
             frames: Vec::new(),
             decision_frames: Vec::new(),
+            last_bytes: Instant::now(),
             watchdog: 0,
         };
         let start = Instant::now();
@@ -108,15 +113,24 @@ impl MavlinkLink {
             .socket
             .recv(&mut self.buf, wait)
             .map_err(|e| link_err(&e))?;
-        if n == 0 {
-            return Ok(false);
-        }
         self.frames.clear();
-        let bytes = self.buf.get(..n).unwrap_or(&[]);
-        if self.socket.is_datagram() {
-            self.splitter.push_datagram(bytes, &mut self.frames);
+        if n == 0 {
+            // A stream stalled on a candidate that is no frame: rescan what it holds.
+            if self.socket.is_datagram()
+                || !self.splitter.has_pending()
+                || self.last_bytes.elapsed() < STREAM_STALL
+            {
+                return Ok(false);
+            }
+            self.splitter.flush_stalled(&mut self.frames);
         } else {
-            self.splitter.push(bytes, &mut self.frames);
+            self.last_bytes = Instant::now();
+            let bytes = self.buf.get(..n).unwrap_or(&[]);
+            if self.socket.is_datagram() {
+                self.splitter.push_datagram(bytes, &mut self.frames);
+            } else {
+                self.splitter.push(bytes, &mut self.frames);
+            }
         }
         let mut answered = false;
         for f in &self.frames {

@@ -54,15 +54,27 @@ impl OwnedFrame {
     }
 }
 
+/// How long a byte stream (TCP, serial) may be silent with a frame candidate still incomplete
+/// before the candidate is given up ([`Splitter::flush_stalled`]). A frame is sent in one go,
+/// so a real one is not silent in its middle for this long: a USB serial adapter delivers at
+/// least every 16 ms (an FTDI chip's default latency timer), and 280 bytes (the longest
+/// frame) take 3 ms at 921,600 baud.
+pub const STREAM_STALL: std::time::Duration = std::time::Duration::from_millis(50);
+
 /// Splits a byte stream into CRC-valid MAVLink v2 frames (the firmware's decoder, so garbage
 /// and bad CRCs are dropped and counted exactly as on the aircraft).
 #[derive(Debug, Clone, Default)]
 pub struct Splitter {
     decoder: FrameDecoder,
-    /// Bytes of datagrams that ended inside a frame candidate, dropped.
+    /// Bytes of datagrams that ended inside a frame candidate, and first bytes of stalled
+    /// stream candidates, dropped.
     cut_bytes: u64,
-    /// Counters of decoders replaced by [`Splitter::push_datagram`].
+    /// Counters of decoders replaced by [`Splitter::push_datagram`] and
+    /// [`Splitter::flush_stalled`].
     carried: perch_firmware::DecoderCounters,
+    /// The bytes the decoder holds (always the stream's last `decoder.buffered()` bytes), so
+    /// a stalled candidate can be rescanned.
+    pending: Vec<u8>,
 }
 
 fn add(
@@ -96,6 +108,27 @@ impl Splitter {
         let kept = self.decoder.counters();
         self.decoder = FrameDecoder::new();
         self.carried = add(self.carried, kept);
+        self.pending.clear();
+    }
+
+    /// True when the decoder holds the start of a frame candidate.
+    pub fn has_pending(&self) -> bool {
+        self.decoder.buffered() > 0
+    }
+
+    /// A stream that has been silent for [`STREAM_STALL`] with a candidate still incomplete:
+    /// the candidate was no frame (a corrupted length, a stray `0xFD`) and would hold the real
+    /// frames behind it until enough further bytes arrive — forever on a lockstep link, where
+    /// the peer waits for the answer to the frames it holds. Its first byte is dropped and the
+    /// rest rescanned, as the decoder does with a candidate whose CRC fails, until nothing is
+    /// held; the frames found are appended to `out`.
+    pub fn flush_stalled(&mut self, out: &mut Vec<OwnedFrame>) {
+        while self.has_pending() {
+            let held = std::mem::take(&mut self.pending);
+            self.flush_partial();
+            self.cut_bytes += 1;
+            self.push(held.get(1..).unwrap_or(&[]), out);
+        }
     }
 
     /// Bytes of datagrams that ended inside a frame candidate.
@@ -103,7 +136,7 @@ impl Splitter {
         self.cut_bytes
     }
 
-    /// Appends the frames completed by `bytes` (a stream: TCP) to `out`.
+    /// Appends the frames completed by `bytes` (a stream: TCP, serial) to `out`.
     pub fn push(&mut self, bytes: &[u8], out: &mut Vec<OwnedFrame>) {
         self.decoder.push(bytes, |f| {
             out.push(OwnedFrame {
@@ -114,6 +147,16 @@ impl Splitter {
                 bytes: f.bytes.to_vec(),
             });
         });
+        // The decoder only ever consumes from the front: what it holds is the stream's tail.
+        let keep = self.decoder.buffered();
+        if let Some(tail) = bytes.len().checked_sub(keep).and_then(|at| bytes.get(at..)) {
+            self.pending.clear();
+            self.pending.extend_from_slice(tail);
+        } else {
+            self.pending.extend_from_slice(bytes);
+            let cut = self.pending.len().saturating_sub(keep);
+            self.pending.drain(..cut);
+        }
     }
 
     /// What the decoder dropped so far.
@@ -242,6 +285,26 @@ mod tests {
         assert_eq!(out.len(), 1, "{out:?}");
         assert_eq!(s.cut_bytes(), 3);
         assert!(s.counters().frames_ok >= 3);
+        // On a stream, a corrupted frame whose length runs past the bytes that follow holds
+        // them until the stream is seen stalled; then the real frames behind it come out.
+        let mut s = Splitter::default();
+        let mut stream = vec![0xFD, 0xF0, 0x00, 0x00, 0x07, 0x01, 0x01, 0x1E, 0x00, 0x00];
+        stream.extend(frame(1, 25, &mut seq, &sim_clock(99)));
+        stream.extend_from_slice(&[0x13, 0xFD, 0x20, 0x00]); // a stray candidate, 32 bytes long
+        stream.extend(frame(1, 25, &mut seq, &timesync_request(7)));
+        out.clear();
+        s.push(&stream[..17], &mut out);
+        s.push(&stream[17..], &mut out);
+        assert!(out.is_empty() && s.has_pending(), "{out:?}");
+        s.flush_stalled(&mut out);
+        assert!(!s.has_pending());
+        let ids: Vec<u32> = out.iter().map(|f| f.message_id).collect();
+        assert_eq!(ids, [SYSTEM_TIME_ID, TIMESYNC_ID], "{out:?}");
+        assert_eq!(s.cut_bytes(), 2); // the two candidates' first bytes
+        // Nothing held: nothing to flush, and a frame after it is found as ever.
+        s.flush_stalled(&mut out);
+        s.push(&hb, &mut out);
+        assert_eq!(out.len(), 3);
         assert!(!is_autopilot(&supervisor_heartbeat()));
         let long = "x".repeat(80);
         assert_eq!(

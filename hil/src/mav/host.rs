@@ -25,7 +25,8 @@ use mavlink::dialects::common::{
 };
 
 use super::frames::{
-    self, HEARTBEAT_ID, OwnedFrame, SIM_CLOCK_COMPONENT_ID, SYSTEM_TIME_ID, Splitter, TIMESYNC_ID,
+    self, HEARTBEAT_ID, OwnedFrame, SIM_CLOCK_COMPONENT_ID, STREAM_STALL, SYSTEM_TIME_ID, Splitter,
+    TIMESYNC_ID,
 };
 use super::socket::{MAX_DATAGRAM_BYTES, MavSocket};
 use crate::campaign::{LatencySummary, latency_summary};
@@ -86,6 +87,9 @@ pub struct LinkStats {
     pub link_garbage_bytes: u64,
     /// CRC-valid frames of foreign systems, dropped.
     pub foreign_system_frames: u64,
+    /// Times a stream (TCP, serial) stalled on a frame candidate that was none, and what it
+    /// held was rescanned (`frames::STREAM_STALL`).
+    pub stream_stalls: u64,
     /// Simulation-clock frames (`SYSTEM_TIME` from component 25).
     pub clock_frames: u64,
     /// TIMESYNC requests answered.
@@ -138,6 +142,8 @@ struct Host<'a> {
     last_attitude_us: Option<u64>,
     decision_ns: Vec<u64>,
     frame_ns: Vec<u64>,
+    /// The wall clock (µs) when the bytes of the frames being handled arrived.
+    arrival_wall_us: u64,
 }
 
 impl Host<'_> {
@@ -215,9 +221,10 @@ impl Host<'_> {
         Ok(())
     }
 
+    /// A frame's time: the arrival of its bytes (wall), or the source's clock.
     fn now_us(&self) -> u64 {
         match self.options.clock {
-            Clock::Wall => wall_us(),
+            Clock::Wall => self.arrival_wall_us,
             Clock::Source => self.clock_us,
         }
     }
@@ -335,6 +342,7 @@ pub fn run<E: DecisionEngine>(
         last_attitude_us: None,
         decision_ns: Vec::new(),
         frame_ns: Vec::new(),
+        arrival_wall_us: 0,
     };
     let mut splitter = Splitter::default();
     let mut buf = vec![0u8; MAX_DATAGRAM_BYTES];
@@ -354,9 +362,27 @@ pub fn run<E: DecisionEngine>(
             host.send_msg(&frames::supervisor_heartbeat())?;
         }
         let n = host.socket.recv(&mut buf, POLL_SLICE)?;
-        let arrival = Instant::now();
-        if n == 0 {
-            let quiet_since = last_traffic.unwrap_or(started);
+        let mut arrival = Instant::now();
+        let arrival_wall_us = wall_us();
+        host.arrival_wall_us = arrival_wall_us;
+        frames_in.clear();
+        let quiet_since = last_traffic.unwrap_or(started);
+        if n == 0
+            && !host.socket.is_datagram()
+            && splitter.has_pending()
+            && arrival - quiet_since >= STREAM_STALL
+        {
+            // The frames a stalled candidate held arrived with the stream's last bytes.
+            host.stats.stream_stalls += 1;
+            splitter.flush_stalled(&mut frames_in);
+            if !frames_in.is_empty() {
+                let late = arrival - quiet_since;
+                let late_us = u64::try_from(late.as_micros()).unwrap_or(u64::MAX);
+                host.arrival_wall_us = arrival_wall_us.saturating_sub(late_us);
+                arrival = quiet_since;
+            }
+        }
+        if n == 0 && frames_in.is_empty() {
             if arrival - quiet_since >= no_traffic && arrival - silence_reported_at >= no_traffic {
                 silence_reported_at = arrival;
                 host.stats.no_traffic_reports += 1;
@@ -375,15 +401,16 @@ pub fn run<E: DecisionEngine>(
             }
             continue;
         }
-        last_traffic = Some(arrival);
-        host.stats.datagrams += 1;
-        host.stats.bytes += n as u64;
-        frames_in.clear();
-        let bytes = buf.get(..n).unwrap_or(&[]);
-        if host.socket.is_datagram() {
-            splitter.push_datagram(bytes, &mut frames_in);
-        } else {
-            splitter.push(bytes, &mut frames_in);
+        if n > 0 {
+            last_traffic = Some(arrival);
+            host.stats.datagrams += 1;
+            host.stats.bytes += n as u64;
+            let bytes = buf.get(..n).unwrap_or(&[]);
+            if host.socket.is_datagram() {
+                splitter.push_datagram(bytes, &mut frames_in);
+            } else {
+                splitter.push(bytes, &mut frames_in);
+            }
         }
         for f in &frames_in {
             if f.system_id == options.source_system {

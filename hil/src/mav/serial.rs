@@ -142,7 +142,6 @@ impl SerialPort {
             Errno::WOULDBLOCK => in_use(e),
             e => other(e),
         })?;
-        ioctl_tiocexcl(&fd).map_err(other)?;
         t.make_raw();
         t.control_modes |= ControlModes::CLOCAL | ControlModes::CREAD;
         t.control_modes &= !(ControlModes::CSTOPB | ControlModes::CRTSCTS);
@@ -170,6 +169,8 @@ impl SerialPort {
         // Bytes queued before this open are stale: a live source's frames are timed at
         // arrival, so they must not be judged as if they were arriving now.
         tcflush(&fd, QueueSelector::IFlush).map_err(other)?;
+        // Last, so a device refused above is never left exclusive.
+        ioctl_tiocexcl(&fd).map_err(other)?;
         Ok(Self {
             file: File::from(fd),
             device: owned(),
