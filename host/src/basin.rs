@@ -395,7 +395,8 @@ impl Search<'_> {
         waiting.sort_by(|a, b| a.time_to_f.total_cmp(&b.time_to_f));
         let mut failed = Vec::new();
         let mut k = 0;
-        while k < waiting.len() && found.round < MAX_ROUNDS {
+        // Once the artifact's capacity is full, nothing more could be kept: stop trying.
+        while k < waiting.len() && found.round < MAX_ROUNDS && !found.capacity_reached {
             let band_end = waiting[k].time_to_f + self.s.band_s;
             let end = waiting[k..]
                 .iter()
@@ -528,7 +529,7 @@ pub fn synthesize(
     };
     let mut waiting = search.estimate(search.classify());
     for _ in 0..s.max_passes {
-        if waiting.is_empty() || found.round == MAX_ROUNDS {
+        if waiting.is_empty() || found.round == MAX_ROUNDS || found.capacity_reached {
             break;
         }
         let before = found.proved.len();

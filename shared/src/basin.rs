@@ -83,7 +83,7 @@ impl<'de> Deserialize<'de> for BasinCell {
 /// refuses a varint that runs on, a cell past the capacity, a coordinate past 16 bits or a
 /// sequence that ends inside a cell; [`Basin::validate`] then checks the rest.
 pub mod cells_codec {
-    use super::{BasinCell, MAX_BASIN_CELLS, morton, unmorton};
+    use super::{BasinCell, MAX_BASIN_CELLS, unmorton};
     use core::fmt;
     use heapless::Vec;
     use serde::de::{self, DeserializeSeed, SeqAccess, Visitor};
@@ -197,6 +197,7 @@ pub mod cells_codec {
 
     /// The packed cells of a binary format decoded into existing storage (the firmware's
     /// in-place decoder: no temporary of the capacity's size, so no human-readable branch).
+    #[derive(Debug)]
     pub struct IntoCells<'a>(pub &'a mut Vec<BasinCell, MAX_BASIN_CELLS>);
 
     impl<'de> DeserializeSeed<'de> for IntoCells<'_> {
@@ -247,6 +248,7 @@ pub mod cells_codec {
 
     #[cfg(test)]
     mod tests {
+        use super::super::morton;
         use super::*;
 
         #[test]

@@ -569,10 +569,26 @@ fn core_of(
     let mut best: Option<(Certified, Funnel, ProofSummary)> = None;
     let mut first_error = None;
     for &coordinates in candidates {
-        let proved = StateMap::new(coordinates, af)
+        let candidates = StateMap::new(coordinates, af)
             .map_err(PipelineError::Coordinates)
-            .and_then(|map| super::quadratic::certify_core(af, t, map, &region, settings, why))
-            .and_then(|c| prove_certified(c, &settings.parameter_box, &settings.proof_search));
+            .and_then(|map| super::quadratic::candidate_cores(af, t, map, &region, settings, why));
+        let candidates = match candidates {
+            Ok(c) => c,
+            Err(e) => {
+                first_error.get_or_insert(e);
+                continue;
+            }
+        };
+        // The largest validated core that the proof holds.
+        let mut proved = Err(PipelineError::NoValidIterate);
+        for candidate in candidates {
+            proved = candidate.and_then(|c| {
+                prove_certified(c, &settings.parameter_box, &settings.proof_search)
+            });
+            if proved.is_ok() {
+                break;
+            }
+        }
         match proved {
             Ok(p) if best.as_ref().is_none_or(|b| p.2.area_after_deg2_s > b.2.area_after_deg2_s) => {
                 best = Some(p);

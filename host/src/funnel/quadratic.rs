@@ -17,7 +17,7 @@ use perch_shared::model::{Airframe, Constraint, Margins};
 
 use super::artifact;
 use super::pipeline::{Certified, FunnelSettings, PipelineError, scaling_of};
-use super::taylor;
+use super::taylor::{self, Scaling};
 use super::validation::{self, ValidationGrid};
 use crate::poly::Poly;
 use crate::roa::{AlgorithmResult, Iterate, StopReason, solve_lyapunov};
@@ -56,6 +56,11 @@ pub enum RestStateError {
 /// damped rest state approaches along its slow eigenvector, beside a constraint boundary, and
 /// only a long thin ellipse along it fits there.
 const AXIS_RATIOS_LOG2: std::ops::RangeInclusive<i32> = -6..=6;
+
+/// The validated cores handed to the proof, largest first: a very thin ellipse may validate
+/// on the grid and still fail the proof's local argument at the rest state (a slow
+/// eigenvalue leaves little decay), and the next shape then stands.
+const CORES_TO_PROVE: usize = 24;
 
 /// Orientations of Q tried for complex eigenvalues (multiples of 180° / this).
 const Q_ORIENTATIONS: usize = 4;
@@ -127,19 +132,21 @@ pub fn check_rest_safe(af: &Airframe, q_a_rad: f64) -> Result<(), RestStateError
     Ok(())
 }
 
-/// The core in the coordinates of `map`: V = z'Pz scaled so that {V ≤ 1} holds the ball of
-/// [`START_RADIUS_Z`], validated on the grid (which cuts the level below every sampled
-/// failure: a margin violated, V̇ ≥ 0, a truth cell that fails), as the artifact at the
-/// validated level; the proof on the true dynamics follows in the pipeline. `why` is the
-/// polynomial funnel's failure, kept in the result's stop reason.
-pub(super) fn certify_core(
+/// The candidate cores in the coordinates of `map`, the largest validated first (at most
+/// [`CORES_TO_PROVE`]): for each shape of [`lyapunov_shapes`], V = z'Pz scaled so that
+/// {V ≤ 1} holds the ball of [`START_RADIUS_Z`], validated on the grid (which cuts the level
+/// below every sampled failure: a margin violated, V̇ ≥ 0, a truth cell that fails), as the
+/// artifact at the validated level. The proof on the true dynamics follows in the pipeline,
+/// in this order, until one holds. `why` is the polynomial funnel's failure, kept in the
+/// result's stop reason.
+pub(super) fn candidate_cores(
     af: &Airframe,
     t: &Truth,
     map: StateMap,
     region: &Region,
     settings: &FunnelSettings,
     why: &str,
-) -> Result<Certified, PipelineError> {
+) -> Result<Vec<Result<Certified, PipelineError>>, PipelineError> {
     check_rest_safe(af, t.equilibrium.q_a_rad)?;
     let scaling = scaling_of(t, map);
     let dynamics = taylor::polynomial_dynamics(af, &scaling, settings.taylor_order)?;
@@ -150,29 +157,48 @@ pub(super) fn certify_core(
     }
     let grid = ValidationGrid::new(t, region, settings.validation_grid);
     let mut prepared = grid.prepare(af, t, &scaling, &[]);
-    let mut best: Option<(DMatrix<f64>, Poly, validation::Validation)> = None;
+    let mut validated: Vec<(DMatrix<f64>, Poly, validation::Validation)> = Vec::new();
     for p in lyapunov_shapes(&a)? {
         let lambda_max = p.symmetric_eigenvalues().max();
         let v = Poly::quadratic_form(&p, &[0.0, 0.0])
             .scale(1.0 / (lambda_max * START_RADIUS_Z.powi(2)));
         let validation = validation::validate_prepared(&mut prepared, &v);
-        let usable = validation.unsound_cells == 0 && validation.level > 0.0;
-        if usable
-            && best
-                .as_ref()
-                .is_none_or(|b| validation.area_deg2_per_s > b.2.area_deg2_per_s)
-        {
-            best = Some((p, v, validation));
+        if validation.unsound_cells == 0 && validation.level > 0.0 {
+            validated.push((p, v, validation));
         }
     }
-    let Some((p, v, validation)) = best else {
+    if validated.is_empty() {
         return Err(PipelineError::Core(
             "the sampled validation left no level of any quadratic Lyapunov function".into(),
         ));
-    };
+    }
+    validated.sort_by(|x, y| y.2.area_deg2_per_s.total_cmp(&x.2.area_deg2_per_s));
+    validated.truncate(CORES_TO_PROVE);
+    Ok(validated
+        .into_iter()
+        .map(|(p, v, validation)| {
+            core_artifact(af, t, &scaling, region, settings, why, &dynamics, p, v, validation)
+        })
+        .collect())
+}
+
+/// The artifact and record of one validated core.
+#[allow(clippy::too_many_arguments)]
+fn core_artifact(
+    af: &Airframe,
+    t: &Truth,
+    scaling: &Scaling,
+    region: &Region,
+    settings: &FunnelSettings,
+    why: &str,
+    dynamics: &[Poly; 2],
+    p: DMatrix<f64>,
+    v: Poly,
+    validation: validation::Validation,
+) -> Result<Certified, PipelineError> {
     let funnel = artifact::build_artifact(
         af,
-        &scaling,
+        scaling,
         &v,
         &[],
         &[],
@@ -192,9 +218,9 @@ pub(super) fn certify_core(
     Ok(Certified {
         funnel,
         barriers: Vec::new(),
-        scaling,
+        scaling: *scaling,
         region: *region,
-        dynamics,
+        dynamics: dynamics.clone(),
         algorithm: AlgorithmResult {
             initial: iterate.clone(),
             iterates: vec![iterate],

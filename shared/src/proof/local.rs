@@ -17,7 +17,7 @@ use super::evaluate::{self, Geometry, ZBox};
 use crate::interval::Interval;
 
 /// Half-widths b of B tried, largest first (z units).
-const HALF_WIDTHS: [f64; 7] = [0.4, 0.3, 0.2, 0.12, 0.07, 0.04, 0.02];
+const HALF_WIDTHS: [f64; 9] = [0.4, 0.3, 0.2, 0.12, 0.07, 0.04, 0.02, 0.01, 0.005];
 /// Over a parameter box, larger half-widths first: the equilibria of the box's airframes lie
 /// around z = 0, and E must hold every state where some airframe's V̇ may be ≥ 0.
 const UNCERTAIN_HALF_WIDTHS: [f64; 11] =
