@@ -102,13 +102,9 @@ fn build_program(
     Ok((prog, rho_var))
 }
 
-/// Computes the largest validated level of `problem.v` (see the module documentation).
-pub fn maximize_level(
-    problem: &LevelProblem,
-    opts: &LevelOptions,
-) -> Result<LevelOutcome, RoaError> {
-    let start = std::time::Instant::now();
-    // the sizes first, from the degrees alone (normalising only drops terms)
+/// Refuses, from the degrees alone, a level program this engine cannot solve in reasonable
+/// time or memory (normalising only drops terms, so the sizes are known before it).
+fn check_sizes(problem: &LevelProblem, opts: &LevelOptions) -> Result<(), RoaError> {
     let n = problem.equilibrium.len();
     let deg_v = problem.v.degree();
     let mut deg_vdot = problem.v.lie_derivative(&problem.dynamics).degree();
@@ -116,14 +112,67 @@ pub fn maximize_level(
         deg_vdot = deg_vdot.max(deg_v);
     }
     let barrier_degrees: Vec<u32> = problem.barriers.iter().map(Poly::degree).collect();
-    check_level_program(n, deg_v, deg_vdot, &barrier_degrees, opts).map_err(RoaError::TooLarge)?;
-    let norm = normalise(problem, opts)?;
-    // ρ in normalised units is ≤ 1 when the ray scan found a crossing (ρ̂ is then an upper
-    // bound on the level); the cap only bounds the program.
-    let rho_cap = if norm.capped_scale { 1e6 } else { 2.0 };
-    let mut attempts = Vec::new();
-    if opts.gram_margin > 0.0 {
-        let (prog, rho_var) = build_program(&norm, opts, None, rho_cap, Some(opts.gram_margin))?;
+    check_level_program(n, deg_v, deg_vdot, &barrier_degrees, opts).map_err(RoaError::TooLarge)
+}
+
+/// Where a certificate was found, in normalised units: its level, the optimum it was taken
+/// from, the back-off between them and the method.
+struct Found {
+    rho: f64,
+    rho_optimum: f64,
+    backoff: f64,
+    method: LevelMethod,
+}
+
+/// One level search over a normalised problem: the steps of [`maximize_level`] share its
+/// program, the cap on ρ, the robust solver settings and the clock.
+struct Search<'a> {
+    norm: &'a Normalised,
+    opts: &'a LevelOptions,
+    /// ρ's cap in normalised units.
+    rho_cap: f64,
+    /// The settings of every solve after the fixed-margin one (iterative refinement on).
+    robust: SolverSettings,
+    start: std::time::Instant,
+}
+
+impl Search<'_> {
+    /// The certified outcome of `sol`, in the original units.
+    fn certified(
+        &self,
+        found: Found,
+        gram_margin: f64,
+        optimum_info: SolveInfo,
+        sol: crate::sos::Solution,
+        attempts: Vec<LevelAttempt>,
+    ) -> LevelOutcome {
+        let norm = self.norm;
+        LevelOutcome::Certified(Box::new(LevelCertificate {
+            rho: found.rho * norm.level_scale,
+            rho_optimum: found.rho_optimum * norm.level_scale,
+            backoff: found.backoff,
+            gram_margin,
+            method: found.method,
+            capped: found.rho_optimum >= self.rho_cap * (1.0 - 1e-6),
+            scaling: norm.scaling.clone(),
+            level_scale: norm.level_scale,
+            optimum_info,
+            certificate_info: sol.info.clone(),
+            certificate: sol.record,
+            attempts,
+            solve_time_s: self.start.elapsed().as_secs_f64(),
+        }))
+    }
+
+    /// The first try: the optimum with every Gram matrix ⪰ t₀·I (`gram_margin`), a
+    /// certificate when it validates at a positive level (`None` otherwise).
+    fn fixed_margin(
+        &self,
+        attempts: &mut Vec<LevelAttempt>,
+    ) -> Result<Option<LevelOutcome>, RoaError> {
+        let opts = self.opts;
+        let (prog, rho_var) =
+            build_program(self.norm, opts, None, self.rho_cap, Some(opts.gram_margin))?;
         let outcome = prog.solve(&opts.settings)?;
         let rho_t0 = match (&outcome, rho_var) {
             (SolveOutcome::Certified(s) | SolveOutcome::Rejected(s), Some(v)) => s.value(v),
@@ -131,41 +180,157 @@ pub fn maximize_level(
         };
         attempts.push(LevelAttempt {
             backoff: 0.0,
-            rho: rho_t0 * norm.level_scale,
+            rho: rho_t0 * self.norm.level_scale,
             status: outcome.status(),
             valid: matches!(outcome, SolveOutcome::Certified(_)) && rho_t0 > 0.0,
         });
-        if let (SolveOutcome::Certified(sol), true) = (outcome, rho_t0 > 0.0) {
-            return Ok(LevelOutcome::Certified(Box::new(LevelCertificate {
-                rho: rho_t0 * norm.level_scale,
-                rho_optimum: rho_t0 * norm.level_scale,
-                backoff: 0.0,
-                gram_margin: opts.gram_margin,
-                method: LevelMethod::FixedMargin,
-                capped: rho_t0 >= rho_cap * (1.0 - 1e-6),
-                scaling: norm.scaling.clone(),
-                level_scale: norm.level_scale,
-                optimum_info: sol.info.clone(),
-                certificate_info: sol.info.clone(),
-                certificate: sol.record,
-                attempts,
-                solve_time_s: start.elapsed().as_secs_f64(),
-            })));
+        let (SolveOutcome::Certified(sol), true) = (outcome, rho_t0 > 0.0) else {
+            return Ok(None);
+        };
+        let found = Found {
+            rho: rho_t0,
+            rho_optimum: rho_t0,
+            backoff: 0.0,
+            method: LevelMethod::FixedMargin,
+        };
+        let info = sol.info.clone();
+        Ok(Some(self.certified(
+            found,
+            opts.gram_margin,
+            info,
+            sol,
+            std::mem::take(attempts),
+        )))
+    }
+
+    /// The plain optimum ρ* (no Gram margin): the solve's outcome and, when it solved, ρ*
+    /// with the solve's account.
+    fn plain_optimum(&self) -> Result<(SolveOutcome, Option<(f64, SolveInfo)>), RoaError> {
+        let (prog, rho_var) = build_program(self.norm, self.opts, None, self.rho_cap, None)?;
+        let outcome = prog.solve(&self.robust)?;
+        let plain = match (&outcome, rho_var) {
+            (SolveOutcome::Certified(s) | SolveOutcome::Rejected(s), Some(v)) => {
+                Some((s.value(v), s.info.clone()))
+            }
+            _ => None,
+        };
+        Ok((outcome, plain))
+    }
+
+    /// The fixed-ρ certification program at `rho`, solved and recorded as an attempt with
+    /// the given back-off; the solution when it certifies.
+    fn probe(
+        &self,
+        rho: f64,
+        backoff: f64,
+        attempts: &mut Vec<LevelAttempt>,
+    ) -> Result<Option<crate::sos::Solution>, RoaError> {
+        let (prog, _) = build_program(self.norm, self.opts, Some(rho), self.rho_cap, None)?;
+        let out = prog.solve(&self.robust)?;
+        attempts.push(LevelAttempt {
+            backoff,
+            rho: rho * self.norm.level_scale,
+            status: out.status(),
+            valid: matches!(out, SolveOutcome::Certified(_)),
+        });
+        Ok(match out {
+            SolveOutcome::Certified(sol) => Some(sol),
+            _ => None,
+        })
+    }
+
+    /// The back-offs in order: ρ_c = (1 − δ)ρ* certified by a maximal-margin program; the
+    /// first that validates (`None` when none does).
+    fn back_off(
+        &self,
+        rho_opt: f64,
+        optimum_info: &SolveInfo,
+        attempts: &mut Vec<LevelAttempt>,
+    ) -> Result<Option<LevelOutcome>, RoaError> {
+        for &delta in &self.opts.backoffs {
+            if !(delta > 0.0 && delta < 1.0) {
+                return Err(RoaError::BadSystem(format!(
+                    "back-off must be in (0, 1), got {delta}"
+                )));
+            }
+            let rho_c = rho_opt * (1.0 - delta);
+            if let Some(sol) = self.probe(rho_c, delta, attempts)? {
+                let found = Found {
+                    rho: rho_c,
+                    rho_optimum: rho_opt,
+                    backoff: delta,
+                    method: LevelMethod::BackOff,
+                };
+                let attempts = std::mem::take(attempts);
+                return Ok(Some(self.certified(
+                    found,
+                    0.0,
+                    optimum_info.clone(),
+                    sol,
+                    attempts,
+                )));
+            }
+        }
+        Ok(None)
+    }
+
+    /// Bisection of [0, `upper`] over fixed levels: a probe that does not certify counts as
+    /// infeasible, which can only lower the level (clarabel often stalls near the
+    /// feasibility edge: `docs/sos-notes.md`). The highest certified level and its solution.
+    fn bisect(
+        &self,
+        upper: f64,
+        attempts: &mut Vec<LevelAttempt>,
+    ) -> Result<Option<(f64, crate::sos::Solution)>, RoaError> {
+        let opts = self.opts;
+        let (mut lo, mut hi) = (0.0f64, upper);
+        let mut best: Option<(f64, crate::sos::Solution)> = None;
+        for _ in 0..opts.bisection_probes {
+            if best.is_some() && hi - lo <= opts.bisection_tolerance * hi {
+                break;
+            }
+            let mid = 0.5 * (lo + hi);
+            if let Some(sol) = self.probe(mid, 1.0 - mid / upper, attempts)? {
+                lo = mid;
+                best = Some((mid, sol));
+            } else {
+                hi = mid;
+            }
+        }
+        Ok(best)
+    }
+}
+
+/// Computes the largest validated level of `problem.v` (see the module documentation): the
+/// fixed-margin optimum, else the plain optimum's back-offs, else a bisection.
+pub fn maximize_level(
+    problem: &LevelProblem,
+    opts: &LevelOptions,
+) -> Result<LevelOutcome, RoaError> {
+    let start = std::time::Instant::now();
+    check_sizes(problem, opts)?;
+    let norm = normalise(problem, opts)?;
+    // ρ in normalised units is ≤ 1 when the ray scan found a crossing (ρ̂ is then an upper
+    // bound on the level); the cap only bounds the program.
+    let rho_cap = if norm.capped_scale { 1e6 } else { 2.0 };
+    let search = Search {
+        norm: &norm,
+        opts,
+        rho_cap,
+        robust: SolverSettings {
+            iterative_refinement: true,
+            ..opts.settings.clone()
+        },
+        start,
+    };
+    let mut attempts = Vec::new();
+    if opts.gram_margin > 0.0 {
+        if let Some(certified) = search.fixed_margin(&mut attempts)? {
+            return Ok(certified);
         }
     }
-    let robust = SolverSettings {
-        iterative_refinement: true,
-        ..opts.settings.clone()
-    };
-    let (prog, rho_var) = build_program(&norm, opts, None, rho_cap, None)?;
-    let outcome = prog.solve(&robust)?;
+    let (outcome, plain) = search.plain_optimum()?;
     let optimum_status = outcome.status();
-    let plain = match (&outcome, rho_var) {
-        (SolveOutcome::Certified(s) | SolveOutcome::Rejected(s), Some(v)) => {
-            Some((s.value(v), s.info.clone()))
-        }
-        _ => None,
-    };
     if let SolveOutcome::Infeasible(_) | SolveOutcome::Unbounded(_) = outcome {
         return Ok(LevelOutcome::NotCertified {
             reason: format!("the level optimisation ended {optimum_status:?}"),
@@ -174,30 +339,8 @@ pub fn maximize_level(
         });
     }
     let mut upper = rho_cap;
-    let certificate = |rho_c: f64,
-                       rho_opt: f64,
-                       backoff: f64,
-                       method: LevelMethod,
-                       optimum_info: SolveInfo,
-                       sol: crate::sos::Solution,
-                       attempts: Vec<LevelAttempt>| {
-        LevelOutcome::Certified(Box::new(LevelCertificate {
-            rho: rho_c * norm.level_scale,
-            rho_optimum: rho_opt * norm.level_scale,
-            backoff,
-            gram_margin: 0.0,
-            method,
-            capped: rho_opt >= rho_cap * (1.0 - 1e-6),
-            scaling: norm.scaling.clone(),
-            level_scale: norm.level_scale,
-            optimum_info,
-            certificate_info: sol.info.clone(),
-            certificate: sol.record,
-            attempts,
-            solve_time_s: start.elapsed().as_secs_f64(),
-        }))
-    };
-    if let Some((rho_opt, optimum_info)) = plain.clone() {
+    if let Some((rho_opt, optimum_info)) = &plain {
+        let rho_opt = *rho_opt;
         if !(rho_opt.is_finite() && rho_opt > 0.0) {
             return Ok(LevelOutcome::NotCertified {
                 reason: format!("the optimal level is not positive ({rho_opt:.3e})"),
@@ -206,71 +349,20 @@ pub fn maximize_level(
             });
         }
         upper = rho_opt.min(rho_cap);
-        for &delta in &opts.backoffs {
-            if !(delta > 0.0 && delta < 1.0) {
-                return Err(RoaError::BadSystem(format!(
-                    "back-off must be in (0, 1), got {delta}"
-                )));
-            }
-            let rho_c = rho_opt * (1.0 - delta);
-            let (prog, _) = build_program(&norm, opts, Some(rho_c), rho_cap, None)?;
-            let out = prog.solve(&robust)?;
-            attempts.push(LevelAttempt {
-                backoff: delta,
-                rho: rho_c * norm.level_scale,
-                status: out.status(),
-                valid: matches!(out, SolveOutcome::Certified(_)),
-            });
-            if let SolveOutcome::Certified(sol) = out {
-                return Ok(certificate(
-                    rho_c,
-                    rho_opt,
-                    delta,
-                    LevelMethod::BackOff,
-                    optimum_info,
-                    sol,
-                    attempts,
-                ));
-            }
+        if let Some(certified) = search.back_off(rho_opt, optimum_info, &mut attempts)? {
+            return Ok(certified);
         }
     }
-    // Bisection over fixed levels: a probe that does not certify counts as infeasible, which
-    // can only lower the level (clarabel often stalls near the feasibility edge:
-    // `docs/sos-notes.md`).
-    let (mut lo, mut hi) = (0.0f64, upper);
-    let mut best: Option<(f64, crate::sos::Solution)> = None;
-    for _ in 0..opts.bisection_probes {
-        if best.is_some() && hi - lo <= opts.bisection_tolerance * hi {
-            break;
-        }
-        let mid = 0.5 * (lo + hi);
-        let (prog, _) = build_program(&norm, opts, Some(mid), rho_cap, None)?;
-        let out = prog.solve(&robust)?;
-        attempts.push(LevelAttempt {
-            backoff: 1.0 - mid / upper,
-            rho: mid * norm.level_scale,
-            status: out.status(),
-            valid: matches!(out, SolveOutcome::Certified(_)),
-        });
-        if let SolveOutcome::Certified(sol) = out {
-            lo = mid;
-            best = Some((mid, sol));
-        } else {
-            hi = mid;
-        }
-    }
-    match best {
+    match search.bisect(upper, &mut attempts)? {
         Some((rho_c, sol)) => {
             let optimum_info = plain.map_or_else(|| sol.info.clone(), |(_, info)| info);
-            Ok(certificate(
-                rho_c,
-                upper,
-                1.0 - rho_c / upper,
-                LevelMethod::Bisection,
-                optimum_info,
-                sol,
-                attempts,
-            ))
+            let found = Found {
+                rho: rho_c,
+                rho_optimum: upper,
+                backoff: 1.0 - rho_c / upper,
+                method: LevelMethod::Bisection,
+            };
+            Ok(search.certified(found, 0.0, optimum_info, sol, attempts))
         }
         None => Ok(LevelOutcome::NotCertified {
             reason: "neither the optimum, its back-offs nor a bisection of the level passed \

@@ -13,13 +13,17 @@
 use std::time::Instant;
 
 use perch_shared::model::{self, Airframe, Constraint, Equilibrium, ModelError, RAD_PER_DEG};
-use perch_shared::sim::{self, Direction, SimSettings};
+use perch_shared::sim::{self, SimSettings};
 use rayon::prelude::*;
 use serde::Serialize;
 
+mod boundary;
 pub mod plot;
 pub mod report;
 pub mod robust;
+
+use boundary::{boundary_stretches, check_lower_boundary};
+pub use boundary::{BackwardCheck, BoundarySide, BoundaryStretch, backward_trajectory};
 
 /// Settings of the truth computation; every field has a documented default.
 #[derive(Debug, Clone)]
@@ -144,82 +148,6 @@ pub struct LevelReport {
     pub rel_change: Option<f64>,
 }
 
-/// What lies across a stretch of the ROA boundary, on its failing side.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub enum BoundarySide {
-    /// Cells that fail with this constraint (off the grid along q_A: the nose below 90°, the
-    /// tail beyond the straight-leg limit).
-    Constraint(Constraint),
-    /// Undecided cells.
-    Undecided,
-    /// The edge of the rate range.
-    GridEdge,
-}
-
-impl BoundarySide {
-    /// The name in `truth.json`: the constraint's label, `undecided` or `grid_edge`.
-    pub fn label(self) -> &'static str {
-        match self {
-            BoundarySide::Constraint(c) => c.label(),
-            BoundarySide::Undecided => CellLabel::Undecided.label(),
-            BoundarySide::GridEdge => "grid_edge",
-        }
-    }
-
-    /// The side a neighbouring leaf's label makes (`None` for a successful one).
-    fn of_label(label: CellLabel) -> Option<Self> {
-        match label {
-            CellLabel::Success => None,
-            CellLabel::Failed(c) => Some(BoundarySide::Constraint(c)),
-            CellLabel::Undecided => Some(BoundarySide::Undecided),
-        }
-    }
-
-    /// The constraint, if the side is one.
-    pub fn constraint(self) -> Option<Constraint> {
-        match self {
-            BoundarySide::Constraint(c) => Some(c),
-            BoundarySide::Undecided | BoundarySide::GridEdge => None,
-        }
-    }
-}
-
-impl std::fmt::Display for BoundarySide {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.label())
-    }
-}
-
-impl Serialize for BoundarySide {
-    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        s.serialize_str(self.label())
-    }
-}
-
-/// Which constraint bounds a share of the ROA boundary.
-#[derive(Debug, Clone, Serialize)]
-pub struct BoundaryStretch {
-    /// What is on the failing side (written as its label).
-    pub constraint: BoundarySide,
-    /// Share of the boundary's length, measured in finest-cell edges.
-    pub share: f64,
-    /// Pitch extent of this stretch (deg).
-    pub q_a_deg: (f64, f64),
-    /// Pitch-rate extent of this stretch (deg/s).
-    pub q_a_dot_deg_s: (f64, f64),
-}
-
-/// The lower boundary against the backward trajectory from (90°, 0).
-#[derive(Debug, Clone, Serialize)]
-pub struct BackwardCheck {
-    /// Finest-grid columns where the lowest successful cell sits on a nose failure.
-    pub columns_compared: usize,
-    /// Largest distance between the grid's lower boundary and the range of rates the
-    /// backward trajectory takes over the same column (deg/s).
-    pub max_gap_deg_s: f64,
-    /// The same, in finest cells.
-    pub max_gap_cells: f64,
-}
 
 /// Wall-clock time per phase (s).
 #[derive(Debug, Clone, Default, Serialize)]
@@ -391,16 +319,9 @@ pub fn compute(
     compute_on(af, settings, None, progress)
 }
 
-/// Computes the true ROA of `af`, on the grid range `fixed` when given (then the pitch-rate
-/// range never grows; a state beyond `af`'s straight-leg limit fails at once), else on the
-/// range [`compute`] chooses. The same airframe on its own truth's [`FixedGrid`] gives that
-/// truth's cells exactly.
-pub fn compute_on(
-    af: &Airframe,
-    settings: &TruthSettings,
-    fixed: Option<FixedGrid>,
-    progress: Progress<'_>,
-) -> Result<Truth, TruthError> {
+/// Refuses a fixed grid range that is not finite and ordered, and settings whose finest
+/// grid would be out of range.
+fn check_settings(settings: &TruthSettings, fixed: Option<FixedGrid>) -> Result<(), TruthError> {
     if let Some(f) = fixed {
         let ordered = |(lo, hi): (f64, f64)| lo.is_finite() && hi.is_finite() && lo < hi;
         if !(ordered(f.q_a_deg) && ordered(f.q_a_dot_deg_s)) {
@@ -419,113 +340,196 @@ pub fn compute_on(
             "base_cells × 2^max_levels must be ≤ 16384".into(),
         ));
     }
-    let t0 = Instant::now();
+    Ok(())
+}
+
+/// The perched equilibrium, refused unless it is exponentially stable and safe within its
+/// settle box.
+fn perched_equilibrium(af: &Airframe, sim_settings: &SimSettings) -> Result<Equilibrium, TruthError> {
     let eq = model::equilibrium(af).map_err(TruthError::Model)?;
     if !eq.is_exponentially_stable() {
         return Err(TruthError::Unstable {
             q_a_deg: eq.q_a_rad / RAD_PER_DEG,
         });
     }
-    if !sim::settle_region_is_safe(af, &eq, &settings.sim) {
+    if !sim::settle_region_is_safe(af, &eq, sim_settings) {
         return Err(TruthError::SettleBoxUnsafe);
     }
+    Ok(eq)
+}
+
+/// What the truth's steps share: the airframe, its equilibrium, the settings and the
+/// progress sink.
+struct Judge<'a> {
+    af: &'a Airframe,
+    eq: &'a Equilibrium,
+    settings: &'a TruthSettings,
+    progress: Progress<'a>,
+}
+
+/// The quadtree after refinement.
+struct Refined {
+    cells: Vec<Cell>,
+    levels: Vec<LevelReport>,
+    converged: bool,
+    /// The finest level refined.
+    level: u32,
+    /// Trajectories simulated, the base grid's included.
+    simulated: usize,
+}
+
+impl Judge<'_> {
+    /// The cells `todo` (level, i, j) of `grid`, each judged by simulating its centre.
+    fn evaluate(&self, grid: &GridSpec, todo: &[(u32, u32, u32)]) -> Vec<Cell> {
+        evaluate(self.af, self.eq, &self.settings.sim, grid, todo, self.progress)
+    }
+
+    /// The base grid, its pitch-rate range grown (unless `fixed`) until no successful cell
+    /// touches its edges or `max_expansions` is reached: the cells and the trajectories
+    /// simulated, every growth's included.
+    fn base_grid(&self, grid: &mut GridSpec, fixed: bool) -> (Vec<Cell>, usize) {
+        let base = self.settings.base_cells;
+        let mut simulated = 0;
+        let mut cells;
+        let mut expansions = 0;
+        loop {
+            let todo: Vec<_> = (0..base as u32)
+                .flat_map(|i| (0..base as u32).map(move |j| (0, i, j)))
+                .collect();
+            cells = self.evaluate(grid, &todo);
+            simulated += cells.len();
+            let top = cells
+                .iter()
+                .any(|c| c.j as usize == base - 1 && c.label == CellLabel::Success);
+            let bottom = cells
+                .iter()
+                .any(|c| c.j == 0 && c.label == CellLabel::Success);
+            let max_expansions = if fixed {
+                0
+            } else {
+                self.settings.max_expansions
+            };
+            if !(top || bottom) || expansions >= max_expansions {
+                break;
+            }
+            let span = grid.q_a_dot_deg_s.1 - grid.q_a_dot_deg_s.0;
+            if bottom {
+                grid.q_a_dot_deg_s.0 -= 0.5 * span;
+            }
+            if top {
+                grid.q_a_dot_deg_s.1 += 0.5 * span;
+            }
+            expansions += 1;
+        }
+        (cells, simulated)
+    }
+
+    /// Level after level, the leaves on the success boundary split in four and their
+    /// children simulated, until the area changes by less than `rel_tolerance` (after
+    /// `min_levels`) or `max_levels` is reached.
+    fn refine(&self, grid: &GridSpec, mut cells: Vec<Cell>, mut simulated: usize) -> Refined {
+        let settings = self.settings;
+        let base = settings.base_cells;
+        let mut levels = vec![LevelReport {
+            level: 0,
+            simulated,
+            area_deg2_per_s: area(&cells, grid),
+            rel_change: None,
+        }];
+        let mut converged = false;
+        let mut level = 0;
+        while level < settings.max_levels {
+            let painted = Painted::new(&cells, base, level);
+            let mut keep = Vec::with_capacity(cells.len());
+            let mut todo = Vec::new();
+            for c in &cells {
+                if on_boundary(&painted, c, level) {
+                    for (ci, cj) in [(0, 0), (0, 1), (1, 0), (1, 1)] {
+                        todo.push((c.level + 1, 2 * c.i + ci, 2 * c.j + cj));
+                    }
+                } else {
+                    keep.push(*c);
+                }
+            }
+            let children = self.evaluate(grid, &todo);
+            simulated += children.len();
+            keep.extend(children);
+            cells = keep;
+            level += 1;
+            let a = area(&cells, grid);
+            let prev = levels.last().map(|l| l.area_deg2_per_s).unwrap_or(a);
+            let rel_change = (a - prev).abs() / a.max(f64::MIN_POSITIVE);
+            levels.push(LevelReport {
+                level,
+                simulated: todo.len(),
+                area_deg2_per_s: a,
+                rel_change: Some(rel_change),
+            });
+            if level >= settings.min_levels && rel_change < settings.rel_tolerance {
+                converged = true;
+                break;
+            }
+        }
+        Refined {
+            cells,
+            levels,
+            converged,
+            level,
+            simulated,
+        }
+    }
+}
+
+/// Computes the true ROA of `af`, on the grid range `fixed` when given (then the pitch-rate
+/// range never grows; a state beyond `af`'s straight-leg limit fails at once), else on the
+/// range [`compute`] chooses. The same airframe on its own truth's [`FixedGrid`] gives that
+/// truth's cells exactly.
+pub fn compute_on(
+    af: &Airframe,
+    settings: &TruthSettings,
+    fixed: Option<FixedGrid>,
+    progress: Progress<'_>,
+) -> Result<Truth, TruthError> {
+    check_settings(settings, fixed)?;
+    let t0 = Instant::now();
+    let eq = perched_equilibrium(af, &settings.sim)?;
     let mut timings = Timings {
         equilibrium_s: t0.elapsed().as_secs_f64(),
         ..Timings::default()
     };
 
     let t1 = Instant::now();
-    let base = settings.base_cells;
+    let judge = Judge {
+        af,
+        eq: &eq,
+        settings,
+        progress,
+    };
     let limit_deg = af.kinematic_limit_rad() / RAD_PER_DEG;
     let mut grid = GridSpec {
         q_a_deg: fixed.map_or((90.0, limit_deg), |f| f.q_a_deg),
         q_a_dot_deg_s: fixed.map_or(settings.q_a_dot_range_deg_s, |f| f.q_a_dot_deg_s),
-        base_cells: base,
+        base_cells: settings.base_cells,
         levels: 0,
         finest_cell: (0.0, 0.0),
     };
-    let mut simulated = 0;
-    // Base grid, grown until no successful cell touches the pitch-rate edges.
-    let mut cells;
-    let mut expansions = 0;
-    loop {
-        let todo: Vec<_> = (0..base as u32)
-            .flat_map(|i| (0..base as u32).map(move |j| (0, i, j)))
-            .collect();
-        cells = evaluate(af, &eq, &settings.sim, &grid, &todo, progress);
-        simulated += cells.len();
-        let top = cells
-            .iter()
-            .any(|c| c.j as usize == base - 1 && c.label == CellLabel::Success);
-        let bottom = cells
-            .iter()
-            .any(|c| c.j == 0 && c.label == CellLabel::Success);
-        let max_expansions = if fixed.is_some() {
-            0
-        } else {
-            settings.max_expansions
-        };
-        if !(top || bottom) || expansions >= max_expansions {
-            break;
-        }
-        let span = grid.q_a_dot_deg_s.1 - grid.q_a_dot_deg_s.0;
-        if bottom {
-            grid.q_a_dot_deg_s.0 -= 0.5 * span;
-        }
-        if top {
-            grid.q_a_dot_deg_s.1 += 0.5 * span;
-        }
-        expansions += 1;
-    }
+    let (cells, simulated) = judge.base_grid(&mut grid, fixed.is_some());
     if !cells.iter().any(|c| c.label == CellLabel::Success) {
         return Err(TruthError::Empty);
     }
-    let mut levels = vec![LevelReport {
-        level: 0,
+    let Refined {
+        cells,
+        levels,
+        converged,
+        level,
         simulated,
-        area_deg2_per_s: area(&cells, &grid),
-        rel_change: None,
-    }];
-    let mut converged = false;
-    let mut level = 0;
-    while level < settings.max_levels {
-        let painted = Painted::new(&cells, base, level);
-        let mut keep = Vec::with_capacity(cells.len());
-        let mut todo = Vec::new();
-        for c in &cells {
-            if on_boundary(&painted, c, level) {
-                for (ci, cj) in [(0, 0), (0, 1), (1, 0), (1, 1)] {
-                    todo.push((c.level + 1, 2 * c.i + ci, 2 * c.j + cj));
-                }
-            } else {
-                keep.push(*c);
-            }
-        }
-        let children = evaluate(af, &eq, &settings.sim, &grid, &todo, progress);
-        simulated += children.len();
-        keep.extend(children);
-        cells = keep;
-        level += 1;
-        let a = area(&cells, &grid);
-        let prev = levels.last().map(|l| l.area_deg2_per_s).unwrap_or(a);
-        let rel_change = (a - prev).abs() / a.max(f64::MIN_POSITIVE);
-        levels.push(LevelReport {
-            level,
-            simulated: todo.len(),
-            area_deg2_per_s: a,
-            rel_change: Some(rel_change),
-        });
-        if level >= settings.min_levels && rel_change < settings.rel_tolerance {
-            converged = true;
-            break;
-        }
-    }
+    } = judge.refine(&grid, cells, simulated);
     grid.levels = level;
     grid.finest_cell = grid.cell_size(level);
     timings.grid_s = t1.elapsed().as_secs_f64();
 
     let t2 = Instant::now();
-    let painted = Painted::new(&cells, base, level);
+    let painted = Painted::new(&cells, settings.base_cells, level);
     let boundary = boundary_stretches(&painted, &grid);
     let backward = backward_trajectory(af, &settings.sim, &grid);
     let backward_check = check_lower_boundary(&painted, &grid, &backward);
@@ -564,126 +568,4 @@ fn on_boundary(p: &Painted, c: &Cell, level: u32) -> bool {
     let differs = |i: i64, j: i64| p.get(i, j).is_some_and(|l| (l == CellLabel::Success) != me);
     (i0 - 1..=i0 + span).any(|i| differs(i, j0 - 1) || differs(i, j0 + span))
         || (j0..j0 + span).any(|j| differs(i0 - 1, j) || differs(i0 + span, j))
-}
-
-fn boundary_stretches(p: &Painted, grid: &GridSpec) -> Vec<BoundaryStretch> {
-    use std::collections::BTreeMap;
-    let (dq, dr) = grid.finest_cell;
-    // Per constraint: edges, pitch extent, rate extent.
-    type Stretch = (usize, (f64, f64), (f64, f64));
-    // Keyed by the side's label: stretches of equal share stay in the order of their names.
-    let mut by: BTreeMap<&'static str, (BoundarySide, Stretch)> = BTreeMap::new();
-    let mut total = 0usize;
-    for i in 0..p.n as i64 {
-        for j in 0..p.n as i64 {
-            if p.get(i, j) != Some(CellLabel::Success) {
-                continue;
-            }
-            for (di, dj) in [(-1, 0), (1, 0), (0, -1), (0, 1)] {
-                let side = match p.get(i + di, j + dj) {
-                    Some(l) => match BoundarySide::of_label(l) {
-                        Some(side) => side,
-                        None => continue,
-                    },
-                    // Off the grid along q_A: the wall (nose) below 90°, the straight leg
-                    // (the tail must leave the wall) beyond the limit.
-                    None if di < 0 => BoundarySide::Constraint(Constraint::Nose),
-                    None if di > 0 => BoundarySide::Constraint(Constraint::Tail),
-                    None => BoundarySide::GridEdge,
-                };
-                let q = grid.q_a_deg.0 + (i as f64 + 0.5 + 0.5 * di as f64) * dq;
-                let r = grid.q_a_dot_deg_s.0 + (j as f64 + 0.5 + 0.5 * dj as f64) * dr;
-                let (_, e) = by
-                    .entry(side.label())
-                    .or_insert((side, (0, (q, q), (r, r))));
-                e.0 += 1;
-                e.1 = (e.1.0.min(q), e.1.1.max(q));
-                e.2 = (e.2.0.min(r), e.2.1.max(r));
-                total += 1;
-            }
-        }
-    }
-    let mut out: Vec<_> = by
-        .into_iter()
-        .map(|(_, (side, (count, q, r)))| BoundaryStretch {
-            constraint: side,
-            share: count as f64 / total.max(1) as f64,
-            q_a_deg: q,
-            q_a_dot_deg_s: r,
-        })
-        .collect();
-    out.sort_by(|a, b| b.share.total_cmp(&a.share));
-    out
-}
-
-/// The backward trajectory from (90°, 0): the states that reach the wall exactly at rest.
-/// Everything below it hits the nose (paper, Fig. 5). Returned in (deg, deg/s).
-pub fn backward_trajectory(af: &Airframe, s: &SimSettings, grid: &GridSpec) -> Vec<[f64; 2]> {
-    let mut path = Vec::new();
-    let limit = af.kinematic_limit_rad();
-    let floor = grid.q_a_dot_deg_s.0 * RAD_PER_DEG;
-    sim::trace(
-        af,
-        [core::f64::consts::FRAC_PI_2, 0.0],
-        Direction::Backward,
-        &SimSettings {
-            max_time_s: 10.0,
-            ..*s
-        },
-        |x| x[1] < floor || x[0] > limit - 1e-6 || x[1] > 0.0,
-        |_, x| path.push([x[0] / RAD_PER_DEG, x[1] / RAD_PER_DEG]),
-    );
-    path
-}
-
-fn check_lower_boundary(p: &Painted, grid: &GridSpec, backward: &[[f64; 2]]) -> BackwardCheck {
-    let (dq, dr) = grid.finest_cell;
-    let mut compared = 0;
-    let mut worst: f64 = 0.0;
-    for i in 0..p.n as i64 {
-        let Some(j) = (0..p.n as i64).find(|&j| p.get(i, j) == Some(CellLabel::Success)) else {
-            continue;
-        };
-        if p.get(i, j - 1) != Some(CellLabel::Failed(Constraint::Nose)) {
-            continue;
-        }
-        // Over the column's width the backward trajectory spans a range of rates (wide where
-        // it is steep); the grid's boundary (between the centres of the failing and the
-        // successful cell) is compared with that range.
-        let q_left = grid.q_a_deg.0 + i as f64 * dq;
-        let (Some(a), Some(b)) = (
-            interpolate_rate(backward, q_left),
-            interpolate_rate(backward, q_left + dq),
-        ) else {
-            continue;
-        };
-        let r_grid = grid.q_a_dot_deg_s.0 + j as f64 * dr;
-        let gap = if r_grid < a.min(b) {
-            a.min(b) - r_grid
-        } else if r_grid > a.max(b) {
-            r_grid - a.max(b)
-        } else {
-            0.0
-        };
-        worst = worst.max(gap);
-        compared += 1;
-    }
-    BackwardCheck {
-        columns_compared: compared,
-        max_gap_deg_s: worst,
-        max_gap_cells: worst / dr,
-    }
-}
-
-/// q̇ of a polyline (deg, deg/s) at pitch `q`, on its first pass through `q`.
-fn interpolate_rate(path: &[[f64; 2]], q: f64) -> Option<f64> {
-    path.windows(2).find_map(|w| {
-        let (a, b) = (w[0], w[1]);
-        if (a[0] - q) * (b[0] - q) <= 0.0 && a[0] != b[0] {
-            let t = (q - a[0]) / (b[0] - a[0]);
-            Some(a[1] + t * (b[1] - a[1]))
-        } else {
-            None
-        }
-    })
 }
