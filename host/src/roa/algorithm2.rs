@@ -127,6 +127,146 @@ pub fn run(
     run_measured(problem, s, None)
 }
 
+/// What one iteration's new iterate does to the alternation.
+enum Verdict {
+    /// Kept; the alternation goes on.
+    Kept,
+    /// An extrapolated start that led to less than the current iterate: dropped, the
+    /// iteration to be run again plainly.
+    Dropped,
+    /// Kept, and the alternation stops.
+    Stop(StopReason),
+}
+
+/// The alternation between its iterations: the problem, the fixed start data, and what the
+/// stopping rule and the extrapolation carry from one iteration to the next.
+struct Alternation<'a> {
+    problem: &'a PolyProblem,
+    s: &'a AlgorithmSettings,
+    measure: Option<&'a dyn Fn(&Poly) -> f64>,
+    shape: [[f64; 2]; 2],
+    core_level: f64,
+    steps: Vec<StepRecord>,
+    iterates: Vec<Iterate>,
+    current: Iterate,
+    previous: Option<Iterate>,
+    /// The best measure so far.
+    best_measure: Option<f64>,
+    /// The measure of `current`, carried over from the iteration that produced it.
+    current_measure: Option<f64>,
+    /// Iterations in a row that have not raised the best measure.
+    stale: usize,
+    /// The extrapolation factor (0: off).
+    factor: f64,
+}
+
+impl Alternation<'_> {
+    /// From `extrapolate_from` on, the multiplier step tried where the last V-step's change
+    /// leads: its certificate, or `None` (off, or it failed: a failure costs one SDP and
+    /// halves the factor).
+    fn extrapolated_multiplier_step(&mut self, k: usize) -> Option<Fixed> {
+        let s = self.s;
+        let p = self
+            .previous
+            .as_ref()
+            .filter(|_| self.factor > 0.0 && k >= s.extrapolate_from)?;
+        let ahead = extrapolate(p, &self.current, self.factor, &self.shape);
+        match multiplier_step(
+            self.problem,
+            s,
+            &ahead,
+            &self.shape,
+            (k, self.core_level),
+            &mut self.steps,
+            true,
+        ) {
+            Ok(g) => Some(g),
+            Err(_) => {
+                self.factor *= 0.5;
+                if self.factor < EXTRAPOLATION_FLOOR {
+                    self.factor = 0.0;
+                    // The plain alternation gets its own patience from here (a jump can set
+                    // a best it needs more iterations to pass).
+                    self.stale = 0;
+                }
+                None
+            }
+        }
+    }
+
+    /// Iteration `k`: the multiplier step (the given certificate, else one from the current
+    /// iterate), then the V-step with its multipliers.
+    fn alternate(&mut self, k: usize, gains: Option<Fixed>) -> Result<Iterate, AlgorithmError> {
+        let (problem, s, shape, core_level) = (self.problem, self.s, &self.shape, self.core_level);
+        let gains = match gains {
+            Some(g) => Ok(g),
+            None => multiplier_step(
+                problem,
+                s,
+                &self.current,
+                shape,
+                (k, core_level),
+                &mut self.steps,
+                false,
+            ),
+        };
+        gains.and_then(|fixed| v_step(problem, s, &fixed, shape, (k, core_level), &mut self.steps))
+    }
+
+    /// Iteration `k`'s validated iterate `next` weighed: an extrapolated one with less area
+    /// (or, without a measure, a smaller ellipse) than the current is dropped; otherwise it
+    /// becomes the current iterate and the stopping rule is applied.
+    fn accept(&mut self, k: usize, next: Iterate, from_extrapolated: bool) -> Verdict {
+        let s = self.s;
+        let current = &self.current;
+        let growth = (next.radius_sq.max(0.0).sqrt() - current.radius_sq.max(0.0).sqrt())
+            / current.radius_sq.max(f64::MIN_POSITIVE).sqrt();
+        let after = self.measure.map(|m| m(&next.v));
+        let measured = self.current_measure.zip(after);
+        let fell = measured.map_or(next.radius_sq < current.radius_sq, |(b, a)| a < b);
+        if from_extrapolated && fell {
+            return Verdict::Dropped;
+        }
+        self.current_measure = measured.map(|(_, after)| after);
+        let measure_growth =
+            measured.map(|(before, after)| (after - before) / before.max(f64::MIN_POSITIVE));
+        if let (Some((_, after)), Some(best)) = (measured, self.best_measure.as_mut()) {
+            if after > *best * (1.0 + s.min_growth) {
+                self.stale = 0;
+            } else {
+                self.stale += 1;
+            }
+            *best = best.max(after);
+        }
+        self.iterates.push(next.clone());
+        self.previous = Some(std::mem::replace(&mut self.current, next));
+        // A stall while extrapolating ends the extrapolation, not the run: an extrapolated
+        // jump can set a best that the alternation needs more than `measure_patience`
+        // iterations to pass; the plain alternation gets its own patience from here.
+        if self.stale >= s.measure_patience.max(1) && self.factor > 0.0 && k > s.extrapolate_from
+        {
+            self.factor = 0.0;
+            self.stale = 0;
+        }
+        if self.stale >= s.measure_patience.max(1) {
+            return Verdict::Stop(StopReason::MeasureStalled {
+                min_growth: s.min_growth,
+                best: self.best_measure.unwrap_or(0.0),
+                iterations: self.stale,
+            });
+        }
+        if growth < s.min_growth && measure_growth.is_none_or(|g| g < s.min_growth) {
+            return Verdict::Stop(StopReason::GrowthStalled {
+                iteration: k,
+                radius_growth: growth,
+                measure_growth,
+                min_growth: s.min_growth,
+            });
+        }
+        Verdict::Kept
+    }
+}
+
 /// Runs Algorithms 1 and 2. With `measure` (e.g. the area of {V ≤ 1} ∩ S), the alternation
 /// stops when neither the ellipse radius nor the measure grew by `min_growth` in one
 /// iteration: the area can keep growing after the ellipse has stalled (the shifted ellipse
@@ -154,74 +294,43 @@ pub fn run_measured(
         let (start, core_level, gains) = robust_start(problem, s, &initial, &shape, &mut steps)?;
         (start, core_level, Some(gains))
     };
-    let mut iterates = vec![initial.clone()];
-    let mut current = initial.clone();
+    let best_measure = measure.map(|m| m(&initial.v));
+    let mut alt = Alternation {
+        problem,
+        s,
+        measure,
+        shape,
+        core_level,
+        steps,
+        iterates: vec![initial.clone()],
+        current: initial.clone(),
+        previous: None,
+        best_measure,
+        current_measure: best_measure,
+        stale: 0,
+        factor: s.extrapolation,
+    };
     let mut stop_reason = StopReason::IterationCap {
         max_iterations: s.max_iterations,
     };
-    let mut best_measure = measure.map(|m| m(&initial.v));
-    // The measure of `current`, carried over from the iteration that produced it.
-    let mut current_measure = best_measure;
-    let mut stale = 0usize;
-    let mut previous: Option<Iterate> = None;
-    let mut factor = s.extrapolation;
     let mut k = 0;
     while k < s.max_iterations {
         k += 1;
-        // The multiplier step, then (if it certified) the V-step with its multipliers.
-        // From `extrapolate_from` on, the multiplier step is first tried where the last
-        // V-step's change leads; a certificate there stands for this iteration's multiplier
-        // step (the V-step that follows then starts further on), a failure costs one SDP and
-        // halves the factor.
-        let mut extrapolated = None;
-        if let Some(p) = previous
-            .as_ref()
-            .filter(|_| factor > 0.0 && first_gains.is_none() && k >= s.extrapolate_from)
-        {
-            let ahead = extrapolate(p, &current, factor, &shape);
-            match multiplier_step(
-                problem,
-                s,
-                &ahead,
-                &shape,
-                (k, core_level),
-                &mut steps,
-                true,
-            ) {
-                Ok(g) => extrapolated = Some(g),
-                Err(_) => {
-                    factor *= 0.5;
-                    if factor < EXTRAPOLATION_FLOOR {
-                        factor = 0.0;
-                        // The plain alternation gets its own patience from here (a jump can
-                        // set a best it needs more iterations to pass).
-                        stale = 0;
-                    }
-                }
-            }
-        }
-        let from_extrapolated = extrapolated.is_some();
-        let gains = match (first_gains.take(), extrapolated) {
-            (Some(g), _) | (None, Some(g)) => Ok(g),
-            (None, None) => multiplier_step(
-                problem,
-                s,
-                &current,
-                &shape,
-                (k, core_level),
-                &mut steps,
-                false,
-            ),
+        // A certificate at the extrapolated iterate stands for this iteration's multiplier
+        // step (the V-step that follows then starts further on).
+        let extrapolated = if first_gains.is_none() {
+            alt.extrapolated_multiplier_step(k)
+        } else {
+            None
         };
-        let alternation =
-            gains.and_then(|fixed| v_step(problem, s, &fixed, &shape, (k, core_level), &mut steps));
+        let from_extrapolated = extrapolated.is_some();
         // An extrapolated start that led nowhere (its V-step failed, or its iterate has less
         // area than the current one) is dropped: the iteration is run again from the current
         // iterate, and the run extrapolates no more.
-        let next = match alternation {
+        let next = match alt.alternate(k, first_gains.take().or(extrapolated)) {
             Ok(n) => n,
             Err(_) if from_extrapolated => {
-                (factor, k) = (0.0, k - 1);
+                (alt.factor, k) = (0.0, k - 1);
                 continue;
             }
             Err(e) if k > 1 => {
@@ -233,57 +342,19 @@ pub fn run_measured(
             }
             Err(e) => return Err(e),
         };
-        let growth = (next.radius_sq.max(0.0).sqrt() - current.radius_sq.max(0.0).sqrt())
-            / current.radius_sq.max(f64::MIN_POSITIVE).sqrt();
-        let after = measure.map(|m| m(&next.v));
-        let measured = current_measure.zip(after);
-        let fell = measured.map_or(next.radius_sq < current.radius_sq, |(b, a)| a < b);
-        if from_extrapolated && fell {
-            (factor, k) = (0.0, k - 1);
-            continue;
-        }
-        current_measure = measured.map(|(_, after)| after);
-        let measure_growth =
-            measured.map(|(before, after)| (after - before) / before.max(f64::MIN_POSITIVE));
-        if let (Some((_, after)), Some(best)) = (measured, best_measure.as_mut()) {
-            if after > *best * (1.0 + s.min_growth) {
-                stale = 0;
-            } else {
-                stale += 1;
+        match alt.accept(k, next, from_extrapolated) {
+            Verdict::Kept => {}
+            Verdict::Dropped => (alt.factor, k) = (0.0, k - 1),
+            Verdict::Stop(reason) => {
+                stop_reason = reason;
+                break;
             }
-            *best = best.max(after);
-        }
-        iterates.push(next.clone());
-        previous = Some(std::mem::replace(&mut current, next));
-        // A stall while extrapolating ends the extrapolation, not the run: an extrapolated
-        // jump can set a best that the alternation needs more than `measure_patience`
-        // iterations to pass; the plain alternation gets its own patience from here.
-        if stale >= s.measure_patience.max(1) && factor > 0.0 && k > s.extrapolate_from {
-            factor = 0.0;
-            stale = 0;
-        }
-        if stale >= s.measure_patience.max(1) {
-            stop_reason = StopReason::MeasureStalled {
-                min_growth: s.min_growth,
-                best: best_measure.unwrap_or(0.0),
-                iterations: stale,
-            };
-            break;
-        }
-        if growth < s.min_growth && measure_growth.is_none_or(|g| g < s.min_growth) {
-            stop_reason = StopReason::GrowthStalled {
-                iteration: k,
-                radius_growth: growth,
-                measure_growth,
-                min_growth: s.min_growth,
-            };
-            break;
         }
     }
     Ok(AlgorithmResult {
         initial,
-        iterates,
-        steps,
+        iterates: alt.iterates,
+        steps: alt.steps,
         shape,
         stop_reason,
         core_level,

@@ -57,11 +57,9 @@ fn hessian_at_zero(p: &Poly, n: usize) -> DMatrix<f64> {
     DMatrix::from_fn(n, n, |i, j| p.derivative(i).derivative(j).eval(&zero))
 }
 
-/// Checks the problem and moves it to normalised coordinates.
-pub(super) fn normalise(
-    problem: &LevelProblem,
-    opts: &LevelOptions,
-) -> Result<Normalised, RoaError> {
+/// The premises that need no change of coordinates: dimensions, finite coefficients, a
+/// non-negative decay rate, and f(x0) = 0 to the equilibrium tolerance.
+fn check_premises(problem: &LevelProblem, opts: &LevelOptions) -> Result<(), RoaError> {
     let n = problem.equilibrium.len();
     if n == 0 || n > crate::poly::MAX_VARS {
         return Err(RoaError::BadSystem(format!(
@@ -114,9 +112,16 @@ pub(super) fn normalise(
             )));
         }
     }
+    Ok(())
+}
+
+/// D0 = diag(1/√P_ii) with P the Hessian/2 of V at x0, after checking that V vanishes with
+/// zero gradient there and that P is positive definite.
+fn unit_hessian_scaling(problem: &LevelProblem, tol: f64) -> Result<Vec<f64>, RoaError> {
+    let n = problem.equilibrium.len();
     // V's quadratic part at x0.
     let shift = DMatrix::<f64>::identity(n, n);
-    let x0v = DVector::from_column_slice(x0);
+    let x0v = DVector::from_column_slice(&problem.equilibrium);
     let v_shift = problem
         .v
         .affine_substitute(&shift, &x0v)
@@ -138,11 +143,27 @@ pub(super) fn normalise(
             "V is not positive definite at the equilibrium".into(),
         ));
     }
-    let d0: Vec<f64> = (0..n).map(|i| 1.0 / p_mat[(i, i)].sqrt()).collect();
+    Ok((0..n).map(|i| 1.0 / p_mat[(i, i)].sqrt()).collect())
+}
+
+/// The problem in z, x = x0 + D0 z.
+struct InZ {
+    v: Poly,
+    /// V̇ + εV.
+    vdot: Poly,
+    barriers: Vec<Poly>,
+}
+
+/// The problem moved to z (x = x0 + D0 z; V without its negligible terms below degree 2, f
+/// below degree 1), after checking that V̇ + εV is negative definite at the equilibrium and
+/// every barrier positive there.
+fn in_z(problem: &LevelProblem, opts: &LevelOptions, d0: &[f64]) -> Result<InZ, RoaError> {
+    let n = problem.equilibrium.len();
+    let x0v = DVector::from_column_slice(&problem.equilibrium);
     // z coordinates: x = x0 + D0 z.
     let to_z = |p: &Poly| -> Result<Poly, RoaError> {
         p.affine_substitute(
-            &DMatrix::from_diagonal(&DVector::from_column_slice(&d0)),
+            &DMatrix::from_diagonal(&DVector::from_column_slice(d0)),
             &x0v,
         )
         .map(|q| q.with_nvars(n))
@@ -178,22 +199,42 @@ pub(super) fn normalise(
             )));
         }
     }
-    // Level scale from rays.
+    Ok(InZ {
+        v: v_z,
+        vdot: vdot_z,
+        barriers: barriers_z,
+    })
+}
+
+/// ρ̂: the least V on the rays' first crossings of V̇ = 0 and of each B_i = 0 (`None` when no
+/// ray crosses at a positive level).
+fn level_from_rays(z: &InZ, n: usize) -> Option<f64> {
     let mut level = f64::INFINITY;
     for u in ray_directions(n) {
-        if let Some(r) = first_crossing(&vdot_z, &u, true) {
-            level = level.min(v_z.eval(&scaled(&u, r)));
+        if let Some(r) = first_crossing(&z.vdot, &u, true) {
+            level = level.min(z.v.eval(&scaled(&u, r)));
         }
-        for b in &barriers_z {
+        for b in &z.barriers {
             if let Some(r) = first_crossing(b, &u, false) {
-                level = level.min(v_z.eval(&scaled(&u, r)));
+                level = level.min(z.v.eval(&scaled(&u, r)));
             }
         }
     }
-    let capped_scale = !(level.is_finite() && level > 0.0);
-    if capped_scale {
-        level = 1.0;
-    }
+    (level.is_finite() && level > 0.0).then_some(level)
+}
+
+/// Checks the problem and moves it to normalised coordinates.
+pub(super) fn normalise(
+    problem: &LevelProblem,
+    opts: &LevelOptions,
+) -> Result<Normalised, RoaError> {
+    check_premises(problem, opts)?;
+    let n = problem.equilibrium.len();
+    let d0 = unit_hessian_scaling(problem, opts.equilibrium_tolerance)?;
+    let z = in_z(problem, opts, &d0)?;
+    let found = level_from_rays(&z, n);
+    let capped_scale = found.is_none();
+    let level = found.unwrap_or(1.0);
     let s = level.sqrt();
     // w coordinates: z = s w.
     let sw = DMatrix::from_diagonal_element(n, n, s);
@@ -203,10 +244,11 @@ pub(super) fn normalise(
             .map(|q| q.with_nvars(n))
             .ok_or_else(|| RoaError::BadSystem("change of variables failed".into()))
     };
-    let v_w = to_w(&v_z)?.scale(1.0 / level);
-    let vdot_w = to_w(&vdot_z)?;
+    let v_w = to_w(&z.v)?.scale(1.0 / level);
+    let vdot_w = to_w(&z.vdot)?;
     let vdot_w = vdot_w.scale(1.0 / vdot_w.max_abs_coeff());
-    let barriers: Vec<Poly> = barriers_z
+    let barriers: Vec<Poly> = z
+        .barriers
         .iter()
         .map(|b| to_w(b).map(|q| q.scale(1.0 / q.max_abs_coeff())))
         .collect::<Result<_, _>>()?;

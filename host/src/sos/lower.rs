@@ -133,20 +133,16 @@ pub(crate) fn identity_rows(prog: &Program, sos_index: usize) -> Vec<(Monomial, 
     out
 }
 
-/// Assembles the standard form of `prog`.
-///
-/// With `eliminate`, each coefficient-matching row of an SOS identity solves for one of its
-/// own Gram entries (one that occurs nowhere else), which then leaves both the variables
-/// and the zero cone: its PSD row carries the row's other terms instead. The solver sees a
-/// smaller KKT system; [`Lowered::recover`] rebuilds the full decision vector, and
-/// validation runs on that, exactly as without elimination.
-pub fn lower_with(prog: &Program, eliminate: bool) -> Lowered {
-    let n = prog.n_decision();
-    let identities: Vec<Vec<(Monomial, LinExpr)>> = (0..prog.sos.len())
-        .map(|k| identity_rows(prog, k))
-        .collect();
-    // occurrences of every variable outside the PSD rows
-    let mut count = vec![0u32; n];
+/// The coefficient rows of every SOS identity, per identity (see [`identity_rows`]).
+type Identities = Vec<Vec<(Monomial, LinExpr)>>;
+
+/// Pivots of the elimination: (SOS index, row index) → (variable, its coefficient).
+type Pivots = HashMap<(usize, usize), (usize, f64)>;
+
+/// How often each program variable occurs outside the PSD rows (identity rows, equalities,
+/// inequalities, the objective and a variable Gram margin).
+fn occurrences(prog: &Program, identities: &Identities) -> Vec<u32> {
+    let mut count = vec![0u32; prog.n_decision()];
     let mut note = |e: &LinExpr| {
         for &(v, _) in e.terms() {
             if let Some(c) = count.get_mut(v.index()) {
@@ -154,7 +150,7 @@ pub fn lower_with(prog: &Program, eliminate: bool) -> Lowered {
             }
         }
     };
-    for rows in &identities {
+    for rows in identities {
         rows.iter().for_each(|(_, e)| note(e));
     }
     prog.poly_eqs
@@ -166,46 +162,72 @@ pub fn lower_with(prog: &Program, eliminate: bool) -> Lowered {
     if let Some(GramMargin::Variable { var, .. }) = prog.margin {
         note(&LinExpr::var(var));
     }
-    // pivots: (sos index, row index) → (variable, coefficient)
-    let mut pivot: HashMap<(usize, usize), (usize, f64)> = HashMap::new();
-    if eliminate {
-        for (k, rows) in identities.iter().enumerate() {
-            let g = &prog.grams[prog.sos[k].gram.0];
-            let own = g.first..g.first + svec::len(g.size());
-            for (r, (_, e)) in rows.iter().enumerate() {
-                let choice = e
-                    .terms()
-                    .iter()
-                    .filter(|(v, c)| own.contains(&v.index()) && count[v.index()] == 1 && *c != 0.0)
-                    .max_by(|a, b| a.1.abs().total_cmp(&b.1.abs()));
-                if let Some(&(v, c)) = choice {
-                    pivot.insert((k, r), (v.index(), c));
-                }
+    count
+}
+
+/// Each identity row's pivot: of its own Gram entries that occur nowhere else, the one with
+/// the largest coefficient.
+fn pivots(prog: &Program, identities: &Identities, count: &[u32]) -> Pivots {
+    let mut pivot = HashMap::new();
+    for (k, rows) in identities.iter().enumerate() {
+        let g = &prog.grams[prog.sos[k].gram.0];
+        let own = g.first..g.first + svec::len(g.size());
+        for (r, (_, e)) in rows.iter().enumerate() {
+            let choice = e
+                .terms()
+                .iter()
+                .filter(|(v, c)| own.contains(&v.index()) && count[v.index()] == 1 && *c != 0.0)
+                .max_by(|a, b| a.1.abs().total_cmp(&b.1.abs()));
+            if let Some(&(v, c)) = choice {
+                pivot.insert((k, r), (v.index(), c));
             }
         }
     }
+    pivot
+}
+
+/// The program's variables split by the pivots.
+struct Split {
+    /// Solver index of each program variable (`None`: eliminated).
+    map: Vec<Option<usize>>,
+    /// Program variable of each solver variable.
+    kept: Vec<usize>,
+    /// Each eliminated variable's row without it, and its coefficient there.
+    eliminated: HashMap<usize, (LinExpr, f64)>,
+}
+
+/// Eliminates each pivot's variable (v = −rest/c); the others are kept, in order.
+fn split_variables(n: usize, identities: &Identities, pivot: &Pivots) -> Split {
     let mut map: Vec<Option<usize>> = vec![None; n];
-    let mut eliminated_rest: HashMap<usize, (LinExpr, f64)> = HashMap::new();
-    for (&(k, r), &(v, c)) in &pivot {
+    let mut eliminated: HashMap<usize, (LinExpr, f64)> = HashMap::new();
+    for (&(k, r), &(v, c)) in pivot {
         let mut rest = identities[k][r].1.clone();
         rest.add_scaled(&LinExpr::term(DecisionVar(v), c), -1.0);
-        eliminated_rest.insert(v, (rest, c));
+        eliminated.insert(v, (rest, c));
     }
-    let mut kept = Vec::with_capacity(n - eliminated_rest.len());
+    let mut kept = Vec::with_capacity(n - eliminated.len());
     for (v, slot) in map.iter_mut().enumerate() {
-        if !eliminated_rest.contains_key(&v) {
+        if !eliminated.contains_key(&v) {
             *slot = Some(kept.len());
             kept.push(v);
         }
     }
-    let mut rows = Rows {
-        i: Vec::new(),
-        j: Vec::new(),
-        v: Vec::new(),
-        b: Vec::new(),
-        map: &map,
-    };
-    // Zero cone: SOS identities (rows without a pivot), polynomial and linear equalities.
+    Split {
+        map,
+        kept,
+        eliminated,
+    }
+}
+
+/// The zero-cone rows (SOS identities' rows without a pivot, polynomial and linear
+/// equalities), then the nonnegative-cone rows (e ≥ 0, and the margin cap t ≤ cap as
+/// cap − t ≥ 0): how many of each.
+fn push_linear_rows(
+    rows: &mut Rows<'_>,
+    prog: &Program,
+    identities: &Identities,
+    pivot: &Pivots,
+) -> (usize, usize) {
     for (k, id_rows) in identities.iter().enumerate() {
         for (r, (_, e)) in id_rows.iter().enumerate() {
             if !pivot.contains_key(&(k, r)) {
@@ -222,7 +244,6 @@ pub fn lower_with(prog: &Program, eliminate: bool) -> Lowered {
         rows.push(&eq.expr, false);
     }
     let n_eq = rows.b.len();
-    // Nonnegative cone: e ≥ 0, and the margin cap t ≤ cap (cap − t ≥ 0).
     for ge in &prog.lin_ges {
         rows.push(&ge.expr, true);
     }
@@ -230,8 +251,16 @@ pub fn lower_with(prog: &Program, eliminate: bool) -> Lowered {
         let e = &LinExpr::constant(cap) - &LinExpr::var(var);
         rows.push(&e, true);
     }
-    let n_nonneg = rows.b.len() - n_eq;
-    // PSD cones: s = svec(Q − t I) = b − A x.
+    (n_eq, rows.b.len() - n_eq)
+}
+
+/// The PSD-cone rows of every Gram block: s = svec(Q − t I) = b − A x, an eliminated entry
+/// carried by its row's other terms.
+fn push_psd_rows(
+    rows: &mut Rows<'_>,
+    prog: &Program,
+    eliminated: &HashMap<usize, (LinExpr, f64)>,
+) {
     let fixed_margin = match prog.margin {
         Some(GramMargin::Fixed(t)) => t,
         _ => 0.0,
@@ -244,7 +273,7 @@ pub fn lower_with(prog: &Program, eliminate: bool) -> Lowered {
                 let sc = svec::scale(i, j);
                 // the diagonal of a fixed margin: s_ii = Q_ii − t
                 let shift = if i == j { -fixed_margin } else { 0.0 };
-                match eliminated_rest.get(&var) {
+                match eliminated.get(&var) {
                     // s = sc·Q = −(sc/c)·rest = b − A x: A = (sc/c)·rest, b = −(sc/c)·rest₀
                     Some((rest, c)) => {
                         rows.push_row(rest, sc / c, -(sc / c) * rest.constant_part() + shift)
@@ -257,15 +286,10 @@ pub fn lower_with(prog: &Program, eliminate: bool) -> Lowered {
             }
         }
     }
-    let m = rows.b.len();
-    let nk = kept.len();
-    let a = CscMatrix::new_from_triplets(m, nk, rows.i, rows.j, rows.v);
-    let mut q = vec![0.0; nk];
-    for &(var, c) in prog.objective.terms() {
-        if let Some(Some(col)) = map.get(var.index()) {
-            q[*col] += c;
-        }
-    }
+}
+
+/// The cones in row order: zero, nonnegative, one PSD triangle per non-empty Gram block.
+fn cones(prog: &Program, n_eq: usize, n_nonneg: usize) -> Vec<SupportedConeT<f64>> {
     let mut cones = Vec::new();
     if n_eq > 0 {
         cones.push(ZeroConeT(n_eq));
@@ -278,7 +302,48 @@ pub fn lower_with(prog: &Program, eliminate: bool) -> Lowered {
             cones.push(PSDTriangleConeT(g.size()));
         }
     }
-    let mut eliminated: Vec<(usize, LinExpr, f64)> = eliminated_rest
+    cones
+}
+
+/// Assembles the standard form of `prog`.
+///
+/// With `eliminate`, each coefficient-matching row of an SOS identity solves for one of its
+/// own Gram entries (one that occurs nowhere else), which then leaves both the variables
+/// and the zero cone: its PSD row carries the row's other terms instead. The solver sees a
+/// smaller KKT system; [`Lowered::recover`] rebuilds the full decision vector, and
+/// validation runs on that, exactly as without elimination.
+pub fn lower_with(prog: &Program, eliminate: bool) -> Lowered {
+    let n = prog.n_decision();
+    let identities: Identities = (0..prog.sos.len())
+        .map(|k| identity_rows(prog, k))
+        .collect();
+    let count = occurrences(prog, &identities);
+    let pivot = if eliminate {
+        pivots(prog, &identities, &count)
+    } else {
+        HashMap::new()
+    };
+    let split = split_variables(n, &identities, &pivot);
+    let mut rows = Rows {
+        i: Vec::new(),
+        j: Vec::new(),
+        v: Vec::new(),
+        b: Vec::new(),
+        map: &split.map,
+    };
+    let (n_eq, n_nonneg) = push_linear_rows(&mut rows, prog, &identities, &pivot);
+    push_psd_rows(&mut rows, prog, &split.eliminated);
+    let m = rows.b.len();
+    let nk = split.kept.len();
+    let a = CscMatrix::new_from_triplets(m, nk, rows.i, rows.j, rows.v);
+    let mut q = vec![0.0; nk];
+    for &(var, c) in prog.objective.terms() {
+        if let Some(Some(col)) = split.map.get(var.index()) {
+            q[*col] += c;
+        }
+    }
+    let mut eliminated: Vec<(usize, LinExpr, f64)> = split
+        .eliminated
         .into_iter()
         .map(|(v, (r, c))| (v, r, c))
         .collect();
@@ -287,9 +352,9 @@ pub fn lower_with(prog: &Program, eliminate: bool) -> Lowered {
         a,
         b: rows.b,
         q,
-        cones,
+        cones: cones(prog, n_eq, n_nonneg),
         n_equality_rows: n_eq,
-        kept,
+        kept: split.kept,
         eliminated,
         n_program: n,
     }
