@@ -386,3 +386,262 @@ impl fmt::Display for FunnelError {
 }
 
 impl core::error::Error for FunnelError {}
+
+#[cfg(test)]
+mod tests {
+    extern crate std;
+    use std::format;
+    use std::string::ToString;
+
+    use super::*;
+
+    /// Every variant's message, word for word: the firmware reports them as NO-GO reasons
+    /// and the host prints them, so a change of wording is a change of interface.
+    #[test]
+    fn every_message_is_as_written() {
+        let key = [0x01, 0x23, 0x45, 0x67, 0x89, 0xab, 0xcd, 0xef];
+        let decode = postcard::Error::DeserializeUnexpectedEnd;
+        let encode = postcard::Error::SerializeBufferFull;
+        let basin = crate::basin::BasinError::Record;
+        let cases: [(FunnelError, std::string::String); 41] = [
+            (
+                FunnelError::Truncated {
+                    needed: 64,
+                    found: 3,
+                },
+                "funnel artifact truncated: needs 64 bytes, has 3".into(),
+            ),
+            (
+                FunnelError::TrailingBytes { extra: 5 },
+                "funnel artifact has 5 unexpected trailing bytes".into(),
+            ),
+            (
+                FunnelError::BadMagic {
+                    found: [0x50, 0x46, 0x0a, 0xff],
+                },
+                "not a funnel artifact: magic [50, 46, 0a, ff], expected \"PFNL\"".into(),
+            ),
+            (
+                FunnelError::BadMagicString,
+                "not a funnel artifact: magic string is not \"perch-funnel\"".into(),
+            ),
+            (
+                FunnelError::UnsupportedVersion {
+                    found: 9,
+                    supported: 5,
+                },
+                "funnel format version 9 is not supported (this build reads version 5)".into(),
+            ),
+            (
+                FunnelError::ReservedNotZero,
+                "funnel artifact header: reserved field is not zero".into(),
+            ),
+            (
+                FunnelError::BadCrc {
+                    stored: 0xdead_beef,
+                    computed: 0x12,
+                },
+                "funnel artifact CRC mismatch: stored 0xdeadbeef, computed 0x00000012".into(),
+            ),
+            (
+                FunnelError::BodyDecode(decode.clone()),
+                format!("funnel artifact body does not decode: {decode}"),
+            ),
+            (
+                FunnelError::BufferTooSmall {
+                    needed: 100,
+                    available: 10,
+                },
+                "buffer too small for the funnel artifact: needs 100 bytes, has 10".into(),
+            ),
+            (
+                FunnelError::BodyEncode(encode.clone()),
+                format!("funnel artifact body does not encode: {encode}"),
+            ),
+            (
+                FunnelError::EmptyModelId,
+                "funnel model identifier is empty".into(),
+            ),
+            (
+                FunnelError::ModelIdTooLong { capacity: 32 },
+                "funnel model identifier longer than 32 bytes".into(),
+            ),
+            (
+                FunnelError::NonFiniteAirframe { field: "mass_kg" },
+                "airframe parameter mass_kg is not finite".into(),
+            ),
+            (
+                FunnelError::InvalidBasin(basin),
+                format!("basin: {basin}"),
+            ),
+            (
+                FunnelError::InvalidAirframe { field: "leg_length_m" },
+                "airframe parameter leg_length_m is not physical".into(),
+            ),
+            (
+                FunnelError::AirframeHashMismatch {
+                    stored: 0xabc,
+                    computed: 0x1_0000_0000,
+                },
+                "airframe hash mismatch: stored 0x0000000000000abc, parameters hash to \
+                 0x0000000100000000"
+                    .into(),
+            ),
+            (
+                FunnelError::BadScaling { axis: 1 },
+                "scaling D[1] is not finite and positive".into(),
+            ),
+            (
+                FunnelError::NonFiniteEquilibrium { axis: 0 },
+                "equilibrium x0[0] is not finite".into(),
+            ),
+            (
+                FunnelError::BadLevel,
+                "certified level is not finite and positive".into(),
+            ),
+            (
+                FunnelError::PolyDegreeTooHigh {
+                    polynomial: PolyRole::Lyapunov,
+                    degree: 99,
+                },
+                format!(
+                    "V: degree 99 exceeds the maximum {}",
+                    crate::poly::MAX_DEGREE
+                ),
+            ),
+            (
+                FunnelError::PolyWrongTermCount {
+                    polynomial: PolyRole::Barrier(2),
+                    expected: 15,
+                    found: 14,
+                },
+                "barrier 2: needs 15 coefficients for its degree, has 14 (dimension mismatch)"
+                    .into(),
+            ),
+            (
+                FunnelError::NonFiniteCoefficient {
+                    polynomial: PolyRole::Barrier(0),
+                    index: 7,
+                },
+                "barrier 0: coefficient 7 is not finite".into(),
+            ),
+            (
+                FunnelError::PolyDuplicateTerm {
+                    polynomial: PolyRole::Lyapunov,
+                },
+                "V: a monomial is given twice".into(),
+            ),
+            (
+                FunnelError::EmptyBarrierName { index: 3 },
+                "barrier 3 has an empty name".into(),
+            ),
+            (
+                FunnelError::BadCertificateValue {
+                    field: "min_gram_eigenvalue",
+                },
+                "certificate min_gram_eigenvalue is not finite or out of range".into(),
+            ),
+            (
+                FunnelError::FailedCheck { index: 4 },
+                "certificate post-hoc check 4 did not pass: the funnel is not certified".into(),
+            ),
+            (
+                FunnelError::BadSummary { field: "coverage" },
+                "summary coverage is not finite or out of range".into(),
+            ),
+            (
+                FunnelError::TooManyBarriers,
+                format!("more than {} barriers", super::super::MAX_BARRIERS),
+            ),
+            (
+                FunnelError::Unsigned,
+                "funnel artifact is not signed, and a signature is required (sign it with \
+                 `perch sign`)"
+                    .into(),
+            ),
+            (
+                FunnelError::UntrustedKey { key_id: key },
+                format!(
+                    "funnel artifact is signed by key {}, which is not trusted here",
+                    KeyId(key)
+                ),
+            ),
+            (
+                FunnelError::BadSignature { key_id: key },
+                format!(
+                    "funnel artifact signature (key {}) does not verify: the artifact was \
+                     changed after signing",
+                    KeyId(key)
+                ),
+            ),
+            (
+                FunnelError::SealTruncated { found: 12 },
+                format!(
+                    "funnel artifact signature trailer is cut short (12 of {} bytes)",
+                    super::super::signature::TRAILER_LEN
+                ),
+            ),
+            (
+                FunnelError::UnsupportedSealVersion { found: 7 },
+                format!(
+                    "funnel artifact signature version 7 is not supported (this build reads \
+                     version {})",
+                    super::super::signature::SEAL_VERSION
+                ),
+            ),
+            (
+                FunnelError::BadPublicKey,
+                "a trusted public key is not a valid Ed25519 key".into(),
+            ),
+            (
+                FunnelError::TooManyTrustedKeys,
+                format!(
+                    "more than {} trusted public keys",
+                    super::super::signature::MAX_TRUSTED_KEYS
+                ),
+            ),
+            (
+                FunnelError::MissingDigest,
+                "JSON funnel artifact has no integrity digest (written before artifacts \
+                 carried one): regenerate it with `perch funnel`, or re-seal it with `perch \
+                 sign`"
+                    .into(),
+            ),
+            (
+                FunnelError::DigestMismatch,
+                "JSON funnel artifact does not match its integrity digest: it was edited \
+                 after it was written"
+                    .into(),
+            ),
+            (
+                FunnelError::BadIntegrityField { field: "sha256" },
+                "JSON funnel artifact integrity field sha256 is malformed".into(),
+            ),
+            // The values that fill the messages above, in the forms they take.
+            (
+                FunnelError::BadCrc {
+                    stored: 0,
+                    computed: u32::MAX,
+                },
+                "funnel artifact CRC mismatch: stored 0x00000000, computed 0xffffffff".into(),
+            ),
+            (
+                FunnelError::BadMagic { found: [0; 4] },
+                "not a funnel artifact: magic [00, 00, 00, 00], expected \"PFNL\"".into(),
+            ),
+            (
+                FunnelError::PolyDegreeTooHigh {
+                    polynomial: PolyRole::Barrier(1),
+                    degree: 9,
+                },
+                format!(
+                    "barrier 1: degree 9 exceeds the maximum {}",
+                    crate::poly::MAX_DEGREE
+                ),
+            ),
+        ];
+        for (e, want) in cases {
+            assert_eq!(e.to_string(), want, "{e:?}");
+        }
+    }
+}
