@@ -318,20 +318,25 @@ pub fn fit_barrier_over(
     fit_barrier_on(&grids, c, scaling, settings)
 }
 
-/// [`fit_barrier_over`] on margins already computed (`grids`: their airframes, region and
-/// grid sizes are the fit's; the rest of `settings` is read here).
-pub fn fit_barrier_on(
-    grids: &MarginGrids,
+/// A state in z and its margin.
+type ZSample = ([f64; 2], f64);
+
+/// The fitting samples split by the guard band: the margins' scale σ (the median |margin|),
+/// the guard, the safe samples (margin ≥ guard) and the unsafe ones.
+struct Guarded {
+    sigma: f64,
+    guard: f64,
+    safe: Vec<ZSample>,
+    unsafe_: Vec<ZSample>,
+}
+
+/// Splits `samples` by the guard band (`guard_fraction` of the median |margin|); refused
+/// when either side is empty.
+fn guard_samples(
+    samples: &[ZSample],
     c: Constraint,
-    scaling: &Scaling,
     settings: &BarrierSettings,
-) -> Result<Barrier, BarrierError> {
-    if c == Constraint::Nose {
-        return Err(BarrierError::NotFitted);
-    }
-    let (afs, region) = (grids.airframes.as_slice(), &grids.region);
-    let basis = Monomial::all(2, 0, settings.degree);
-    let samples = MarginGrids::in_z(&grids.coarse, c, scaling);
+) -> Result<Guarded, BarrierError> {
     let mut abs: Vec<f64> = samples.iter().map(|(_, m)| m.abs()).collect();
     abs.sort_by(f64::total_cmp);
     let sigma = abs
@@ -347,18 +352,39 @@ pub fn fit_barrier_on(
     if safe.is_empty() || unsafe_.is_empty() {
         return Err(BarrierError::Degenerate(c.label()));
     }
+    Ok(Guarded {
+        sigma,
+        guard,
+        safe,
+        unsafe_,
+    })
+}
 
-    let nf = grids.fine_per_axis;
-    let fine = MarginGrids::in_z(&grids.fine, c, scaling);
-    // Constraint generation: fine unsafe points the fit admits (or nearly admits) join the
-    // hard constraints and the LP is solved again, a few rounds at most.
-    let mut hard: Vec<[f64; 2]> = unsafe_.iter().map(|(z, _)| *z).collect();
-    let safe: Vec<([f64; 2], f64)> = safe.into_iter().map(|(z, m)| (z, m - guard)).collect();
-    let mut poly = solve_lp(c, &basis, &hard, &safe, sigma, settings)?;
+/// The LP's fit after constraint generation: its polynomial, the hard (unsafe) points it
+/// ended with, and how many fine unsafe points the first fit admitted.
+struct Fit {
+    poly: Poly,
+    hard: Vec<[f64; 2]>,
+    admitted_first: Option<usize>,
+}
+
+/// Constraint generation: fine unsafe points the fit admits (or nearly admits) join the
+/// hard constraints and the LP is solved again, `cut_rounds` rounds at most.
+fn fit_with_cuts(
+    c: Constraint,
+    basis: &[Monomial],
+    g: &Guarded,
+    fine: &[ZSample],
+    settings: &BarrierSettings,
+) -> Result<Fit, BarrierError> {
+    let guard = g.guard;
+    let mut hard: Vec<[f64; 2]> = g.unsafe_.iter().map(|(z, _)| *z).collect();
+    let safe: Vec<ZSample> = g.safe.iter().map(|&(z, m)| (z, m - guard)).collect();
+    let mut poly = solve_lp(c, basis, &hard, &safe, g.sigma, settings)?;
     let mut admitted_first = None;
     for _ in 0..settings.cut_rounds {
         let p = poly.point_eval();
-        let mut cuts: Vec<([f64; 2], f64)> = fine
+        let mut cuts: Vec<ZSample> = fine
             .iter()
             .filter(|(_, mi)| *mi < guard)
             .map(|(z, _)| (*z, p.eval(z)))
@@ -371,9 +397,18 @@ pub fn fit_barrier_on(
         }
         cuts.sort_by(|a, b| b.1.total_cmp(&a.1));
         hard.extend(cuts.iter().take(settings.cuts_per_round).map(|(z, _)| *z));
-        poly = solve_lp(c, &basis, &hard, &safe, sigma, settings)?;
+        poly = solve_lp(c, basis, &hard, &safe, g.sigma, settings)?;
     }
-    // Whatever the fine grid still finds is removed by a downward shift.
+    Ok(Fit {
+        poly,
+        hard,
+        admitted_first,
+    })
+}
+
+/// Shifts `poly` down by just more than the largest value it takes on a fine point below
+/// the guard (whatever the fine grid still finds); the shift (0 when none).
+fn shift_below_unsafe(poly: &mut Poly, fine: &[ZSample], guard: f64) -> f64 {
     let p = poly.point_eval();
     let admitted: Vec<f64> = fine
         .iter()
@@ -392,36 +427,81 @@ pub fn fit_barrier_on(
             -shift,
         );
     }
+    shift
+}
+
+/// The refusal of a barrier that is not positive at the rest state z = 0 (`at_rest`), with
+/// the true margin there and why the fit lost it.
+fn negative_at_rest(
+    grids: &MarginGrids,
+    c: Constraint,
+    scaling: &Scaling,
+    settings: &BarrierSettings,
+    (at_rest, guard, shift): (f64, f64, f64),
+) -> BarrierError {
+    let margin = scaling
+        .map
+        .inverse(scaling.x0)
+        .and_then(|x| worst_margin(&grids.airframes, c, x[0] / RAD_PER_DEG, x[1] / RAD_PER_DEG))
+        .unwrap_or(f64::NAN);
+    let why = if margin.is_nan() {
+        "the model does not take the rest state".to_string()
+    } else if margin < guard {
+        format!(
+            "below the fit's guard band ({guard:.3e} N, {} of the median |margin| over the region), inside which states count as unsafe",
+            settings.guard_fraction
+        )
+    } else {
+        format!(
+            "above the fit's guard band ({guard:.3e} N), but unsafe samples lie so near it that the degree-{} barrier, held at or below -{} there and shifted down by {shift:.3e}, is negative at the rest state",
+            settings.degree, settings.unsafe_margin
+        )
+    };
+    BarrierError::NegativeAtRest {
+        constraint: c.label(),
+        value: at_rest,
+        margin,
+        why,
+    }
+}
+
+/// [`fit_barrier_over`] on margins already computed (`grids`: their airframes, region and
+/// grid sizes are the fit's; the rest of `settings` is read here): the LP on the guarded
+/// fitting grid, cuts from the verification grid, a final downward shift, and the check at
+/// the rest state.
+pub fn fit_barrier_on(
+    grids: &MarginGrids,
+    c: Constraint,
+    scaling: &Scaling,
+    settings: &BarrierSettings,
+) -> Result<Barrier, BarrierError> {
+    if c == Constraint::Nose {
+        return Err(BarrierError::NotFitted);
+    }
+    let basis = Monomial::all(2, 0, settings.degree);
+    let samples = MarginGrids::in_z(&grids.coarse, c, scaling);
+    let guarded = guard_samples(&samples, c, settings)?;
+    let guard = guarded.guard;
+    let fine = MarginGrids::in_z(&grids.fine, c, scaling);
+    let Fit {
+        mut poly,
+        hard,
+        admitted_first,
+    } = fit_with_cuts(c, &basis, &guarded, &fine, settings)?;
+    let shift = shift_below_unsafe(&mut poly, &fine, guard);
     // The rest state is z = 0: a barrier that excludes it leaves no funnel (Algorithm 2 would
     // refuse it later, with less to say about why).
     let at_rest = poly.coeff(&Monomial::ONE);
     if at_rest.is_nan() || at_rest <= 0.0 {
-        let margin = scaling
-            .map
-            .inverse(scaling.x0)
-            .and_then(|x| worst_margin(afs, c, x[0] / RAD_PER_DEG, x[1] / RAD_PER_DEG))
-            .unwrap_or(f64::NAN);
-        let why = if margin.is_nan() {
-            "the model does not take the rest state".to_string()
-        } else if margin < guard {
-            format!(
-                "below the fit's guard band ({guard:.3e} N, {} of the median |margin| over the region), inside which states count as unsafe",
-                settings.guard_fraction
-            )
-        } else {
-            format!(
-                "above the fit's guard band ({guard:.3e} N), but unsafe samples lie so near it that the degree-{} barrier, held at or below -{} there and shifted down by {shift:.3e}, is negative at the rest state",
-                settings.degree, settings.unsafe_margin
-            )
-        };
-        return Err(BarrierError::NegativeAtRest {
-            constraint: c.label(),
-            value: at_rest,
-            margin,
-            why,
-        });
+        return Err(negative_at_rest(
+            grids,
+            c,
+            scaling,
+            settings,
+            (at_rest, guard, shift),
+        ));
     }
-    let cell = region.cell_area(nf);
+    let cell = grids.region.cell_area(grids.fine_per_axis);
     let safe_area = fine.iter().filter(|(_, mi)| *mi >= 0.0).count() as f64 * cell;
     let p = poly.point_eval();
     let lost = fine

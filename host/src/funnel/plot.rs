@@ -12,56 +12,47 @@ use plotters::prelude::*;
 
 use super::pipeline::FunnelOutcome;
 use crate::plot::{
-    Picture, PlotError, TRUE_ROA_GREEN, constraint_colour, draw_legend, flow_arrows, write_picture,
+    Chart, Picture, PlotError, TRUE_ROA_GREEN, constraint_colour, draw_legend, flow_arrows, write_picture,
     zero_contour,
 };
 use crate::truth::plot::{draw_robust_roa, success_runs, view_box};
 
-fn draw<DB: DrawingBackend>(
-    root: DrawingArea<DB, Shift>,
+/// The picture's axes: (q_A (deg), q̇_A (deg/s)) ranges.
+type View = ((f64, f64), (f64, f64));
+
+/// z of a plotted point (deg, deg/s); `None` where the coordinates cannot take it (beyond the
+/// straight leg), so contours and arrows stop there.
+fn plotted_z(o: &FunnelOutcome, q: f64, r: f64) -> Option<[f64; 2]> {
+    let z = o.scaling.to_z(&[q * RAD_PER_DEG, r * RAD_PER_DEG]);
+    z.iter().all(|v| v.is_finite()).then_some(z)
+}
+
+/// The title: the certified area, the airframe's mass and the coverage of the (robust) true
+/// ROA.
+fn caption(o: &FunnelOutcome) -> String {
+    let summary = o.funnel.data().summary;
+    format!(
+        "Certified (F ∪ basin), m_A = {:.3} kg{}: {:.0} deg²/s, {:.0} % of the {}true ROA",
+        o.truth.airframe.mass_kg,
+        if o.robust.is_some() {
+            " (box centre)"
+        } else {
+            ""
+        },
+        summary.certified_area_deg2_s,
+        100.0 * summary.coverage.unwrap_or(0.0),
+        if o.robust.is_some() { "robust " } else { "" }
+    )
+}
+
+/// The true ROA, lightly, (a robust funnel's robust true ROA beside it) and the polynomial
+/// vector field's arrows.
+fn draw_truth_and_flow<'a, DB: DrawingBackend + 'a>(
+    chart: &mut Chart<'a, DB>,
     o: &FunnelOutcome,
+    (x, y): View,
 ) -> Result<(), PlotError> {
     let err = |e: DrawingAreaErrorKind<DB::ErrorType>| PlotError::new("funnel picture", e);
-    root.fill(&WHITE).map_err(err)?;
-    let (x, y) = view_box(&o.truth);
-    let s = &o.scaling;
-    // z of a plotted point; None where the coordinates cannot take it (beyond the straight
-    // leg), so contours and arrows stop there.
-    let to_z = |q: f64, r: f64| {
-        let z = s.to_z(&[q * RAD_PER_DEG, r * RAD_PER_DEG]);
-        z.iter().all(|v| v.is_finite()).then_some(z)
-    };
-    let summary = o.funnel.data().summary;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(
-            format!(
-                "Certified (F ∪ basin), m_A = {:.3} kg{}: {:.0} deg²/s, {:.0} % of the {}true ROA",
-                o.truth.airframe.mass_kg,
-                if o.robust.is_some() {
-                    " (box centre)"
-                } else {
-                    ""
-                },
-                summary.certified_area_deg2_s,
-                100.0 * summary.coverage.unwrap_or(0.0),
-                if o.robust.is_some() { "robust " } else { "" }
-            ),
-            ("sans-serif", 22),
-        )
-        .margin(12)
-        .x_label_area_size(45)
-        .y_label_area_size(65)
-        .build_cartesian_2d(x.0..x.1, y.0..y.1)
-        .map_err(err)?;
-    chart
-        .configure_mesh()
-        .light_line_style(WHITE)
-        .x_desc("q_A (deg)")
-        .y_desc("dq_A/dt (deg/s)")
-        .label_style(("sans-serif", 15))
-        .draw()
-        .map_err(err)?;
-    // The true ROA, lightly, and its outline.
     let light = TRUE_ROA_GREEN.mix(0.15);
     chart
         .draw_series(
@@ -72,20 +63,29 @@ fn draw<DB: DrawingBackend>(
         .map_err(err)?
         .label(format!("true ROA: {:.0} deg²/s", o.truth.area_deg2_per_s))
         .legend(move |(a, b)| Rectangle::new([(a, b - 6), (a + 18, b + 6)], light.filled()));
-    // A robust funnel: the robust true ROA beside the nominal one.
     if let Some(r) = &o.robust {
-        draw_robust_roa(&mut chart, &r.truth, true)?;
+        draw_robust_roa(chart, &r.truth, true)?;
     }
-    // The polynomial vector field.
+    let s = &o.scaling;
     let arrows = flow_arrows((x, y), &|q, r| {
-        let z = to_z(q, r)?;
+        let z = plotted_z(o, q, r)?;
         let zd = [o.dynamics[0].eval(&z), o.dynamics[1].eval(&z)];
         let xd = s.z_field_to_x(&[q * RAD_PER_DEG, r * RAD_PER_DEG], &zd)?;
         Some((xd[0] / RAD_PER_DEG, xd[1] / RAD_PER_DEG))
     });
     chart.draw_series(arrows).map_err(err)?;
-    // The certified set on a fine grid, as vertical runs: the proved funnel F, the proved
-    // basin, and the true ROA that neither certifies.
+    Ok(())
+}
+
+/// The certified set on a fine grid, as vertical runs: the proved funnel F, the proved
+/// basin, and the true ROA that neither certifies.
+fn draw_certified<'a, DB: DrawingBackend + 'a>(
+    chart: &mut Chart<'a, DB>,
+    o: &FunnelOutcome,
+    (x, y): View,
+) -> Result<(), PlotError> {
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| PlotError::new("funnel picture", e);
+    let summary = o.funnel.data().summary;
     let grid = ((x, y), (360usize, 360usize));
     let f_runs = runs_where(grid, &|q, r| {
         o.funnel.inside_funnel([q * RAD_PER_DEG, r * RAD_PER_DEG])
@@ -103,45 +103,56 @@ fn draw<DB: DrawingBackend>(
             summary.funnel_area_deg2_s
         ))
         .legend(move |(a, b)| Rectangle::new([(a, b - 6), (a + 18, b + 6)], green.filled()));
-    if !o.funnel.data().basin.is_empty() {
-        let basin_runs = runs_where(grid, &|q, r| {
-            o.funnel.evaluate([q * RAD_PER_DEG, r * RAD_PER_DEG]).part()
-                == perch_shared::funnel::Part::Basin
-        });
-        let blue = RGBColor(40, 90, 200).mix(0.45);
-        chart
-            .draw_series(
-                basin_runs
-                    .into_iter()
-                    .map(|r| Rectangle::new(r, blue.filled())),
-            )
-            .map_err(err)?
-            .label(format!(
-                "proved basin (reaches F): F ∪ basin {:.0} deg²/s",
-                summary.certified_area_deg2_s
-            ))
-            .legend(move |(a, b)| Rectangle::new([(a, b - 6), (a + 18, b + 6)], blue.filled()));
-        let truth = crate::basin::TruthLookup::new(&o.truth);
-        let missed = runs_where(grid, &|q, r| {
-            truth.label(q, r) == Some(crate::truth::CellLabel::Success)
-                && !o.funnel.inside([q * RAD_PER_DEG, r * RAD_PER_DEG])
-        });
-        let orange = RGBColor(230, 140, 30).mix(0.55);
-        chart
-            .draw_series(
-                missed
-                    .into_iter()
-                    .map(|r| Rectangle::new(r, orange.filled())),
-            )
-            .map_err(err)?
-            .label("true ROA not certified")
-            .legend(move |(a, b)| Rectangle::new([(a, b - 6), (a + 18, b + 6)], orange.filled()));
+    if o.funnel.data().basin.is_empty() {
+        return Ok(());
     }
-    // The proved funnel's V = level line (green), and the approximated barriers.
+    let basin_runs = runs_where(grid, &|q, r| {
+        o.funnel.evaluate([q * RAD_PER_DEG, r * RAD_PER_DEG]).part()
+            == perch_shared::funnel::Part::Basin
+    });
+    let blue = RGBColor(40, 90, 200).mix(0.45);
+    chart
+        .draw_series(
+            basin_runs
+                .into_iter()
+                .map(|r| Rectangle::new(r, blue.filled())),
+        )
+        .map_err(err)?
+        .label(format!(
+            "proved basin (reaches F): F ∪ basin {:.0} deg²/s",
+            summary.certified_area_deg2_s
+        ))
+        .legend(move |(a, b)| Rectangle::new([(a, b - 6), (a + 18, b + 6)], blue.filled()));
+    let truth = crate::basin::TruthLookup::new(&o.truth);
+    let missed = runs_where(grid, &|q, r| {
+        truth.label(q, r) == Some(crate::truth::CellLabel::Success)
+            && !o.funnel.inside([q * RAD_PER_DEG, r * RAD_PER_DEG])
+    });
+    let orange = RGBColor(230, 140, 30).mix(0.55);
+    chart
+        .draw_series(
+            missed
+                .into_iter()
+                .map(|r| Rectangle::new(r, orange.filled())),
+        )
+        .map_err(err)?
+        .label("true ROA not certified")
+        .legend(move |(a, b)| Rectangle::new([(a, b - 6), (a + 18, b + 6)], orange.filled()));
+    Ok(())
+}
+
+/// The proved funnel's V = level line (green), and the approximated barriers' zero sets,
+/// each named where its contour's middle segment starts.
+fn draw_level_and_barriers<'a, DB: DrawingBackend + 'a>(
+    chart: &mut Chart<'a, DB>,
+    o: &FunnelOutcome,
+    (x, y): View,
+) -> Result<(), PlotError> {
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| PlotError::new("funnel picture", e);
     let v = o.funnel.data().v.clone();
     let proved_level = o.funnel.data().level;
     let level_fn = |q: f64, r: f64| {
-        let z = to_z(q, r)?;
+        let z = plotted_z(o, q, r)?;
         Some(v.eval(z[0], z[1]) - proved_level)
     };
     let dark = RGBColor(20, 110, 40);
@@ -155,7 +166,7 @@ fn draw<DB: DrawingBackend>(
         .label(format!("V = {proved_level:.4} (proved level)"))
         .legend(move |(a, b)| PathElement::new(vec![(a, b), (a + 18, b)], dark.stroke_width(2)));
     for b in &o.barriers {
-        let f = |q: f64, r: f64| Some(b.poly.eval(&to_z(q, r)?));
+        let f = |q: f64, r: f64| Some(b.poly.eval(&plotted_z(o, q, r)?));
         let colour = constraint_colour(b.constraint);
         let segments = zero_contour(&f, x, y, 240);
         if segments.is_empty() {
@@ -185,9 +196,19 @@ fn draw<DB: DrawingBackend>(
             )))
             .map_err(err)?;
     }
-    // The naive method: Algorithm 1's ellipse, limited by the barriers.
+    Ok(())
+}
+
+/// The naive method: Algorithm 1's fixed-centre ellipse V₀ = 1, limited by the barriers; and
+/// the equilibrium.
+fn draw_naive_and_equilibrium<'a, DB: DrawingBackend + 'a>(
+    chart: &mut Chart<'a, DB>,
+    o: &FunnelOutcome,
+    (x, y): View,
+) -> Result<(), PlotError> {
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| PlotError::new("funnel picture", e);
     let v0 = o.algorithm.initial.v.clone();
-    let naive = |q: f64, r: f64| Some(v0.eval(&to_z(q, r)?) - 1.0);
+    let naive = |q: f64, r: f64| Some(v0.eval(&plotted_z(o, q, r)?) - 1.0);
     let blue = RGBColor(0, 0, 0);
     chart
         .draw_series(
@@ -202,6 +223,38 @@ fn draw<DB: DrawingBackend>(
     chart
         .draw_series(std::iter::once(Circle::new(eq, 5, RED.filled())))
         .map_err(err)?;
+    Ok(())
+}
+
+/// The picture, layer by layer from the back: the true ROA and the flow, the certified
+/// set, the level line and the barriers, the naive ellipse and the equilibrium; the legend.
+fn draw<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    o: &FunnelOutcome,
+) -> Result<(), PlotError> {
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| PlotError::new("funnel picture", e);
+    root.fill(&WHITE).map_err(err)?;
+    let view = view_box(&o.truth);
+    let (x, y) = view;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(caption(o), ("sans-serif", 22))
+        .margin(12)
+        .x_label_area_size(45)
+        .y_label_area_size(65)
+        .build_cartesian_2d(x.0..x.1, y.0..y.1)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .light_line_style(WHITE)
+        .x_desc("q_A (deg)")
+        .y_desc("dq_A/dt (deg/s)")
+        .label_style(("sans-serif", 15))
+        .draw()
+        .map_err(err)?;
+    draw_truth_and_flow(&mut chart, o, view)?;
+    draw_certified(&mut chart, o, view)?;
+    draw_level_and_barriers(&mut chart, o, view)?;
+    draw_naive_and_equilibrium(&mut chart, o, view)?;
     draw_legend(&mut chart, "funnel picture")?;
     root.present().map_err(err)?;
     Ok(())

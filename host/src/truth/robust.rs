@@ -350,27 +350,10 @@ fn same_airframe(a: &Airframe, b: &Airframe) -> bool {
         .all(|f| f.get(a).to_bits() == f.get(b).to_bits())
 }
 
-/// Computes the robust true ROA of `parameter_box` around `nominal`'s airframe, on
-/// `nominal`'s grid (its pitch range extended to the smallest straight-leg limit of the
-/// samples when that lies beyond it). The samples run in parallel.
-pub fn compute(
-    nominal: &Truth,
-    parameter_box: &ParameterBox,
-    settings: &RobustSettings,
-    progress: SampleProgress<'_>,
-) -> Result<RobustTruth, RobustError> {
-    let started = Instant::now();
-    if settings.interior_samples > MAX_INTERIOR_SAMPLES {
-        return Err(RobustError::Settings(format!(
-            "at most {MAX_INTERIOR_SAMPLES} interior parameter samples"
-        )));
-    }
-    let af = &nominal.airframe;
-    parameter_box
-        .check(af)
-        .map_err(|e| RobustError::Settings(e.to_string()))?;
-    let taken = samples(parameter_box, af, settings.interior_samples, settings.seed);
-    // The robust set lies inside every sample's kinematic range, so the smallest limit bounds it.
+/// The samples' one grid: `nominal`'s, its pitch range extended to the smallest
+/// straight-leg limit of the samples when that lies beyond it (the robust set lies inside
+/// every sample's kinematic range, so the smallest limit bounds it).
+fn shared_grid(nominal: &Truth, taken: &[(SampleKind, Airframe)]) -> FixedGrid {
     let mut grid = FixedGrid::of(nominal);
     let smallest_limit_deg = taken
         .iter()
@@ -379,6 +362,18 @@ pub fn compute(
     if smallest_limit_deg > grid.q_a_deg.1 {
         grid.q_a_deg.1 = smallest_limit_deg;
     }
+    grid
+}
+
+/// The samples' truths on `grid`, in parallel: per sample, the earlier sample it repeats
+/// (its airframe bit for bit), and the truth of each sample that repeats none.
+fn sample_truths(
+    taken: &[(SampleKind, Airframe)],
+    parameter_box: &ParameterBox,
+    settings: &RobustSettings,
+    grid: FixedGrid,
+    progress: SampleProgress<'_>,
+) -> Result<(Vec<Option<usize>>, Vec<Option<Truth>>), RobustError> {
     let same_as: Vec<Option<usize>> = taken
         .iter()
         .enumerate()
@@ -407,13 +402,38 @@ pub fn compute(
             },
         })?);
     }
+    Ok((same_as, truths))
+}
+
+/// The samples' quadtrees intersected in order, with the account of each sample.
+struct Intersection {
+    cells: Vec<Cell>,
+    /// The first sample's grid, refined to the deepest sample's levels.
+    grid: GridSpec,
+    convergence: Vec<ConvergenceRow>,
+    reports: Vec<SampleReport>,
+    /// Trajectories simulated (a repeated sample's counted once).
+    trajectories: usize,
+    /// Every sample converged.
+    converged: bool,
+}
+
+/// Overlays the samples' leaves one after the other (the finer leaf kept where two trees
+/// differ in depth), recording the area after each added sample.
+fn intersect(
+    taken: &[(SampleKind, Airframe)],
+    parameter_box: &ParameterBox,
+    finest: u32,
+    same_as: &[Option<usize>],
+    truths: &[Option<Truth>],
+) -> Result<Intersection, RobustError> {
     let truth_of = |k: usize| truths[same_as[k].unwrap_or(k)].as_ref();
     let Some(first) = truth_of(0) else {
         return Err(RobustError::Settings("no parameter sample".into()));
     };
     let mut shared = first.grid;
     let unit_area = {
-        let (dq, dr) = shared.cell_size(settings.truth.max_levels);
+        let (dq, dr) = shared.cell_size(finest);
         dq * dr
     };
     let mut cells = first.cells.clone();
@@ -430,7 +450,7 @@ pub fn compute(
             cells = overlay(&cells, &t.cells);
         }
         shared.levels = shared.levels.max(t.grid.levels);
-        let area = success_units(&cells, settings.truth.max_levels) as f64 * unit_area;
+        let area = success_units(&cells, finest) as f64 * unit_area;
         convergence.push(ConvergenceRow {
             samples: k + 1,
             added: *kind,
@@ -458,6 +478,52 @@ pub fn compute(
             same_as: same_as[k],
         });
     }
+    Ok(Intersection {
+        cells,
+        grid: shared,
+        convergence,
+        reports,
+        trajectories,
+        converged,
+    })
+}
+
+/// Computes the robust true ROA of `parameter_box` around `nominal`'s airframe, on
+/// `nominal`'s grid (its pitch range extended to the smallest straight-leg limit of the
+/// samples when that lies beyond it). The samples run in parallel.
+pub fn compute(
+    nominal: &Truth,
+    parameter_box: &ParameterBox,
+    settings: &RobustSettings,
+    progress: SampleProgress<'_>,
+) -> Result<RobustTruth, RobustError> {
+    let started = Instant::now();
+    if settings.interior_samples > MAX_INTERIOR_SAMPLES {
+        return Err(RobustError::Settings(format!(
+            "at most {MAX_INTERIOR_SAMPLES} interior parameter samples"
+        )));
+    }
+    let af = &nominal.airframe;
+    parameter_box
+        .check(af)
+        .map_err(|e| RobustError::Settings(e.to_string()))?;
+    let taken = samples(parameter_box, af, settings.interior_samples, settings.seed);
+    let grid = shared_grid(nominal, &taken);
+    let (same_as, truths) = sample_truths(&taken, parameter_box, settings, grid, progress)?;
+    let Intersection {
+        cells,
+        grid: mut shared,
+        convergence,
+        reports,
+        trajectories,
+        converged,
+    } = intersect(
+        &taken,
+        parameter_box,
+        settings.truth.max_levels,
+        &same_as,
+        &truths,
+    )?;
     shared.finest_cell = shared.cell_size(shared.levels);
     let robust = robust_truth(nominal, cells, shared, trajectories, converged);
     let reaches_rate_edge = robust.cells.iter().any(|c| {
