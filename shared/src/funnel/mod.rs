@@ -329,6 +329,14 @@ impl FunnelData {
     /// polynomial (degree, dimension, finite coefficients), barrier names, certificate
     /// numbers and checks (all passed), summary numbers.
     pub fn validate(&self) -> Result<(), FunnelError> {
+        self.validate_header()?;
+        self.validate_geometry()?;
+        self.validate_certificate()?;
+        self.validate_summary()
+    }
+
+    /// The header: magic, version, model id, the airframe (finite, its hash).
+    fn validate_header(&self) -> Result<(), FunnelError> {
         let h = &self.header;
         if h.magic.as_str() != MAGIC_STRING {
             return Err(FunnelError::BadMagicString);
@@ -356,6 +364,12 @@ impl FunnelData {
                 computed,
             });
         }
+        Ok(())
+    }
+
+    /// The set's geometry: scaling, equilibrium, level, V and the barriers (polynomials and
+    /// names).
+    fn validate_geometry(&self) -> Result<(), FunnelError> {
         for (axis, d) in (0u8..).zip(self.scaling) {
             if !(d.is_finite() && d > 0.0) {
                 return Err(FunnelError::BadScaling { axis });
@@ -383,6 +397,13 @@ impl FunnelData {
                 return Err(FunnelError::EmptyBarrierName { index: i });
             }
         }
+        Ok(())
+    }
+
+    /// The certificate's numbers and checks (every one passed) and the proof record (its
+    /// smallest box, its parameter box, its time).
+    fn validate_certificate(&self) -> Result<(), FunnelError> {
+        let h = &self.header;
         let c = &self.certificate;
         if !finite_nonneg(c.worst_coefficient_residual) {
             return Err(FunnelError::BadCertificateValue {
@@ -429,6 +450,11 @@ impl FunnelData {
                 field: "proof.time_s",
             });
         }
+        Ok(())
+    }
+
+    /// The summary's numbers and the basin (valid, and only beside an exact proof).
+    fn validate_summary(&self) -> Result<(), FunnelError> {
         let s = &self.summary;
         if !finite_nonneg(s.certified_area_deg2_s) {
             return Err(FunnelError::BadSummary {

@@ -25,6 +25,10 @@ use crate::model::uncertain::MAX_UNCERTAIN;
 use crate::model::{Airframe, AirframeOf, Constraint, Parameter, ParameterBox, WithParameter};
 use crate::poly::{IntervalMonomials, MAX_DEGREE, MAX_TERMS, Poly2, n_monomials};
 
+mod parameters;
+
+use parameters::over_parameters;
+
 /// A box of normalised states z = D⁻¹(y − y0): `[z₁, z₂]`.
 pub type ZBox = [Interval; 2];
 
@@ -395,158 +399,6 @@ pub(crate) fn dynamics_for(
         margins,
         sensitivity: Sensitivity::default(),
     })
-}
-
-/// [`dynamics`] over a box of uncertain parameters, in the mean-value form in z *and* in
-/// the parameters: f(z, p) ∈ f(c_z, c_p) + ∇f(Z, P)·((Z, P) − (c_z, c_p)), with f(c_z, c_p)
-/// from the point state on the airframe at the parameters' midpoints and ∇f over the box from
-/// `Dual<Interval, N>` (z₁, z₂, then the box's parameters in order). The natural extension
-/// in the parameters alone is too loose where a margin is a small difference of forces that
-/// each grow with the mass: measured, the tail margin at the corner of a robust funnel is
-/// 0.012 N, and its natural enclosure over a 0.01 kg mass interval did not exclude 0. The
-/// gradient's enclosure shrinks with the box, so the remainder is second order.
-fn over_parameters<const N: usize>(
-    g: &Geometry<'_>,
-    af: &AirframeOf<Interval>,
-    z: &ZBox,
-    need: Need,
-) -> Option<Result<Dynamics, OutsideRange>> {
-    let unbounded = OutsideRange {
-        cos_leg: Interval::ENTIRE,
-    };
-    let centre = [z[0].midpoint(), z[1].midpoint()];
-    // (Z, P) − (c_z, c_p): the state's offsets, then each uncertain parameter's.
-    let mut offset = [Interval::point(0.0); N];
-    offset[0] = z[0] - centre[0];
-    offset[1] = z[1] - centre[1];
-    let mut next = 2usize;
-    let mut unseeded = false;
-    let seeded: AirframeOf<Dual<Interval, N>> = af.map_fields(|_, p| {
-        // (`width` rounds up: a point interval's is the least subnormal, not 0.)
-        if p.hi() > p.lo() {
-            if let Some(slot) = offset.get_mut(next) {
-                *slot = p - p.midpoint();
-                next += 1;
-                return Dual::variable(p, next - 1);
-            }
-            // A wide parameter without a variable: its midpoint below would be wrong.
-            unseeded = true;
-        }
-        Dual::constant(p)
-    });
-    if unseeded {
-        return None;
-    }
-    let midpoints: Airframe = af.map_fields(|_, p| p.midpoint());
-    let at_c = field_on(
-        g,
-        &midpoints,
-        [Interval::point(centre[0]), Interval::point(centre[1])],
-    )
-    .ok_or(unbounded);
-    let over = field_on(
-        g,
-        &seeded,
-        [Dual::variable(z[0], 0), Dual::variable(z[1], 1)],
-    )
-    .ok_or(unbounded);
-    let (at_c, over) = match (at_c, over) {
-        (Ok(a), Ok(o)) => (a, o),
-        (Err(e), _) | (_, Err(e)) => return Some(Err(e)),
-    };
-    let mv = |c: Interval, d: Dual<Interval, N>| {
-        let mut acc = c;
-        for (gi, oi) in d.grad.iter().zip(offset.iter()) {
-            acc = acc + *gi * *oi;
-        }
-        acc.intersect(d.value)
-    };
-    let z_dot = [
-        mv(at_c.z_dot[0], over.z_dot[0]),
-        mv(at_c.z_dot[1], over.z_dot[1]),
-    ];
-    let jacobian = [
-        [over.z_dot[0].grad[0], over.z_dot[0].grad[1]],
-        [over.z_dot[1].grad[0], over.z_dot[1].grad[1]],
-    ];
-    let mut margins = [Interval::ENTIRE; 5];
-    for (slot, c) in margins.iter_mut().zip(Constraint::ALL) {
-        *slot = mv(at_c.out.margin(c), over.out.margin(c));
-    }
-    let gap = FRAC_PI_2.next_up() - FRAC_PI_2;
-    margins[0] = Interval::new(-gap, 0.0).map_or(Interval::ENTIRE, |g| margins[0] + g);
-    let data = g.funnel.data();
-    // The polynomials' monomials at the centre and over the box, only when a rate is asked for.
-    let monomials = need.any().then(|| {
-        (
-            PolyMonomials::new(
-                Dual::<Interval, 2>::variables([
-                    Interval::point(centre[0]),
-                    Interval::point(centre[1]),
-                ]),
-                g.degree,
-            ),
-            PolyMonomials::new(Dual2::<Interval, 2>::variables2(*z), g.degree),
-        )
-    });
-    // ∂P/∂z_i with its z-gradient, as a dual in all N variables (P does not depend on p).
-    let lift = |d: Dual<Interval, 2>| {
-        let mut out = Dual::<Interval, N>::constant(d.value);
-        out.grad[0] = d.grad[0];
-        out.grad[1] = d.grad[1];
-        out
-    };
-    // |∂f/∂p_j (P) · (p_j − c_j)| for each parameter j.
-    let terms = |d: &Dual<Interval, N>| {
-        let mut out = [0.0; MAX_UNCERTAIN];
-        for (slot, (gi, oi)) in out.iter_mut().zip(d.grad.iter().zip(offset.iter()).skip(2)) {
-            let t = *gi * *oi;
-            *slot = t.lo().abs().max(t.hi().abs());
-        }
-        out
-    };
-    // Ṗ = ∇P · ż and its parameter terms.
-    let rate = |p: &Poly2| -> (Interval, [f64; MAX_UNCERTAIN]) {
-        let Some((pc, px)) = &monomials else {
-            return (Interval::ENTIRE, [0.0; MAX_UNCERTAIN]);
-        };
-        let c = pc.eval(p);
-        let x = px.eval(p);
-        let at_centre = c.grad[0] * at_c.z_dot[0] + c.grad[1] * at_c.z_dot[1];
-        let over_box = lift(x.grad[0]) * over.z_dot[0] + lift(x.grad[1]) * over.z_dot[1];
-        (mv(at_centre, over_box), terms(&over_box))
-    };
-    let (v_dot, v_terms) = if need.v_dot {
-        rate(&data.v)
-    } else {
-        (Interval::ENTIRE, [0.0; MAX_UNCERTAIN])
-    };
-    let mut sensitivity = Sensitivity {
-        v_dot: v_terms,
-        ..Sensitivity::default()
-    };
-    for (slot, c) in sensitivity.margins.iter_mut().zip(Constraint::ALL) {
-        *slot = terms(&over.out.margin(c));
-    }
-    let mut b_dot = [Interval::ENTIRE; MAX_BARRIERS];
-    for (((slot, sens), b), wanted) in b_dot
-        .iter_mut()
-        .zip(sensitivity.b_dot.iter_mut())
-        .zip(data.barriers.iter())
-        .zip(need.b_dot)
-    {
-        if wanted {
-            (*slot, *sens) = rate(&b.poly);
-        }
-    }
-    Some(Ok(Dynamics {
-        z_dot,
-        jacobian,
-        v_dot,
-        b_dot,
-        margins,
-        sensitivity,
-    }))
 }
 
 /// The model's outputs and ż at z on the airframe `af`, over any scalars.
