@@ -12,8 +12,8 @@ use plotters::prelude::*;
 
 use super::pipeline::FunnelOutcome;
 use crate::plot::{
-    Chart, Picture, PlotError, TRUE_ROA_GREEN, constraint_colour, draw_legend, flow_arrows, write_picture,
-    zero_contour,
+    Chart, Picture, PlotError, TRUE_ROA_GREEN, constraint_colour, draw_legend, flow_arrows,
+    write_picture, zero_contour,
 };
 use crate::truth::plot::{draw_robust_roa, success_runs, view_box};
 

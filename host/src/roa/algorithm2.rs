@@ -243,8 +243,7 @@ impl Alternation<'_> {
         // A stall while extrapolating ends the extrapolation, not the run: an extrapolated
         // jump can set a best that the alternation needs more than `measure_patience`
         // iterations to pass; the plain alternation gets its own patience from here.
-        if self.stale >= s.measure_patience.max(1) && self.factor > 0.0 && k > s.extrapolate_from
-        {
+        if self.stale >= s.measure_patience.max(1) && self.factor > 0.0 && k > s.extrapolate_from {
             self.factor = 0.0;
             self.stale = 0;
         }

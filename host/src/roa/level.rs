@@ -324,10 +324,10 @@ pub fn maximize_level(
         start,
     };
     let mut attempts = Vec::new();
-    if opts.gram_margin > 0.0 {
-        if let Some(certified) = search.fixed_margin(&mut attempts)? {
-            return Ok(certified);
-        }
+    if opts.gram_margin > 0.0
+        && let Some(certified) = search.fixed_margin(&mut attempts)?
+    {
+        return Ok(certified);
     }
     let (outcome, plain) = search.plain_optimum()?;
     let optimum_status = outcome.status();

@@ -256,11 +256,7 @@ fn push_linear_rows(
 
 /// The PSD-cone rows of every Gram block: s = svec(Q − t I) = b − A x, an eliminated entry
 /// carried by its row's other terms.
-fn push_psd_rows(
-    rows: &mut Rows<'_>,
-    prog: &Program,
-    eliminated: &HashMap<usize, (LinExpr, f64)>,
-) {
+fn push_psd_rows(rows: &mut Rows<'_>, prog: &Program, eliminated: &HashMap<usize, (LinExpr, f64)>) {
     let fixed_margin = match prog.margin {
         Some(GramMargin::Fixed(t)) => t,
         _ => 0.0,

@@ -160,7 +160,11 @@ pub fn backward_trajectory(af: &Airframe, s: &SimSettings, grid: &GridSpec) -> V
 
 /// The finest grid's lower boundary, column by column where it sits on a nose failure,
 /// against the rates the backward trajectory takes over the same column.
-pub(super) fn check_lower_boundary(p: &Painted, grid: &GridSpec, backward: &[[f64; 2]]) -> BackwardCheck {
+pub(super) fn check_lower_boundary(
+    p: &Painted,
+    grid: &GridSpec,
+    backward: &[[f64; 2]],
+) -> BackwardCheck {
     let (dq, dr) = grid.finest_cell;
     let mut compared = 0;
     let mut worst: f64 = 0.0;

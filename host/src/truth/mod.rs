@@ -22,8 +22,8 @@ pub mod plot;
 pub mod report;
 pub mod robust;
 
-use boundary::{boundary_stretches, check_lower_boundary};
 pub use boundary::{BackwardCheck, BoundarySide, BoundaryStretch, backward_trajectory};
+use boundary::{boundary_stretches, check_lower_boundary};
 
 /// Settings of the truth computation; every field has a documented default.
 #[derive(Debug, Clone)]
@@ -147,7 +147,6 @@ pub struct LevelReport {
     /// Relative change from the previous level.
     pub rel_change: Option<f64>,
 }
-
 
 /// Wall-clock time per phase (s).
 #[derive(Debug, Clone, Default, Serialize)]
@@ -345,7 +344,10 @@ fn check_settings(settings: &TruthSettings, fixed: Option<FixedGrid>) -> Result<
 
 /// The perched equilibrium, refused unless it is exponentially stable and safe within its
 /// settle box.
-fn perched_equilibrium(af: &Airframe, sim_settings: &SimSettings) -> Result<Equilibrium, TruthError> {
+fn perched_equilibrium(
+    af: &Airframe,
+    sim_settings: &SimSettings,
+) -> Result<Equilibrium, TruthError> {
     let eq = model::equilibrium(af).map_err(TruthError::Model)?;
     if !eq.is_exponentially_stable() {
         return Err(TruthError::Unstable {
@@ -381,7 +383,14 @@ struct Refined {
 impl Judge<'_> {
     /// The cells `todo` (level, i, j) of `grid`, each judged by simulating its centre.
     fn evaluate(&self, grid: &GridSpec, todo: &[(u32, u32, u32)]) -> Vec<Cell> {
-        evaluate(self.af, self.eq, &self.settings.sim, grid, todo, self.progress)
+        evaluate(
+            self.af,
+            self.eq,
+            &self.settings.sim,
+            grid,
+            todo,
+            self.progress,
+        )
     }
 
     /// The base grid, its pitch-rate range grown (unless `fixed`) until no successful cell

@@ -365,15 +365,23 @@ fn shared_grid(nominal: &Truth, taken: &[(SampleKind, Airframe)]) -> FixedGrid {
     grid
 }
 
-/// The samples' truths on `grid`, in parallel: per sample, the earlier sample it repeats
-/// (its airframe bit for bit), and the truth of each sample that repeats none.
+/// The samples' truths on one grid.
+struct SampleTruths {
+    /// Per sample, the earlier sample it repeats (its airframe bit for bit).
+    same_as: Vec<Option<usize>>,
+    /// Per sample, its truth when it repeats none.
+    truths: Vec<Option<Truth>>,
+}
+
+/// The samples' truths on `grid`, in parallel: each sample that repeats no earlier one is
+/// computed.
 fn sample_truths(
     taken: &[(SampleKind, Airframe)],
     parameter_box: &ParameterBox,
     settings: &RobustSettings,
     grid: FixedGrid,
     progress: SampleProgress<'_>,
-) -> Result<(Vec<Option<usize>>, Vec<Option<Truth>>), RobustError> {
+) -> Result<SampleTruths, RobustError> {
     let same_as: Vec<Option<usize>> = taken
         .iter()
         .enumerate()
@@ -402,7 +410,7 @@ fn sample_truths(
             },
         })?);
     }
-    Ok((same_as, truths))
+    Ok(SampleTruths { same_as, truths })
 }
 
 /// The samples' quadtrees intersected in order, with the account of each sample.
@@ -509,7 +517,8 @@ pub fn compute(
         .map_err(|e| RobustError::Settings(e.to_string()))?;
     let taken = samples(parameter_box, af, settings.interior_samples, settings.seed);
     let grid = shared_grid(nominal, &taken);
-    let (same_as, truths) = sample_truths(&taken, parameter_box, settings, grid, progress)?;
+    let SampleTruths { same_as, truths } =
+        sample_truths(&taken, parameter_box, settings, grid, progress)?;
     let Intersection {
         cells,
         grid: mut shared,
