@@ -7,7 +7,9 @@
 
 use core::f64::consts::FRAC_PI_2;
 
-use super::{Dynamics, Field, Geometry, Need, OutsideRange, PolyMonomials, Sensitivity, ZBox, field_on};
+use super::{
+    Dynamics, Field, Geometry, Need, OutsideRange, PolyMonomials, Sensitivity, ZBox, field_on,
+};
 use crate::dual::{Dual, Dual2};
 use crate::funnel::MAX_BARRIERS;
 use crate::interval::Interval;
