@@ -27,10 +27,11 @@ impl fmt::Display for PolyRole {
 }
 
 /// Why a funnel artifact was refused (or could not be written).
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[non_exhaustive]
 pub enum FunnelError {
     /// Fewer bytes than the binary header or the body length it announces.
+    #[error("funnel artifact truncated: needs {needed} bytes, has {found}")]
     Truncated {
         /// Bytes required.
         needed: usize,
@@ -38,18 +39,24 @@ pub enum FunnelError {
         found: usize,
     },
     /// More bytes after the body than the header announces.
+    #[error("funnel artifact has {extra} unexpected trailing bytes")]
     TrailingBytes {
         /// Number of unexpected bytes.
         extra: usize,
     },
     /// The binary magic is not `PFNL`.
+    #[error("not a funnel artifact: magic {found:02x?}, expected \"PFNL\"")]
     BadMagic {
         /// The first four bytes found.
         found: [u8; 4],
     },
     /// The JSON/body magic string is not `perch-funnel`.
+    #[error("not a funnel artifact: magic string is not \"perch-funnel\"")]
     BadMagicString,
     /// A format version this loader does not read.
+    #[error(
+        "funnel format version {found} is not supported (this build reads version {supported})"
+    )]
     UnsupportedVersion {
         /// Version found in the artifact.
         found: u16,
@@ -57,8 +64,10 @@ pub enum FunnelError {
         supported: u16,
     },
     /// The reserved header field is not zero.
+    #[error("funnel artifact header: reserved field is not zero")]
     ReservedNotZero,
     /// The CRC-32 over header and body does not match.
+    #[error("funnel artifact CRC mismatch: stored {stored:#010x}, computed {computed:#010x}")]
     BadCrc {
         /// CRC stored in the artifact.
         stored: u32,
@@ -66,8 +75,10 @@ pub enum FunnelError {
         computed: u32,
     },
     /// The postcard body could not be decoded (malformed, or a capacity exceeded).
+    #[error("funnel artifact body does not decode: {0}")]
     BodyDecode(postcard::Error),
     /// The output buffer is too small for the encoded artifact.
+    #[error("buffer too small for the funnel artifact: needs {needed} bytes, has {available}")]
     BufferTooSmall {
         /// Bytes needed (at least).
         needed: usize,
@@ -75,27 +86,34 @@ pub enum FunnelError {
         available: usize,
     },
     /// The body could not be encoded (larger than the format allows).
+    #[error("funnel artifact body does not encode: {0}")]
     BodyEncode(postcard::Error),
     /// The model identifier is empty.
+    #[error("funnel model identifier is empty")]
     EmptyModelId,
     /// The model identifier is longer than its capacity (construction only).
+    #[error("funnel model identifier longer than {capacity} bytes")]
     ModelIdTooLong {
         /// The capacity in bytes.
         capacity: usize,
     },
     /// An airframe parameter is NaN or infinite.
+    #[error("airframe parameter {field} is not finite")]
     NonFiniteAirframe {
         /// The field name (as in `perch_shared::model::Airframe`).
         field: &'static str,
     },
     /// The basin section is invalid.
+    #[error("basin: {0}")]
     InvalidBasin(crate::basin::BasinError),
     /// An airframe parameter is not physical, so the state map cannot be built.
+    #[error("airframe parameter {field} is not physical")]
     InvalidAirframe {
         /// The parameter (as `perch_shared::model::Airframe::validate` names it).
         field: &'static str,
     },
     /// The stored airframe hash does not match the airframe parameters.
+    #[error("airframe hash mismatch: stored {stored:#018x}, parameters hash to {computed:#018x}")]
     AirframeHashMismatch {
         /// Hash stored.
         stored: u64,
@@ -103,18 +121,25 @@ pub enum FunnelError {
         computed: u64,
     },
     /// A scaling entry D_i is not finite and strictly positive.
+    #[error("scaling D[{axis}] is not finite and positive")]
     BadScaling {
         /// State axis (0 = q_A, 1 = q̇_A).
         axis: u8,
     },
     /// An equilibrium entry is not finite.
+    #[error("equilibrium x0[{axis}] is not finite")]
     NonFiniteEquilibrium {
         /// State axis (0 = q_A, 1 = q̇_A).
         axis: u8,
     },
     /// The certified level is not finite and strictly positive.
+    #[error("certified level is not finite and positive")]
     BadLevel,
     /// A polynomial has a degree above the capacity.
+    #[error(
+        "{polynomial}: degree {degree} exceeds the maximum {}",
+        crate::poly::MAX_DEGREE
+    )]
     PolyDegreeTooHigh {
         /// Which polynomial.
         polynomial: PolyRole,
@@ -122,6 +147,9 @@ pub enum FunnelError {
         degree: u32,
     },
     /// A polynomial's coefficient count does not match its degree.
+    #[error(
+        "{polynomial}: needs {expected} coefficients for its degree, has {found} (dimension mismatch)"
+    )]
     PolyWrongTermCount {
         /// Which polynomial.
         polynomial: PolyRole,
@@ -131,6 +159,7 @@ pub enum FunnelError {
         found: usize,
     },
     /// A polynomial coefficient is NaN or infinite.
+    #[error("{polynomial}: coefficient {index} is not finite")]
     NonFiniteCoefficient {
         /// Which polynomial.
         polynomial: PolyRole,
@@ -138,65 +167,93 @@ pub enum FunnelError {
         index: usize,
     },
     /// A polynomial has a monomial twice (construction only).
+    #[error("{polynomial}: a monomial is given twice")]
     PolyDuplicateTerm {
         /// Which polynomial.
         polynomial: PolyRole,
     },
     /// A barrier has an empty name.
+    #[error("barrier {index} has an empty name")]
     EmptyBarrierName {
         /// Barrier index.
         index: u8,
     },
     /// A certificate number (residual, eigenvalue, check value) is not finite or out of range.
+    #[error("certificate {field} is not finite or out of range")]
     BadCertificateValue {
         /// Which field.
         field: &'static str,
     },
     /// A post-hoc check recorded in the certificate did not pass: not a certified funnel.
+    #[error("certificate post-hoc check {index} did not pass: the funnel is not certified")]
     FailedCheck {
         /// Index of the check in the certificate record.
         index: u8,
     },
     /// A summary number is not finite or out of range.
+    #[error("summary {field} is not finite or out of range")]
     BadSummary {
         /// Which field.
         field: &'static str,
     },
     /// More barriers than the fixed capacity.
+    #[error("more than {} barriers", super::MAX_BARRIERS)]
     TooManyBarriers,
     /// The artifact has no seal and the reader requires one (its trust allows nothing
     /// unsigned).
+    #[error(
+        "funnel artifact is not signed, and a signature is required (sign it with `perch sign`)"
+    )]
     Unsigned,
     /// The artifact is sealed by a key the reader does not trust.
+    #[error("funnel artifact is signed by key {}, which is not trusted here", KeyId(*.key_id))]
     UntrustedKey {
         /// The signer's key ID ([`super::signature::KeyId`]).
         key_id: [u8; 8],
     },
     /// The seal's signature does not verify over the artifact: tampered, or re-signed badly.
+    #[error("funnel artifact signature (key {}) does not verify: the artifact was changed after signing", KeyId(*.key_id))]
     BadSignature {
         /// The key ID the seal names.
         key_id: [u8; 8],
     },
     /// A seal trailer is cut short.
+    #[error(
+        "funnel artifact signature trailer is cut short ({found} of {} bytes)",
+        super::signature::TRAILER_LEN
+    )]
     SealTruncated {
         /// Trailer bytes present.
         found: usize,
     },
     /// A seal format version this loader does not read.
+    #[error(
+        "funnel artifact signature version {found} is not supported (this build reads version {})",
+        super::signature::SEAL_VERSION
+    )]
     UnsupportedSealVersion {
         /// Version found.
         found: u16,
     },
     /// A trusted public key is not a valid (non-weak) Ed25519 key (configuration).
+    #[error("a trusted public key is not a valid Ed25519 key")]
     BadPublicKey,
     /// More trusted keys than [`super::signature::MAX_TRUSTED_KEYS`] (configuration).
+    #[error("more than {} trusted public keys", super::signature::MAX_TRUSTED_KEYS)]
     TooManyTrustedKeys,
     /// A JSON artifact has no integrity digest (written before artifacts were sealed).
+    #[error(
+        "JSON funnel artifact has no integrity digest (written before artifacts carried one): regenerate it with `perch funnel`, or re-seal it with `perch sign`"
+    )]
     MissingDigest,
     /// A JSON artifact's content does not match its integrity digest: it was edited.
+    #[error(
+        "JSON funnel artifact does not match its integrity digest: it was edited after it was written"
+    )]
     DigestMismatch,
     /// A JSON artifact's integrity field is malformed (digest or seal not hex of the right
     /// length, an algorithm other than Ed25519, a key ID that is not its key's).
+    #[error("JSON funnel artifact integrity field {field} is malformed")]
     BadIntegrityField {
         /// Which field.
         field: &'static str,
@@ -241,151 +298,6 @@ impl FunnelError {
         }
     }
 }
-
-impl fmt::Display for FunnelError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Self::Truncated { needed, found } => {
-                write!(
-                    f,
-                    "funnel artifact truncated: needs {needed} bytes, has {found}"
-                )
-            }
-            Self::TrailingBytes { extra } => {
-                write!(f, "funnel artifact has {extra} unexpected trailing bytes")
-            }
-            Self::BadMagic { found } => write!(
-                f,
-                "not a funnel artifact: magic {found:02x?}, expected \"PFNL\""
-            ),
-            Self::BadMagicString => {
-                f.write_str("not a funnel artifact: magic string is not \"perch-funnel\"")
-            }
-            Self::UnsupportedVersion { found, supported } => {
-                write!(
-                    f,
-                    "funnel format version {found} is not supported (this build reads version {supported})"
-                )
-            }
-            Self::ReservedNotZero => {
-                f.write_str("funnel artifact header: reserved field is not zero")
-            }
-            Self::BadCrc { stored, computed } => {
-                write!(
-                    f,
-                    "funnel artifact CRC mismatch: stored {stored:#010x}, computed {computed:#010x}"
-                )
-            }
-            Self::BodyDecode(e) => write!(f, "funnel artifact body does not decode: {e}"),
-            Self::BufferTooSmall { needed, available } => {
-                write!(
-                    f,
-                    "buffer too small for the funnel artifact: needs {needed} bytes, has {available}"
-                )
-            }
-            Self::BodyEncode(e) => write!(f, "funnel artifact body does not encode: {e}"),
-            Self::EmptyModelId => f.write_str("funnel model identifier is empty"),
-            Self::ModelIdTooLong { capacity } => {
-                write!(f, "funnel model identifier longer than {capacity} bytes")
-            }
-            Self::NonFiniteAirframe { field } => {
-                write!(f, "airframe parameter {field} is not finite")
-            }
-            Self::InvalidAirframe { field } => {
-                write!(f, "airframe parameter {field} is not physical")
-            }
-            Self::InvalidBasin(e) => write!(f, "basin: {e}"),
-            Self::AirframeHashMismatch { stored, computed } => write!(
-                f,
-                "airframe hash mismatch: stored {stored:#018x}, parameters hash to {computed:#018x}"
-            ),
-            Self::BadScaling { axis } => write!(f, "scaling D[{axis}] is not finite and positive"),
-            Self::NonFiniteEquilibrium { axis } => {
-                write!(f, "equilibrium x0[{axis}] is not finite")
-            }
-            Self::BadLevel => f.write_str("certified level is not finite and positive"),
-            Self::PolyDegreeTooHigh { polynomial, degree } => {
-                write!(
-                    f,
-                    "{polynomial}: degree {degree} exceeds the maximum {}",
-                    crate::poly::MAX_DEGREE
-                )
-            }
-            Self::PolyWrongTermCount {
-                polynomial,
-                expected,
-                found,
-            } => {
-                write!(
-                    f,
-                    "{polynomial}: needs {expected} coefficients for its degree, has {found} (dimension mismatch)"
-                )
-            }
-            Self::NonFiniteCoefficient { polynomial, index } => {
-                write!(f, "{polynomial}: coefficient {index} is not finite")
-            }
-            Self::PolyDuplicateTerm { polynomial } => {
-                write!(f, "{polynomial}: a monomial is given twice")
-            }
-            Self::EmptyBarrierName { index } => write!(f, "barrier {index} has an empty name"),
-            Self::BadCertificateValue { field } => {
-                write!(f, "certificate {field} is not finite or out of range")
-            }
-            Self::FailedCheck { index } => {
-                write!(
-                    f,
-                    "certificate post-hoc check {index} did not pass: the funnel is not certified"
-                )
-            }
-            Self::BadSummary { field } => {
-                write!(f, "summary {field} is not finite or out of range")
-            }
-            Self::TooManyBarriers => {
-                write!(f, "more than {} barriers", super::MAX_BARRIERS)
-            }
-            Self::Unsigned => f.write_str(
-                "funnel artifact is not signed, and a signature is required (sign it with `perch sign`)",
-            ),
-            Self::UntrustedKey { key_id } => write!(
-                f,
-                "funnel artifact is signed by key {}, which is not trusted here",
-                KeyId(*key_id)
-            ),
-            Self::BadSignature { key_id } => write!(
-                f,
-                "funnel artifact signature (key {}) does not verify: the artifact was changed after signing",
-                KeyId(*key_id)
-            ),
-            Self::SealTruncated { found } => write!(
-                f,
-                "funnel artifact signature trailer is cut short ({found} of {} bytes)",
-                super::signature::TRAILER_LEN
-            ),
-            Self::UnsupportedSealVersion { found } => write!(
-                f,
-                "funnel artifact signature version {found} is not supported (this build reads version {})",
-                super::signature::SEAL_VERSION
-            ),
-            Self::BadPublicKey => f.write_str("a trusted public key is not a valid Ed25519 key"),
-            Self::TooManyTrustedKeys => write!(
-                f,
-                "more than {} trusted public keys",
-                super::signature::MAX_TRUSTED_KEYS
-            ),
-            Self::MissingDigest => f.write_str(
-                "JSON funnel artifact has no integrity digest (written before artifacts carried one): regenerate it with `perch funnel`, or re-seal it with `perch sign`",
-            ),
-            Self::BadIntegrityField { field } => {
-                write!(f, "JSON funnel artifact integrity field {field} is malformed")
-            }
-            Self::DigestMismatch => f.write_str(
-                "JSON funnel artifact does not match its integrity digest: it was edited after it was written",
-            ),
-        }
-    }
-}
-
-impl core::error::Error for FunnelError {}
 
 #[cfg(test)]
 mod tests {
@@ -470,12 +382,11 @@ mod tests {
                 FunnelError::NonFiniteAirframe { field: "mass_kg" },
                 "airframe parameter mass_kg is not finite".into(),
             ),
+            (FunnelError::InvalidBasin(basin), format!("basin: {basin}")),
             (
-                FunnelError::InvalidBasin(basin),
-                format!("basin: {basin}"),
-            ),
-            (
-                FunnelError::InvalidAirframe { field: "leg_length_m" },
+                FunnelError::InvalidAirframe {
+                    field: "leg_length_m",
+                },
                 "airframe parameter leg_length_m is not physical".into(),
             ),
             (
