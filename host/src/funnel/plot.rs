@@ -99,7 +99,12 @@ fn draw_certified<'a, DB: DrawingBackend + 'a>(
         )
         .map_err(err)?
         .label(format!(
-            "proved funnel F: {:.0} deg²/s",
+            "proved {}F: {:.0} deg²/s",
+            if o.core.is_some() {
+                "quadratic core "
+            } else {
+                "funnel "
+            },
             summary.funnel_area_deg2_s
         ))
         .legend(move |(a, b)| Rectangle::new([(a, b - 6), (a + 18, b + 6)], green.filled()));
@@ -207,18 +212,23 @@ fn draw_naive_and_equilibrium<'a, DB: DrawingBackend + 'a>(
     (x, y): View,
 ) -> Result<(), PlotError> {
     let err = |e: DrawingAreaErrorKind<DB::ErrorType>| PlotError::new("funnel picture", e);
-    let v0 = o.algorithm.initial.v.clone();
-    let naive = |q: f64, r: f64| Some(v0.eval(&plotted_z(o, q, r)?) - 1.0);
-    let blue = RGBColor(0, 0, 0);
-    chart
-        .draw_series(
-            zero_contour(&naive, x, y, 240)
-                .into_iter()
-                .map(move |sg| PathElement::new(sg.to_vec(), blue.stroke_width(2))),
-        )
-        .map_err(err)?
-        .label("fixed-centre ellipse (Algorithm 1)")
-        .legend(move |(a, b)| PathElement::new(vec![(a, b), (a + 18, b)], blue.stroke_width(2)));
+    // A quadratic core ran no Algorithm 1: there is no naive ellipse to compare with.
+    if o.core.is_none() {
+        let v0 = o.algorithm.initial.v.clone();
+        let naive = |q: f64, r: f64| Some(v0.eval(&plotted_z(o, q, r)?) - 1.0);
+        let blue = RGBColor(0, 0, 0);
+        chart
+            .draw_series(
+                zero_contour(&naive, x, y, 240)
+                    .into_iter()
+                    .map(move |sg| PathElement::new(sg.to_vec(), blue.stroke_width(2))),
+            )
+            .map_err(err)?
+            .label("fixed-centre ellipse (Algorithm 1)")
+            .legend(move |(a, b)| {
+                PathElement::new(vec![(a, b), (a + 18, b)], blue.stroke_width(2))
+            });
+    }
     let eq = (o.truth.equilibrium.q_a_rad / RAD_PER_DEG, 0.0);
     chart
         .draw_series(std::iter::once(Circle::new(eq, 5, RED.filled())))
