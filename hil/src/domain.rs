@@ -20,8 +20,40 @@ use std::path::{Path, PathBuf};
 
 use perch_shared::output_set::{LockError, RunLock};
 
-use crate::error::RunError;
+use crate::error::Exit;
 use crate::transport::{self, TransportError};
+
+/// A prefix that cannot be owned, or a domain that cannot be cleaned.
+#[derive(Debug, thiserror::Error)]
+pub enum DomainError {
+    /// Bad input.
+    #[error("{0}")]
+    Input(String),
+    /// The service prefix is held by another run.
+    #[error(
+        "--service-prefix {prefix}: another perch-sitl run (PID {pid}) uses this prefix (lock {lock})"
+    )]
+    PrefixBusy {
+        /// The prefix.
+        prefix: String,
+        /// The holder's PID as it wrote it.
+        pid: String,
+        /// The lock file.
+        lock: String,
+    },
+    /// Transport.
+    #[error(transparent)]
+    Transport(#[from] TransportError),
+}
+
+impl Exit for DomainError {
+    fn is_input(&self) -> bool {
+        match self {
+            DomainError::Input(_) | DomainError::PrefixBusy { .. } => true,
+            DomainError::Transport(e) => e.is_input(),
+        }
+    }
+}
 
 /// The lock file of a prefix.
 pub fn lock_path(prefix: &str) -> PathBuf {
@@ -32,26 +64,26 @@ const LOCK_PREFIX: &str = "perch-sitl-";
 const LOCK_SUFFIX: &str = ".prefix.lock";
 
 /// Takes the lock of `prefix` (refused at once, naming the holder, if another run holds it).
-pub fn lock_prefix(prefix: &str) -> Result<RunLock, RunError> {
+pub fn lock_prefix(prefix: &str) -> Result<RunLock, DomainError> {
     transport::validate_prefix(prefix)?;
     RunLock::take(&lock_path(prefix)).map_err(|e| match e {
-        LockError::Busy { path, pid } => RunError::PrefixBusy {
+        LockError::Busy { path, pid } => DomainError::PrefixBusy {
             prefix: prefix.to_owned(),
             pid,
             lock: path.display().to_string(),
         },
-        other => RunError::Input(format!("--service-prefix {prefix}: {other}")),
+        other => DomainError::Input(format!("--service-prefix {prefix}: {other}")),
     })
 }
 
 /// Runs `f` under `prefix`, or, without one, under a [`transport::generated_prefix`] tagged
 /// `tag`, holding the prefix's lock throughout. A generated prefix's leftovers and lock file
 /// are removed afterwards however `f` ended.
-pub fn own<T>(
+pub fn own<T, E: From<DomainError>>(
     prefix: Option<String>,
     tag: &str,
-    f: impl FnOnce(&str) -> Result<T, RunError>,
-) -> Result<T, RunError> {
+    f: impl FnOnce(&str) -> Result<T, E>,
+) -> Result<T, E> {
     let (prefix, generated) = match prefix {
         Some(p) => (p, false),
         None => (transport::generated_prefix(tag), true),
@@ -130,7 +162,7 @@ fn iceoryx2_dirs() -> Result<Vec<PathBuf>, TransportError> {
 }
 
 /// Removes everything of dead runs (see the module documentation); nothing of live ones.
-pub fn clean() -> Result<CleanReport, RunError> {
+pub fn clean() -> Result<CleanReport, DomainError> {
     let mut prefixes = prefixes_in(&iceoryx2_dirs()?);
     // lock files of runs that left no iceoryx2 file
     if let Ok(entries) = std::fs::read_dir(std::env::temp_dir()) {
@@ -149,7 +181,9 @@ pub fn clean() -> Result<CleanReport, RunError> {
 }
 
 /// [`clean`] for the domains of `prefixes` only.
-pub fn clean_prefixes(prefixes: impl IntoIterator<Item = String>) -> Result<CleanReport, RunError> {
+pub fn clean_prefixes(
+    prefixes: impl IntoIterator<Item = String>,
+) -> Result<CleanReport, DomainError> {
     let mut report = CleanReport::default();
     for prefix in prefixes {
         let lock = match RunLock::take(&lock_path(&prefix)) {

@@ -17,7 +17,8 @@ use perch_shared::funnel::file::FileError;
 use perch_shared::funnel::{Funnel, FunnelError};
 use perch_shared::model::{Airframe, RAD_PER_DEG};
 
-use crate::aircraft::TouchdownTruth;
+use crate::error::Exit;
+use crate::truth::TouchdownTruth;
 
 /// Errors loading or writing a funnel, or building the test funnel.
 #[derive(Debug, thiserror::Error)]
@@ -232,10 +233,17 @@ pub fn build_test_funnel(
     )))
 }
 
+impl Exit for FunnelIoError {
+    /// A funnel that cannot be read, built or used is always the user's input.
+    fn is_input(&self) -> bool {
+        true
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::aircraft::{SharedSimTruth, TrueOutcome};
+    use crate::truth::{SharedSimTruth, TrueOutcome};
 
     /// A made-up truth: perched inside a disc around (95°, −20°/s) of radius 8 in (deg, deg/s/10).
     struct Disc;

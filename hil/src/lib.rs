@@ -8,7 +8,9 @@
 //! that is the firmware's job, and this crate only carries its inputs and outputs.
 
 pub mod aircraft;
+pub mod approach;
 pub mod campaign;
+pub mod children;
 pub mod cli;
 pub mod decision_frames;
 pub mod domain;
@@ -22,9 +24,11 @@ pub mod reason;
 pub mod record;
 pub mod replay;
 pub mod report;
+pub mod seed;
 pub mod sensors;
 pub mod supervisor;
 pub mod telemetry;
 pub mod tlog;
 pub mod transport;
+pub mod truth;
 pub mod wire;

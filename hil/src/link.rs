@@ -3,16 +3,62 @@
 //! answer, so nothing depends on scheduling), and paced over iceoryx2 (real time or a
 //! multiple of it, answers collected as they arrive).
 //!
+//! The [`Link`] trait lives here beside its implementations (and the MAVLink one,
+//! `crate::mav::aircraft_link`); the aircraft flies through any of them.
+//!
 //! A link never invents a decision: a missing answer is an error (lockstep) or simply absent
 //! (paced), and an absent decision is a NO-GO for whoever reads it.
 
 use core::time::Duration;
 use std::time::Instant;
 
-use crate::aircraft::{Link, LinkError};
+use crate::error::Exit;
 use crate::supervisor::{DecisionEngine, SupervisorCore};
 use crate::transport::{self, DecisionSubscriber, TelemetryPublisher, Transport};
 use crate::wire::{DecisionRecord, TelemetryFrame};
+
+/// Where telemetry frames go, and decisions come from.
+pub trait Link {
+    /// Delivers one frame (already faulted) and returns the decisions that came back for it
+    /// (lockstep links wait for them; others return what has arrived so far).
+    fn send(&mut self, frame: TelemetryFrame) -> Result<Vec<DecisionRecord>, LinkError>;
+}
+
+/// A link failure.
+#[derive(Debug, thiserror::Error)]
+pub enum LinkError {
+    /// The transport failed.
+    #[error(transparent)]
+    Transport(#[from] transport::TransportError),
+    /// The supervisor did not answer in time.
+    #[error("no decision for flight {flight_id} frame {frame_index} within {timeout_ms} ms")]
+    Timeout {
+        /// Flight.
+        flight_id: u32,
+        /// Frame.
+        frame_index: u32,
+        /// The bound.
+        timeout_ms: u64,
+    },
+    /// A MAVLink link failed (I/O on its socket).
+    #[error("MAVLink link: {0}")]
+    Mavlink(String),
+    /// A shutdown was requested.
+    #[error("interrupted by a termination signal")]
+    Interrupted,
+    /// Nobody to talk to.
+    #[error(
+        "no supervisor after {waited_ms} ms: {subscribers} of {wanted} telemetry subscribers, or no decision publisher"
+    )]
+    NoPeer {
+        /// How long we waited.
+        waited_ms: u64,
+        /// Telemetry subscribers seen.
+        subscribers: usize,
+        /// Telemetry subscribers wanted.
+        wanted: usize,
+    },
+}
 
 /// The supervisor core called directly (no transport), lockstep by construction: the
 /// in-process campaign mode. The frame is stamped with the monotonic clock as it is handed to
@@ -224,13 +270,25 @@ impl Link for PacedLink<'_> {
     }
 }
 
+impl Exit for LinkError {
+    fn is_input(&self) -> bool {
+        false
+    }
+
+    fn is_interrupt(&self) -> bool {
+        matches!(self, LinkError::Interrupted)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::aircraft::{ApproachConfig, FlightPlan, SharedSimTruth, TouchdownState, fly};
+    use crate::aircraft::{FlightPlan, fly};
+    use crate::approach::ApproachConfig;
     use crate::funnel_io::{TestFunnelSpec, test_funnel_at_scale};
     use crate::supervisor::FirmwareEngine;
     use crate::telemetry::{Faults, TelemetryConfig};
+    use crate::truth::{SharedSimTruth, TouchdownState};
     use crate::wire::{DecisionEvent, Verdict};
     use perch_shared::funnel::file::encode_binary;
     use perch_shared::model::Airframe;

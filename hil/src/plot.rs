@@ -16,9 +16,11 @@ use perch_shared::model::RAD_PER_DEG;
 
 use perch_shared::funnel::file;
 
-use crate::aircraft::{FlightReport, TouchdownTruth};
-use crate::campaign::{Confusion, Window};
+use crate::aircraft::FlightReport;
+use crate::error::Exit;
 use crate::reason;
+use crate::report::{Confusion, Window};
+use crate::truth::TouchdownTruth;
 use crate::wire::{DecisionEvent, Verdict};
 
 static FONT: &[u8] = include_bytes!("../../host/assets/DejaVuSans.ttf");
@@ -389,4 +391,10 @@ fn legend<'a, DB: DrawingBackend + 'a>(chart: &mut Chart<'a, DB>) -> Result<(), 
         .position(SeriesLabelPosition::UpperRight)
         .draw()
         .map_err(|x| x.to_string())
+}
+
+impl Exit for PlotError {
+    fn is_input(&self) -> bool {
+        false
+    }
 }

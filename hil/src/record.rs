@@ -9,10 +9,52 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use crate::decision_frames::frames_of;
-use crate::error::{RunError, io_err};
-use crate::report::is_decision;
-use crate::tlog::TlogWriter;
-use crate::transport::{self, Transport};
+use crate::error::{Exit, FileIoError, io_err};
+use crate::report::{ReportError, is_decision};
+use crate::tlog::{TlogError, TlogWriter};
+use crate::transport::{self, Transport, TransportError};
+
+/// Why a recording failed.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordError {
+    /// Bad input.
+    #[error("{0}")]
+    Input(String),
+    /// File I/O.
+    #[error(transparent)]
+    Io(#[from] FileIoError),
+    /// Transport.
+    #[error(transparent)]
+    Transport(#[from] TransportError),
+    /// The log.
+    #[error(transparent)]
+    Tlog(#[from] TlogError),
+    /// The output file.
+    #[error(transparent)]
+    Report(#[from] ReportError),
+    /// Interrupted before any frame was received (the file is left as it was).
+    #[error("interrupted")]
+    Interrupted,
+    /// Frames were lost in transport (the log is written, and incomplete).
+    #[error("{0} frames were lost in transport; the log is incomplete")]
+    LostFrames(u64),
+}
+
+impl Exit for RecordError {
+    fn is_input(&self) -> bool {
+        match self {
+            RecordError::Input(_) => true,
+            RecordError::Transport(e) => e.is_input(),
+            RecordError::Tlog(e) => e.is_input(),
+            RecordError::Report(e) => e.is_input(),
+            RecordError::Io(_) | RecordError::Interrupted | RecordError::LostFrames(_) => false,
+        }
+    }
+
+    fn is_interrupt(&self) -> bool {
+        matches!(self, RecordError::Interrupted)
+    }
+}
 
 /// Records every telemetry frame into `out` until SIGINT/SIGTERM, or until `idle_exit_s`
 /// without frames once recording started; frames lost in transport are an error after the log
@@ -21,12 +63,12 @@ pub fn record(
     service_prefix: Option<&str>,
     out: &Path,
     idle_exit_s: Option<f64>,
-) -> Result<(), RunError> {
+) -> Result<(), RecordError> {
     let prefix = transport::checked_prefix(service_prefix)?;
     if let Some(s) = idle_exit_s
         && !(s.is_finite() && s > 0.0 && s < 1e9)
     {
-        return Err(RunError::Input(format!(
+        return Err(RecordError::Input(format!(
             "--idle-exit-s {s}: must be a positive number of seconds"
         )));
     }
@@ -99,7 +141,7 @@ pub fn record(
             "record: no frame received; {} left as it was",
             out.display()
         );
-        return Err(RunError::Interrupted);
+        return Err(RecordError::Interrupted);
     }
     let n = w.finish()?;
     eprintln!(
@@ -107,9 +149,7 @@ pub fn record(
         out.display()
     );
     if lost > 0 {
-        return Err(RunError::Child(format!(
-            "{lost} frames were lost in transport; the log is incomplete"
-        )));
+        return Err(RecordError::LostFrames(lost));
     }
     Ok(())
 }

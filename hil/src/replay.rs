@@ -14,20 +14,103 @@ use std::path::{Path, PathBuf};
 use std::process::Stdio;
 use std::time::{Duration, Instant};
 
-use perch_shared::funnel::file;
+use perch_shared::funnel::file::{self, FileError};
 
-use crate::aircraft::Link;
-use crate::campaign::children::{ChildGuard, path_arg, with_prefix};
-use crate::campaign::latency_summary;
+use crate::children::{ChildError, ChildGuard, path_arg, with_prefix};
 use crate::decision_frames;
-use crate::error::{RunError, io_err};
-use crate::link::{DEFAULT_ANSWER_TIMEOUT_MS, LockstepLink, PacedLink, check_speed};
+use crate::domain::DomainError;
+use crate::error::{Exit, FileIoError, io_err};
+use crate::funnel_io::FunnelIoError;
+use crate::link::{
+    DEFAULT_ANSWER_TIMEOUT_MS, Link, LinkError, LockstepLink, PacedLink, check_speed,
+};
 use crate::log_census::LogCensus;
-use crate::report::{self, DecisionLine, ReplaySummary, check_writable_file, is_decision};
+use crate::mav::error::MavError;
+use crate::report::{
+    self, DecisionLine, LatencySummary, ReplaySummary, ReportError, check_writable_file,
+    is_decision, latency_summary,
+};
 use crate::supervisor::{self, SESSION_GAP_US};
 use crate::tlog::{self, TlogError, TlogItem, TlogReader, TlogRecord};
-use crate::transport::{self, Transport};
+use crate::transport::{self, Transport, TransportError};
 use crate::wire::{DecisionRecord, TelemetryFrame, Verdict};
+
+/// Why a replay ended without its decisions, or made none.
+#[derive(Debug, thiserror::Error)]
+pub enum ReplayError {
+    /// Bad input.
+    #[error("{0}")]
+    Input(String),
+    /// The log.
+    #[error(transparent)]
+    Tlog(#[from] TlogError),
+    /// The funnel file.
+    #[error(transparent)]
+    Funnel(#[from] FunnelIoError),
+    /// The service prefix.
+    #[error(transparent)]
+    Domain(#[from] DomainError),
+    /// Transport.
+    #[error(transparent)]
+    Transport(#[from] TransportError),
+    /// The link to the supervisor.
+    #[error(transparent)]
+    Link(#[from] LinkError),
+    /// A `--gcs` link.
+    #[error(transparent)]
+    Mav(#[from] MavError),
+    /// A child process.
+    #[error(transparent)]
+    Child(#[from] ChildError),
+    /// File I/O.
+    #[error(transparent)]
+    Io(#[from] FileIoError),
+    /// An output file.
+    #[error(transparent)]
+    Report(#[from] ReportError),
+    /// The replay ran through its log and the supervisor made no decision (outputs written).
+    #[error(
+        "the replay made no decision: {sessions} sessions of {records} records reached no GO or NO-GO (is the log's funnel or trust what it was recorded with?)"
+    )]
+    NoDecision {
+        /// Sessions replayed.
+        sessions: u64,
+        /// Telemetry records replayed.
+        records: u64,
+    },
+}
+
+impl From<FileError> for ReplayError {
+    fn from(e: FileError) -> Self {
+        ReplayError::Funnel(e.into())
+    }
+}
+
+impl Exit for ReplayError {
+    fn is_input(&self) -> bool {
+        match self {
+            ReplayError::Input(_) | ReplayError::Funnel(_) => true,
+            ReplayError::Tlog(e) => e.is_input(),
+            ReplayError::Domain(e) => e.is_input(),
+            ReplayError::Transport(e) => e.is_input(),
+            ReplayError::Link(e) => e.is_input(),
+            ReplayError::Mav(e) => e.is_input(),
+            ReplayError::Child(e) => e.is_input(),
+            ReplayError::Io(e) => e.is_input(),
+            ReplayError::Report(e) => e.is_input(),
+            ReplayError::NoDecision { .. } => false,
+        }
+    }
+
+    fn is_interrupt(&self) -> bool {
+        match self {
+            ReplayError::Link(e) => e.is_interrupt(),
+            ReplayError::Child(e) => e.is_interrupt(),
+            ReplayError::Mav(e) => e.is_interrupt(),
+            _ => false,
+        }
+    }
+}
 
 /// One replay: the log, the funnel, the pace, and where the decisions go.
 #[derive(Debug, Clone, PartialEq)]
@@ -67,9 +150,9 @@ pub struct SessionAssigner {
 
 impl SessionAssigner {
     /// The telemetry frame of the next record.
-    pub fn assign(&mut self, r: &TlogRecord) -> Result<TelemetryFrame, RunError> {
+    pub fn assign(&mut self, r: &TlogRecord) -> Result<TelemetryFrame, ReplayError> {
         let mut f = TelemetryFrame::new(r.timestamp_us, 0, 0, &r.frame)
-            .map_err(|e| RunError::Input(format!("record at byte {}: {e}", r.offset)))?;
+            .map_err(|e| ReplayError::Input(format!("record at byte {}: {e}", r.offset)))?;
         if let Some((flight_id, frame_index, receive_time_us)) = self.last {
             f.flight_id = flight_id;
             f.frame_index = frame_index + 1;
@@ -89,29 +172,29 @@ impl SessionAssigner {
 }
 
 /// [`SessionAssigner`] over a list of records.
-pub fn replay_frames(records: &[TlogRecord]) -> Result<Vec<TelemetryFrame>, RunError> {
+pub fn replay_frames(records: &[TlogRecord]) -> Result<Vec<TelemetryFrame>, ReplayError> {
     let mut sessions = SessionAssigner::default();
     records.iter().map(|r| sessions.assign(r)).collect()
 }
 
 /// Checks every argument of a replay before any work: the pace, the repeat count, the funnel,
 /// and that every output can be written.
-fn check(r: &ReplayRun) -> Result<(), RunError> {
+fn check(r: &ReplayRun) -> Result<(), ReplayError> {
     if let Some(url) = &r.gcs {
         // Opened and closed here, so a bad string or a port in use exits 2 before any work.
-        drop(crate::mav::open_link(url).map_err(|e| RunError::Input(format!("--gcs {e}")))?);
+        drop(crate::mav::open_link(url).map_err(|e| ReplayError::Input(format!("--gcs {e}")))?);
     }
     if !r.fast {
-        check_speed(r.speed.unwrap_or(1.0)).map_err(RunError::Input)?;
+        check_speed(r.speed.unwrap_or(1.0)).map_err(ReplayError::Input)?;
         if r.repeat != 1 {
-            return Err(RunError::Input("--repeat needs --fast".into()));
+            return Err(ReplayError::Input("--repeat needs --fast".into()));
         }
     }
     if r.repeat == 0 {
-        return Err(RunError::Input("--repeat must be at least 1".into()));
+        return Err(ReplayError::Input("--repeat must be at least 1".into()));
     }
     if !r.tlog.is_file() {
-        return Err(RunError::Input(format!(
+        return Err(ReplayError::Input(format!(
             "{}: not a readable file",
             r.tlog.display()
         )));
@@ -139,9 +222,9 @@ fn check(r: &ReplayRun) -> Result<(), RunError> {
 fn next_item(
     reader: &mut TlogReader<std::io::BufReader<std::fs::File>>,
     path: &Path,
-) -> Result<Option<TlogItem>, RunError> {
+) -> Result<Option<TlogItem>, ReplayError> {
     reader.next_item().map_err(|source| {
-        RunError::Tlog(TlogError::Io {
+        ReplayError::Tlog(TlogError::Io {
             path: path.to_owned(),
             source,
         })
@@ -149,7 +232,7 @@ fn next_item(
 }
 
 /// Replays a log and writes its decisions (and summary).
-pub fn run(r: &ReplayRun) -> Result<(), RunError> {
+pub fn run(r: &ReplayRun) -> Result<(), ReplayError> {
     check(r)?;
     // First pass: count the log and read back its recorded decisions.
     let mut census = LogCensus::default();
@@ -179,7 +262,7 @@ pub fn run(r: &ReplayRun) -> Result<(), RunError> {
         .into());
     }
     if let Some(why) = census.refusal() {
-        return Err(RunError::Input(format!(
+        return Err(ReplayError::Input(format!(
             "{}: refused: {why}",
             r.tlog.display()
         )));
@@ -238,7 +321,7 @@ impl Latencies {
         }
     }
 
-    fn summary(mut self) -> crate::campaign::LatencySummary {
+    fn summary(mut self) -> LatencySummary {
         let mut s = latency_summary(&mut self.kept);
         s.samples = self.seen;
         s.max_us = self.max as f64 / 1000.0;
@@ -249,8 +332,8 @@ impl Latencies {
 /// Streams the telemetry records of the log at `path` into `send` (every pass reads it again).
 fn for_each_frame(
     path: &Path,
-    mut send: impl FnMut(TelemetryFrame) -> Result<(), RunError>,
-) -> Result<u32, RunError> {
+    mut send: impl FnMut(TelemetryFrame) -> Result<(), ReplayError>,
+) -> Result<u32, ReplayError> {
     let mut reader = tlog::open(path)?;
     let mut sessions = SessionAssigner::default();
     while let Some(item) = next_item(&mut reader, path)? {
@@ -264,7 +347,7 @@ fn for_each_frame(
 }
 
 /// Writes the decision lines to `path`, or to stdout without one.
-fn write_decisions(path: Option<&Path>, lines: &[DecisionLine]) -> Result<(), RunError> {
+fn write_decisions(path: Option<&Path>, lines: &[DecisionLine]) -> Result<(), ReplayError> {
     let bytes = report::jsonl(lines.iter())?;
     match path {
         Some(p) => report::write_atomic(p, &bytes)?,
@@ -275,7 +358,7 @@ fn write_decisions(path: Option<&Path>, lines: &[DecisionLine]) -> Result<(), Ru
     Ok(())
 }
 
-fn replay_in(r: &ReplayRun, prefix: &str, census: &LogCensus) -> Result<(), RunError> {
+fn replay_in(r: &ReplayRun, prefix: &str, census: &LogCensus) -> Result<(), ReplayError> {
     let mut sup_args = vec![
         "supervisor".into(),
         "--funnel".into(),
@@ -285,7 +368,7 @@ fn replay_in(r: &ReplayRun, prefix: &str, census: &LogCensus) -> Result<(), RunE
     sup_args.extend(r.firmware_flags.iter().cloned());
     let mut supervisor =
         ChildGuard::spawn("supervisor", &with_prefix(sup_args, prefix), Stdio::null())?;
-    let mut mirror = crate::campaign::children::spawn_mirror(r.gcs.as_deref(), prefix)?;
+    let mut mirror = crate::children::spawn_mirror(r.gcs.as_deref(), prefix)?;
     let subscribers = 1 + usize::from(mirror.is_some());
     let node = format!("perch_replay_{}", std::process::id());
     let t = Transport::open(&node, Some(prefix))?;
@@ -391,7 +474,7 @@ fn replay_in(r: &ReplayRun, prefix: &str, census: &LogCensus) -> Result<(), RunE
         summary.frames_per_second
     );
     if summary.decisions == 0 {
-        return Err(RunError::NoDecision {
+        return Err(ReplayError::NoDecision {
             sessions: summary.sessions,
             records: summary.records,
         });

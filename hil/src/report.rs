@@ -1,19 +1,37 @@
 //! The files a run writes besides funnels and logs: their schemas (decision lines, the
 //! aircraft's summary, `campaign.json`, the replay summary) and how they are written (JSON
 //! lines or pretty JSON, always atomically). Schemas and writing only: nothing here decides,
-//! scores or runs anything.
+//! scores or runs anything; `crate::campaign::scoring` fills the scores. It imports only from
+//! the floors below it (never from `campaign` or `aircraft`).
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use perch_shared::funnel::file;
 use perch_shared::model::RAD_PER_DEG;
 
-use crate::aircraft::ApproachConfig;
-use crate::campaign::{LatencySummary, Score, Window};
-use crate::error::{RunError, io_err};
+use crate::approach::ApproachConfig;
+use crate::error::{Exit, FileIoError, io_err};
 use crate::reason;
 use crate::telemetry::Faults;
 use crate::wire::{DecisionEvent, DecisionRecord, DecisionSource, Verdict};
+
+/// A report that could not be encoded, read or written.
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    /// Bad input: a file that does not parse, an output that cannot be written there.
+    #[error("{0}")]
+    Input(String),
+    /// File I/O.
+    #[error(transparent)]
+    Io(#[from] FileIoError),
+}
+
+impl Exit for ReportError {
+    fn is_input(&self) -> bool {
+        matches!(self, ReportError::Input(_))
+    }
+}
 
 /// One decision as a JSON line (the format of `--decisions` files, live and replayed).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -89,42 +107,44 @@ pub fn is_decision(r: &DecisionRecord) -> bool {
 }
 
 /// Items as JSON lines, one per item.
-pub fn jsonl<T: serde::Serialize>(items: impl IntoIterator<Item = T>) -> Result<Vec<u8>, RunError> {
+pub fn jsonl<T: serde::Serialize>(
+    items: impl IntoIterator<Item = T>,
+) -> Result<Vec<u8>, ReportError> {
     let mut out = Vec::new();
     for item in items {
-        serde_json::to_writer(&mut out, &item).map_err(|e| RunError::Input(e.to_string()))?;
+        serde_json::to_writer(&mut out, &item).map_err(|e| ReportError::Input(e.to_string()))?;
         out.push(b'\n');
     }
     Ok(out)
 }
 
 /// Reads a JSON-lines file (blank lines skipped).
-pub fn read_jsonl<T: serde::de::DeserializeOwned>(path: &Path) -> Result<Vec<T>, RunError> {
+pub fn read_jsonl<T: serde::de::DeserializeOwned>(path: &Path) -> Result<Vec<T>, ReportError> {
     let text = std::fs::read_to_string(path).map_err(io_err(path))?;
     text.lines()
         .filter(|l| !l.trim().is_empty())
         .enumerate()
         .map(|(i, l)| {
             serde_json::from_str(l)
-                .map_err(|e| RunError::Input(format!("{} line {}: {e}", path.display(), i + 1)))
+                .map_err(|e| ReportError::Input(format!("{} line {}: {e}", path.display(), i + 1)))
         })
         .collect()
 }
 
 /// A value as pretty-printed JSON.
-pub fn pretty_json<T: serde::Serialize>(value: &T) -> Result<Vec<u8>, RunError> {
-    serde_json::to_vec_pretty(value).map_err(|e| RunError::Input(e.to_string()))
+pub fn pretty_json<T: serde::Serialize>(value: &T) -> Result<Vec<u8>, ReportError> {
+    serde_json::to_vec_pretty(value).map_err(|e| ReportError::Input(e.to_string()))
 }
 
 /// Writes `bytes` to `path` atomically (creating its directory).
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), RunError> {
-    file::write_atomic(path, bytes).map_err(io_err(path))
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ReportError> {
+    Ok(file::write_atomic(path, bytes).map_err(io_err(path))?)
 }
 
 /// Refuses an output file that is a directory or whose directory cannot be written, before
 /// any work (a probe file is created and removed beside it).
-pub fn check_writable_file(flag: &str, path: &Path) -> Result<(), RunError> {
-    let bad = |why: String| RunError::Input(format!("{flag} {}: {why}", path.display()));
+pub fn check_writable_file(flag: &str, path: &Path) -> Result<(), ReportError> {
+    let bad = |why: String| ReportError::Input(format!("{flag} {}: {why}", path.display()));
     if path.is_dir() {
         return Err(bad("is a directory".into()));
     }
@@ -147,6 +167,132 @@ pub fn check_writable_file(flag: &str, path: &Path) -> Result<(), RunError> {
         .map_err(|e| bad(format!("cannot write in {}: {e}", dir.display())))?;
     let _ = std::fs::remove_file(&probe);
     Ok(())
+}
+
+/// The sampling window in the paper's units.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Window {
+    /// q_A range (deg).
+    pub q_a_deg: [f64; 2],
+    /// q̇_A range (deg/s).
+    pub q_a_dot_deg_s: [f64; 2],
+}
+
+/// The confusion matrix of decisions against true outcomes.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct Confusion {
+    /// GO and perched (correct GO).
+    pub go_perched: u64,
+    /// GO and failed: a soundness violation.
+    pub go_failed: u64,
+    /// NO-GO but it would have perched (lost coverage).
+    pub no_go_perched: u64,
+    /// NO-GO and it would have failed (correct NO-GO).
+    pub no_go_failed: u64,
+}
+
+impl Confusion {
+    /// Adds one flight.
+    pub fn add(&mut self, verdict: Verdict, perched: bool) {
+        match (verdict, perched) {
+            (Verdict::Go, true) => self.go_perched += 1,
+            (Verdict::Go, false) => self.go_failed += 1,
+            (Verdict::NoGo, true) => self.no_go_perched += 1,
+            (Verdict::NoGo, false) => self.no_go_failed += 1,
+        }
+    }
+
+    /// Flights counted.
+    pub fn total(&self) -> u64 {
+        self.go_perched + self.go_failed + self.no_go_perched + self.no_go_failed
+    }
+
+    /// Fraction of truly safe touchdowns that got a GO (None without any).
+    pub fn coverage_of_truly_safe(&self) -> Option<f64> {
+        let safe = self.go_perched + self.no_go_perched;
+        (safe > 0).then(|| self.go_perched as f64 / safe as f64)
+    }
+}
+
+/// Percentiles of a latency sample (µs).
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct LatencySummary {
+    /// Samples.
+    pub samples: u64,
+    /// Median (µs).
+    pub p50_us: f64,
+    /// 99th percentile (µs).
+    pub p99_us: f64,
+    /// Maximum (µs).
+    pub max_us: f64,
+}
+
+/// Nearest-rank percentiles of latencies given in ns.
+pub fn latency_summary(latencies_ns: &mut [u64]) -> LatencySummary {
+    if latencies_ns.is_empty() {
+        return LatencySummary::default();
+    }
+    latencies_ns.sort_unstable();
+    let n = latencies_ns.len();
+    let rank = |p: f64| {
+        let k = ((p * n as f64).ceil() as usize).clamp(1, n) - 1;
+        latencies_ns.get(k).copied().unwrap_or(0) as f64 / 1000.0
+    };
+    LatencySummary {
+        samples: n as u64,
+        p50_us: rank(0.50),
+        p99_us: rank(0.99),
+        max_us: latencies_ns.last().copied().unwrap_or(0) as f64 / 1000.0,
+    }
+}
+
+/// How the touchdowns whose *true* state is inside the funnel were decided.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct InsideScore {
+    /// Touchdowns whose true state (reached, or that would have been reached after a
+    /// go-around) is inside the funnel.
+    pub touchdowns_inside: u64,
+    /// Of those, scored GO.
+    pub go: u64,
+    /// Of those, sent around early (scored on an early NO-GO).
+    pub early_no_go: u64,
+    /// GO over touchdowns inside (None without any).
+    pub go_recall_inside: Option<f64>,
+    /// Early NO-GO over touchdowns inside (None without any).
+    pub false_go_around_inside: Option<f64>,
+}
+
+/// The scored side of a campaign (deterministic for a seed).
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Score {
+    /// GO & failed (must be 0).
+    pub go_failed: u64,
+    /// GO over touchdowns whose true state is inside the funnel.
+    pub go_recall_inside: Option<f64>,
+    /// Early NO-GO over touchdowns whose true state is inside the funnel.
+    pub false_go_around_inside: Option<f64>,
+    /// The touchdowns inside, in full.
+    pub inside: InsideScore,
+    /// The same per stratum of the commanded state.
+    pub inside_by_stratum: BTreeMap<String, InsideScore>,
+    /// GO & failed per stratum.
+    pub go_failed_by_stratum: BTreeMap<String, u64>,
+    /// Confusion matrix.
+    pub confusion: Confusion,
+    /// Fraction of truly safe touchdowns with GO.
+    pub coverage_of_truly_safe: Option<f64>,
+    /// Truly safe touchdowns.
+    pub truly_safe: u64,
+    /// Confusion per stratum of the commanded state.
+    pub by_stratum: BTreeMap<String, Confusion>,
+    /// True failures by constraint (counterfactual ones included).
+    pub failures_by_constraint: BTreeMap<String, u64>,
+    /// What the aircraft did (landed, went-around, landed-despite-no-go).
+    pub actions: BTreeMap<String, u64>,
+    /// Decisions by kind and reason.
+    pub decided_by: BTreeMap<String, u64>,
+    /// Flights with GO & failed, for the record (must be empty).
+    pub soundness_violations: Vec<u32>,
 }
 
 /// What an aircraft run did (its `--summary`).
@@ -271,5 +417,29 @@ mod tests {
         r.source = 0;
         r.event = crate::wire::event_code::STATUS;
         assert!(!is_decision(&r), "status records are not decisions");
+    }
+
+    #[test]
+    fn percentiles_use_nearest_rank() {
+        let mut v: Vec<u64> = (1..=100).map(|k| k * 1000).collect();
+        let s = latency_summary(&mut v);
+        assert_eq!(
+            (s.samples, s.p50_us, s.p99_us, s.max_us),
+            (100, 50.0, 99.0, 100.0)
+        );
+        assert_eq!(latency_summary(&mut []).samples, 0);
+    }
+
+    #[test]
+    fn confusion_counts_and_coverage() {
+        let mut c = Confusion::default();
+        c.add(Verdict::Go, true);
+        c.add(Verdict::NoGo, true);
+        c.add(Verdict::NoGo, true);
+        c.add(Verdict::NoGo, false);
+        assert_eq!(c.total(), 4);
+        assert_eq!(c.coverage_of_truly_safe(), Some(1.0 / 3.0));
+        c.add(Verdict::Go, false);
+        assert_eq!(c.go_failed, 1);
     }
 }

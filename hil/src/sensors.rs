@@ -13,9 +13,23 @@ use std::path::Path;
 use perch_firmware::SensorModel;
 use rand::{RngExt, SeedableRng};
 
-use crate::aircraft::flight_seed;
-use crate::error::RunError;
+use crate::error::Exit;
+use crate::seed::{flight_seed, stream};
 use crate::telemetry::{DEG_PER_RAD, Faults, TelemetryConfig};
+
+/// A sensor model file that cannot be read or is not a sensor model (always bad input).
+#[derive(Debug, thiserror::Error)]
+pub enum SensorError {
+    /// Unreadable, or not a valid sensor model (the message names the file and the key).
+    #[error("{0}")]
+    Input(String),
+}
+
+impl Exit for SensorError {
+    fn is_input(&self) -> bool {
+        true
+    }
+}
 
 /// The built-in default file.
 pub const DEFAULT_TOML: &str = include_str!("../sensors/default.toml");
@@ -136,7 +150,7 @@ impl SensorFile {
     }
 
     /// Reads `path`, or the built-in default when `None`.
-    pub fn load(path: Option<&Path>) -> Result<Self, RunError> {
+    pub fn load(path: Option<&Path>) -> Result<Self, SensorError> {
         let Some(path) = path else {
             return Ok(Self::builtin());
         };
@@ -145,8 +159,8 @@ impl SensorFile {
             perch_shared::input::TEXT_MAX_BYTES,
             "sensor file",
         )
-        .map_err(|e| RunError::Input(e.to_string()))?;
-        Self::parse(&text).map_err(|e| RunError::Input(format!("{}: {e}", path.display())))
+        .map_err(|e| SensorError::Input(e.to_string()))?;
+        Self::parse(&text).map_err(|e| SensorError::Input(format!("{}: {e}", path.display())))
     }
 
     fn check(&self) -> Result<(), String> {
@@ -231,7 +245,8 @@ impl SensorFile {
     /// `faults` with this flight's biases: each drawn uniformly within ± its bound, from its
     /// own seeded stream (the noise streams are unchanged).
     pub fn flight_biases(&self, faults: Faults, seed: u64, flight_id: u32) -> Faults {
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(flight_seed(seed, flight_id, 3));
+        let mut rng =
+            rand_chacha::ChaCha8Rng::seed_from_u64(flight_seed(seed, flight_id, stream::BIASES));
         let mut draw = |bound: f64| {
             if bound > 0.0 {
                 rng.random_range(-bound..=bound)

@@ -18,11 +18,45 @@ use std::time::Instant;
 
 use perch_shared::funnel::file::{self, FileError};
 
-use crate::error::RunError;
+use crate::error::Exit;
+use crate::funnel_io::FunnelIoError;
 use crate::reason;
-use crate::report;
+use crate::report::{self, ReportError};
 use crate::transport::{self, DecisionPublisher, TelemetrySubscriber, Transport, TransportError};
 use crate::wire::{DecisionEvent, DecisionRecord, TelemetryFrame, Verdict, event_code};
+
+/// Why the supervisor process could not serve, or stopped on a failure.
+#[derive(Debug, thiserror::Error)]
+pub enum SupervisorError {
+    /// Bad input: a funnel or configuration the firmware refuses.
+    #[error("{0}")]
+    Input(String),
+    /// The funnel file.
+    #[error(transparent)]
+    Funnel(#[from] FunnelIoError),
+    /// Transport.
+    #[error(transparent)]
+    Transport(#[from] TransportError),
+    /// Its statistics could not be written.
+    #[error(transparent)]
+    Report(#[from] ReportError),
+}
+
+impl From<FileError> for SupervisorError {
+    fn from(e: FileError) -> Self {
+        SupervisorError::Funnel(e.into())
+    }
+}
+
+impl Exit for SupervisorError {
+    fn is_input(&self) -> bool {
+        match self {
+            SupervisorError::Input(_) | SupervisorError::Funnel(_) => true,
+            SupervisorError::Transport(e) => e.is_input(),
+            SupervisorError::Report(e) => e.is_input(),
+        }
+    }
+}
 
 /// One decision as the engine reports it, already in wire terms.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -454,11 +488,11 @@ pub struct SupervisorRun {
 /// The supervisor process: loads the funnel, hosts the firmware on it until SIGINT/SIGTERM,
 /// then reports its statistics. A funnel or configuration the firmware refuses is an error
 /// before anything is served.
-pub fn serve(s: &SupervisorRun) -> Result<(), RunError> {
+pub fn serve(s: &SupervisorRun) -> Result<(), SupervisorError> {
     let prefix = transport::checked_prefix(s.service_prefix.as_deref())?;
     let loaded = file::load(&s.funnel)?;
     let artifact = loaded.sealed_binary().map_err(FileError::Encode)?;
-    let engine = FirmwareEngine::new(s.firmware, &artifact).map_err(RunError::Input)?;
+    let engine = FirmwareEngine::new(s.firmware, &artifact).map_err(SupervisorError::Input)?;
     report_signer(&s.funnel, &s.firmware, &artifact);
     let node = format!("perch_supervisor_{}", std::process::id());
     let t = Transport::open(&node, prefix.as_deref())?;

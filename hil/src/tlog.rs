@@ -22,6 +22,7 @@ use mavlink::Message;
 use mavlink::consts::{CHECKSUM_SIZE, STX_SIZE};
 use mavlink::dialects::common::MavMessage;
 
+use crate::error::Exit;
 use crate::wire::MAX_FRAME_BYTES;
 
 /// Bytes of the timestamp before each frame.
@@ -520,6 +521,13 @@ impl TlogWriter {
             source,
         })?;
         Ok(records)
+    }
+}
+
+impl Exit for TlogError {
+    /// A log without a record is the user's input; a log that cannot be read is not.
+    fn is_input(&self) -> bool {
+        matches!(self, TlogError::NoRecords { .. })
     }
 }
 

@@ -22,6 +22,7 @@ use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFac
 use iceoryx2_bb_posix::clock::{ClockType, Time};
 use iceoryx2_bb_posix::signal::{NonFatalFetchableSignal, SignalHandler};
 
+use crate::error::Exit;
 use crate::wire::{DecisionRecord, TelemetryFrame};
 
 /// Telemetry service name (MAVLink frames, aircraft → supervisor, recorder).
@@ -517,6 +518,13 @@ pub fn generated_prefix(tag: &str) -> String {
         .take(12)
         .collect();
     format!("{tag}{}x{t}x{n}", std::process::id())
+}
+
+impl Exit for TransportError {
+    /// A bad `--service-prefix` is the user's input; every other transport failure is not.
+    fn is_input(&self) -> bool {
+        matches!(self, TransportError::BadPrefix(_))
+    }
 }
 
 #[cfg(test)]

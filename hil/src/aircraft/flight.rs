@@ -7,54 +7,12 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use super::plan::FlightPlan;
-use super::truth::{TouchdownState, TouchdownTruth, TrueOutcome};
+use crate::link::{Link, LinkError};
 use crate::telemetry::{
     DEG_PER_RAD, EncodedFrame, FlightPhase, FrameFate, TelemetryConfig, TelemetryEncoder, TrueState,
 };
+use crate::truth::{TouchdownState, TouchdownTruth, TrueOutcome};
 use crate::wire::{DecisionEvent, DecisionRecord, DecisionSource, TelemetryFrame, Verdict};
-
-/// Where telemetry frames go, and decisions come from.
-pub trait Link {
-    /// Delivers one frame (already faulted) and returns the decisions that came back for it
-    /// (lockstep links wait for them; others return what has arrived so far).
-    fn send(&mut self, frame: TelemetryFrame) -> Result<Vec<DecisionRecord>, LinkError>;
-}
-
-/// A link failure.
-#[derive(Debug, thiserror::Error)]
-pub enum LinkError {
-    /// The transport failed.
-    #[error(transparent)]
-    Transport(#[from] crate::transport::TransportError),
-    /// The supervisor did not answer in time.
-    #[error("no decision for flight {flight_id} frame {frame_index} within {timeout_ms} ms")]
-    Timeout {
-        /// Flight.
-        flight_id: u32,
-        /// Frame.
-        frame_index: u32,
-        /// The bound.
-        timeout_ms: u64,
-    },
-    /// A MAVLink link failed (I/O on its socket).
-    #[error("MAVLink link: {0}")]
-    Mavlink(String),
-    /// A shutdown was requested.
-    #[error("interrupted by a termination signal")]
-    Interrupted,
-    /// Nobody to talk to.
-    #[error(
-        "no supervisor after {waited_ms} ms: {subscribers} of {wanted} telemetry subscribers, or no decision publisher"
-    )]
-    NoPeer {
-        /// How long we waited.
-        waited_ms: u64,
-        /// Telemetry subscribers seen.
-        subscribers: usize,
-        /// Telemetry subscribers wanted.
-        wanted: usize,
-    },
-}
 
 /// How the aircraft ended the attempt.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]

@@ -1,6 +1,7 @@
 //! The simulated aircraft: a final approach toward the wall, a pitch-up manoeuvre scheduled to
 //! end at a commanded touchdown state, disturbances, wall contact, and the true post-touchdown
-//! dynamics to an outcome. It streams telemetry through a [`Link`] and obeys a go-around.
+//! dynamics to an outcome. It streams telemetry through a [`Link`] (`crate::link`) and obeys a
+//! go-around.
 //!
 //! Geometry: the foot's horizontal distance to the wall along the wall normal is the range; the
 //! aircraft closes at a nominal speed plus a smooth gust. The autopilot schedules a quintic
@@ -9,10 +10,9 @@
 //! one, and that actual state is what the true dynamics are integrated from.
 //!
 //! The true outcome is never taken from the supervisor: it comes from a [`TouchdownTruth`]
-//! (the shared simulator in production), and a flight that went around is still judged on the
+//! (`crate::truth`: the shared simulator in production), and a flight that went around is still judged on the
 //! touchdown it would have made, so every decision can be scored.
 //!
-//! - [`truth`]: touchdown states and who judges them.
 //! - [`plan`]: the approach, the manoeuvre and the gusts of one attempt.
 //! - [`flight`]: one flight through a link, and the verdict it is scored on.
 //! - [`process`]: the `perch-sitl aircraft` process, many flights over iceoryx2 and their
@@ -21,11 +21,14 @@
 pub mod flight;
 pub mod plan;
 pub mod process;
-pub mod truth;
 
 pub use flight::{
-    Action, BOOT_LEAD_S, FLIGHT_SLOT_S, FlightReport, Link, LinkError, SIM_EPOCH_US, fly,
-    receive_time_us,
+    Action, BOOT_LEAD_S, FLIGHT_SLOT_S, FlightReport, SIM_EPOCH_US, fly, receive_time_us,
 };
-pub use plan::{ApproachConfig, FlightPlan, flight_seed};
-pub use truth::{SharedSimTruth, TouchdownState, TouchdownTruth, TrueOutcome};
+pub use plan::{Command, FlightPlan, Stratum};
+pub use process::AircraftError;
+
+// What a flight needs from the floors below, for the crates that fly one (tests, benches).
+pub use crate::approach::ApproachConfig;
+pub use crate::link::{Link, LinkError};
+pub use crate::truth::{SharedSimTruth, TouchdownState, TouchdownTruth, TrueOutcome};

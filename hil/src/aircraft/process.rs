@@ -7,21 +7,89 @@ use std::io::Write;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use perch_shared::funnel::file;
+use perch_shared::funnel::file::{self, FileError};
 
-use super::flight::{FlightReport, Link, LinkError, fly};
-use super::plan::{ApproachConfig, FlightPlan, flight_seed};
-use super::truth::{SharedSimTruth, TouchdownState};
-use crate::campaign::{Command as FlightCommand, Stratum, latency_summary};
-use crate::error::{RunError, io_err};
-use crate::link::{DEFAULT_ANSWER_TIMEOUT_MS, DirectLink, LockstepLink, PacedLink};
+use super::flight::{FlightReport, fly};
+use super::plan::{Command as FlightCommand, FlightPlan, Stratum};
+use crate::approach::ApproachConfig;
+use crate::error::{Exit, FileIoError, io_err};
+use crate::funnel_io::FunnelIoError;
+use crate::link::{
+    DEFAULT_ANSWER_TIMEOUT_MS, DirectLink, Link, LinkError, LockstepLink, PacedLink,
+};
 use crate::mav::aircraft_link::MavlinkLink;
-use crate::report::{self, AircraftSummary, DecisionLine, is_decision};
+use crate::mav::error::MavError;
+use crate::report::{
+    self, AircraftSummary, DecisionLine, ReportError, is_decision, latency_summary,
+};
+use crate::seed::{flight_seed, stream};
 use crate::sensors::SensorFile;
 use crate::supervisor::{FirmwareEngine, SupervisorCore};
 use crate::telemetry::{Faults, TelemetryConfig};
-use crate::transport::{self, Transport};
+use crate::transport::{self, Transport, TransportError};
+use crate::truth::{SharedSimTruth, TouchdownState};
 use crate::wire::{DecisionRecord, DecisionSource};
+
+/// Why an aircraft run ended without flying its flights.
+#[derive(Debug, thiserror::Error)]
+pub enum AircraftError {
+    /// Bad input.
+    #[error("{0}")]
+    Input(String),
+    /// File I/O.
+    #[error(transparent)]
+    Io(#[from] FileIoError),
+    /// The funnel the airframe is read from.
+    #[error(transparent)]
+    Funnel(#[from] FunnelIoError),
+    /// The link to the supervisor failed.
+    #[error(transparent)]
+    Link(#[from] LinkError),
+    /// A MAVLink link could not be opened.
+    #[error(transparent)]
+    Mav(#[from] MavError),
+    /// Transport.
+    #[error(transparent)]
+    Transport(#[from] TransportError),
+    /// Its reports could not be written.
+    #[error(transparent)]
+    Report(#[from] ReportError),
+    /// An in-process worker thread panicked.
+    #[error("an in-process worker panicked")]
+    WorkerPanicked,
+    /// Interrupted by a signal (the reports of the flights flown are written).
+    #[error("interrupted")]
+    Interrupted,
+}
+
+impl From<FileError> for AircraftError {
+    fn from(e: FileError) -> Self {
+        AircraftError::Funnel(e.into())
+    }
+}
+
+impl Exit for AircraftError {
+    fn is_input(&self) -> bool {
+        match self {
+            AircraftError::Input(_) | AircraftError::Funnel(_) => true,
+            AircraftError::Io(e) => e.is_input(),
+            AircraftError::Link(e) => e.is_input(),
+            AircraftError::Mav(e) => e.is_input(),
+            AircraftError::Transport(e) => e.is_input(),
+            AircraftError::Report(e) => e.is_input(),
+            AircraftError::WorkerPanicked | AircraftError::Interrupted => false,
+        }
+    }
+
+    fn is_interrupt(&self) -> bool {
+        match self {
+            AircraftError::Interrupted => true,
+            AircraftError::Link(e) => e.is_interrupt(),
+            AircraftError::Mav(e) => e.is_interrupt(),
+            _ => false,
+        }
+    }
+}
 
 /// The supervisor of an in-process run: the firmware configuration and the funnel artifact's
 /// bytes (each worker thread hosts its own engine on them).
@@ -88,12 +156,12 @@ pub struct AircraftRun {
 }
 
 /// The flights' commands, flight ids counting from the offset (a file keeps its own).
-fn commands(r: &AircraftRun) -> Result<Vec<FlightCommand>, RunError> {
+fn commands(r: &AircraftRun) -> Result<Vec<FlightCommand>, AircraftError> {
     let states: Vec<TouchdownState> = match &r.flights {
         Flights::File(path) => {
             let bytes = std::fs::read(path).map_err(io_err(path))?;
             return serde_json::from_slice(&bytes).map_err(|e| {
-                RunError::Input(format!("{}: not a command list: {e}", path.display()))
+                AircraftError::Input(format!("{}: not a command list: {e}", path.display()))
             });
         }
         Flights::Uniform(n) => {
@@ -103,7 +171,7 @@ fn commands(r: &AircraftRun) -> Result<Vec<FlightCommand>, RunError> {
                     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(flight_seed(
                         r.seed,
                         r.flight_offset + i,
-                        7,
+                        stream::COMMAND,
                     ));
                     TouchdownState {
                         q_a_deg: rng.random_range(90.0..105.0),
@@ -126,13 +194,13 @@ fn commands(r: &AircraftRun) -> Result<Vec<FlightCommand>, RunError> {
 }
 
 /// Flies an aircraft process's flights and writes its reports.
-pub fn run(r: &AircraftRun) -> Result<(), RunError> {
+pub fn run(r: &AircraftRun) -> Result<(), AircraftError> {
     let prefix = transport::checked_prefix(r.service_prefix.as_deref())?;
     let faults = r.faults;
     let telemetry = r.telemetry;
-    telemetry.validate().map_err(RunError::Input)?;
+    telemetry.validate().map_err(AircraftError::Input)?;
     let approach = r.approach;
-    approach.validate().map_err(RunError::Input)?;
+    approach.validate().map_err(AircraftError::Input)?;
     // A MAVLink link is opened before any work: a bad string or a port in use exits 2.
     let socket = match &r.mavlink {
         Some(url) if r.in_process.is_none() => Some(crate::mav::open_link(url)?),
@@ -143,15 +211,15 @@ pub fn run(r: &AircraftRun) -> Result<(), RunError> {
         Some(path) => file::load(path)?.funnel.data().header.airframe,
         None => perch_shared::model::Airframe::nominal(),
     };
-    let truth = SharedSimTruth::new(airframe).map_err(RunError::Input)?;
+    let truth = SharedSimTruth::new(airframe).map_err(AircraftError::Input)?;
     let fly_one = |c: &FlightCommand, link: &mut dyn Link| {
         let plan = FlightPlan::new(
             c.flight_id,
             c.state,
             approach,
-            flight_seed(r.seed, c.flight_id, 1),
+            flight_seed(r.seed, c.flight_id, stream::GUSTS),
         );
-        let noise_seed = flight_seed(r.seed, c.flight_id, 2);
+        let noise_seed = flight_seed(r.seed, c.flight_id, stream::NOISE);
         let faults = r
             .flight_biases
             .map_or(faults, |s| s.flight_biases(faults, r.seed, c.flight_id));
@@ -188,7 +256,7 @@ pub fn run(r: &AircraftRun) -> Result<(), RunError> {
             answer,
         )?),
         Some(speed) => {
-            crate::link::check_speed(speed).map_err(RunError::Input)?;
+            crate::link::check_speed(speed).map_err(AircraftError::Input)?;
             wait_for_subscribers(&t, r.wait_subscribers, connect)?;
             AnyLink::Paced(PacedLink::new(&t, speed)?)
         }
@@ -240,25 +308,29 @@ pub fn run(r: &AircraftRun) -> Result<(), RunError> {
     let wall = started.elapsed().as_secs_f64();
     let mut out = write_outputs_with(r, reports, late_decisions, watchdog, wall);
     if interrupted {
-        out = Err(RunError::Interrupted);
+        out = Err(AircraftError::Interrupted);
     }
     out
 }
 
 /// Waits up to `connect` for `wanted` telemetry subscribers (a paced aircraft publishes into
 /// the void otherwise).
-fn wait_for_subscribers(t: &Transport, wanted: usize, connect: Duration) -> Result<(), RunError> {
+fn wait_for_subscribers(
+    t: &Transport,
+    wanted: usize,
+    connect: Duration,
+) -> Result<(), AircraftError> {
     let start = Instant::now();
     while t.telemetry_subscribers() < wanted {
         if start.elapsed() > connect {
-            return Err(RunError::Link(LinkError::NoPeer {
+            return Err(AircraftError::Link(LinkError::NoPeer {
                 waited_ms: connect.as_millis() as u64,
                 subscribers: t.telemetry_subscribers(),
                 wanted,
             }));
         }
         if !t.cycle(Duration::from_millis(5)) {
-            return Err(RunError::Interrupted);
+            return Err(AircraftError::Interrupted);
         }
     }
     Ok(())
@@ -270,7 +342,7 @@ fn fly_on_mavlink<F>(
     commands: &[FlightCommand],
     mut link: MavlinkLink,
     fly_one: &F,
-) -> Result<(), RunError>
+) -> Result<(), AircraftError>
 where
     F: Fn(&FlightCommand, &mut dyn Link) -> Result<FlightReport, LinkError>,
 {
@@ -304,7 +376,7 @@ fn fly_in_process<F>(
     commands: &[FlightCommand],
     progress: bool,
     fly_one: &F,
-) -> Result<Vec<FlightReport>, RunError>
+) -> Result<Vec<FlightReport>, AircraftError>
 where
     F: Fn(&FlightCommand, &mut dyn Link) -> Result<FlightReport, LinkError> + Sync,
 {
@@ -312,21 +384,21 @@ where
     let share = commands.len().div_ceil(threads);
     let done = std::sync::atomic::AtomicUsize::new(0);
     let total = commands.len();
-    let results: Vec<Result<Vec<FlightReport>, RunError>> = std::thread::scope(|scope| {
+    let results: Vec<Result<Vec<FlightReport>, AircraftError>> = std::thread::scope(|scope| {
         let handles: Vec<_> = commands
             .chunks(share.max(1))
             .map(|part| {
                 let done = &done;
-                scope.spawn(move || -> Result<Vec<FlightReport>, RunError> {
-                    let engine =
-                        FirmwareEngine::new(ip.firmware, &ip.artifact).map_err(RunError::Input)?;
+                scope.spawn(move || -> Result<Vec<FlightReport>, AircraftError> {
+                    let engine = FirmwareEngine::new(ip.firmware, &ip.artifact)
+                        .map_err(AircraftError::Input)?;
                     let mut link = DirectLink {
                         core: SupervisorCore::new(engine),
                     };
                     let mut out = Vec::with_capacity(part.len());
                     for c in part {
                         if transport::shutdown_requested() {
-                            return Err(RunError::Interrupted);
+                            return Err(AircraftError::Interrupted);
                         }
                         out.push(fly_one(c, &mut link)?);
                         let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
@@ -342,11 +414,7 @@ where
             .collect();
         handles
             .into_iter()
-            .map(|h| {
-                h.join().unwrap_or_else(|_| {
-                    Err(RunError::Child("an in-process worker panicked".into()))
-                })
-            })
+            .map(|h| h.join().unwrap_or(Err(AircraftError::WorkerPanicked)))
             .collect()
     });
     let mut reports = Vec::with_capacity(commands.len());
@@ -362,10 +430,10 @@ fn write_outputs(
     watchdog: u64,
     wall: f64,
     interrupted: bool,
-) -> Result<(), RunError> {
+) -> Result<(), AircraftError> {
     let out = write_outputs_with(r, reports, Vec::new(), watchdog, wall);
     if interrupted {
-        Err(RunError::Interrupted)
+        Err(AircraftError::Interrupted)
     } else {
         out
     }
@@ -378,7 +446,7 @@ fn write_outputs_with(
     late_decisions: Vec<DecisionRecord>,
     watchdog: u64,
     wall: f64,
-) -> Result<(), RunError> {
+) -> Result<(), AircraftError> {
     let mut latencies: Vec<u64> = Vec::new();
     let mut decision_latencies: Vec<u64> = Vec::new();
     let mut decisions: Vec<DecisionRecord> = Vec::new();

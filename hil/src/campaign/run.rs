@@ -18,17 +18,105 @@ use perch_shared::funnel::file::{self, FileError};
 use perch_shared::output_set::OutputSet;
 use std::time::Duration;
 
+use perch_shared::output_set::OutputError;
+
+use super::scoring::{self, ScoringError};
 use crate::aircraft::process::{AircraftRun, Flights, InProcess};
-use crate::aircraft::{ApproachConfig, FlightReport, SharedSimTruth};
-use crate::error::{RunError, io_err};
-use crate::report::{self, AircraftSummary, CampaignReport};
+use crate::aircraft::{AircraftError, Command, FlightReport};
+use crate::approach::ApproachConfig;
+use crate::children::{ChildError, ChildGuard, path_arg, spawn_mirror, with_prefix};
+use crate::domain::DomainError;
+use crate::error::{Exit, FileIoError, io_err};
+use crate::funnel_io::FunnelIoError;
+use crate::mav::error::MavError;
+use crate::plot::PlotError;
+use crate::report::{self, AircraftSummary, CampaignReport, ReportError, Window};
 use crate::sensors::SensorFile;
 use crate::supervisor::SupervisorStats;
 use crate::telemetry::{Faults, TelemetryConfig, noise_to_string};
-use crate::transport;
+use crate::transport::{self, TransportError};
+use crate::truth::SharedSimTruth;
 
-use super::children::{ChildGuard, path_arg, spawn_mirror, with_prefix};
-use super::scoring::{self, Window};
+/// Why a campaign ended without its outputs, or with a soundness violation.
+#[derive(Debug, thiserror::Error)]
+pub enum CampaignError {
+    /// Bad input.
+    #[error("{0}")]
+    Input(String),
+    /// The commands could not be chosen (the funnel or the window).
+    #[error(transparent)]
+    Scoring(#[from] ScoringError),
+    /// The funnel file.
+    #[error(transparent)]
+    Funnel(#[from] FunnelIoError),
+    /// The output directory is unusable, held by another run, or could not be published.
+    #[error(transparent)]
+    Output(#[from] OutputError),
+    /// The service prefix.
+    #[error(transparent)]
+    Domain(#[from] DomainError),
+    /// Transport.
+    #[error(transparent)]
+    Transport(#[from] TransportError),
+    /// A `--gcs` link.
+    #[error(transparent)]
+    Mav(#[from] MavError),
+    /// The in-process aircraft.
+    #[error(transparent)]
+    Aircraft(#[from] AircraftError),
+    /// A child process.
+    #[error(transparent)]
+    Child(#[from] ChildError),
+    /// File I/O.
+    #[error(transparent)]
+    Io(#[from] FileIoError),
+    /// An output file.
+    #[error(transparent)]
+    Report(#[from] ReportError),
+    /// The picture.
+    #[error(transparent)]
+    Plot(#[from] PlotError),
+    /// Interrupted by a signal.
+    #[error("interrupted")]
+    Interrupted,
+    /// The campaign found GO on touchdowns that truly failed (outputs are written).
+    #[error("SOUNDNESS VIOLATION: GO on truly failing touchdowns, flights {0:?}")]
+    Soundness(Vec<u32>),
+}
+
+impl From<FileError> for CampaignError {
+    fn from(e: FileError) -> Self {
+        CampaignError::Funnel(e.into())
+    }
+}
+
+impl Exit for CampaignError {
+    fn is_input(&self) -> bool {
+        match self {
+            CampaignError::Input(_) | CampaignError::Scoring(_) | CampaignError::Funnel(_) => true,
+            CampaignError::Output(e) => Exit::is_input(e),
+            CampaignError::Domain(e) => e.is_input(),
+            CampaignError::Transport(e) => e.is_input(),
+            CampaignError::Mav(e) => e.is_input(),
+            CampaignError::Aircraft(e) => e.is_input(),
+            CampaignError::Child(e) => e.is_input(),
+            CampaignError::Io(e) => e.is_input(),
+            CampaignError::Report(e) => e.is_input(),
+            CampaignError::Plot(e) => e.is_input(),
+            CampaignError::Interrupted | CampaignError::Soundness(_) => false,
+        }
+    }
+
+    fn is_interrupt(&self) -> bool {
+        match self {
+            CampaignError::Interrupted => true,
+            CampaignError::Aircraft(e) => e.is_interrupt(),
+            CampaignError::Child(e) => e.is_interrupt(),
+            CampaignError::Mav(e) => e.is_interrupt(),
+            _ => false,
+        }
+    }
+}
 
 /// One campaign: what to fly, where to write, and the options handed to the children.
 #[derive(Debug, Clone, PartialEq)]
@@ -85,11 +173,11 @@ pub enum CampaignTransport {
 
 /// A free UDP port on 127.0.0.1 (bound and released: the supervisor binds it next, and a
 /// port taken in between makes it exit 2 naming the port).
-fn free_udp_port() -> Result<u16, RunError> {
+fn free_udp_port() -> Result<u16, CampaignError> {
     std::net::UdpSocket::bind(("127.0.0.1", 0))
         .and_then(|s| s.local_addr())
         .map(|a| a.port())
-        .map_err(|e| RunError::Input(format!("no free UDP port on 127.0.0.1: {e}")))
+        .map_err(|e| CampaignError::Input(format!("no free UDP port on 127.0.0.1: {e}")))
 }
 
 /// The files of a campaign's output set.
@@ -116,22 +204,24 @@ struct Checked {
     sensors: SensorFile,
 }
 
-fn check(c: &CampaignRun) -> Result<Checked, RunError> {
+fn check(c: &CampaignRun) -> Result<Checked, CampaignError> {
     if c.n == 0 {
-        return Err(RunError::Input("--n must be at least 1".into()));
+        return Err(CampaignError::Input("--n must be at least 1".into()));
     }
     if c.in_process == Some(0) {
-        return Err(RunError::Input("--threads must be at least 1".into()));
+        return Err(CampaignError::Input("--threads must be at least 1".into()));
     }
     if !c.wall_heading_deg.is_finite() {
-        return Err(RunError::Input("--wall-heading-deg must be finite".into()));
+        return Err(CampaignError::Input(
+            "--wall-heading-deg must be finite".into(),
+        ));
     }
     let window = c.window.as_deref().map(parse_window).transpose()?;
     let loaded = file::load(&c.funnel)?;
     let artifact = loaded.sealed_binary().map_err(FileError::Encode)?;
     let funnel = loaded.funnel;
     // Refused here, before any work, if the firmware would refuse it.
-    crate::supervisor::FirmwareEngine::new(c.firmware, &artifact).map_err(RunError::Input)?;
+    crate::supervisor::FirmwareEngine::new(c.firmware, &artifact).map_err(CampaignError::Input)?;
     crate::supervisor::report_signer(&c.funnel, &c.firmware, &artifact);
     let sensors_text = match &c.sensors {
         Some(p) => perch_shared::input::read_text_bounded(
@@ -139,25 +229,25 @@ fn check(c: &CampaignRun) -> Result<Checked, RunError> {
             perch_shared::input::TEXT_MAX_BYTES,
             "sensor file",
         )
-        .map_err(|e| RunError::Input(format!("--sensors: {e}")))?,
+        .map_err(|e| CampaignError::Input(format!("--sensors: {e}")))?,
         None => crate::sensors::DEFAULT_TOML.to_owned(),
     };
-    let sensors = SensorFile::parse(&sensors_text).map_err(RunError::Input)?;
+    let sensors = SensorFile::parse(&sensors_text).map_err(CampaignError::Input)?;
     if let Some(url) = &c.gcs {
         if c.transport == CampaignTransport::Udp || c.in_process.is_some() {
-            return Err(RunError::Input(
+            return Err(CampaignError::Input(
                 "--gcs mirrors iceoryx2 traffic: not with --transport udp or --in-process".into(),
             ));
         }
         crate::link::check_speed(c.gcs_speed)
-            .map_err(|e| RunError::Input(format!("--gcs-speed: {e}")))?;
+            .map_err(|e| CampaignError::Input(format!("--gcs-speed: {e}")))?;
         // Opened and closed here, so a bad string or a port in use exits 2 before any work.
-        drop(crate::mav::open_link(url).map_err(|e| RunError::Input(format!("--gcs {e}")))?);
+        drop(crate::mav::open_link(url).map_err(|e| CampaignError::Input(format!("--gcs {e}")))?);
     }
     if let Some(tlog) = &c.record {
         report::check_writable_file("--record", tlog)?;
         if c.transport == CampaignTransport::Udp {
-            return Err(RunError::Input(
+            return Err(CampaignError::Input(
                 "--record records iceoryx2 telemetry: not with --transport udp".into(),
             ));
         }
@@ -172,7 +262,7 @@ fn check(c: &CampaignRun) -> Result<Checked, RunError> {
 }
 
 /// Runs a campaign.
-pub fn run(c: &CampaignRun) -> Result<(), RunError> {
+pub fn run(c: &CampaignRun) -> Result<(), CampaignError> {
     let checked = check(c)?;
     let prefix = transport::checked_prefix(c.service_prefix.as_deref())?;
     crate::domain::own(prefix, "campaign", |prefix| {
@@ -180,7 +270,7 @@ pub fn run(c: &CampaignRun) -> Result<(), RunError> {
             OutputSet::prepare_with_optional(&c.out, CAMPAIGN_FILES, CAMPAIGN_OPTIONAL_FILES)?;
         let result = campaign_in(c, prefix, checked, &set);
         // a soundness violation is reported with its outputs published
-        if matches!(result, Ok(()) | Err(RunError::Soundness(_))) {
+        if matches!(result, Ok(()) | Err(CampaignError::Soundness(_))) {
             set.publish()?;
         }
         result
@@ -188,18 +278,18 @@ pub fn run(c: &CampaignRun) -> Result<(), RunError> {
 }
 
 /// Parses `--window QLO,QHI,QDLO,QDHI` (deg, deg/s).
-pub fn parse_window(s: &str) -> Result<Window, RunError> {
+pub fn parse_window(s: &str) -> Result<Window, CampaignError> {
     let v: Vec<f64> = s
         .split(',')
         .map(|x| x.trim().parse::<f64>())
         .collect::<Result<_, _>>()
-        .map_err(|_| RunError::Input(format!("--window {s:?}: expected QLO,QHI,QDLO,QDHI")))?;
+        .map_err(|_| CampaignError::Input(format!("--window {s:?}: expected QLO,QHI,QDLO,QDHI")))?;
     match v.as_slice() {
         [a, b, c, d] if a < b && c < d => Ok(Window {
             q_a_deg: [*a, *b],
             q_a_dot_deg_s: [*c, *d],
         }),
-        _ => Err(RunError::Input(format!(
+        _ => Err(CampaignError::Input(format!(
             "--window {s:?}: expected QLO<QHI,QDLO<QDHI"
         ))),
     }
@@ -238,7 +328,7 @@ fn campaign_in(
     prefix: &str,
     checked: Checked,
     set: &OutputSet,
-) -> Result<(), RunError> {
+) -> Result<(), CampaignError> {
     let Checked {
         funnel,
         artifact,
@@ -248,7 +338,7 @@ fn campaign_in(
     } = checked;
     let paths = Paths::of(set);
     let airframe = funnel.data().header.airframe;
-    let truth = SharedSimTruth::new(airframe).map_err(RunError::Input)?;
+    let truth = SharedSimTruth::new(airframe).map_err(CampaignError::Input)?;
     let window = match window {
         Some(w) => w,
         None => scoring::default_window(&funnel)?,
@@ -355,7 +445,7 @@ fn aircraft_args(
 
 /// Flies the campaign's commands through a supervisor, an aircraft and (with `--record`) a
 /// recorder, each its own process under `prefix`; every child is stopped before this returns.
-fn fly_over_iceoryx2(c: &CampaignRun, prefix: &str, paths: &Paths) -> Result<(), RunError> {
+fn fly_over_iceoryx2(c: &CampaignRun, prefix: &str, paths: &Paths) -> Result<(), CampaignError> {
     let (sensors_path, sup_stats) = (&paths.sensors, &paths.sup_stats);
     let mut sup_args = vec![
         "supervisor".into(),
@@ -447,7 +537,7 @@ fn fly_over_iceoryx2(c: &CampaignRun, prefix: &str, paths: &Paths) -> Result<(),
             m.signal_terminate();
         }
         aircraft.terminate();
-        return Err(RunError::Interrupted);
+        return Err(CampaignError::Interrupted);
     } else {
         aircraft.wait(Duration::from_secs(60))?
     };
@@ -460,17 +550,16 @@ fn fly_over_iceoryx2(c: &CampaignRun, prefix: &str, paths: &Paths) -> Result<(),
     if let Some(rec) = recorded
         && !rec.is_some_and(|s| s.success())
     {
-        return Err(RunError::Child(format!(
+        return Err(ChildError::Failed(format!(
             "the recorder failed ({rec:?}): {} is incomplete",
             c.record
                 .as_deref()
                 .map_or_else(String::new, |p| p.display().to_string())
-        )));
+        ))
+        .into());
     }
     if !status.success() {
-        return Err(RunError::Child(format!(
-            "the aircraft process failed ({status})"
-        )));
+        return Err(ChildError::Failed(format!("the aircraft process failed ({status})")).into());
     }
     Ok(())
 }
@@ -483,17 +572,17 @@ fn finish(
     funnel: &perch_shared::funnel::Funnel,
     truth: &SharedSimTruth,
     window: Window,
-    commands: &[scoring::Command],
+    commands: &[Command],
     faults: Faults,
     sensors: &SensorFile,
     flights_path: &std::path::Path,
     summary_path: &std::path::Path,
     sup_stats: &std::path::Path,
-) -> Result<(), RunError> {
+) -> Result<(), CampaignError> {
     let flights: Vec<FlightReport> = report::read_jsonl(flights_path)?;
     let summary: AircraftSummary =
         serde_json::from_slice(&std::fs::read(summary_path).map_err(io_err(summary_path))?)
-            .map_err(|e| RunError::Input(format!("{}: {e}", summary_path.display())))?;
+            .map_err(|e| CampaignError::Input(format!("{}: {e}", summary_path.display())))?;
     let sup: Option<SupervisorStats> = std::fs::read(sup_stats)
         .ok()
         .and_then(|b| serde_json::from_slice(&b).ok());
@@ -569,7 +658,7 @@ fn finish(
     );
     println!("campaign: wrote {}", c.out.join("campaign.json").display());
     if !score.soundness_violations.is_empty() {
-        return Err(RunError::Soundness(score.soundness_violations.clone()));
+        return Err(CampaignError::Soundness(score.soundness_violations.clone()));
     }
     Ok(())
 }

@@ -17,55 +17,29 @@ use rand_chacha::ChaCha8Rng;
 use perch_shared::funnel::Funnel;
 use perch_shared::model::RAD_PER_DEG;
 
-use crate::aircraft::{FlightReport, TouchdownState, TouchdownTruth, flight_seed};
+use crate::aircraft::{Command, FlightReport, Stratum};
+use crate::error::Exit;
 use crate::funnel_io::bounding_box;
+use crate::report::{InsideScore, Score, Window};
+use crate::seed::{flight_seed, stream};
+use crate::truth::{TouchdownState, TouchdownTruth};
 use crate::wire::{DecisionEvent, Verdict};
 
-/// Where a commanded state was drawn from.
-#[derive(
-    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize, serde::Deserialize,
-)]
-#[serde(rename_all = "kebab-case")]
-pub enum Stratum {
-    /// Inside the funnel.
-    Inside,
-    /// Outside, within the boundary band.
-    Near,
-    /// Outside the funnel, truly safe.
-    SafeOutside,
-    /// Uniform over the window.
-    Uniform,
-}
-
-/// One commanded touchdown.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct Command {
-    /// Flight id.
-    pub flight_id: u32,
-    /// The commanded state.
-    pub state: TouchdownState,
-    /// Its stratum.
-    pub stratum: Stratum,
-}
-
-/// The sampling window in the paper's units.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct Window {
-    /// q_A range (deg).
-    pub q_a_deg: [f64; 2],
-    /// q̇_A range (deg/s).
-    pub q_a_dot_deg_s: [f64; 2],
-}
-
-/// Errors building a campaign.
+/// Errors choosing a campaign's commands (always bad input).
 #[derive(Debug, thiserror::Error)]
-pub enum CampaignError {
+pub enum ScoringError {
     /// The funnel has no inside at all.
     #[error("the funnel contains no state in the search window (60..150 deg, ±400 deg/s)")]
     EmptyFunnel,
     /// Bad parameters.
     #[error("{0}")]
     Invalid(String),
+}
+
+impl Exit for ScoringError {
+    fn is_input(&self) -> bool {
+        true
+    }
 }
 
 /// Window searched for the funnel's bounding box (deg, deg/s).
@@ -80,9 +54,9 @@ pub const NEAR_BAND: f64 = 0.3;
 const MAX_ATTEMPTS: u32 = 2000;
 
 /// The bounding box of the funnel (deg, deg/s).
-pub fn funnel_box_deg(funnel: &Funnel) -> Result<Window, CampaignError> {
+pub fn funnel_box_deg(funnel: &Funnel) -> Result<Window, ScoringError> {
     let w = SEARCH_WINDOW_DEG.map(|r| r.map(|v| v * RAD_PER_DEG));
-    let bb = bounding_box(funnel, w, SEARCH_GRID).ok_or(CampaignError::EmptyFunnel)?;
+    let bb = bounding_box(funnel, w, SEARCH_GRID).ok_or(ScoringError::EmptyFunnel)?;
     Ok(Window {
         q_a_deg: bb[0].map(|v| v / RAD_PER_DEG),
         q_a_dot_deg_s: bb[1].map(|v| v / RAD_PER_DEG),
@@ -90,7 +64,7 @@ pub fn funnel_box_deg(funnel: &Funnel) -> Result<Window, CampaignError> {
 }
 
 /// The default sampling window: the funnel's box widened by [`WINDOW_HALF_WIDTHS`].
-pub fn default_window(funnel: &Funnel) -> Result<Window, CampaignError> {
+pub fn default_window(funnel: &Funnel) -> Result<Window, ScoringError> {
     let b = funnel_box_deg(funnel)?;
     let widen = |r: [f64; 2]| {
         let (c, h) = (0.5 * (r[0] + r[1]), 0.5 * (r[1] - r[0]).max(1e-6));
@@ -127,10 +101,10 @@ pub fn commands(
     n: u32,
     seed: u64,
     first_id: u32,
-) -> Result<Vec<Command>, CampaignError> {
+) -> Result<Vec<Command>, ScoringError> {
     if !(window.q_a_deg[0] < window.q_a_deg[1] && window.q_a_dot_deg_s[0] < window.q_a_dot_deg_s[1])
     {
-        return Err(CampaignError::Invalid(format!(
+        return Err(ScoringError::Invalid(format!(
             "empty sampling window {window:?}"
         )));
     }
@@ -142,7 +116,7 @@ pub fn commands(
     let mut out = Vec::with_capacity(n as usize);
     for i in 0..n {
         let id = first_id + i;
-        let mut rng = ChaCha8Rng::seed_from_u64(flight_seed(seed, id, 7));
+        let mut rng = ChaCha8Rng::seed_from_u64(flight_seed(seed, id, stream::COMMAND));
         let mut draw = |w: &Window| TouchdownState {
             q_a_deg: rng.random_range(w.q_a_deg[0]..w.q_a_deg[1]),
             q_a_dot_deg_s: rng.random_range(w.q_a_dot_deg_s[0]..w.q_a_dot_deg_s[1]),
@@ -206,136 +180,18 @@ pub fn commands(
     Ok(out)
 }
 
-/// The confusion matrix of decisions against true outcomes.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-pub struct Confusion {
-    /// GO and perched (correct GO).
-    pub go_perched: u64,
-    /// GO and failed: a soundness violation.
-    pub go_failed: u64,
-    /// NO-GO but it would have perched (lost coverage).
-    pub no_go_perched: u64,
-    /// NO-GO and it would have failed (correct NO-GO).
-    pub no_go_failed: u64,
-}
-
-impl Confusion {
-    /// Adds one flight.
-    pub fn add(&mut self, verdict: Verdict, perched: bool) {
-        match (verdict, perched) {
-            (Verdict::Go, true) => self.go_perched += 1,
-            (Verdict::Go, false) => self.go_failed += 1,
-            (Verdict::NoGo, true) => self.no_go_perched += 1,
-            (Verdict::NoGo, false) => self.no_go_failed += 1,
-        }
+/// Files one flight whose true state is inside the funnel.
+fn add_inside(s: &mut InsideScore, f: &FlightReport) {
+    s.touchdowns_inside += 1;
+    if f.verdict == Verdict::Go {
+        s.go += 1;
     }
-
-    /// Flights counted.
-    pub fn total(&self) -> u64 {
-        self.go_perched + self.go_failed + self.no_go_perched + self.no_go_failed
+    if f.decided_by == DecisionEvent::EarlyGoAround {
+        s.early_no_go += 1;
     }
-
-    /// Fraction of truly safe touchdowns that got a GO (None without any).
-    pub fn coverage_of_truly_safe(&self) -> Option<f64> {
-        let safe = self.go_perched + self.no_go_perched;
-        (safe > 0).then(|| self.go_perched as f64 / safe as f64)
-    }
-}
-
-/// Percentiles of a latency sample (µs).
-#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct LatencySummary {
-    /// Samples.
-    pub samples: u64,
-    /// Median (µs).
-    pub p50_us: f64,
-    /// 99th percentile (µs).
-    pub p99_us: f64,
-    /// Maximum (µs).
-    pub max_us: f64,
-}
-
-/// Nearest-rank percentiles of latencies given in ns.
-pub fn latency_summary(latencies_ns: &mut [u64]) -> LatencySummary {
-    if latencies_ns.is_empty() {
-        return LatencySummary::default();
-    }
-    latencies_ns.sort_unstable();
-    let n = latencies_ns.len();
-    let rank = |p: f64| {
-        let k = ((p * n as f64).ceil() as usize).clamp(1, n) - 1;
-        latencies_ns.get(k).copied().unwrap_or(0) as f64 / 1000.0
-    };
-    LatencySummary {
-        samples: n as u64,
-        p50_us: rank(0.50),
-        p99_us: rank(0.99),
-        max_us: latencies_ns.last().copied().unwrap_or(0) as f64 / 1000.0,
-    }
-}
-
-/// How the touchdowns whose *true* state is inside the funnel were decided.
-#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct InsideScore {
-    /// Touchdowns whose true state (reached, or that would have been reached after a
-    /// go-around) is inside the funnel.
-    pub touchdowns_inside: u64,
-    /// Of those, scored GO.
-    pub go: u64,
-    /// Of those, sent around early (scored on an early NO-GO).
-    pub early_no_go: u64,
-    /// GO over touchdowns inside (None without any).
-    pub go_recall_inside: Option<f64>,
-    /// Early NO-GO over touchdowns inside (None without any).
-    pub false_go_around_inside: Option<f64>,
-}
-
-impl InsideScore {
-    fn add(&mut self, f: &FlightReport) {
-        self.touchdowns_inside += 1;
-        if f.verdict == Verdict::Go {
-            self.go += 1;
-        }
-        if f.decided_by == DecisionEvent::EarlyGoAround {
-            self.early_no_go += 1;
-        }
-        let n = self.touchdowns_inside as f64;
-        self.go_recall_inside = Some(self.go as f64 / n);
-        self.false_go_around_inside = Some(self.early_no_go as f64 / n);
-    }
-}
-
-/// The scored side of a campaign (deterministic for a seed).
-#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct Score {
-    /// GO & failed (must be 0).
-    pub go_failed: u64,
-    /// GO over touchdowns whose true state is inside the funnel.
-    pub go_recall_inside: Option<f64>,
-    /// Early NO-GO over touchdowns whose true state is inside the funnel.
-    pub false_go_around_inside: Option<f64>,
-    /// The touchdowns inside, in full.
-    pub inside: InsideScore,
-    /// The same per stratum of the commanded state.
-    pub inside_by_stratum: BTreeMap<String, InsideScore>,
-    /// GO & failed per stratum.
-    pub go_failed_by_stratum: BTreeMap<String, u64>,
-    /// Confusion matrix.
-    pub confusion: Confusion,
-    /// Fraction of truly safe touchdowns with GO.
-    pub coverage_of_truly_safe: Option<f64>,
-    /// Truly safe touchdowns.
-    pub truly_safe: u64,
-    /// Confusion per stratum of the commanded state.
-    pub by_stratum: BTreeMap<String, Confusion>,
-    /// True failures by constraint (counterfactual ones included).
-    pub failures_by_constraint: BTreeMap<String, u64>,
-    /// What the aircraft did (landed, went-around, landed-despite-no-go).
-    pub actions: BTreeMap<String, u64>,
-    /// Decisions by kind and reason.
-    pub decided_by: BTreeMap<String, u64>,
-    /// Flights with GO & failed, for the record (must be empty).
-    pub soundness_violations: Vec<u32>,
+    let n = s.touchdowns_inside as f64;
+    s.go_recall_inside = Some(s.go as f64 / n);
+    s.false_go_around_inside = Some(s.early_no_go as f64 / n);
 }
 
 fn kebab<T: serde::Serialize>(v: &T) -> String {
@@ -355,7 +211,7 @@ pub fn score(flights: &[FlightReport], commands: &[Command], funnel: &Funnel) ->
         s.confusion.add(f.verdict, perched);
         let inside = funnel.inside(f.actual.si());
         if inside {
-            s.inside.add(f);
+            add_inside(&mut s.inside, f);
         }
         if let Some(st) = by_id.get(&f.flight_id) {
             s.by_stratum
@@ -363,7 +219,7 @@ pub fn score(flights: &[FlightReport], commands: &[Command], funnel: &Funnel) ->
                 .or_default()
                 .add(f.verdict, perched);
             if inside {
-                s.inside_by_stratum.entry(kebab(st)).or_default().add(f);
+                add_inside(s.inside_by_stratum.entry(kebab(st)).or_default(), f);
             }
             if f.verdict == Verdict::Go && !perched {
                 *s.go_failed_by_stratum.entry(kebab(st)).or_default() += 1;
@@ -451,29 +307,5 @@ mod tests {
         assert_eq!(counts[&Stratum::Near], 15);
         assert_eq!(counts[&Stratum::SafeOutside], 9);
         assert_eq!(counts[&Stratum::Uniform], 15);
-    }
-
-    #[test]
-    fn percentiles_use_nearest_rank() {
-        let mut v: Vec<u64> = (1..=100).map(|k| k * 1000).collect();
-        let s = latency_summary(&mut v);
-        assert_eq!(
-            (s.samples, s.p50_us, s.p99_us, s.max_us),
-            (100, 50.0, 99.0, 100.0)
-        );
-        assert_eq!(latency_summary(&mut []).samples, 0);
-    }
-
-    #[test]
-    fn confusion_counts_and_coverage() {
-        let mut c = Confusion::default();
-        c.add(Verdict::Go, true);
-        c.add(Verdict::NoGo, true);
-        c.add(Verdict::NoGo, true);
-        c.add(Verdict::NoGo, false);
-        assert_eq!(c.total(), 4);
-        assert_eq!(c.coverage_of_truly_safe(), Some(1.0 / 3.0));
-        c.add(Verdict::Go, false);
-        assert_eq!(c.go_failed, 1);
     }
 }

@@ -6,9 +6,10 @@ use std::path::PathBuf;
 use clap::Args;
 
 use super::Common;
+use super::error::CliError;
+use crate::aircraft::TouchdownState;
 use crate::aircraft::process::{self, AircraftRun, Flights};
-use crate::aircraft::{ApproachConfig, TouchdownState};
-use crate::error::RunError;
+use crate::approach::ApproachConfig;
 use crate::sensors::SensorFile;
 use crate::telemetry::{NoiseSpec, TelemetryConfig};
 
@@ -113,7 +114,7 @@ pub fn parse_state(s: &str) -> Result<TouchdownState, String> {
 }
 
 /// Runs `perch-sitl aircraft`.
-pub fn run(a: &AircraftArgs) -> Result<(), RunError> {
+pub fn run(a: &AircraftArgs) -> Result<(), CliError> {
     let flights = match (&a.commands, a.command.is_empty()) {
         (Some(path), _) => Flights::File(path.clone()),
         (None, true) => Flights::Uniform(a.n),
@@ -135,7 +136,7 @@ pub fn run(a: &AircraftArgs) -> Result<(), RunError> {
         },
         |s| s.telemetry(),
     );
-    process::run(&AircraftRun {
+    Ok(process::run(&AircraftRun {
         service_prefix: a.common.service_prefix.clone(),
         flights,
         seed: a.seed,
@@ -162,5 +163,5 @@ pub fn run(a: &AircraftArgs) -> Result<(), RunError> {
         },
         airframe_of: a.airframe_of.clone(),
         mavlink: a.mavlink.clone(),
-    })
+    })?)
 }

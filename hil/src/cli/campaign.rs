@@ -6,9 +6,9 @@ use std::path::PathBuf;
 use clap::Args;
 
 use super::Common;
+use super::error::CliError;
 use super::supervisor::FirmwareArgs;
 use crate::campaign::run::{self as campaign_run, CampaignRun};
-use crate::error::RunError;
 use crate::telemetry::NoiseSpec;
 
 /// `perch-sitl campaign`.
@@ -74,8 +74,8 @@ pub struct CampaignArgs {
 }
 
 /// Runs `perch-sitl campaign`.
-pub fn run(c: &CampaignArgs) -> Result<(), RunError> {
-    campaign_run::run(&CampaignRun {
+pub fn run(c: &CampaignArgs) -> Result<(), CliError> {
+    Ok(campaign_run::run(&CampaignRun {
         service_prefix: c.common.service_prefix.clone(),
         funnel: c.funnel.clone(),
         n: c.n,
@@ -98,5 +98,5 @@ pub fn run(c: &CampaignArgs) -> Result<(), RunError> {
         transport: c.transport,
         gcs: c.gcs.clone(),
         gcs_speed: c.gcs_speed,
-    })
+    })?)
 }

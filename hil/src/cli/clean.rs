@@ -3,14 +3,14 @@
 
 use clap::Args;
 
-use crate::error::RunError;
+use super::error::CliError;
 
 /// `perch-sitl clean`.
 #[derive(Debug, Clone, Args)]
 pub struct CleanArgs {}
 
 /// Runs `perch-sitl clean`.
-pub fn run(_: &CleanArgs) -> Result<(), RunError> {
+pub fn run(_: &CleanArgs) -> Result<(), CliError> {
     let report = crate::domain::clean()?;
     for p in &report.removed {
         println!("clean: removed the domain of dead run {p}");

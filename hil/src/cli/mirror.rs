@@ -4,7 +4,7 @@
 use clap::Args;
 
 use super::Common;
-use crate::error::RunError;
+use super::error::CliError;
 
 /// `perch-sitl mirror`.
 #[derive(Debug, Clone, Args)]
@@ -18,6 +18,9 @@ pub struct MirrorArgs {
 }
 
 /// Runs `perch-sitl mirror`.
-pub fn run(m: &MirrorArgs) -> Result<(), RunError> {
-    crate::mav::mirror::mirror(m.common.service_prefix.as_deref(), &m.gcs)
+pub fn run(m: &MirrorArgs) -> Result<(), CliError> {
+    Ok(crate::mav::mirror::mirror(
+        m.common.service_prefix.as_deref(),
+        &m.gcs,
+    )?)
 }

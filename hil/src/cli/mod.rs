@@ -6,18 +6,21 @@
 //! (exit status 130 for SIGINT, 143 for SIGTERM), reports bad input as an error (never a panic; exit status 2, other
 //! failures 1) and writes its files atomically. Processes started by `campaign` and `replay`
 //! are always terminated before they return, and die with their parent (see
-//! `crate::campaign::children`).
+//! `crate::children`).
 
 use std::process::ExitCode;
 
 use clap::{Args, Parser, Subcommand};
 
-use crate::error::RunError;
+use crate::error::Exit;
 use crate::transport;
+
+pub use error::CliError;
 
 pub mod aircraft;
 pub mod campaign;
 pub mod clean;
+pub mod error;
 pub mod mirror;
 pub mod record;
 pub mod replay;
@@ -90,7 +93,7 @@ pub fn main() -> ExitCode {
 }
 
 /// Runs one subcommand.
-pub fn run(cmd: Cmd) -> Result<(), RunError> {
+pub fn run(cmd: Cmd) -> Result<(), CliError> {
     match cmd {
         Cmd::Aircraft(a) => aircraft::run(&a),
         Cmd::Supervisor(s) => supervisor::run(&s),

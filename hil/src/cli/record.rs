@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use clap::Args;
 
 use super::Common;
-use crate::error::RunError;
+use super::error::CliError;
 
 /// `perch-sitl record`.
 #[derive(Debug, Clone, Args)]
@@ -23,6 +23,10 @@ pub struct RecordArgs {
 }
 
 /// Runs `perch-sitl record`.
-pub fn run(r: &RecordArgs) -> Result<(), RunError> {
-    crate::record::record(r.common.service_prefix.as_deref(), &r.out, r.idle_exit_s)
+pub fn run(r: &RecordArgs) -> Result<(), CliError> {
+    Ok(crate::record::record(
+        r.common.service_prefix.as_deref(),
+        &r.out,
+        r.idle_exit_s,
+    )?)
 }

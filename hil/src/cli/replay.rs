@@ -6,8 +6,8 @@ use std::path::PathBuf;
 use clap::Args;
 
 use super::Common;
+use super::error::CliError;
 use super::supervisor::FirmwareArgs;
-use crate::error::RunError;
 use crate::replay::{self, ReplayRun};
 
 /// `perch-sitl replay`.
@@ -52,10 +52,10 @@ pub struct ReplayArgs {
 }
 
 /// Runs `perch-sitl replay`.
-pub fn run(r: &ReplayArgs) -> Result<(), RunError> {
+pub fn run(r: &ReplayArgs) -> Result<(), CliError> {
     // The supervisor's options (its trust flags too) are checked here, before anything starts.
     r.firmware.config()?;
-    replay::run(&ReplayRun {
+    Ok(replay::run(&ReplayRun {
         service_prefix: r.common.service_prefix.clone(),
         tlog: r.tlog.clone(),
         funnel: r.funnel.clone(),
@@ -67,5 +67,5 @@ pub fn run(r: &ReplayArgs) -> Result<(), RunError> {
         repeat: r.repeat,
         recorded_decisions: r.recorded_decisions.clone(),
         gcs: r.gcs.clone(),
-    })
+    })?)
 }

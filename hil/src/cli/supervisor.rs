@@ -11,7 +11,7 @@ use perch_shared::funnel::signature::Trust;
 use perch_shared::model::RAD_PER_DEG;
 
 use super::Common;
-use crate::error::RunError;
+use super::error::CliError;
 use crate::sensors::SensorFile;
 use crate::supervisor::{self, SupervisorOptions, SupervisorRun};
 
@@ -45,7 +45,7 @@ pub struct FirmwareArgs {
 impl FirmwareArgs {
     /// The firmware configuration these options give (the sensor model from `--sensors`),
     /// validated as the firmware validates it: a bad value is bad input before any work.
-    pub fn config(&self) -> Result<perch_firmware::SupervisorConfig, RunError> {
+    pub fn config(&self) -> Result<perch_firmware::SupervisorConfig, CliError> {
         let artifact_trust = self.trust()?;
         let sensors = SensorFile::load(self.sensors.as_deref())?;
         let config = perch_firmware::SupervisorConfig {
@@ -57,7 +57,7 @@ impl FirmwareArgs {
             ..supervisor::sitl_firmware_config()
         };
         config.validate().map_err(|e| {
-            RunError::Input(format!(
+            CliError::Input(format!(
                 "firmware options (--prediction-horizon-s, --attitude-stale-ms, --wall-heading-deg, --sensors): {e}"
             ))
         })?;
@@ -66,9 +66,9 @@ impl FirmwareArgs {
 
     /// The firmware's artifact trust from `--public-key` and `--allow-unsigned`; neither is
     /// an input error (exit 2) naming both: perch-sitl never picks a trust by default.
-    pub fn trust(&self) -> Result<Trust, RunError> {
+    pub fn trust(&self) -> Result<Trust, CliError> {
         if self.public_key.is_empty() && !self.allow_unsigned {
-            return Err(RunError::Input(
+            return Err(CliError::Input(
                 "which funnel artifacts to trust: give --public-key FILE (the signer's KEY.pub from perch keygen) or, for development, --allow-unsigned".into(),
             ));
         }
@@ -77,10 +77,10 @@ impl FirmwareArgs {
             trust = trust.allowing_unsigned();
         }
         for path in &self.public_key {
-            let key = file::read_public_key(path).map_err(|e| RunError::Input(e.to_string()))?;
+            let key = file::read_public_key(path).map_err(|e| CliError::Input(e.to_string()))?;
             trust = trust
                 .with_key(&key)
-                .map_err(|e| RunError::Input(format!("--public-key {}: {e}", path.display())))?;
+                .map_err(|e| CliError::Input(format!("--public-key {}: {e}", path.display())))?;
         }
         Ok(trust)
     }
@@ -160,11 +160,11 @@ pub struct MavlinkArgs {
 }
 
 /// Runs `perch-sitl supervisor`.
-pub fn run(s: &SupervisorArgs) -> Result<(), RunError> {
+pub fn run(s: &SupervisorArgs) -> Result<(), CliError> {
     if let Some(url) = &s.link.mavlink {
         return run_mavlink(s, url);
     }
-    supervisor::serve(&SupervisorRun {
+    Ok(supervisor::serve(&SupervisorRun {
         service_prefix: s.common.service_prefix.clone(),
         funnel: s.funnel.clone(),
         firmware: s.firmware.config()?,
@@ -174,13 +174,13 @@ pub fn run(s: &SupervisorArgs) -> Result<(), RunError> {
             ..SupervisorOptions::default()
         },
         stats: s.stats.clone(),
-    })
+    })?)
 }
 
 /// `perch-sitl supervisor --mavlink URL`.
-fn run_mavlink(s: &SupervisorArgs, url: &str) -> Result<(), RunError> {
+fn run_mavlink(s: &SupervisorArgs, url: &str) -> Result<(), CliError> {
     if !(s.link.no_traffic_s.is_finite() && s.link.no_traffic_s > 0.0) {
-        return Err(RunError::Input(format!(
+        return Err(CliError::Input(format!(
             "--no-traffic-s {}: must be a positive number of seconds",
             s.link.no_traffic_s
         )));
@@ -189,7 +189,7 @@ fn run_mavlink(s: &SupervisorArgs, url: &str) -> Result<(), RunError> {
     // refused before any work.
     let firmware = s.firmware.config()?;
     let sensors = SensorFile::load(s.firmware.sensors.as_deref())?;
-    crate::mav::serve(
+    Ok(crate::mav::serve(
         &SupervisorRun {
             service_prefix: None,
             funnel: s.funnel.clone(),
@@ -209,5 +209,5 @@ fn run_mavlink(s: &SupervisorArgs, url: &str) -> Result<(), RunError> {
                 range_hz: sensors.range.rate_hz,
             },
         },
-    )
+    )?)
 }

@@ -8,9 +8,9 @@ use clap::Args;
 use perch_shared::funnel::file::{self, Encoding};
 
 use super::Common;
-use crate::aircraft::{SharedSimTruth, TouchdownTruth};
-use crate::error::RunError;
+use super::error::CliError;
 use crate::funnel_io;
+use crate::truth::{SharedSimTruth, TouchdownTruth};
 
 /// `perch-sitl test-funnel`.
 #[derive(Debug, Clone, Args)]
@@ -39,9 +39,9 @@ fn test_funnel_encoding(out: &Path) -> Encoding {
 }
 
 /// Runs `perch-sitl test-funnel`.
-pub fn run(a: &TestFunnelArgs) -> Result<(), RunError> {
+pub fn run(a: &TestFunnelArgs) -> Result<(), CliError> {
     let af = perch_shared::model::Airframe::nominal();
-    let truth = SharedSimTruth::new(af).map_err(RunError::Input)?;
+    let truth = SharedSimTruth::new(af).map_err(CliError::Input)?;
     let spec = funnel_io::TestFunnelSpec {
         margin_deg: a.margin_deg,
         margin_deg_s: a.margin_deg_s,

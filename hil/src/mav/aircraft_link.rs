@@ -17,8 +17,8 @@ use mavlink::dialects::common::MavMessage;
 
 use super::frames::{self, OwnedFrame, SIM_CLOCK_COMPONENT_ID, Splitter, TIMESYNC_ID};
 use super::socket::{MAX_DATAGRAM_BYTES, MavSocket};
-use crate::aircraft::{Link, LinkError};
 use crate::decision_frames::{DECISION_COMPONENT_ID, RecordedDecision, read_back};
+use crate::link::{Link, LinkError};
 use crate::reason;
 use crate::transport;
 use crate::wire::{DecisionRecord, TelemetryFrame, event_code};

@@ -28,10 +28,10 @@ use super::frames::{
     self, HEARTBEAT_ID, OwnedFrame, SIM_CLOCK_COMPONENT_ID, SYSTEM_TIME_ID, Splitter, TIMESYNC_ID,
 };
 use super::socket::{MAX_DATAGRAM_BYTES, MavSocket};
-use crate::campaign::{LatencySummary, latency_summary};
 use crate::decision_frames::{self, DECISION_COMPONENT_ID};
 use crate::reason;
 use crate::report::is_decision;
+use crate::report::{LatencySummary, latency_summary};
 use crate::supervisor::{DecisionEngine, SupervisorCore, SupervisorStats};
 use crate::transport;
 use crate::wire::{DecisionRecord, TelemetryFrame};

@@ -10,10 +10,10 @@
 
 use std::time::{Duration, Instant};
 
+use super::error::MavError as RunError;
 use super::frames;
 use super::socket::MAX_DATAGRAM_BYTES;
 use crate::decision_frames::{DECISION_COMPONENT_ID, DECISION_SYSTEM_ID, frames_for};
-use crate::error::RunError;
 use crate::report::is_decision;
 use crate::transport::{self, Transport};
 
@@ -29,9 +29,8 @@ pub fn mirror(service_prefix: Option<&str>, url: &str) -> Result<(), RunError> {
     let t = Transport::open(&node, prefix.as_deref())?;
     let telemetry = t.telemetry_subscriber()?;
     let decisions = t.decision_subscriber()?;
-    let io = |e: std::io::Error| {
-        RunError::Link(crate::aircraft::LinkError::Mavlink(format!("{url}: {e}")))
-    };
+    let io =
+        |e: std::io::Error| RunError::Link(crate::link::LinkError::Mavlink(format!("{url}: {e}")));
     let mut seq = 0u8;
     let (mut frames_sent, mut decisions_sent) = (0u64, 0u64);
     let mut last_heartbeat: Option<Instant> = None;

@@ -14,6 +14,7 @@
 //! Nothing here decides: every GO / NO-GO is the firmware's, carried as its own messages.
 
 pub mod aircraft_link;
+pub mod error;
 pub mod frames;
 pub mod host;
 pub mod mirror;
@@ -22,9 +23,9 @@ pub mod url;
 
 use perch_shared::funnel::file::{self, FileError};
 
-use crate::error::RunError;
 use crate::report;
 use crate::supervisor::{FirmwareEngine, SupervisorCore, SupervisorRun, report_signer};
+use error::MavError as RunError;
 
 pub use host::{Clock, HostOptions, LinkStats, NeededRates};
 pub use socket::{MavSocket, OpenError};
@@ -58,7 +59,7 @@ pub fn serve(s: &SupervisorRun, url: &str, options: HostOptions) -> Result<(), R
         s.funnel.display()
     );
     let stats = host::run(&mut socket, &mut core, options)
-        .map_err(|e| RunError::Link(crate::aircraft::LinkError::Mavlink(format!("{url}: {e}"))))?;
+        .map_err(|e| RunError::Link(crate::link::LinkError::Mavlink(format!("{url}: {e}"))))?;
     let text = report::pretty_json(&stats)?;
     if let Some(p) = &s.stats {
         report::write_atomic(p, &text)?;

@@ -10,7 +10,7 @@ use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use crate::error::RunError;
+use crate::error::Exit;
 use crate::transport;
 
 /// A child `perch-sitl` process, terminated (SIGTERM, then SIGKILL after a grace period) when
@@ -21,14 +21,35 @@ pub struct ChildGuard {
     child: Option<Child>,
 }
 
+/// A child process that could not be started, or did not end as it should.
+#[derive(Debug, thiserror::Error)]
+pub enum ChildError {
+    /// It could not be started, waited for, or it failed.
+    #[error("{0}")]
+    Failed(String),
+    /// A termination signal ended the wait.
+    #[error("interrupted")]
+    Interrupted,
+}
+
+impl Exit for ChildError {
+    fn is_input(&self) -> bool {
+        false
+    }
+
+    fn is_interrupt(&self) -> bool {
+        matches!(self, ChildError::Interrupted)
+    }
+}
+
 /// Grace period between SIGTERM and SIGKILL (s).
 pub const CHILD_GRACE: Duration = Duration::from_secs(5);
 
 impl ChildGuard {
     /// Spawns this executable with `args`.
-    pub fn spawn(name: &str, args: &[String], stdout: Stdio) -> Result<Self, RunError> {
+    pub fn spawn(name: &str, args: &[String], stdout: Stdio) -> Result<Self, ChildError> {
         let exe = std::env::current_exe()
-            .map_err(|e| RunError::Child(format!("cannot find own executable: {e}")))?;
+            .map_err(|e| ChildError::Failed(format!("cannot find own executable: {e}")))?;
         let parent = rustix::process::getpid();
         let mut command = Command::new(exe);
         command
@@ -57,7 +78,7 @@ impl ChildGuard {
         }
         let child = command
             .spawn()
-            .map_err(|e| RunError::Child(format!("cannot start {name}: {e}")))?;
+            .map_err(|e| ChildError::Failed(format!("cannot start {name}: {e}")))?;
         Ok(Self {
             name: name.to_owned(),
             child: Some(child),
@@ -77,25 +98,25 @@ impl ChildGuard {
     }
 
     /// Waits for it to exit by itself (up to `timeout`); its exit status. A termination request
-    /// ends the wait at once ([`RunError::Interrupted`]; the guard still ends the child).
-    pub fn wait(&mut self, timeout: Duration) -> Result<std::process::ExitStatus, RunError> {
+    /// ends the wait at once ([`ChildError::Interrupted`]; the guard still ends the child).
+    pub fn wait(&mut self, timeout: Duration) -> Result<std::process::ExitStatus, ChildError> {
         let start = Instant::now();
         let Some(child) = self.child.as_mut() else {
-            return Err(RunError::Child(format!("{} already reaped", self.name)));
+            return Err(ChildError::Failed(format!("{} already reaped", self.name)));
         };
         loop {
             if let Some(status) = child
                 .try_wait()
-                .map_err(|e| RunError::Child(e.to_string()))?
+                .map_err(|e| ChildError::Failed(e.to_string()))?
             {
                 self.child = None;
                 return Ok(status);
             }
             if transport::shutdown_requested() {
-                return Err(RunError::Interrupted);
+                return Err(ChildError::Interrupted);
             }
             if start.elapsed() > timeout {
-                return Err(RunError::Child(format!(
+                return Err(ChildError::Failed(format!(
                     "{} did not finish within {:?}",
                     self.name, timeout
                 )));
@@ -157,7 +178,7 @@ pub fn path_arg(p: &Path) -> String {
 }
 /// A `perch-sitl mirror --gcs URL` child under `prefix` when `gcs` is given (`--gcs` of a
 /// campaign or a replay): it subscribes to the run's telemetry and decisions like a recorder.
-pub fn spawn_mirror(gcs: Option<&str>, prefix: &str) -> Result<Option<ChildGuard>, RunError> {
+pub fn spawn_mirror(gcs: Option<&str>, prefix: &str) -> Result<Option<ChildGuard>, ChildError> {
     gcs.map(|url| {
         ChildGuard::spawn(
             "mirror",
