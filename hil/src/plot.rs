@@ -109,127 +109,150 @@ fn draw_campaign(
             .label_style(("sans-serif", 15))
             .draw()
             .map_err(|e| e.to_string())?;
-        // Truth (light green where it perches) and funnel (blue) on one grid.
-        let (dx, dy) = ((x1 - x0) / TRUTH_GRID as f64, (y1 - y0) / TRUTH_GRID as f64);
-        let mut cells = Vec::new();
-        for i in 0..TRUTH_GRID {
-            for j in 0..TRUTH_GRID {
-                let (q, qd) = (x0 + (i as f64 + 0.5) * dx, y0 + (j as f64 + 0.5) * dy);
-                let x = [q * RAD_PER_DEG, qd * RAD_PER_DEG];
-                let safe = truth.simulate(x, &mut |_, _| {}).perched;
-                let inside = funnel.inside(x);
-                let colour = match (inside, safe) {
-                    (true, _) => RGBColor(150, 185, 235),
-                    (false, true) => RGBColor(205, 235, 200),
-                    (false, false) => continue,
-                };
-                cells.push(Rectangle::new(
-                    [(q - 0.5 * dx, qd - 0.5 * dy), (q + 0.5 * dx, qd + 0.5 * dy)],
-                    colour.filled(),
-                ));
-            }
-        }
-        chart.draw_series(cells).map_err(|e| e.to_string())?;
-        chart
-            .draw_series(std::iter::once(Rectangle::new(
-                [(x0, y0), (x0, y0)],
-                RGBColor(205, 235, 200).filled(),
-            )))
-            .map_err(|e| e.to_string())?
-            .label("truly safe (true ROA)")
-            .legend(|(x, y)| {
-                Rectangle::new(
-                    [(x, y - 5), (x + 12, y + 5)],
-                    RGBColor(205, 235, 200).filled(),
-                )
-            });
-        chart
-            .draw_series(std::iter::once(Rectangle::new(
-                [(x0, y0), (x0, y0)],
-                RGBColor(150, 185, 235).filled(),
-            )))
-            .map_err(|e| e.to_string())?
-            .label("funnel")
-            .legend(|(x, y)| {
-                Rectangle::new(
-                    [(x, y - 5), (x + 12, y + 5)],
-                    RGBColor(150, 185, 235).filled(),
-                )
-            });
-        let classes: [(&str, Verdict, bool, RGBColor, u64); 4] = [
-            (
-                "GO & perched",
-                Verdict::Go,
-                true,
-                RGBColor(20, 140, 40),
-                confusion.go_perched,
-            ),
-            (
-                "GO & failed",
-                Verdict::Go,
-                false,
-                RGBColor(220, 0, 0),
-                confusion.go_failed,
-            ),
-            (
-                "NO-GO & perched",
-                Verdict::NoGo,
-                true,
-                RGBColor(230, 140, 0),
-                confusion.no_go_perched,
-            ),
-            (
-                "NO-GO & failed",
-                Verdict::NoGo,
-                false,
-                RGBColor(90, 90, 90),
-                confusion.no_go_failed,
-            ),
-        ];
-        for (name, verdict, perched, colour, count) in classes {
-            let pts: Vec<(f64, f64)> = flights
-                .iter()
-                .filter(|f| f.verdict == verdict && f.outcome.perched == perched)
-                .map(|f| {
-                    (
-                        f.actual.q_a_deg.clamp(x0, x1),
-                        f.actual.q_a_dot_deg_s.clamp(y0, y1),
-                    )
-                })
-                .collect();
-            let style = if verdict == Verdict::Go {
-                colour.filled()
-            } else {
-                colour.stroke_width(2)
-            };
-            chart
-                .draw_series(pts.iter().map(|&(x, y)| {
-                    if perched {
-                        Circle::new((x, y), 4, style).into_dyn()
-                    } else {
-                        Cross::new((x, y), 4, style).into_dyn()
-                    }
-                }))
-                .map_err(|e| e.to_string())?
-                .label(format!("{name}: {count}"))
-                .legend(move |(x, y)| {
-                    let style = if verdict == Verdict::Go {
-                        colour.filled()
-                    } else {
-                        colour.stroke_width(2)
-                    };
-                    if perched {
-                        Circle::new((x + 6, y), 4, style).into_dyn()
-                    } else {
-                        Cross::new((x + 6, y), 4, style).into_dyn()
-                    }
-                });
-        }
+        draw_regions(&mut chart, funnel, truth, window)?;
+        draw_flights(&mut chart, flights, confusion, window)?;
         legend(&mut chart)?;
         whole.present().map_err(|e| e.to_string())?;
     }
     Ok(())
 }
+
+/// The funnel (blue) and the truly safe states outside it (light green), on one grid of the
+/// truth over the window, with their legend entries.
+fn draw_regions<'a, DB: DrawingBackend + 'a>(
+    chart: &mut Chart<'a, DB>,
+    funnel: &Funnel,
+    truth: &dyn TouchdownTruth,
+    window: Window,
+) -> Result<(), String> {
+    let (x0, x1) = (window.q_a_deg[0], window.q_a_deg[1]);
+    let (y0, y1) = (window.q_a_dot_deg_s[0], window.q_a_dot_deg_s[1]);
+    // Truth (light green where it perches) and funnel (blue) on one grid.
+    let (dx, dy) = ((x1 - x0) / TRUTH_GRID as f64, (y1 - y0) / TRUTH_GRID as f64);
+    let mut cells = Vec::new();
+    for i in 0..TRUTH_GRID {
+        for j in 0..TRUTH_GRID {
+            let (q, qd) = (x0 + (i as f64 + 0.5) * dx, y0 + (j as f64 + 0.5) * dy);
+            let x = [q * RAD_PER_DEG, qd * RAD_PER_DEG];
+            let safe = truth.simulate(x, &mut |_, _| {}).perched;
+            let inside = funnel.inside(x);
+            let colour = match (inside, safe) {
+                (true, _) => FUNNEL_COLOUR,
+                (false, true) => TRULY_SAFE_COLOUR,
+                (false, false) => continue,
+            };
+            cells.push(Rectangle::new(
+                [(q - 0.5 * dx, qd - 0.5 * dy), (q + 0.5 * dx, qd + 0.5 * dy)],
+                colour.filled(),
+            ));
+        }
+    }
+    chart.draw_series(cells).map_err(|e| e.to_string())?;
+    chart
+        .draw_series(std::iter::once(Rectangle::new(
+            [(x0, y0), (x0, y0)],
+            TRULY_SAFE_COLOUR.filled(),
+        )))
+        .map_err(|e| e.to_string())?
+        .label("truly safe (true ROA)")
+        .legend(|(x, y)| Rectangle::new([(x, y - 5), (x + 12, y + 5)], TRULY_SAFE_COLOUR.filled()));
+    chart
+        .draw_series(std::iter::once(Rectangle::new(
+            [(x0, y0), (x0, y0)],
+            FUNNEL_COLOUR.filled(),
+        )))
+        .map_err(|e| e.to_string())?
+        .label("funnel")
+        .legend(|(x, y)| Rectangle::new([(x, y - 5), (x + 12, y + 5)], FUNNEL_COLOUR.filled()));
+    Ok(())
+}
+
+/// Every flight at its actual touchdown state, by verdict and true outcome (a GO filled, a
+/// NO-GO outlined; a circle perched, a cross failed), with the counts in the legend.
+fn draw_flights<'a, DB: DrawingBackend + 'a>(
+    chart: &mut Chart<'a, DB>,
+    flights: &[FlightReport],
+    confusion: &Confusion,
+    window: Window,
+) -> Result<(), String> {
+    let (x0, x1) = (window.q_a_deg[0], window.q_a_deg[1]);
+    let (y0, y1) = (window.q_a_dot_deg_s[0], window.q_a_dot_deg_s[1]);
+    let classes: [(&str, Verdict, bool, RGBColor, u64); 4] = [
+        (
+            "GO & perched",
+            Verdict::Go,
+            true,
+            RGBColor(20, 140, 40),
+            confusion.go_perched,
+        ),
+        (
+            "GO & failed",
+            Verdict::Go,
+            false,
+            RGBColor(220, 0, 0),
+            confusion.go_failed,
+        ),
+        (
+            "NO-GO & perched",
+            Verdict::NoGo,
+            true,
+            RGBColor(230, 140, 0),
+            confusion.no_go_perched,
+        ),
+        (
+            "NO-GO & failed",
+            Verdict::NoGo,
+            false,
+            RGBColor(90, 90, 90),
+            confusion.no_go_failed,
+        ),
+    ];
+    for (name, verdict, perched, colour, count) in classes {
+        let pts: Vec<(f64, f64)> = flights
+            .iter()
+            .filter(|f| f.verdict == verdict && f.outcome.perched == perched)
+            .map(|f| {
+                (
+                    f.actual.q_a_deg.clamp(x0, x1),
+                    f.actual.q_a_dot_deg_s.clamp(y0, y1),
+                )
+            })
+            .collect();
+        let style = if verdict == Verdict::Go {
+            colour.filled()
+        } else {
+            colour.stroke_width(2)
+        };
+        chart
+            .draw_series(pts.iter().map(|&(x, y)| {
+                if perched {
+                    Circle::new((x, y), 4, style).into_dyn()
+                } else {
+                    Cross::new((x, y), 4, style).into_dyn()
+                }
+            }))
+            .map_err(|e| e.to_string())?
+            .label(format!("{name}: {count}"))
+            .legend(move |(x, y)| {
+                let style = if verdict == Verdict::Go {
+                    colour.filled()
+                } else {
+                    colour.stroke_width(2)
+                };
+                if perched {
+                    Circle::new((x + 6, y), 4, style).into_dyn()
+                } else {
+                    Cross::new((x + 6, y), 4, style).into_dyn()
+                }
+            });
+    }
+    Ok(())
+}
+
+/// The funnel's cells.
+const FUNNEL_COLOUR: RGBColor = RGBColor(150, 185, 235);
+/// Truly safe cells outside the funnel.
+const TRULY_SAFE_COLOUR: RGBColor = RGBColor(205, 235, 200);
 
 /// The right panel: touchdowns whose true state is inside the funnel, GO (green dots) or
 /// coloured by why they were not.

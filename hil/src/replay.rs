@@ -358,7 +358,9 @@ fn write_decisions(path: Option<&Path>, lines: &[DecisionLine]) -> Result<(), Re
     Ok(())
 }
 
-fn replay_in(r: &ReplayRun, prefix: &str, census: &LogCensus) -> Result<(), ReplayError> {
+/// The supervisor a replay starts under `prefix`: the funnel and the firmware flags of the
+/// run, no watchdog tick (a replay's silences are the log's, not the supervisor's).
+fn spawn_supervisor(r: &ReplayRun, prefix: &str) -> Result<ChildGuard, ReplayError> {
     let mut sup_args = vec![
         "supervisor".into(),
         "--funnel".into(),
@@ -366,82 +368,120 @@ fn replay_in(r: &ReplayRun, prefix: &str, census: &LogCensus) -> Result<(), Repl
         "--no-watchdog-tick".into(),
     ];
     sup_args.extend(r.firmware_flags.iter().cloned());
-    let mut supervisor =
-        ChildGuard::spawn("supervisor", &with_prefix(sup_args, prefix), Stdio::null())?;
-    let mut mirror = crate::children::spawn_mirror(r.gcs.as_deref(), prefix)?;
-    let subscribers = 1 + usize::from(mirror.is_some());
-    let node = format!("perch_replay_{}", std::process::id());
-    let t = Transport::open(&node, Some(prefix))?;
-    // Only decisions are kept (a status record per frame would grow with the log).
-    let mut lines: Vec<DecisionLine> = Vec::new();
-    let keep = |recs: &[DecisionRecord], lines: &mut Vec<DecisionLine>| {
-        lines.extend(
-            recs.iter()
-                .filter(|d| is_decision(d))
-                .map(DecisionLine::from_record),
-        );
-    };
-    let answered = Duration::from_millis(DEFAULT_ANSWER_TIMEOUT_MS);
-    let mut latencies = Latencies::new();
-    let measure = |recs: &[DecisionRecord], latencies: &mut Latencies| {
+    Ok(ChildGuard::spawn(
+        "supervisor",
+        &with_prefix(sup_args, prefix),
+        Stdio::null(),
+    )?)
+}
+
+/// What the passes over the log gave: the decisions of the first pass, the latencies of all,
+/// the frames published and the sessions of one pass.
+#[derive(Debug)]
+struct Passes {
+    lines: Vec<DecisionLine>,
+    latencies: Latencies,
+    published: u64,
+    sessions: u32,
+}
+
+impl Passes {
+    /// Files one frame's answer: its decisions (when `keep`), and its latency.
+    fn answer(&mut self, recs: &[DecisionRecord], keep: bool) {
         if let Some(last) = recs
             .iter()
             .find(|r| r.frame_last == 1 && r.frame_published_mono_ns > 0)
         {
-            latencies.push(
+            self.latencies.push(
                 transport::monotonic_ns_or_zero().saturating_sub(last.frame_published_mono_ns),
             );
         }
+        self.published += 1;
+        if keep {
+            self.keep(recs);
+        }
+    }
+
+    /// Keeps the decisions among `recs` (a status record per frame would grow with the log).
+    fn keep(&mut self, recs: &[DecisionRecord]) {
+        self.lines.extend(
+            recs.iter()
+                .filter(|d| is_decision(d))
+                .map(DecisionLine::from_record),
+        );
+    }
+}
+
+/// Replays the log through the supervisor listening on `t`: `--repeat` lockstep passes with
+/// `--fast` (later passes shifted in time and flight id, so each is a fresh session), else one
+/// paced pass.
+fn replay_passes(
+    r: &ReplayRun,
+    t: &Transport,
+    subscribers: usize,
+    census: &LogCensus,
+) -> Result<Passes, ReplayError> {
+    let answered = Duration::from_millis(DEFAULT_ANSWER_TIMEOUT_MS);
+    let mut passes = Passes {
+        lines: Vec::new(),
+        latencies: Latencies::new(),
+        published: 0,
+        sessions: 0,
     };
-    let started = Instant::now();
-    let mut published = 0u64;
-    let sessions;
     match (r.fast, r.speed) {
         (true, _) => {
             let mut link =
-                LockstepLink::connect(&t, subscribers, Duration::from_secs(10), answered)?;
-            // Later passes are shifted in time and flight id, so each is a fresh session.
+                LockstepLink::connect(t, subscribers, Duration::from_secs(10), answered)?;
             let span_us = census.span_us.map_or(0, |(lo, hi)| hi - lo);
             let pass_shift_us = span_us + 2 * SESSION_GAP_US;
             let mut pass_flights = 1;
-            let mut first_sessions = 0;
             for pass in 0..r.repeat {
                 let n = for_each_frame(&r.tlog, |mut f| {
                     f.receive_time_us += u64::from(pass) * pass_shift_us;
                     f.flight_id += pass * pass_flights;
                     let answer = link.send(f)?;
-                    measure(&answer, &mut latencies);
-                    published += 1;
-                    if pass == 0 {
-                        keep(&answer, &mut lines);
-                    }
+                    passes.answer(&answer, pass == 0);
                     Ok(())
                 })?;
                 if pass == 0 {
                     pass_flights = n.max(1);
-                    first_sessions = n;
+                    passes.sessions = n;
                 }
             }
-            sessions = first_sessions;
         }
         (false, speed) => {
             let speed = speed.unwrap_or(1.0);
             // Make sure the supervisor is listening before pacing starts.
-            LockstepLink::connect(&t, subscribers, Duration::from_secs(10), answered)?;
-            let mut link = PacedLink::new(&t, speed)?;
-            sessions = for_each_frame(&r.tlog, |f| {
+            LockstepLink::connect(t, subscribers, Duration::from_secs(10), answered)?;
+            let mut link = PacedLink::new(t, speed)?;
+            passes.sessions = for_each_frame(&r.tlog, |f| {
                 let answer = link.send(f)?;
-                measure(&answer, &mut latencies);
-                published += 1;
-                keep(&answer, &mut lines);
+                passes.answer(&answer, true);
                 Ok(())
             })?;
-            keep(&link.linger(Duration::from_millis(500))?, &mut lines);
+            passes.keep(&link.linger(Duration::from_millis(500))?);
         }
     }
+    Ok(passes)
+}
+
+fn replay_in(r: &ReplayRun, prefix: &str, census: &LogCensus) -> Result<(), ReplayError> {
+    let mut supervisor = spawn_supervisor(r, prefix)?;
+    let mut mirror = crate::children::spawn_mirror(r.gcs.as_deref(), prefix)?;
+    let subscribers = 1 + usize::from(mirror.is_some());
+    let node = format!("perch_replay_{}", std::process::id());
+    let t = Transport::open(&node, Some(prefix))?;
+    let started = Instant::now();
+    let passes = replay_passes(r, &t, subscribers, census)?;
     let wall = started.elapsed().as_secs_f64();
     supervisor.terminate();
     let _ = mirror.as_mut().map(ChildGuard::terminate);
+    let Passes {
+        lines,
+        latencies,
+        published,
+        sessions,
+    } = passes;
     write_decisions(r.decisions.as_deref(), &lines)?;
     let go = lines.iter().filter(|l| l.verdict == Verdict::Go).count();
     let summary = ReplaySummary {

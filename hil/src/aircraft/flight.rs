@@ -154,7 +154,7 @@ pub fn fly(
     };
     let mut early: Option<DecisionRecord> = None;
     let mut contact: Option<DecisionRecord> = None;
-    let mut go_around_at: Option<(f64, f64, f64, f64)> = None; // (t, range, speed, pitch)
+    let mut go_around_at: Option<GoAround> = None;
     let mut frame_index: u32 = 0;
     // On the wall until the post-contact time, cut short by a failure (at least one tick).
     let on_wall_end = t_contact + plan.approach.post_contact_s.min(outcome.time_s).max(dt);
@@ -162,53 +162,8 @@ pub fn fly(
     loop {
         let t = k as f64 * dt;
         k += 1;
-        let state = if let Some((tg, r0, v0, q0)) = go_around_at {
-            if t > tg + plan.approach.go_around_s {
-                break;
-            }
-            let tau = plan.approach.go_around_tau_s;
-            let e = (-(t - tg) / tau).exp();
-            // Thrust up: the closing speed decays to zero and the nose comes back down toward
-            // a climb attitude of 20°, with a 0.1 s time constant.
-            let climb_q = 20.0 / DEG_PER_RAD;
-            let ep = (-(t - tg) / 0.1).exp();
-            TrueState {
-                time_s: BOOT_LEAD_S + t,
-                range_m: r0 - v0 * tau * (1.0 - e),
-                closing_speed_mps: v0 * e,
-                height_m: 2.0 * (t - tg),
-                climb_rate_mps: 2.0,
-                q_a_rad: climb_q + (q0 - climb_q) * ep,
-                q_a_dot_rad_s: -(q0 - climb_q) / 0.1 * ep,
-                phase: FlightPhase::GoAround,
-            }
-        } else if t < t_contact {
-            let (q, v) = plan.pitch(t);
-            TrueState {
-                time_s: BOOT_LEAD_S + t,
-                range_m: plan.range_m(t).max(0.0),
-                closing_speed_mps: plan.closing_speed_mps(t),
-                height_m: 0.0,
-                climb_rate_mps: 0.0,
-                q_a_rad: q,
-                q_a_dot_rad_s: v,
-                phase: FlightPhase::Approach,
-            }
-        } else {
-            if t > on_wall_end {
-                break;
-            }
-            let x = interpolate(&trajectory, t - t_contact);
-            TrueState {
-                time_s: BOOT_LEAD_S + t,
-                range_m: 0.0,
-                closing_speed_mps: 0.0,
-                height_m: 0.0,
-                climb_rate_mps: 0.0,
-                q_a_rad: x[0],
-                q_a_dot_rad_s: x[1],
-                phase: FlightPhase::OnWall,
-            }
+        let Some(state) = true_state(plan, t, go_around_at, &trajectory, on_wall_end) else {
+            break;
         };
         for frame in encoder.tick(&state, &mut rng) {
             report.frames += 1;
@@ -231,32 +186,130 @@ pub fn fly(
             && t < t_contact
             && early.is_some()
         {
-            let range = plan.range_m(t);
-            let speed = plan.closing_speed_mps(t);
-            if range > speed * plan.approach.go_around_tau_s {
-                go_around_at = Some((t, range, speed, plan.pitch(t).0));
-                report.action = Action::WentAround;
+            go_around_at = go_around(plan, t);
+            report.action = if go_around_at.is_some() {
+                Action::WentAround
             } else {
-                report.action = Action::LandedDespiteNoGo;
-            }
+                Action::LandedDespiteNoGo
+            };
         }
     }
-    // Score: after a go-around, the early NO-GO; after any touchdown, the contact verdict (the
-    // only decision that can be GO, so every GO is checked against the truth); an early NO-GO
-    // too late to go around counts when no contact verdict came; else none (NO-GO).
-    let scored = match (report.action, early, contact) {
-        (Action::WentAround, Some(d), _) => Some(d),
-        (_, _, Some(d)) => Some(d),
-        (_, Some(d), None) => Some(d),
-        _ => None,
-    };
-    if let Some(d) = scored {
+    if let Some(d) = scored_decision(report.action, early, contact) {
         report.verdict = d.verdict();
         report.decided_by = d.event();
         report.reason = crate::reason::Code(d.reason);
         report.judged = judged_state(&d);
     }
     Ok(report)
+}
+
+/// Pitch of the climb after a go-around (deg).
+const GO_AROUND_CLIMB_PITCH_DEG: f64 = 20.0;
+/// Time constant of the pitch's return to the climb attitude after a go-around (s).
+const GO_AROUND_PITCH_TAU_S: f64 = 0.1;
+/// Climb rate after a go-around (m/s).
+const GO_AROUND_CLIMB_RATE_MPS: f64 = 2.0;
+
+/// A go-around as commanded: when, and the range, closing speed and pitch it starts from.
+#[derive(Debug, Clone, Copy)]
+struct GoAround {
+    t_s: f64,
+    range_m: f64,
+    speed_mps: f64,
+    q_a_rad: f64,
+}
+
+/// The go-around commanded at flight time `t`, or None when the aircraft is too close to the
+/// wall to avoid contact (the range is within the speed times the deceleration's time
+/// constant).
+fn go_around(plan: &FlightPlan, t: f64) -> Option<GoAround> {
+    let range = plan.range_m(t);
+    let speed = plan.closing_speed_mps(t);
+    (range > speed * plan.approach.go_around_tau_s).then(|| GoAround {
+        t_s: t,
+        range_m: range,
+        speed_mps: speed,
+        q_a_rad: plan.pitch(t).0,
+    })
+}
+
+/// The true state at flight time `t`: climbing away after a go-around, on the approach before
+/// contact, then on the wall along the true trajectory; None when the flight's telemetry ends
+/// (the go-around flown, or the time on the wall over).
+fn true_state(
+    plan: &FlightPlan,
+    t: f64,
+    go_around_at: Option<GoAround>,
+    trajectory: &[(f64, [f64; 2])],
+    on_wall_end: f64,
+) -> Option<TrueState> {
+    let t_contact = plan.contact_s();
+    Some(if let Some(g) = go_around_at {
+        let (tg, r0, v0, q0) = (g.t_s, g.range_m, g.speed_mps, g.q_a_rad);
+        if t > tg + plan.approach.go_around_s {
+            return None;
+        }
+        let tau = plan.approach.go_around_tau_s;
+        let e = (-(t - tg) / tau).exp();
+        // Thrust up: the closing speed decays to zero and the nose comes back down toward
+        // the climb attitude.
+        let climb_q = GO_AROUND_CLIMB_PITCH_DEG / DEG_PER_RAD;
+        let ep = (-(t - tg) / GO_AROUND_PITCH_TAU_S).exp();
+        TrueState {
+            time_s: BOOT_LEAD_S + t,
+            range_m: r0 - v0 * tau * (1.0 - e),
+            closing_speed_mps: v0 * e,
+            height_m: GO_AROUND_CLIMB_RATE_MPS * (t - tg),
+            climb_rate_mps: GO_AROUND_CLIMB_RATE_MPS,
+            q_a_rad: climb_q + (q0 - climb_q) * ep,
+            q_a_dot_rad_s: -(q0 - climb_q) / GO_AROUND_PITCH_TAU_S * ep,
+            phase: FlightPhase::GoAround,
+        }
+    } else if t < t_contact {
+        let (q, v) = plan.pitch(t);
+        TrueState {
+            time_s: BOOT_LEAD_S + t,
+            range_m: plan.range_m(t).max(0.0),
+            closing_speed_mps: plan.closing_speed_mps(t),
+            height_m: 0.0,
+            climb_rate_mps: 0.0,
+            q_a_rad: q,
+            q_a_dot_rad_s: v,
+            phase: FlightPhase::Approach,
+        }
+    } else {
+        if t > on_wall_end {
+            return None;
+        }
+        let x = interpolate(trajectory, t - t_contact);
+        TrueState {
+            time_s: BOOT_LEAD_S + t,
+            range_m: 0.0,
+            closing_speed_mps: 0.0,
+            height_m: 0.0,
+            climb_rate_mps: 0.0,
+            q_a_rad: x[0],
+            q_a_dot_rad_s: x[1],
+            phase: FlightPhase::OnWall,
+        }
+    })
+}
+
+/// The decision a flight is scored on: after a go-around, the early NO-GO; after any
+/// touchdown, the contact verdict (the only decision that can be GO, so every GO is checked
+/// against the truth); an early NO-GO too late to go around counts when no contact verdict
+/// came; else none (NO-GO).
+fn scored_decision(
+    action: Action,
+    early: Option<DecisionRecord>,
+    contact: Option<DecisionRecord>,
+) -> Option<DecisionRecord> {
+    match (action, early, contact) {
+        (Action::WentAround, Some(d), _) => Some(d),
+        (_, _, Some(d)) => Some(d),
+        (_, Some(d), None) => Some(d),
+        _ => None,
+    }
 }
 
 /// Files one frame's answers in `report`: the frame-to-answer latency (and again among the

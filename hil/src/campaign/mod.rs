@@ -7,10 +7,11 @@
 //!
 //! The processes it starts are held by `crate::children` (shared with replay).
 
+pub mod error;
 pub mod run;
 pub mod scoring;
 
-pub use run::CampaignError;
+pub use error::CampaignError;
 pub use scoring::{
     NEAR_BAND, ScoringError, WINDOW_HALF_WIDTHS, commands, default_window, funnel_box_deg, score,
 };

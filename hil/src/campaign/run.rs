@@ -18,105 +18,19 @@ use perch_shared::funnel::file::{self, FileError};
 use perch_shared::output_set::OutputSet;
 use std::time::Duration;
 
-use perch_shared::output_set::OutputError;
-
-use super::scoring::{self, ScoringError};
+use super::error::CampaignError;
+use super::scoring;
 use crate::aircraft::process::{AircraftRun, Flights, InProcess};
-use crate::aircraft::{AircraftError, Command, FlightReport};
+use crate::aircraft::{Command, FlightReport};
 use crate::approach::ApproachConfig;
 use crate::children::{ChildError, ChildGuard, path_arg, spawn_mirror, with_prefix};
-use crate::domain::DomainError;
-use crate::error::{Exit, FileIoError, io_err};
-use crate::funnel_io::FunnelIoError;
-use crate::mav::error::MavError;
-use crate::plot::PlotError;
-use crate::report::{self, AircraftSummary, CampaignReport, ReportError, Window};
+use crate::error::io_err;
+use crate::report::{self, AircraftSummary, CampaignReport, Window};
 use crate::sensors::SensorFile;
 use crate::supervisor::SupervisorStats;
 use crate::telemetry::{Faults, TelemetryConfig, noise_to_string};
-use crate::transport::{self, TransportError};
+use crate::transport;
 use crate::truth::SharedSimTruth;
-
-/// Why a campaign ended without its outputs, or with a soundness violation.
-#[derive(Debug, thiserror::Error)]
-pub enum CampaignError {
-    /// Bad input.
-    #[error("{0}")]
-    Input(String),
-    /// The commands could not be chosen (the funnel or the window).
-    #[error(transparent)]
-    Scoring(#[from] ScoringError),
-    /// The funnel file.
-    #[error(transparent)]
-    Funnel(#[from] FunnelIoError),
-    /// The output directory is unusable, held by another run, or could not be published.
-    #[error(transparent)]
-    Output(#[from] OutputError),
-    /// The service prefix.
-    #[error(transparent)]
-    Domain(#[from] DomainError),
-    /// Transport.
-    #[error(transparent)]
-    Transport(#[from] TransportError),
-    /// A `--gcs` link.
-    #[error(transparent)]
-    Mav(#[from] MavError),
-    /// The in-process aircraft.
-    #[error(transparent)]
-    Aircraft(#[from] AircraftError),
-    /// A child process.
-    #[error(transparent)]
-    Child(#[from] ChildError),
-    /// File I/O.
-    #[error(transparent)]
-    Io(#[from] FileIoError),
-    /// An output file.
-    #[error(transparent)]
-    Report(#[from] ReportError),
-    /// The picture.
-    #[error(transparent)]
-    Plot(#[from] PlotError),
-    /// Interrupted by a signal.
-    #[error("interrupted")]
-    Interrupted,
-    /// The campaign found GO on touchdowns that truly failed (outputs are written).
-    #[error("SOUNDNESS VIOLATION: GO on truly failing touchdowns, flights {0:?}")]
-    Soundness(Vec<u32>),
-}
-
-impl From<FileError> for CampaignError {
-    fn from(e: FileError) -> Self {
-        CampaignError::Funnel(e.into())
-    }
-}
-
-impl Exit for CampaignError {
-    fn is_input(&self) -> bool {
-        match self {
-            CampaignError::Input(_) | CampaignError::Scoring(_) | CampaignError::Funnel(_) => true,
-            CampaignError::Output(e) => Exit::is_input(e),
-            CampaignError::Domain(e) => e.is_input(),
-            CampaignError::Transport(e) => e.is_input(),
-            CampaignError::Mav(e) => e.is_input(),
-            CampaignError::Aircraft(e) => e.is_input(),
-            CampaignError::Child(e) => e.is_input(),
-            CampaignError::Io(e) => e.is_input(),
-            CampaignError::Report(e) => e.is_input(),
-            CampaignError::Plot(e) => e.is_input(),
-            CampaignError::Interrupted | CampaignError::Soundness(_) => false,
-        }
-    }
-
-    fn is_interrupt(&self) -> bool {
-        match self {
-            CampaignError::Interrupted => true,
-            CampaignError::Aircraft(e) => e.is_interrupt(),
-            CampaignError::Child(e) => e.is_interrupt(),
-            CampaignError::Mav(e) => e.is_interrupt(),
-            _ => false,
-        }
-    }
-}
 
 /// One campaign: what to fly, where to write, and the options handed to the children.
 #[derive(Debug, Clone, PartialEq)]
