@@ -16,7 +16,7 @@
 //!   SITL's firmware configuration.
 //! - [`session`]: [`SupervisorCore`], the pure host of an engine: the one session rule and
 //!   one decision record per frame.
-//! - [`serve`]: the `perch-sitl supervisor` process over iceoryx2, its watchdog, statistics
+//! - [`serve`](mod@serve): the `perch-sitl supervisor` process over iceoryx2, its watchdog, statistics
 //!   and error.
 
 pub mod engine;
