@@ -88,3 +88,119 @@ impl Exit for CliError {
         self.inner().is_some_and(Exit::is_interrupt)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use std::path::PathBuf;
+
+    use super::*;
+    use crate::campaign::ScoringError;
+    use crate::children::ChildError;
+    use crate::link::LinkError;
+    use crate::report::ReportError;
+    use crate::tlog::TlogError;
+
+    /// The exit status `cli::main` gives (130 standing for either signal).
+    fn status(e: impl Into<CliError>) -> u8 {
+        let e = e.into();
+        if e.is_interrupt() {
+            130
+        } else if e.is_input() {
+            2
+        } else {
+            1
+        }
+    }
+
+    #[test]
+    fn every_room_s_errors_keep_their_exit_status_through_the_composition() {
+        let bad_prefix = || TransportError::BadPrefix("a/b".into());
+        let no_records = || TlogError::NoRecords {
+            path: PathBuf::from("x.tlog"),
+            len: 0,
+            first: "empty".into(),
+        };
+        // bad input: 2
+        assert_eq!(status(CliError::Input("--n".into())), 2);
+        assert_eq!(status(bad_prefix()), 2);
+        assert_eq!(status(ReplayError::Transport(bad_prefix())), 2);
+        assert_eq!(status(ReplayError::Tlog(no_records())), 2);
+        assert_eq!(status(CampaignError::Scoring(ScoringError::EmptyFunnel)), 2);
+        assert_eq!(
+            status(CampaignError::Aircraft(AircraftError::Input("x".into()))),
+            2
+        );
+        assert_eq!(
+            status(CampaignError::Mav(MavError::Input("--gcs".into()))),
+            2
+        );
+        assert_eq!(
+            status(DomainError::PrefixBusy {
+                prefix: "p".into(),
+                pid: "1".into(),
+                lock: "l".into(),
+            }),
+            2
+        );
+        assert_eq!(status(SensorError::Input("--sensors".into())), 2);
+        assert_eq!(
+            status(SupervisorError::Report(ReportError::Input("x".into()))),
+            2
+        );
+        assert_eq!(status(RecordError::Input("--idle-exit-s".into())), 2);
+        // interrupted: 130 (143 for SIGTERM)
+        assert_eq!(status(AircraftError::Link(LinkError::Interrupted)), 130);
+        assert_eq!(
+            status(CampaignError::Aircraft(AircraftError::Interrupted)),
+            130
+        );
+        assert_eq!(status(CampaignError::Child(ChildError::Interrupted)), 130);
+        assert_eq!(status(ReplayError::Link(LinkError::Interrupted)), 130);
+        assert_eq!(status(RecordError::Interrupted), 130);
+        // failures: 1 (a link's failure is never bad input, its transport's neither)
+        assert_eq!(
+            status(ReplayError::Link(LinkError::Transport(bad_prefix()))),
+            1
+        );
+        assert_eq!(
+            status(ReplayError::Tlog(TlogError::Io {
+                path: PathBuf::from("x.tlog"),
+                source: std::io::Error::other("eio"),
+            })),
+            1
+        );
+        assert_eq!(
+            status(ReplayError::NoDecision {
+                sessions: 1,
+                records: 2
+            }),
+            1
+        );
+        assert_eq!(status(CampaignError::Soundness(vec![3])), 1);
+        assert_eq!(
+            status(CampaignError::Child(ChildError::Failed("x".into()))),
+            1
+        );
+        assert_eq!(status(RecordError::LostFrames(3)), 1);
+        assert_eq!(status(AircraftError::WorkerPanicked), 1);
+    }
+
+    #[test]
+    fn messages_pass_through_the_composition_unchanged() {
+        assert_eq!(
+            CliError::from(CampaignError::Soundness(vec![3, 5])).to_string(),
+            "SOUNDNESS VIOLATION: GO on truly failing touchdowns, flights [3, 5]"
+        );
+        assert_eq!(
+            CliError::from(RecordError::LostFrames(4)).to_string(),
+            "4 frames were lost in transport; the log is incomplete"
+        );
+        assert_eq!(
+            CliError::from(CampaignError::Aircraft(AircraftError::Link(
+                LinkError::Mavlink("udpin:x: refused".into())
+            )))
+            .to_string(),
+            "MAVLink link: udpin:x: refused"
+        );
+    }
+}
