@@ -208,6 +208,11 @@ enum Sampled {
 const SAMPLES: usize = 5;
 /// RK4 step of the time-to-F estimate (s) and its limit.
 const ESTIMATE_STEP_S: f64 = 0.002;
+/// How far the centre's simulation looks for F, in horizons of the cell proof (a slow
+/// design's far cells reach F only through the cells proved before them).
+const ORDER_HORIZONS: f64 = 4.0;
+/// A band of time to F is at least this fraction of its start time wide.
+const BAND_FRACTION: f64 = 0.02;
 
 fn sample_cell(frame: &Frame<'_>, truth: &TruthLookup<'_>, b: &IVec) -> Sampled {
     let (mut safe, mut unsafe_) = (0, 0);
@@ -371,14 +376,16 @@ impl Search<'_> {
         candidates
     }
 
-    /// The cells whose centre reaches F within the horizon, with that time.
+    /// The cells whose centre reaches F within [`ORDER_HORIZONS`] horizons, with that time.
+    /// A cell farther than one horizon from F is still worth ordering: by its band, the cells
+    /// between it and F may be proved, and its proof needs only reach them within a horizon.
     fn estimate(&self, cells: Vec<(u32, u32, u8)>) -> Vec<Candidate> {
         cells
             .into_par_iter()
             .filter_map(|(i, j, size_log2)| {
                 let b = self.cell_box((i, j, size_log2));
                 let c = [b[0].midpoint(), b[1].midpoint()];
-                let t = time_to_funnel(&self.frame, c, self.s.cell.horizon_s)?;
+                let t = time_to_funnel(&self.frame, c, ORDER_HORIZONS * self.s.cell.horizon_s)?;
                 Some(Candidate {
                     i,
                     j,
@@ -397,7 +404,10 @@ impl Search<'_> {
         let mut k = 0;
         // Once the artifact's capacity is full, nothing more could be kept: stop trying.
         while k < waiting.len() && found.round < MAX_ROUNDS && !found.capacity_reached {
-            let band_end = waiting[k].time_to_f + self.s.band_s;
+            // Bands widen with the time to F (2 % of it past 1 s), so that a slow design's
+            // far cells do not run out of rounds.
+            let t = waiting[k].time_to_f;
+            let band_end = t + self.s.band_s.max(BAND_FRACTION * t);
             let end = waiting[k..]
                 .iter()
                 .position(|c| c.time_to_f > band_end)

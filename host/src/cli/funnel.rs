@@ -5,8 +5,8 @@ use std::fmt::Write as _;
 use std::io::{BufRead, Read as _, Write};
 use std::path::{Path, PathBuf};
 
-use perch_shared::funnel::file::{self, Encoding, FileError, write_atomic};
 use perch_shared::funnel::Funnel;
+use perch_shared::funnel::file::{self, Encoding, FileError, write_atomic};
 use perch_shared::model::{Airframe, ParameterBox, RAD_PER_DEG, UncertainParameter};
 
 use super::CliError;

@@ -27,6 +27,9 @@ use crate::roa::{self, AlgorithmError, AlgorithmResult, AlgorithmSettings, PolyP
 use crate::truth::robust::{self, RobustSettings, RobustTruth};
 use crate::truth::{self, CellLabel, Truth, TruthSettings};
 
+/// Stack of the thread each pipeline runs on (reserved, not committed, memory).
+const PIPELINE_STACK_BYTES: usize = 64 << 20;
+
 /// Below this fraction of the true area, a proved polynomial funnel is compared with the
 /// quadratic core ([`super::quadratic`]) and the larger is F.
 const CORE_TRY_COVERAGE: f64 = 0.25;
@@ -188,6 +191,9 @@ pub enum PipelineError {
     /// No polynomial funnel fitted, and the quadratic core failed too.
     #[error("{0}")]
     Core(String),
+    /// The pipeline's thread could not be started.
+    #[error("cannot start the pipeline's thread: {0}")]
+    Thread(String),
     #[error(
         "{0} is uncertain: the leg angle's coordinate map depends on it, so a box of it can be certified only in the pitch (--coordinates pitch)"
     )]
@@ -371,9 +377,25 @@ pub fn generate_noting_truth(
     settings: &FunnelSettings,
     progress: truth::Progress<'_>,
 ) -> (Result<FunnelOutcome, PipelineError>, Option<f64>) {
-    let mut true_area = None;
-    let result = generate_into(af, settings, progress, &mut true_area);
-    (result, true_area)
+    // On a thread of its own with a deep stack: a funnel with its basin storage is about
+    // 50 KiB inline (`shared::basin::MAX_BASIN_CELLS`), and the proof and the basin pass a
+    // few of them down their frames, past a test or worker thread's 2 MiB.
+    std::thread::scope(|scope| {
+        let worker = std::thread::Builder::new()
+            .name("perch-pipeline".into())
+            .stack_size(PIPELINE_STACK_BYTES)
+            .spawn_scoped(scope, || {
+                let mut true_area = None;
+                let result = generate_into(af, settings, progress, &mut true_area);
+                (result, true_area)
+            });
+        match worker {
+            Ok(handle) => handle
+                .join()
+                .unwrap_or_else(|panic| std::panic::resume_unwind(panic)),
+            Err(e) => (Err(PipelineError::Thread(e.to_string())), None),
+        }
+    })
 }
 
 fn generate_into(
@@ -462,33 +484,33 @@ fn generate_into(
     let polynomial = best
         .ok_or_else(|| first_error.unwrap_or(PipelineError::NoValidIterate))
         .and_then(|c| prove_certified(c, parameter_box, &settings.proof_search));
-    let (c, funnel, proof, core) = match polynomial {
+    let (proved, core) = match polynomial {
         // A polynomial funnel that covers little (the barrier pinned near the rest state) may
         // be a poorer target for the basin than the core: the larger proved set is F.
-        Ok((c, funnel, proof))
+        Ok(p)
             if settings.quadratic_core
-                && proof.area_after_deg2_s < CORE_TRY_COVERAGE * t.area_deg2_per_s =>
+                && p.proof.area_after_deg2_s < CORE_TRY_COVERAGE * t.area_deg2_per_s =>
         {
             let why = format!(
                 "the polynomial funnel proved {:.1} deg²/s, {:.1} % of the true area, and the core more",
-                proof.area_after_deg2_s,
-                100.0 * proof.area_after_deg2_s / t.area_deg2_per_s
+                p.proof.area_after_deg2_s,
+                100.0 * p.proof.area_after_deg2_s / t.area_deg2_per_s
             );
             match core_of(af, &t, candidates, settings, &why) {
-                Ok(core) if core.2.area_after_deg2_s > proof.area_after_deg2_s => {
-                    (core.0, core.1, core.2, Some(why))
+                Ok(core) if core.proof.area_after_deg2_s > p.proof.area_after_deg2_s => {
+                    (core, Some(why))
                 }
-                _ => (c, funnel, proof, None),
+                _ => (p, None),
             }
         }
-        Ok((c, funnel, proof)) => (c, funnel, proof, None),
+        Ok(p) => (p, None),
         Err(e) if settings.quadratic_core && e.core_may_help() => {
             let why = e.to_string();
-            let (c, funnel, proof) = core_of(af, &t, candidates, settings, &why)?;
-            (c, funnel, proof, Some(why))
+            (core_of(af, &t, candidates, settings, &why)?, Some(why))
         }
         Err(e) => return Err(e),
     };
+    let Proved { c, funnel, proof } = *proved;
     let mut data = funnel.data().clone();
     data.summary.certified_area_deg2_s = proof.area_after_deg2_s;
     data.summary.funnel_area_deg2_s = proof.area_after_deg2_s;
@@ -542,18 +564,27 @@ fn generate_into(
     })
 }
 
+/// A certified candidate with its proved funnel and the proof's record; boxed where it is
+/// passed on (two funnels with their basin storage are about 100 KiB: too much to move
+/// through the frames of a worker thread's 2 MiB stack).
+struct Proved {
+    c: Certified,
+    funnel: Funnel,
+    proof: ProofSummary,
+}
+
 /// The proof on the true dynamics of a certified candidate, over the whole parameter box
 /// (the sampled validation was the pre-filter; the proof decides what is written).
 fn prove_certified(
     c: Certified,
     parameter_box: &ParameterBox,
     search: &proved::LevelSearch,
-) -> Result<(Certified, Funnel, ProofSummary), PipelineError> {
+) -> Result<Box<Proved>, PipelineError> {
     let mut with_box = c.funnel.data().clone();
     with_box.proof.parameter_box = parameter_box.clone();
     let with_box = Funnel::new(with_box).map_err(|e| ArtifactError::from_message(e.to_string()))?;
     let (funnel, proof) = proved::prove_and_shrink(&with_box, &c.region, search)?;
-    Ok((c, funnel, proof))
+    Ok(Box::new(Proved { c, funnel, proof }))
 }
 
 /// The largest proved quadratic core over the coordinates `candidates`; the first error
@@ -564,9 +595,9 @@ fn core_of(
     candidates: &[Coordinates],
     settings: &FunnelSettings,
     why: &str,
-) -> Result<(Certified, Funnel, ProofSummary), PipelineError> {
+) -> Result<Box<Proved>, PipelineError> {
     let region = region_of(t, settings.region_padding);
-    let mut best: Option<(Certified, Funnel, ProofSummary)> = None;
+    let mut best: Option<Box<Proved>> = None;
     let mut first_error = None;
     for &coordinates in candidates {
         let candidates = StateMap::new(coordinates, af)
@@ -582,15 +613,18 @@ fn core_of(
         // The largest validated core that the proof holds.
         let mut proved = Err(PipelineError::NoValidIterate);
         for candidate in candidates {
-            proved = candidate.and_then(|c| {
-                prove_certified(c, &settings.parameter_box, &settings.proof_search)
-            });
+            proved = candidate
+                .and_then(|c| prove_certified(c, &settings.parameter_box, &settings.proof_search));
             if proved.is_ok() {
                 break;
             }
         }
         match proved {
-            Ok(p) if best.as_ref().is_none_or(|b| p.2.area_after_deg2_s > b.2.area_after_deg2_s) => {
+            Ok(p)
+                if best
+                    .as_ref()
+                    .is_none_or(|b| p.proof.area_after_deg2_s > b.proof.area_after_deg2_s) =>
+            {
                 best = Some(p);
             }
             Ok(_) => {}

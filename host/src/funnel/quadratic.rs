@@ -16,13 +16,13 @@ use perch_shared::coords::StateMap;
 use perch_shared::model::{Airframe, Constraint, Margins};
 
 use super::artifact;
+use super::barrier::Region;
 use super::pipeline::{Certified, FunnelSettings, PipelineError, scaling_of};
 use super::taylor::{self, Scaling};
 use super::validation::{self, ValidationGrid};
 use crate::poly::Poly;
 use crate::roa::{AlgorithmResult, Iterate, StopReason, solve_lyapunov};
 use crate::truth::Truth;
-use super::barrier::Region;
 
 /// The radius, in z, of the ball that the first candidate {V ≤ 1} contains: twice the
 /// region's half-extent (z is the state normalised by the true ROA's half-extent), so the
@@ -79,11 +79,18 @@ fn lyapunov_shapes(a: &DMatrix<f64>) -> Result<Vec<DMatrix<f64>>, PipelineError>
             // (A − λI) w = 0: w = (a12, λ − a11), or (λ − a22, a21) when that is longer.
             let w1 = [a[(0, 1)], lambda - a[(0, 0)]];
             let w2 = [lambda - a[(1, 1)], a[(1, 0)]];
-            let w = if w1[0].hypot(w1[1]) >= w2[0].hypot(w2[1]) { w1 } else { w2 };
+            let w = if w1[0].hypot(w1[1]) >= w2[0].hypot(w2[1]) {
+                w1
+            } else {
+                w2
+            };
             let n = w[0].hypot(w[1]);
             [w[0] / n, w[1] / n]
         };
-        let (w_slow, w_fast) = (eigenvector(0.5 * (tr + root)), eigenvector(0.5 * (tr - root)));
+        let (w_slow, w_fast) = (
+            eigenvector(0.5 * (tr + root)),
+            eigenvector(0.5 * (tr - root)),
+        );
         let w = DMatrix::from_row_slice(2, 2, &[w_slow[0], w_fast[0], w_slow[1], w_fast[1]]);
         if let Some(w_inv) = w.try_inverse() {
             for k in AXIS_RATIOS_LOG2 {
@@ -177,7 +184,9 @@ pub(super) fn candidate_cores(
     Ok(validated
         .into_iter()
         .map(|(p, v, validation)| {
-            core_artifact(af, t, &scaling, region, settings, why, &dynamics, p, v, validation)
+            core_artifact(
+                af, t, &scaling, region, settings, why, &dynamics, p, v, validation,
+            )
         })
         .collect())
 }

@@ -39,13 +39,15 @@ impl FunnelReport<'_> {
         let o = self.outcome;
         let s = o.funnel.data().summary;
         // the airframe the artifact is certified for (a box's centre with --uncertain)
-        writeln!(f, 
+        writeln!(
+            f,
             "certified funnel (m_A = {} kg, V degree {}, Taylor order {})",
             o.funnel.data().header.airframe.mass_kg,
             self.v_degree,
             self.taylor_order
         )?;
-        writeln!(f, 
+        writeln!(
+            f,
             "  certified area   {:.1} deg²/s (F ∪ basin; the funnel F alone {:.1})",
             s.certified_area_deg2_s, s.funnel_area_deg2_s
         )?;
@@ -57,14 +59,20 @@ impl FunnelReport<'_> {
                 Err(e) => format!("{} failed ({e})", coordinates_label(*c)),
             })
             .collect();
-        writeln!(f, 
+        writeln!(
+            f,
             "  coordinates      {} (tried: {})",
             coordinates_label(o.funnel.data().coordinates),
             tried.join(", ")
         )?;
-        writeln!(f, "  true area        {:.1} deg²/s", o.truth.area_deg2_per_s)?;
+        writeln!(
+            f,
+            "  true area        {:.1} deg²/s",
+            o.truth.area_deg2_per_s
+        )?;
         match &o.robust {
-            None => writeln!(f, 
+            None => writeln!(
+                f,
                 "  coverage         {:.1} %",
                 100.0 * s.coverage.unwrap_or(0.0)
             )?,
@@ -86,16 +94,19 @@ impl FunnelReport<'_> {
                         )
                     })
                     .collect();
-                writeln!(f, 
+                writeln!(
+                    f,
                     "  parameter box    {} (proved for every value; synthesised at the centre)",
                     keys.join(" ")
                 )?;
-                writeln!(f, 
+                writeln!(
+                    f,
                     "  robust true area {:.1} deg²/s ({} parameter samples)",
                     r.truth.area(),
                     r.truth.samples.len()
                 )?;
-                writeln!(f, 
+                writeln!(
+                    f,
                     "  coverage         {:.1} % of the robust true ROA ({:.1} deg²/s of the funnel inside it); {:.1} % of the centre's true area",
                     100.0 * r.coverage,
                     r.inside_deg2_s,
@@ -109,11 +120,13 @@ impl FunnelReport<'_> {
     /// The validation, the barriers and the proof on the true dynamics.
     fn proof(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let o = self.outcome;
-        writeln!(f, 
+        writeln!(
+            f,
             "  unsound states   {} (of {} truth cells inside the funnel)",
             o.validation.unsound_cells, o.validation.truth_cells_inside
         )?;
-        writeln!(f, 
+        writeln!(
+            f,
             "  level            {:.4} after validation on the true dynamics (at level 1: {} decrease, {} barrier, {} truth, {} domain failures)",
             o.validation.level,
             o.validation.decrease_failures,
@@ -136,7 +149,8 @@ impl FunnelReport<'_> {
         writeln!(f, "  barriers         {}", barriers.join(", "))?;
         let pr = &o.proof;
         let r = &pr.proof.report;
-        writeln!(f, 
+        writeln!(
+            f,
             "  proof            proved at level {:.4} on the true dynamics ({}, {} boxes, smallest box {:.2e}, {:.3} s; {} attempt(s), {:.3} s in all)",
             pr.level,
             perch_shared::proof::METHOD,
@@ -146,7 +160,8 @@ impl FunnelReport<'_> {
             pr.attempts.len(),
             pr.total_time_s
         )?;
-        writeln!(f, 
+        writeln!(
+            f,
             "  coverage proof   {:.1} % before the proof, {:.1} % after (membership grid, of the true area)",
             100.0 * pr.area_before_deg2_s / o.truth.area_deg2_per_s,
             100.0 * pr.area_after_deg2_s / o.truth.area_deg2_per_s
@@ -162,7 +177,8 @@ impl FunnelReport<'_> {
             Some(Err(e)) => writeln!(f, "  basin            not built: {e}")?,
             Some(Ok(b)) => write!(f, "{b}")?,
         }
-        writeln!(f, 
+        writeln!(
+            f,
             "  iterations       {} of Algorithm 2, iterate {} chosen; {}",
             o.algorithm.iterates.len() - 1,
             o.chosen,
@@ -170,7 +186,8 @@ impl FunnelReport<'_> {
         )?;
         writeln!(f, "  SDP solves       {}", o.algorithm.steps.len())?;
         let t = &o.times;
-        writeln!(f, 
+        writeln!(
+            f,
             "  time             {:.2} s: truth {:.2}, then {}barriers {:.2}, taylor {:.3}, SOS {:.2}, validation {:.2}",
             self.total_s,
             t.truth_s,
@@ -184,7 +201,8 @@ impl FunnelReport<'_> {
             t.sos_s,
             t.validation_s
         )?;
-        writeln!(f, 
+        writeln!(
+            f,
             "  wrote            {}/{{funnel.json,funnel.bin,funnel.png,funnel.svg}}, {}",
             self.out.display(),
             self.signed_by

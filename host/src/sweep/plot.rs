@@ -156,8 +156,12 @@ type Metric = fn(&Row) -> Option<f64>;
 
 const METRICS: [(&str, Metric); 4] = [
     ("true area (deg²/s)", |r| r.true_area_deg2_s),
-    ("certified F ∪ basin (deg²/s)", |r| r.certified_area_deg2_s),
-    ("coverage of F ∪ basin (%)", |r| r.coverage.map(|c| 100.0 * c)),
+    ("certified F ∪ basin (deg²/s)", |r| {
+        r.certified_area_deg2_s
+    }),
+    ("coverage of F ∪ basin (%)", |r| {
+        r.coverage.map(|c| 100.0 * c)
+    }),
     ("proved funnel F alone (deg²/s)", |r| r.funnel_area_deg2_s),
 ];
 
@@ -195,7 +199,9 @@ impl SweepPicture<'_> {
         let xs: Vec<f64> = self.rows.iter().map(|r| value_of(r, &a.key)).collect();
         let ys: Vec<f64> = self.rows.iter().map(|r| value_of(r, &b.key)).collect();
         let (xr, yr) = (a.range(&xs), b.range(&ys));
-        let panels = root.split_evenly((2, 2));
+        // The four maps, and the legend in a column beside them.
+        let (maps, side) = root.split_horizontally(root.dim_in_pixel().0 * 18 / 25);
+        let panels = maps.split_evenly((2, 2));
         for (panel, (name, metric)) in panels.iter().zip(METRICS) {
             let vals: Vec<f64> = self.rows.iter().filter_map(metric).collect();
             let (lo, hi) = vals
@@ -286,15 +292,15 @@ impl SweepPicture<'_> {
                     .map_err(err)?;
             }
         }
-        self.legend(&panels[3])
+        self.legend(&side)
     }
 
-    /// The fourth panel: the colour scale, the markers and the best designs.
+    /// The column beside the maps: the colour scale, the markers and the best designs.
     fn legend<DB: DrawingBackend>(&self, panel: &DrawingArea<DB, Shift>) -> Result<(), PlotError> {
         let err = |e| PlotError::new("sweep.png", e);
         let (w, _) = panel.dim_in_pixel();
         let font = ("sans-serif", 15).into_font();
-        let x0 = 30i32;
+        let x0 = 12i32;
         let bar = (w as i32 - 2 * x0).max(50);
         for k in 0..bar {
             let c = colour(k as f64 / bar as f64);
@@ -305,32 +311,34 @@ impl SweepPicture<'_> {
                 ))
                 .map_err(err)?;
         }
+        for (text, y) in [
+            ("low  ←  colour  →  high", 72),
+            ("(each panel's own range)", 92),
+        ] {
+            panel
+                .draw(&Text::new(text, (x0, y), font.clone()))
+                .map_err(err)?;
+        }
         panel
-            .draw(&Text::new(
-                "low  ← colour: each panel's own range →  high",
-                (x0, 72),
-                font.clone(),
-            ))
+            .draw(&Cross::new((x0 + 6, 132), 5, RED.stroke_width(2)))
             .map_err(err)?;
         panel
-            .draw(&Cross::new((x0 + 6, 112), 5, RED.stroke_width(2)))
-            .map_err(err)?;
-        panel
-            .draw(&Circle::new((x0 + 6, 142), 7, BLACK.stroke_width(2)))
+            .draw(&Circle::new((x0 + 6, 162), 7, BLACK.stroke_width(2)))
             .map_err(err)?;
         for (text, y) in [
-            ("failed design (no funnel)", 104),
-            ("best design of the panel (white ring)", 134),
+            ("failed design (no funnel)", 124),
+            ("best of the panel (white ring)", 154),
         ] {
             panel
                 .draw(&Text::new(text, (x0 + 20, y), font.clone()))
                 .map_err(err)?;
         }
         let failed = self.rows.iter().filter(|r| r.failed_in.is_some()).count();
-        let mut y = 176;
+        let mut y = 196;
         let mut lines = vec![
             format!("{} designs, {failed} failed", self.rows.len()),
-            "+ the base airframe (Table I unless --set)".to_string(),
+            "+ the base airframe".to_string(),
+            "   (Table I unless --set)".to_string(),
         ];
         lines.extend(best_lines(self.rows, "largest certified", |r| {
             r.certified_area_deg2_s
@@ -448,7 +456,7 @@ fn best_lines(rows: &[Row], what: &str, metric: Metric) -> Vec<String> {
         .max_by(|p, q| p.0.total_cmp(&q.0))
         .map_or(vec![format!("{what}: none")], |(v, r)| {
             let mut lines = vec![format!("{what}: {v:.0} deg²/s at")];
-            lines.extend(r.params.iter().map(|(k, x)| format!("    {k} = {x:.3e}")));
+            lines.extend(r.params.iter().map(|(k, x)| format!("  {k} = {x:.3e}")));
             lines
         })
 }

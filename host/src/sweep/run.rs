@@ -18,18 +18,19 @@ use perch_shared::sim::SimSettings;
 use rayon::prelude::*;
 
 use super::rows::{
-    FunnelKind, Journal, Phase, Proof, Row, RowTimes, RowsError, SWEEP_DIRS, SWEEP_FILES, SpecRecord, SweepDir,
+    FunnelKind, Journal, Phase, Proof, Row, RowTimes, RowsError, SWEEP_DIRS, SWEEP_FILES,
+    SpecRecord, SweepDir,
 };
 use super::spec::{Design, Resolution, Shard, SweepSpec};
 use crate::basin::BasinSettings;
 use crate::funnel::barrier::BarrierSettings;
-use perch_shared::basin::CellSettings;
 use crate::funnel::pipeline::{
     self, CoordinateChoice, FunnelOutcome, FunnelSettings, PipelineError,
 };
 use crate::funnel::proved::LevelSearch;
 use crate::roa::AlgorithmSettings;
 use crate::truth::TruthSettings;
+use perch_shared::basin::CellSettings;
 use perch_shared::output_set::{LockedDir, OutputError};
 
 /// The pipeline settings of a resolution.

@@ -31,7 +31,10 @@ fn a_design_no_polynomial_funnel_fits_gets_a_proved_quadratic_core() {
     let af = high_damping();
     let o = pipeline::generate(&af, &settings(true), &|_, _, _| {}).expect("a proved core");
     let why = o.core.as_deref().expect("the funnel is the quadratic core");
-    assert!(why.contains("not positive at the perched rest state"), "{why}");
+    assert!(
+        why.contains("not positive at the perched rest state"),
+        "{why}"
+    );
     assert!(o.funnel.data().proof.proved);
     assert!(o.funnel.data().barriers.is_empty());
     assert!(o.proof.area_after_deg2_s > 0.0);
@@ -43,7 +46,11 @@ fn a_design_no_polynomial_funnel_fits_gets_a_proved_quadratic_core() {
         let (q, r) = o.truth.grid.centre(c.level, c.i, c.j);
         if o.funnel.inside([q * RAD_PER_DEG, r * RAD_PER_DEG]) {
             inside += 1;
-            assert_eq!(c.label, CellLabel::Success, "({q}, {r}) is inside and fails");
+            assert_eq!(
+                c.label,
+                CellLabel::Success,
+                "({q}, {r}) is inside and fails"
+            );
         }
     }
     assert!(inside > 0);
