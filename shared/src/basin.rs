@@ -126,7 +126,8 @@ pub mod cells_codec {
         }
         let mut len = 0;
         for w in words(cells) {
-            let (word, _) = w.ok_or_else(|| ser::Error::custom("basin cells out of Morton order"))?;
+            let (word, _) =
+                w.ok_or_else(|| ser::Error::custom("basin cells out of Morton order"))?;
             len += varint_len(word) + 1;
         }
         let mut seq = s.serialize_seq(Some(len))?;
