@@ -28,7 +28,18 @@ use crate::truth::robust::{self, RobustSettings, RobustTruth};
 use crate::truth::{self, CellLabel, Truth, TruthSettings};
 
 /// Stack of the thread each pipeline runs on (reserved, not committed, memory).
-const PIPELINE_STACK_BYTES: usize = 64 << 20;
+pub const PIPELINE_STACK_BYTES: usize = 64 << 20;
+
+/// A rayon pool whose workers have the pipeline's stack, for running many designs at once
+/// (as many threads as the global pool: `RAYON_NUM_THREADS` or the cores).
+pub fn pipeline_pool() -> Result<rayon::ThreadPool, PipelineError> {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(rayon::current_num_threads())
+        .stack_size(PIPELINE_STACK_BYTES)
+        .thread_name(|i| format!("perch-design-{i}"))
+        .build()
+        .map_err(|e| PipelineError::Thread(e.to_string()))
+}
 
 /// Below this fraction of the true area, a proved polynomial funnel is compared with the
 /// quadratic core ([`super::quadratic`]) and the larger is F.
@@ -377,9 +388,16 @@ pub fn generate_noting_truth(
     settings: &FunnelSettings,
     progress: truth::Progress<'_>,
 ) -> (Result<FunnelOutcome, PipelineError>, Option<f64>) {
-    // On a thread of its own with a deep stack: a funnel with its basin storage is about
-    // 50 KiB inline (`shared::basin::MAX_BASIN_CELLS`), and the proof and the basin pass a
-    // few of them down their frames, past a test or worker thread's 2 MiB.
+    // A funnel with its basin storage is about 50 KiB inline (`shared::basin::MAX_BASIN_CELLS`),
+    // and the proof and the basin pass a few of them down their frames, past a test thread's
+    // 2 MiB: the pipeline runs on a thread of its own with a deep stack. Not from a rayon
+    // worker, which must not block on a thread whose rayon work its pool would then run (a
+    // sweep's designs: their pool has workers of this stack instead, `pipeline_pool`).
+    if rayon::current_thread_index().is_some() {
+        let mut true_area = None;
+        let result = generate_into(af, settings, progress, &mut true_area);
+        return (result, true_area);
+    }
     std::thread::scope(|scope| {
         let worker = std::thread::Builder::new()
             .name("perch-pipeline".into())

@@ -260,6 +260,9 @@ pub enum RunError {
     /// The output directory is unusable or held by another run.
     #[error(transparent)]
     Output(#[from] OutputError),
+    /// The designs' threads could not be started.
+    #[error("{0}")]
+    Threads(String),
 }
 
 impl RunError {
@@ -302,31 +305,34 @@ pub fn run_sweep(
     let total = todo.len();
     let finished = std::sync::atomic::AtomicUsize::new(0);
     let started = Instant::now();
-    todo.par_iter().try_for_each(|d| -> Result<(), RunError> {
-        let (row, outcome) = run_design(&keys, d, &settings);
-        if let (true, Some(o)) = (options.keep_funnels, &outcome) {
-            let at = options
-                .out
-                .join("funnels")
-                .join(format!("design-{:05}", d.index));
-            for (name, enc) in [
-                ("funnel.json", Encoding::Json),
-                ("funnel.bin", Encoding::Binary),
-            ] {
-                file::save(&at.join(name), &o.funnel, enc)
-                    .map_err(|e| RunError::Artifact(e.to_string()))?;
+    let pool = pipeline::pipeline_pool().map_err(|e| RunError::Threads(e.to_string()))?;
+    pool.install(|| {
+        todo.par_iter().try_for_each(|d| -> Result<(), RunError> {
+            let (row, outcome) = run_design(&keys, d, &settings);
+            if let (true, Some(o)) = (options.keep_funnels, &outcome) {
+                let at = options
+                    .out
+                    .join("funnels")
+                    .join(format!("design-{:05}", d.index));
+                for (name, enc) in [
+                    ("funnel.json", Encoding::Json),
+                    ("funnel.bin", Encoding::Binary),
+                ] {
+                    file::save(&at.join(name), &o.funnel, enc)
+                        .map_err(|e| RunError::Artifact(e.to_string()))?;
+                }
             }
-        }
-        journal
-            .lock()
-            .map_err(|_| RunError::Artifact("journal lock poisoned".into()))?
-            .append(&row)?;
-        rows.lock()
-            .map_err(|_| RunError::Artifact("rows lock poisoned".into()))?
-            .push(row);
-        let n = finished.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-        progress(n, total);
-        Ok(())
+            journal
+                .lock()
+                .map_err(|_| RunError::Artifact("journal lock poisoned".into()))?
+                .append(&row)?;
+            rows.lock()
+                .map_err(|_| RunError::Artifact("rows lock poisoned".into()))?
+                .push(row);
+            let n = finished.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+            progress(n, total);
+            Ok(())
+        })
     })?;
     let wall_s = started.elapsed().as_secs_f64();
     let mut rows = rows
