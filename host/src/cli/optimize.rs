@@ -169,8 +169,27 @@ pub fn run(args: &OptimizeArgs) -> Result<(), CliError> {
     .map_err(failed)?;
     set.publish().map_err(output_error)?;
 
+    let search = format!(
+        "{} designs in {} iterations, {wall_s:.1} s ({})",
+        best.trace.len(),
+        best.iterations,
+        best.termination
+    );
+    print_best(args, &keys, &best.values, &outcome, &search);
+    Ok(())
+}
+
+/// The lines `perch optimize` prints: the best design, its areas, the search, the files.
+fn print_best(
+    args: &OptimizeArgs,
+    keys: &[String],
+    values: &[f64],
+    outcome: &pipeline::FunnelOutcome,
+    search: &str,
+) {
+    let summary = outcome.funnel.data().summary;
     println!("best design ({:?}, Nelder–Mead)", args.objective);
-    for (k, v) in keys.iter().zip(&best.values) {
+    for (k, v) in keys.iter().zip(values) {
         println!("  {k:<22} {v}");
     }
     println!(
@@ -185,16 +204,9 @@ pub fn run(args: &OptimizeArgs) -> Result<(), CliError> {
         "  coverage               {:.1} %",
         100.0 * summary.coverage.unwrap_or(0.0)
     );
-    println!(
-        "  search                 {} designs in {} iterations, {:.1} s ({})",
-        best.trace.len(),
-        best.iterations,
-        wall_s,
-        best.termination
-    );
+    println!("  search                 {search}");
     println!(
         "  wrote                  {}/{{best.json,funnel.json,funnel.bin,funnel.png,funnel.svg,sweep.csv,sweep.jsonl,sweep.png}}",
         args.out.display()
     );
-    Ok(())
 }

@@ -6,6 +6,7 @@
 
 pub mod artifact;
 pub mod barrier;
+pub mod certify;
 pub mod pipeline;
 pub mod plot;
 pub mod proved;

@@ -14,16 +14,16 @@ use std::time::Instant;
 use perch_shared::coords::{Coordinates, StateMap};
 use perch_shared::funnel::Funnel;
 use perch_shared::model::{Airframe, Constraint, ParameterBox, RAD_PER_DEG};
-use rayon::prelude::*;
 use serde::Serialize;
 
-use super::artifact::{self, ArtifactError};
+use super::artifact::ArtifactError;
 use super::barrier::{self, Barrier, BarrierSettings, MarginGrids, Region};
-use super::proved::{self, NotProved, ProofSummary};
+use super::certify::Certified;
+use super::proved::{self, NotProved, ProofSummary, Proved, prove_certified};
 use super::taylor::{self, Scaling};
-use super::validation::{self, Validation, ValidationGrid};
+use super::validation::Validation;
 use crate::poly::Poly;
-use crate::roa::{self, AlgorithmError, AlgorithmResult, AlgorithmSettings, PolyProblem, StepKind};
+use crate::roa::{AlgorithmError, AlgorithmResult, AlgorithmSettings};
 use crate::truth::robust::{self, RobustSettings, RobustTruth};
 use crate::truth::{self, CellLabel, Truth, TruthSettings};
 
@@ -277,20 +277,6 @@ pub struct RobustCoverage {
     pub coverage: f64,
 }
 
-/// One coordinate system's certification (everything of [`FunnelOutcome`] but the truth).
-pub(super) struct Certified {
-    pub(super) funnel: Funnel,
-    pub(super) barriers: Vec<Barrier>,
-    pub(super) scaling: Scaling,
-    pub(super) region: Region,
-    pub(super) dynamics: [Poly; 2],
-    pub(super) algorithm: AlgorithmResult,
-    pub(super) chosen: usize,
-    pub(super) validation: Validation,
-    pub(super) iterate_areas: Vec<Option<f64>>,
-    pub(super) times: PhaseTimes,
-}
-
 /// The constraints that bound the true ROA (and so get a barrier), besides the exact nose:
 /// those that label some stretch of the truth's boundary. A constraint that bounds no part
 /// of the ROA is satisfied on all of it, which `constraints_left_out_hold_on_the_roa` tests.
@@ -370,7 +356,7 @@ pub fn region_and_scaling(t: &Truth, padding: f64, map: StateMap) -> (Region, Sc
 }
 
 /// Points per axis of the grid that measures the area of each iterate for the stopping rule.
-const AREA_GRID: usize = 120;
+pub(super) const AREA_GRID: usize = 120;
 
 /// Runs the whole pipeline for one airframe.
 pub fn generate(
@@ -437,97 +423,11 @@ fn generate_into(
     let truth_s = t0.elapsed().as_secs_f64();
     *true_area = Some(t.area_deg2_per_s);
 
-    // The region is the truth's (in x), the same in every coordinate system, and so are the
-    // constraint margins on its grids: computed once, for every barrier fit of every run.
-    let region = region_of(&t, settings.region_padding);
-    let margins = MarginGrids::new(
-        &barrier_airframes(af, parameter_box),
-        &region,
-        &settings.barriers,
-    );
-    let run = |c: Coordinates| -> Result<Certified, PipelineError> {
-        let map = StateMap::new(c, af).map_err(PipelineError::Coordinates)?;
-        certify(af, &t, map, settings, &margins)
-    };
-    let runs: Vec<(Coordinates, Result<Certified, PipelineError>)> = match candidates {
-        [a, b] if settings.coordinates == CoordinateChoice::LegFirst => {
-            let first = run(*a);
-            let far_from_straight_leg = straight_leg_gap_deg(&t) >= LEG_FIRST_REACH_DEG;
-            let enough = first.as_ref().is_ok_and(|c| {
-                far_from_straight_leg
-                    || c.validation.area_deg2_per_s >= LEG_FIRST_COVERAGE * t.area_deg2_per_s
-            });
-            let mut runs = vec![(*a, first)];
-            if !enough {
-                runs.push((*b, run(*b)));
-            }
-            runs
-        }
-        [a, b] => {
-            let (ra, rb) = rayon::join(|| run(*a), || run(*b));
-            vec![(*a, ra), (*b, rb)]
-        }
-        cs => cs.iter().map(|c| (*c, run(*c))).collect(),
-    };
-    let tried = runs
-        .iter()
-        .map(|(c, r)| {
-            (
-                *c,
-                r.as_ref()
-                    .map(|x| x.validation.area_deg2_per_s)
-                    .map_err(ToString::to_string),
-            )
-        })
-        .collect();
-    // The largest validated funnel; if none, the first run's error.
-    let mut best: Option<Certified> = None;
-    let mut first_error = None;
-    for (_, r) in runs {
-        match r {
-            Ok(x) => {
-                if best
-                    .as_ref()
-                    .is_none_or(|b| x.validation.area_deg2_per_s > b.validation.area_deg2_per_s)
-                {
-                    best = Some(x);
-                }
-            }
-            Err(e) => {
-                first_error.get_or_insert(e);
-            }
-        }
-    }
+    let runs = certify_each(af, &t, candidates, settings);
+    let (tried, best) = largest(runs);
     // The polynomial funnel, proved; where none fits or none is proved, the quadratic core.
-    let polynomial = best
-        .ok_or_else(|| first_error.unwrap_or(PipelineError::NoValidIterate))
-        .and_then(|c| prove_certified(c, parameter_box, &settings.proof_search));
-    let (proved, core) = match polynomial {
-        // A polynomial funnel that covers little (the barrier pinned near the rest state) may
-        // be a poorer target for the basin than the core: the larger proved set is F.
-        Ok(p)
-            if settings.quadratic_core
-                && p.proof.area_after_deg2_s < CORE_TRY_COVERAGE * t.area_deg2_per_s =>
-        {
-            let why = format!(
-                "the polynomial funnel proved {:.1} deg²/s, {:.1} % of the true area, and the core more",
-                p.proof.area_after_deg2_s,
-                100.0 * p.proof.area_after_deg2_s / t.area_deg2_per_s
-            );
-            match core_of(af, &t, candidates, settings, &why) {
-                Ok(core) if core.proof.area_after_deg2_s > p.proof.area_after_deg2_s => {
-                    (core, Some(why))
-                }
-                _ => (p, None),
-            }
-        }
-        Ok(p) => (p, None),
-        Err(e) if settings.quadratic_core && e.core_may_help() => {
-            let why = e.to_string();
-            (core_of(af, &t, candidates, settings, &why)?, Some(why))
-        }
-        Err(e) => return Err(e),
-    };
+    let polynomial = best.and_then(|c| prove_certified(c, parameter_box, &settings.proof_search));
+    let (proved, core) = choose_f(af, &t, candidates, settings, polynomial)?;
     let Proved { c, funnel, proof } = *proved;
     let mut data = funnel.data().clone();
     data.summary.certified_area_deg2_s = proof.area_after_deg2_s;
@@ -537,30 +437,7 @@ fn generate_into(
         .basin
         .as_ref()
         .map(|b| crate::basin::attach(&mut data, &t, &c.region, b).map_err(|e| e.to_string()));
-    // A robust funnel is measured against the robust true ROA, which its summary then names.
-    let robust = if parameter_box.is_exact() {
-        None
-    } else {
-        let rs = RobustSettings {
-            truth: settings.truth.clone(),
-            ..RobustSettings::default()
-        };
-        let r = robust::compute(&t, parameter_box, &rs, &|_, _| {})
-            .map_err(|e| PipelineError::RobustTruth(e.to_string()))?;
-        let inside = proved::area_inside_deg2_s(&funnel, &c.region, &|q, r_| r.contains(q, r_));
-        let coverage = if r.area() > 0.0 {
-            (inside / r.area()).clamp(0.0, 1.0)
-        } else {
-            0.0
-        };
-        data.summary.true_area_deg2_s = Some(r.area());
-        data.summary.coverage = Some(coverage);
-        Some(RobustCoverage {
-            truth: r,
-            inside_deg2_s: inside,
-            coverage,
-        })
-    };
+    let robust = robust_coverage(&t, &funnel, &c.region, settings, &mut data)?;
     let funnel = Funnel::new(data).map_err(|e| ArtifactError::from_message(e.to_string()))?;
     Ok(FunnelOutcome {
         funnel,
@@ -582,93 +459,163 @@ fn generate_into(
     })
 }
 
-/// A certified candidate with its proved funnel and the proof's record; boxed where it is
-/// passed on (two funnels with their basin storage are about 100 KiB: too much to move
-/// through the frames of a worker thread's 2 MiB stack).
-struct Proved {
-    c: Certified,
-    funnel: Funnel,
-    proof: ProofSummary,
-}
-
-/// The proof on the true dynamics of a certified candidate, over the whole parameter box
-/// (the sampled validation was the pre-filter; the proof decides what is written).
-fn prove_certified(
-    c: Certified,
-    parameter_box: &ParameterBox,
-    search: &proved::LevelSearch,
-) -> Result<Box<Proved>, PipelineError> {
-    let mut with_box = c.funnel.data().clone();
-    with_box.proof.parameter_box = parameter_box.clone();
-    let with_box = Funnel::new(with_box).map_err(|e| ArtifactError::from_message(e.to_string()))?;
-    let (funnel, proof) = proved::prove_and_shrink(&with_box, &c.region, search)?;
-    Ok(Box::new(Proved { c, funnel, proof }))
-}
-
-/// The largest proved quadratic core over the coordinates `candidates`; the first error
-/// when none is proved (a rest state that is unstable or unsafe is the same in all).
-fn core_of(
+/// Algorithm 2's funnel certified in each coordinate system of `candidates` (both in
+/// parallel, or the leg angle first and the pitch only where it may win by much).
+fn certify_each(
     af: &Airframe,
     t: &Truth,
     candidates: &[Coordinates],
     settings: &FunnelSettings,
-    why: &str,
-) -> Result<Box<Proved>, PipelineError> {
+) -> Vec<(Coordinates, Result<Certified, PipelineError>)> {
+    let parameter_box = &settings.parameter_box;
+    // The region is the truth's (in x), the same in every coordinate system, and so are the
+    // constraint margins on its grids: computed once, for every barrier fit of every run.
     let region = region_of(t, settings.region_padding);
-    let mut best: Option<Box<Proved>> = None;
-    let mut first_error = None;
-    for &coordinates in candidates {
-        let candidates = StateMap::new(coordinates, af)
-            .map_err(PipelineError::Coordinates)
-            .and_then(|map| super::quadratic::candidate_cores(af, t, map, &region, settings, why));
-        let candidates = match candidates {
-            Ok(c) => c,
-            Err(e) => {
-                first_error.get_or_insert(e);
-                continue;
+    let margins = MarginGrids::new(
+        &super::certify::barrier_airframes(af, parameter_box),
+        &region,
+        &settings.barriers,
+    );
+    let run = |c: Coordinates| -> Result<Certified, PipelineError> {
+        let map = StateMap::new(c, af).map_err(PipelineError::Coordinates)?;
+        super::certify::certify(af, t, map, settings, &margins)
+    };
+    match candidates {
+        [a, b] if settings.coordinates == CoordinateChoice::LegFirst => {
+            let first = run(*a);
+            let far_from_straight_leg = straight_leg_gap_deg(t) >= LEG_FIRST_REACH_DEG;
+            let enough = first.as_ref().is_ok_and(|c| {
+                far_from_straight_leg
+                    || c.validation.area_deg2_per_s >= LEG_FIRST_COVERAGE * t.area_deg2_per_s
+            });
+            let mut runs = vec![(*a, first)];
+            if !enough {
+                runs.push((*b, run(*b)));
             }
-        };
-        // The largest validated core that the proof holds.
-        let mut proved = Err(PipelineError::NoValidIterate);
-        for candidate in candidates {
-            proved = candidate
-                .and_then(|c| prove_certified(c, &settings.parameter_box, &settings.proof_search));
-            if proved.is_ok() {
-                break;
-            }
+            runs
         }
-        match proved {
-            Ok(p)
+        [a, b] => {
+            let (ra, rb) = rayon::join(|| run(*a), || run(*b));
+            vec![(*a, ra), (*b, rb)]
+        }
+        cs => cs.iter().map(|c| (*c, run(*c))).collect(),
+    }
+}
+
+/// What each run gave (its validated area or its error), and the largest validated funnel;
+/// if none, the first run's error.
+fn largest(
+    runs: Vec<(Coordinates, Result<Certified, PipelineError>)>,
+) -> (
+    Vec<(Coordinates, Result<f64, String>)>,
+    Result<Certified, PipelineError>,
+) {
+    let tried = runs
+        .iter()
+        .map(|(c, r)| {
+            (
+                *c,
+                r.as_ref()
+                    .map(|x| x.validation.area_deg2_per_s)
+                    .map_err(ToString::to_string),
+            )
+        })
+        .collect();
+    let mut best: Option<Certified> = None;
+    let mut first_error = None;
+    for (_, r) in runs {
+        match r {
+            Ok(x) => {
                 if best
                     .as_ref()
-                    .is_none_or(|b| p.proof.area_after_deg2_s > b.proof.area_after_deg2_s) =>
-            {
-                best = Some(p);
+                    .is_none_or(|b| x.validation.area_deg2_per_s > b.validation.area_deg2_per_s)
+                {
+                    best = Some(x);
+                }
             }
-            Ok(_) => {}
             Err(e) => {
                 first_error.get_or_insert(e);
             }
         }
     }
-    best.ok_or_else(|| {
-        let e = first_error.unwrap_or(PipelineError::NoValidIterate);
-        match e {
-            PipelineError::RestState(_) => e,
-            other => PipelineError::Core(format!("{why}; and the quadratic core: {other}")),
+    let best = best.ok_or_else(|| first_error.unwrap_or(PipelineError::NoValidIterate));
+    (tried, best)
+}
+
+/// F: the proved polynomial funnel, or the quadratic core where none was proved (or it
+/// covers less than [`CORE_TRY_COVERAGE`] and the core more), with why it is the core.
+fn choose_f(
+    af: &Airframe,
+    t: &Truth,
+    candidates: &[Coordinates],
+    settings: &FunnelSettings,
+    polynomial: Result<Box<Proved>, PipelineError>,
+) -> Result<(Box<Proved>, Option<String>), PipelineError> {
+    Ok(match polynomial {
+        // A polynomial funnel that covers little (the barrier pinned near the rest state) may
+        // be a poorer target for the basin than the core: the larger proved set is F.
+        Ok(p)
+            if settings.quadratic_core
+                && p.proof.area_after_deg2_s < CORE_TRY_COVERAGE * t.area_deg2_per_s =>
+        {
+            let why = format!(
+                "the polynomial funnel proved {:.1} deg²/s, {:.1} % of the true area, and the core more",
+                p.proof.area_after_deg2_s,
+                100.0 * p.proof.area_after_deg2_s / t.area_deg2_per_s
+            );
+            match super::quadratic::prove_core(af, t, candidates, settings, &why) {
+                Ok(core) if core.proof.area_after_deg2_s > p.proof.area_after_deg2_s => {
+                    (core, Some(why))
+                }
+                _ => (p, None),
+            }
         }
+        Ok(p) => (p, None),
+        Err(e) if settings.quadratic_core && e.core_may_help() => {
+            let why = e.to_string();
+            (
+                super::quadratic::prove_core(af, t, candidates, settings, &why)?,
+                Some(why),
+            )
+        }
+        Err(e) => return Err(e),
     })
 }
 
-impl PipelineError {
-    /// Whether the quadratic core may stand where this polynomial funnel failed: the
-    /// polynomial's own steps (barriers, SOS, validation, proof), not the truth or the input.
-    fn core_may_help(&self) -> bool {
-        matches!(
-            self,
-            Self::Barrier(_) | Self::Algorithm(_) | Self::NoValidIterate | Self::NotProved(_)
-        )
-    }
+/// With a parameter box: the robust true ROA and the funnel's coverage of it, which the
+/// summary in `data` then names.
+fn robust_coverage(
+    t: &Truth,
+    funnel: &Funnel,
+    region: &Region,
+    settings: &FunnelSettings,
+    data: &mut perch_shared::funnel::FunnelData,
+) -> Result<Option<RobustCoverage>, PipelineError> {
+    let parameter_box = &settings.parameter_box;
+    // A robust funnel is measured against the robust true ROA, which its summary then names.
+    Ok(if parameter_box.is_exact() {
+        None
+    } else {
+        let rs = RobustSettings {
+            truth: settings.truth.clone(),
+            ..RobustSettings::default()
+        };
+        let r = robust::compute(t, parameter_box, &rs, &|_, _| {})
+            .map_err(|e| PipelineError::RobustTruth(e.to_string()))?;
+        let inside = proved::area_inside_deg2_s(funnel, region, &|q, r_| r.contains(q, r_));
+        let coverage = if r.area() > 0.0 {
+            (inside / r.area()).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        data.summary.true_area_deg2_s = Some(r.area());
+        data.summary.coverage = Some(coverage);
+        Some(RobustCoverage {
+            truth: r,
+            inside_deg2_s: inside,
+            coverage,
+        })
+    })
 }
 
 /// The coordinates to try: `choice`'s, without the leg angle when a parameter that enters
@@ -685,170 +632,4 @@ fn coordinate_candidates(
         CoordinateChoice::Leg => Err(PipelineError::GeometryInLegAngle(geometric)),
         _ => Ok(CoordinateChoice::Pitch.candidates()),
     }
-}
-
-/// The airframes the barriers are fitted for: every vertex of the box around `af` (just `af`
-/// for an exact airframe). Each barrier is fitted to the smallest of their margins; the proof
-/// covers the whole box whatever the barriers were fitted for, and this keeps it from cutting
-/// the level at a barrier that one vertex crosses.
-fn barrier_airframes(af: &Airframe, parameter_box: &ParameterBox) -> Vec<Airframe> {
-    (0..parameter_box.vertex_count())
-        .map(|i| parameter_box.vertex(af, i))
-        .collect()
-}
-
-/// The distinct vector fields of the box's vertices around the centre `af`: the vertices
-/// with the margin-only parameters (α, μ, c, f_max) put back to the centre's values, without
-/// repeats and without the centre itself. Empty when no uncertain parameter enters the
-/// dynamics: then the nominal V̇ < 0 already holds for every parameter value.
-fn vertex_field_airframes(af: &Airframe, parameter_box: &ParameterBox) -> Vec<Airframe> {
-    let mut out: Vec<Airframe> = Vec::new();
-    for i in 0..parameter_box.vertex_count() {
-        let mut v = parameter_box.vertex(af, i);
-        for p in parameter_box.parameters.iter() {
-            let field = p.key.field();
-            if field.role == perch_shared::model::FieldRole::MarginOnly {
-                field.set(&mut v, field.get(af));
-            }
-        }
-        if v != *af && !out.contains(&v) {
-            out.push(v);
-        }
-    }
-    out
-}
-
-/// Certifies in the coordinates of `map`: barriers → Taylor model → Algorithms 1 and 2 →
-/// validation on the true dynamics → the artifact.
-fn certify(
-    af: &Airframe,
-    t: &Truth,
-    map: StateMap,
-    settings: &FunnelSettings,
-    margins: &MarginGrids,
-) -> Result<Certified, PipelineError> {
-    let mut times = PhaseTimes::default();
-    let t1 = Instant::now();
-    let region = *margins.region();
-    let scaling = scaling_of(t, map);
-    let fitted: Result<Vec<Barrier>, _> = bounding_constraints(t)
-        .par_iter()
-        .map(|&c| barrier::fit_barrier_on(margins, c, &scaling, &settings.barriers))
-        .collect();
-    let mut barriers = vec![barrier::nose_barrier(&scaling)];
-    barriers.extend(fitted?);
-    times.barriers_s = t1.elapsed().as_secs_f64();
-
-    let t2 = Instant::now();
-    let dynamics = taylor::polynomial_dynamics(af, &scaling, settings.taylor_order)?;
-    let vertex_fields = vertex_field_airframes(af, &settings.parameter_box);
-    let vertex_dynamics = vertex_fields
-        .iter()
-        .map(|v| taylor::polynomial_dynamics_off_equilibrium(v, &scaling, settings.taylor_order))
-        .collect::<Result<Vec<_>, _>>()?;
-    times.taylor_s = t2.elapsed().as_secs_f64();
-
-    let t3 = Instant::now();
-    let problem = PolyProblem {
-        dynamics: dynamics.clone(),
-        barriers: barriers.iter().map(|b| b.poly.clone()).collect(),
-        vertex_dynamics,
-    };
-    let area_points = ValidationGrid::new(t, &region, AREA_GRID).area_points(&scaling, &barriers);
-    let area = |v: &Poly| -> f64 { area_points.area(v) };
-    let result = roa::algorithm2::run_measured(&problem, &settings.algorithm, Some(&area))?;
-    times.sos_s = t3.elapsed().as_secs_f64();
-
-    let t4 = Instant::now();
-    let grid = ValidationGrid::new(t, &region, settings.validation_grid);
-    let mut prepared = grid.prepare(af, t, &scaling, &barriers);
-    // Validation only shrinks a candidate, so its unvalidated area bounds its validated one
-    // (measured on the coarser area grid, hence the 2 % allowance): candidates are validated
-    // from the largest down, until the best validated area beats every remaining bound.
-    let mut order: Vec<(usize, f64)> = result
-        .iterates
-        .iter()
-        .enumerate()
-        .map(|(i, it)| (i, 1.02 * area(&it.v)))
-        .collect();
-    order.sort_by(|a, b| b.1.total_cmp(&a.1));
-    let mut validations: Vec<Option<Validation>> = vec![None; result.iterates.len()];
-    let mut best: Option<(usize, f64)> = None;
-    for &(i, bound) in &order {
-        if best.is_some_and(|(_, a)| a >= bound) {
-            break;
-        }
-        let v = validation::validate_prepared(&mut prepared, &result.iterates[i].v);
-        if v.unsound_cells == 0 && v.level > 0.0 && best.is_none_or(|(_, a)| v.area_deg2_per_s > a)
-        {
-            best = Some((i, v.area_deg2_per_s));
-        }
-        validations[i] = Some(v);
-    }
-    let iterate_areas: Vec<Option<f64>> = validations
-        .iter()
-        .map(|v| v.as_ref().map(|v| v.area_deg2_per_s))
-        .collect();
-    let chosen = best.map(|(i, _)| i).ok_or(PipelineError::NoValidIterate)?;
-    times.validation_s = t4.elapsed().as_secs_f64();
-    let mut validation = validations[chosen]
-        .clone()
-        .ok_or(PipelineError::NoValidIterate)?;
-    // Over a parameter box the sampled pre-filter also runs at every distinct vertex field
-    // (outside the core that the synthesis left to the proof's local argument; the margins
-    // enter only through the barriers, already fitted to every vertex) and keeps the lowest
-    // level: the proof then starts where no vertex fails on the grid.
-    for vertex in &vertex_fields {
-        let at_vertex = validation::validate_outside(
-            vertex,
-            t,
-            &scaling,
-            &barriers,
-            &result.iterates[chosen].v,
-            &grid,
-            result.core_level,
-        );
-        if at_vertex.level < validation.level {
-            validation = at_vertex;
-        }
-    }
-    // Steps up to and including the V-step that produced the chosen iterate: the last valid
-    // one of its iteration (a refused V-step is retried with a larger Gram margin, and an
-    // iteration whose extrapolated start led nowhere is run again).
-    let chosen_steps = if chosen == 0 {
-        1
-    } else {
-        result
-            .steps
-            .iter()
-            .rposition(|s| {
-                matches!(s.step, StepKind::VStep { iteration, .. } if iteration == chosen)
-                    && s.valid
-            })
-            .map_or(result.steps.len(), |p| p + 1)
-    };
-    let funnel = artifact::build_artifact(
-        af,
-        &scaling,
-        &result.iterates[chosen].v,
-        &barriers,
-        &result.steps,
-        chosen_steps,
-        chosen,
-        &validation,
-        t.area_deg2_per_s,
-        settings.taylor_order,
-    )?;
-    Ok(Certified {
-        funnel,
-        barriers,
-        scaling,
-        region,
-        dynamics,
-        algorithm: result,
-        chosen,
-        validation,
-        iterate_areas,
-        times,
-    })
 }

@@ -6,7 +6,10 @@
 //!
 //! Never writes an unproved funnel: every artifact this returns was proved as it stands.
 
+use super::certify::Certified;
+use super::pipeline::PipelineError;
 use perch_shared::funnel::{Funnel, PROOF_METHOD_LEN, ProofRecord};
+use perch_shared::model::ParameterBox;
 use perch_shared::proof::{Condition, METHOD, Outcome};
 
 use super::barrier::Region;
@@ -236,4 +239,27 @@ pub fn prove_and_shrink(
             total_time_s: total,
         },
     ))
+}
+/// A certified candidate with its proved funnel and the proof's record; boxed where it is
+/// passed on (two funnels with their basin storage are about 100 KiB: too much to move
+/// through the frames of a worker thread's 2 MiB stack).
+pub(super) struct Proved {
+    pub(super) c: Certified,
+    pub(super) funnel: Funnel,
+    pub(super) proof: ProofSummary,
+}
+
+/// The proof on the true dynamics of a certified candidate, over the whole parameter box
+/// (the sampled validation was the pre-filter; the proof decides what is written).
+pub(super) fn prove_certified(
+    c: Certified,
+    parameter_box: &ParameterBox,
+    search: &LevelSearch,
+) -> Result<Box<Proved>, PipelineError> {
+    let mut with_box = c.funnel.data().clone();
+    with_box.proof.parameter_box = parameter_box.clone();
+    let with_box = Funnel::new(with_box)
+        .map_err(|e| super::artifact::ArtifactError::from_message(e.to_string()))?;
+    let (funnel, proof) = prove_and_shrink(&with_box, &c.region, search)?;
+    Ok(Box::new(Proved { c, funnel, proof }))
 }

@@ -17,12 +17,15 @@ use perch_shared::model::{Airframe, Constraint, Margins};
 
 use super::artifact;
 use super::barrier::Region;
-use super::pipeline::{Certified, FunnelSettings, PipelineError, scaling_of};
+use super::certify::Certified;
+use super::pipeline::{FunnelSettings, PipelineError, region_of, scaling_of};
+use super::proved::{Proved, prove_certified};
 use super::taylor::{self, Scaling};
 use super::validation::{self, ValidationGrid};
 use crate::poly::Poly;
 use crate::roa::{AlgorithmResult, Iterate, StopReason, solve_lyapunov};
 use crate::truth::Truth;
+use perch_shared::coords::Coordinates;
 
 /// The radius, in z, of the ball that the first candidate {V ≤ 1} contains: twice the
 /// region's half-extent (z is the state normalised by the true ROA's half-extent), so the
@@ -245,6 +248,72 @@ fn core_artifact(
         iterate_areas: vec![None],
         times: Default::default(),
     })
+}
+
+/// The largest proved quadratic core over the coordinates `candidates`; the first error
+/// when none is proved (a rest state that is unstable or unsafe is the same in all).
+pub(super) fn prove_core(
+    af: &Airframe,
+    t: &Truth,
+    candidates: &[Coordinates],
+    settings: &FunnelSettings,
+    why: &str,
+) -> Result<Box<Proved>, PipelineError> {
+    let region = region_of(t, settings.region_padding);
+    let mut best: Option<Box<Proved>> = None;
+    let mut first_error = None;
+    for &coordinates in candidates {
+        let candidates = StateMap::new(coordinates, af)
+            .map_err(PipelineError::Coordinates)
+            .and_then(|map| candidate_cores(af, t, map, &region, settings, why));
+        let candidates = match candidates {
+            Ok(c) => c,
+            Err(e) => {
+                first_error.get_or_insert(e);
+                continue;
+            }
+        };
+        // The largest validated core that the proof holds.
+        let mut proved = Err(PipelineError::NoValidIterate);
+        for candidate in candidates {
+            proved = candidate
+                .and_then(|c| prove_certified(c, &settings.parameter_box, &settings.proof_search));
+            if proved.is_ok() {
+                break;
+            }
+        }
+        match proved {
+            Ok(p)
+                if best
+                    .as_ref()
+                    .is_none_or(|b| p.proof.area_after_deg2_s > b.proof.area_after_deg2_s) =>
+            {
+                best = Some(p);
+            }
+            Ok(_) => {}
+            Err(e) => {
+                first_error.get_or_insert(e);
+            }
+        }
+    }
+    best.ok_or_else(|| {
+        let e = first_error.unwrap_or(PipelineError::NoValidIterate);
+        match e {
+            PipelineError::RestState(_) => e,
+            other => PipelineError::Core(format!("{why}; and the quadratic core: {other}")),
+        }
+    })
+}
+
+impl PipelineError {
+    /// Whether the quadratic core may stand where this polynomial funnel failed: the
+    /// polynomial's own steps (barriers, SOS, validation, proof), not the truth or the input.
+    pub(super) fn core_may_help(&self) -> bool {
+        matches!(
+            self,
+            Self::Barrier(_) | Self::Algorithm(_) | Self::NoValidIterate | Self::NotProved(_)
+        )
+    }
 }
 
 #[cfg(test)]
