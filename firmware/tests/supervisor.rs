@@ -1092,7 +1092,7 @@ fn memory_footprint_is_bounded() {
     // certificate record and names), 256 B for a decision. Measured on x86_64: 8680, 7880,
     // 168 bytes before the estimator; 9584, 7904, 168 with it. Format 5 adds the proved
     // basin's cells inline, 6 B each at full capacity (`MAX_BASIN_CELLS`): measured 34744,
-    // 32840, 168 at 4096 cells (24 KiB of them).
+    // 32840, 168 at 4096 cells (24 KiB of them); 59320, 57416, 168 at 8192 (48 KiB).
     let basin = 6 * perch_firmware::perch_shared::basin::MAX_BASIN_CELLS + 256;
     let sup = std::mem::size_of::<Supervisor>();
     let funnel = std::mem::size_of::<Funnel>();

@@ -79,7 +79,8 @@ impl<'de> Deserialize<'de> for BasinCell {
 /// `gap << 4 | size_log2`, where `gap` is the Morton distance from the end of the previous
 /// cell (0 for a cell that follows on), then the round byte. Neighbouring cells are close in
 /// Morton order, so a cell takes 2 to 3 bytes at depth 9 (6 as tuples); at most
-/// [`CELL_BYTES_MAX`]. Decoding streams the bytes into the cells without a buffer, and
+/// [`cells_codec::CELL_BYTES_MAX`]. Decoding streams the bytes into the cells without a
+/// buffer, and
 /// refuses a varint that runs on, a cell past the capacity, a coordinate past 16 bits or a
 /// sequence that ends inside a cell; [`Basin::validate`] then checks the rest.
 pub mod cells_codec {

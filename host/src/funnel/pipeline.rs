@@ -502,14 +502,14 @@ fn certify_each(
     }
 }
 
+/// Each coordinate system tried, with its validated area (deg²/s) or why it gave none.
+type Tried = Vec<(Coordinates, Result<f64, String>)>;
+
 /// What each run gave (its validated area or its error), and the largest validated funnel;
 /// if none, the first run's error.
 fn largest(
     runs: Vec<(Coordinates, Result<Certified, PipelineError>)>,
-) -> (
-    Vec<(Coordinates, Result<f64, String>)>,
-    Result<Certified, PipelineError>,
-) {
+) -> (Tried, Result<Certified, PipelineError>) {
     let tried = runs
         .iter()
         .map(|(c, r)| {

@@ -132,7 +132,8 @@ pub fn check_rest_safe(af: &Airframe, q_a_rad: f64) -> Result<(), RestStateError
     })?;
     for c in Constraint::ALL {
         let margin = m.get(c);
-        if !(margin > 0.0) {
+        // Not `margin <= 0.0`: a NaN margin is unsafe too.
+        if margin.is_nan() || margin <= 0.0 {
             return Err(RestStateError::Unsafe {
                 constraint: c,
                 margin,
