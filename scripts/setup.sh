@@ -3,10 +3,12 @@
 # - Debian packages that the build links: OpenBLAS/LAPACK for clarabel's SDP cones
 #   (openblas-src's `system` feature finds them through pkg-config; its static link needs
 #   libgfortran from gfortran).
+# - Python 3 with venv: the tests' pymavlink/MAVProxy venv (`scripts/py-venv.sh`) and CI's
+#   size rule (`scripts/size-check.py`).
 # - The embedded target for the firmware size check, when it can be installed.
 set -euo pipefail
 
-packages=(libopenblas-dev pkg-config gfortran)
+packages=(libopenblas-dev pkg-config gfortran python3 python3-venv)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
