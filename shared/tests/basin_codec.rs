@@ -78,19 +78,73 @@ proptest! {
         round_trips(&with_cells(depth, &cells));
     }
 
+    /// Bytes changed inside the basin's own encoding (postcard, below the artifact's CRC,
+    /// which would refuse them first) decode to an error or to a basin that validation then
+    /// judges: never a panic.
     #[test]
-    fn garbage_in_the_cells_is_refused_never_a_panic(
+    fn garbage_in_the_cells_never_panics(
         flips in proptest::collection::vec((any::<prop::sample::Index>(), any::<u8>()), 1..8),
     ) {
         let cells = cells_from(9, &[(3, 5, 1, 0), (100, 7, 2, 1), (300, 400, 0, 2), (511, 511, 0, 3)]);
-        let mut bin = encoded(&with_cells(9, &cells));
-        let n = bin.len();
+        let basin = with_cells(9, &cells).data().basin.clone();
+        let mut buf = vec![0u8; MAX_ENCODED_LEN];
+        let mut bytes = postcard::to_slice(&basin, &mut buf).unwrap().to_vec();
+        let n = bytes.len();
         for (at, byte) in flips {
-            bin[at.index(n)] = byte;
+            bytes[at.index(n)] = byte;
         }
-        let mut slot = FunnelSlot::empty();
-        let _ = Funnel::decode(&bin);
-        let _ = slot.decode_into(&bin);
+        if let Ok(b) = postcard::from_bytes::<Basin>(&bytes) {
+            let _ = b.validate();
+        }
+    }
+}
+
+/// The packed cells as postcard writes them: the sequence's length, then its bytes.
+fn packed(bytes: &[u8]) -> Vec<u8> {
+    let mut out = vec![u8::try_from(bytes.len()).unwrap()];
+    out.extend_from_slice(bytes);
+    out
+}
+
+/// Malformed cells are refused by name: a varint that runs on, a sequence that ends inside a
+/// cell, a coordinate past 16 bits; well-formed ones decode to the cells they describe.
+#[test]
+fn malformed_cells_are_refused() {
+    use perch_shared::basin::cells_codec;
+    let decode = |bytes: &[u8]| -> Result<Vec<BasinCell>, String> {
+        let mut de = postcard::Deserializer::from_bytes(bytes);
+        cells_codec::deserialize(&mut de)
+            .map(|c| c.to_vec())
+            .map_err(|e| format!("{e:?}"))
+    };
+    // Two cells: (0, 0) of side 2, round 0; then the next 2 × 2 block, (2, 0), round 1.
+    assert_eq!(
+        decode(&packed(&[0x01, 0, 0x01, 1])).unwrap(),
+        vec![
+            BasinCell {
+                i: 0,
+                j: 0,
+                size_log2: 1,
+                round: 0
+            },
+            BasinCell {
+                i: 2,
+                j: 0,
+                size_log2: 1,
+                round: 1
+            },
+        ]
+    );
+    for bad in [
+        packed(&[0x80, 0x80, 0x80, 0x80, 0x80, 0x01, 0]), // six varint bytes
+        packed(&[0x01]),                                  // no round byte
+        packed(&[0x80]),                                  // ends inside the varint
+        // Two cells of the longest gap (2³¹ − 1) and side 2¹⁵: the second lies past 16 bits.
+        packed(&[
+            0xff, 0xff, 0xff, 0xff, 0x7f, 0, 0xff, 0xff, 0xff, 0xff, 0x7f, 0,
+        ]),
+    ] {
+        assert!(decode(&bad).is_err(), "{bad:?}");
     }
 }
 

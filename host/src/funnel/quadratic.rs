@@ -2,11 +2,12 @@
 //! polynomial funnel fits (a barrier negative at the rest state, an SOS step that does not
 //! solve, no iterate that survives validation, a proof refused at every level).
 //!
-//! V = z'Pz with A'P + PA = −I, A the Jacobian of the true field at the rest state (the
-//! Taylor model's linear part is the true Jacobian), and no barriers at all: the margins are
-//! those of the true model, checked on the sampled grid here and then exactly by the proof
-//! on the true dynamics that every funnel passes (`super::proved`). The basin is then proved
-//! into it, so the certified set no longer depends on a polynomial fitting the boundary.
+//! V = z'Pz decreasing along A, the Jacobian of the true field at the rest state (the Taylor
+//! model's linear part is the true Jacobian), in several shapes ([`lyapunov_shapes`]), and
+//! no barriers at all: the margins are those of the true model, checked on the sampled grid
+//! here and then exactly by the proof on the true dynamics that every funnel passes
+//! (`super::proved`). The basin is then proved into it, so the certified set no longer
+//! depends on a polynomial fitting the boundary.
 //!
 //! A design gets no core only when its rest state is unstable or violates a margin (the
 //! error says which), or when the sampled validation leaves no level: never silently.
@@ -53,6 +54,9 @@ pub enum RestStateError {
         /// Its margin there (N, or rad for the nose).
         margin: f64,
     },
+    /// The model cannot evaluate the margins at the rest state.
+    #[error("the margins at the perched rest state cannot be evaluated: {0}")]
+    Unevaluable(String),
 }
 
 /// Ratios of the ellipse's semi-axes tried along the eigenvectors (2^-6 to 2^6): a heavily
@@ -60,18 +64,14 @@ pub enum RestStateError {
 /// only a long thin ellipse along it fits there.
 const AXIS_RATIOS_LOG2: std::ops::RangeInclusive<i32> = -6..=6;
 
-/// The validated cores handed to the proof, largest first: a very thin ellipse may validate
-/// on the grid and still fail the proof's local argument at the rest state (a slow
-/// eigenvalue leaves little decay), and the next shape then stands.
-const CORES_TO_PROVE: usize = 24;
-
 /// Orientations of Q tried for complex eigenvalues (multiples of 180° / this).
 const Q_ORIENTATIONS: usize = 4;
 
 /// The positive definite P whose z'Pz decreases along the linearisation `a` (stable), in the
-/// shapes the core tries. Real eigenvalues: P = W⁻ᵀ diag(1, r²) W⁻¹ with W the eigenvectors,
-/// for each ratio r (each term of V decays on its own). Complex ones: A'P + PA = −Q for
-/// Q = I and Q = R diag(1, w) R' over [`Q_ORIENTATIONS`] and w = 1/16, 16.
+/// shapes the core tries. For real eigenvalues, P = W⁻ᵀ diag(1, r²) W⁻¹ with W the
+/// eigenvectors, for each ratio r (each term of V decays on its own); and for every A, the
+/// solutions of A'P + PA = −Q for Q = I and Q = R diag(1, w) R' over [`Q_ORIENTATIONS`] and
+/// w = 1/16, 16.
 fn lyapunov_shapes(a: &DMatrix<f64>) -> Result<Vec<DMatrix<f64>>, PipelineError> {
     let (tr, det) = (a[(0, 0)] + a[(1, 1)], a.determinant());
     let disc = tr * tr - 4.0 * det;
@@ -126,13 +126,11 @@ fn lyapunov_shapes(a: &DMatrix<f64>) -> Result<Vec<DMatrix<f64>>, PipelineError>
 
 /// Checks that the rest state `q_a_rad` (at rest) is strictly safe: every margin > 0.
 pub fn check_rest_safe(af: &Airframe, q_a_rad: f64) -> Result<(), RestStateError> {
-    let m = Margins::<f64>::at(af, q_a_rad, 0.0).map_err(|_| RestStateError::Unsafe {
-        constraint: Constraint::Nose,
-        margin: f64::NAN,
-    })?;
+    let m = Margins::<f64>::at(af, q_a_rad, 0.0)
+        .map_err(|e| RestStateError::Unevaluable(e.to_string()))?;
     for c in Constraint::ALL {
         let margin = m.get(c);
-        // Not `margin <= 0.0`: a NaN margin is unsafe too.
+        // A NaN margin is unsafe too.
         if margin.is_nan() || margin <= 0.0 {
             return Err(RestStateError::Unsafe {
                 constraint: c,
@@ -143,8 +141,10 @@ pub fn check_rest_safe(af: &Airframe, q_a_rad: f64) -> Result<(), RestStateError
     Ok(())
 }
 
-/// The candidate cores in the coordinates of `map`, the largest validated first (at most
-/// [`CORES_TO_PROVE`]): for each shape of [`lyapunov_shapes`], V = z'Pz scaled so that
+/// The candidate cores in the coordinates of `map`, the largest validated first (a very thin
+/// ellipse may validate on the grid and still fail the proof's local argument at the rest
+/// state, where a slow eigenvalue leaves little decay; the next shape then stands): for each
+/// shape of [`lyapunov_shapes`], V = z'Pz scaled so that
 /// {V ≤ 1} holds the ball of [`START_RADIUS_Z`], validated on the grid (which cuts the level
 /// below every sampled failure: a margin violated, V̇ ≥ 0, a truth cell that fails), as the
 /// artifact at the validated level. The proof on the true dynamics follows in the pipeline,
@@ -184,7 +184,6 @@ pub(super) fn candidate_cores(
         ));
     }
     validated.sort_by(|x, y| y.2.area_deg2_per_s.total_cmp(&x.2.area_deg2_per_s));
-    validated.truncate(CORES_TO_PROVE);
     Ok(validated
         .into_iter()
         .map(|(p, v, validation)| {
@@ -264,10 +263,10 @@ pub(super) fn prove_core(
     let mut best: Option<Box<Proved>> = None;
     let mut first_error = None;
     for &coordinates in candidates {
-        let candidates = StateMap::new(coordinates, af)
+        let cores = StateMap::new(coordinates, af)
             .map_err(PipelineError::Coordinates)
             .and_then(|map| candidate_cores(af, t, map, &region, settings, why));
-        let candidates = match candidates {
+        let cores = match cores {
             Ok(c) => c,
             Err(e) => {
                 first_error.get_or_insert(e);
@@ -276,8 +275,8 @@ pub(super) fn prove_core(
         };
         // The largest validated core that the proof holds.
         let mut proved = Err(PipelineError::NoValidIterate);
-        for candidate in candidates {
-            proved = candidate
+        for core in cores {
+            proved = core
                 .and_then(|c| prove_certified(c, &settings.parameter_box, &settings.proof_search));
             if proved.is_ok() {
                 break;
