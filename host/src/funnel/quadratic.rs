@@ -3,7 +3,7 @@
 //! solve, no iterate that survives validation, a proof refused at every level).
 //!
 //! V = z'Pz decreasing along A, the Jacobian of the true field at the rest state (the Taylor
-//! model's linear part is the true Jacobian), in several shapes ([`lyapunov_shapes`]), and
+//! model's linear part is the true Jacobian), in several shapes (`lyapunov_shapes`), and
 //! no barriers at all: the margins are those of the true model, checked on the sampled grid
 //! here and then exactly by the proof on the true dynamics that every funnel passes
 //! (`super::proved`). The basin is then proved into it, so the certified set no longer
