@@ -65,7 +65,7 @@ impl Default for BasinSettings {
 }
 
 /// Why no basin was synthesised.
-#[derive(Debug, thiserror::Error)]
+#[derive(Debug, Clone, thiserror::Error)]
 pub enum BasinError {
     /// The settings are out of range.
     #[error("invalid basin settings: {0}")]
@@ -78,6 +78,9 @@ pub enum BasinError {
     /// The truth holds no safe state to cover.
     #[error("the true ROA is empty: nothing to cover")]
     EmptyTruth,
+    /// The funnel with the basin is not a valid artifact.
+    #[error("{0}")]
+    Artifact(#[from] perch_shared::funnel::FunnelError),
 }
 
 /// What the synthesis did.
@@ -580,30 +583,20 @@ pub fn synthesize(
     ))
 }
 
-/// Proves the basin of the proved funnel `data` (on one airframe) and writes it, with the
-/// certified set's area (F ∪ basin, on the membership grid of `region`) and coverage, into
-/// `data`; F's own area stays in `summary.funnel_area_deg2_s`. A parameter box is refused
-/// (the data is left as it was).
+/// The proved funnel F with its proved basin (a new artifact; F is left as it was), whose membership is F ∪ basin, the synthesis'
+/// outcome, and the certified set's area (F ∪ basin, deg²/s on the membership grid of
+/// `region`). A funnel proved over a parameter box is refused.
 pub fn attach(
-    data: &mut perch_shared::funnel::FunnelData,
+    funnel: &Funnel,
     truth: &Truth,
     region: &crate::funnel::barrier::Region,
     settings: &BasinSettings,
-) -> Result<BasinOutcome, BasinError> {
-    let funnel = Funnel::new(data.clone()).map_err(|_| BasinError::Settings("invalid funnel"))?;
-    let (basin, report) = synthesize(&funnel, truth, settings)?;
-    let mut with = data.clone();
-    with.basin = basin;
-    let with_basin =
-        Funnel::new(with.clone()).map_err(|_| BasinError::Settings("invalid basin"))?;
-    let coverage = coverage(&with_basin, &with.basin, truth);
+) -> Result<(Funnel, BasinOutcome, f64), BasinError> {
+    let (basin, report) = synthesize(funnel, truth, settings)?;
+    let with_basin = funnel.clone().with_basin(basin)?;
+    let coverage = coverage(&with_basin, &with_basin.data().basin, truth);
     let area = crate::funnel::proved::area_deg2_s(&with_basin, region);
-    with.summary.certified_area_deg2_s = area;
-    if let Some(true_area) = with.summary.true_area_deg2_s.filter(|a| *a > 0.0) {
-        with.summary.coverage = Some((area / true_area).clamp(0.0, 1.0));
-    }
-    *data = with;
-    Ok(BasinOutcome { report, coverage })
+    Ok((with_basin, BasinOutcome { report, coverage }, area))
 }
 
 /// The z box of an x box in degrees, for tests and pictures.

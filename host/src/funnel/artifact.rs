@@ -17,17 +17,18 @@ use crate::poly::Poly;
 use crate::poly::dense::to_dense;
 use crate::roa::{StepKind, StepRecord};
 
-/// Why the artifact could not be built (a name or a list too long for its fixed capacity,
-/// a polynomial outside its monomial order).
+/// Why the artifact could not be built.
 #[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-pub struct ArtifactError(String);
-
-impl ArtifactError {
-    /// An error with this message.
-    pub fn from_message(message: String) -> Self {
-        Self(message)
-    }
+pub enum ArtifactError {
+    /// A name or a list longer than the artifact's fixed capacity.
+    #[error("the {0} does not fit the artifact's capacity")]
+    Capacity(&'static str),
+    /// A polynomial outside the artifact's monomial order.
+    #[error("{0}")]
+    Dense(#[from] crate::poly::dense::DenseError),
+    /// The assembled data is not a valid funnel.
+    #[error("{0}")]
+    Invalid(#[from] perch_shared::funnel::FunnelError),
 }
 
 /// The model identifier written into the artifact.
@@ -63,13 +64,12 @@ pub fn build_artifact(
     true_area: f64,
     order: u32,
 ) -> Result<Funnel, ArtifactError> {
-    let err = ArtifactError;
-    let dense =
-        |p: &Poly| -> Result<Poly2, ArtifactError> { to_dense(p).map_err(|e| err(e.to_string())) };
+    let err = ArtifactError::Capacity;
+    let dense = |p: &Poly| -> Result<Poly2, ArtifactError> { Ok(to_dense(p)?) };
     let mut out_barriers = heapless::Vec::new();
     for b in barriers {
-        let name = heapless::String::try_from(b.constraint.label())
-            .map_err(|_| err("barrier name".into()))?;
+        let name =
+            heapless::String::try_from(b.constraint.label()).map_err(|_| err("barrier name"))?;
         out_barriers
             .push(artifact::Barrier {
                 name,
@@ -77,7 +77,7 @@ pub fn build_artifact(
                 exact: b.exact,
                 poly: dense(&b.poly)?,
             })
-            .map_err(|_| err("too many barriers".into()))?;
+            .map_err(|_| err("list of barriers"))?;
     }
     // The steps that built the chosen iterate; the artifact keeps the last that fit.
     let used = &steps[..chosen_steps.min(steps.len())];
@@ -85,13 +85,13 @@ pub fn build_artifact(
     let skip = used.len().saturating_sub(artifact::MAX_SOLVER_STEPS);
     for s in used.iter().skip(skip) {
         let label = heapless::String::try_from(step_label(s.step).as_str())
-            .map_err(|_| err("step label".into()))?;
+            .map_err(|_| err("step label"))?;
         out_steps
             .push(SolverStep {
                 label,
                 status: s.status,
             })
-            .map_err(|_| err("too many steps".into()))?;
+            .map_err(|_| err("list of solver steps"))?;
     }
     let worst_residual = used
         .iter()
@@ -119,17 +119,14 @@ pub fn build_artifact(
         ("level-after-validation", validation.level),
     ] {
         let check = PostHocCheck {
-            name: heapless::String::try_from(name).map_err(|_| err("check name".into()))?,
+            name: heapless::String::try_from(name).map_err(|_| err("check name"))?,
             passed: true,
             worst_value: Some(worst),
         };
-        checks
-            .push(check)
-            .map_err(|_| err("too many checks".into()))?;
+        checks.push(check).map_err(|_| err("list of checks"))?;
     }
     let data = FunnelData {
-        header: Header::new(&model_id(scaling.map.coordinates(), order), *af)
-            .map_err(|e| err(e.to_string()))?,
+        header: Header::new(&model_id(scaling.map.coordinates(), order), *af)?,
         coordinates: scaling.map.coordinates(),
         scaling: scaling.d,
         equilibrium: scaling.x0,
@@ -151,7 +148,7 @@ pub fn build_artifact(
         },
         // Filled in by `super::proved` once the proof on the true dynamics holds.
         proof: ProofRecord {
-            method: heapless::String::try_from("none").map_err(|_| err("proof method".into()))?,
+            method: heapless::String::try_from("none").map_err(|_| err("proof method"))?,
             proved: false,
             boxes: 0,
             smallest_box: 0.0,
@@ -161,5 +158,5 @@ pub fn build_artifact(
         // Filled in by the pipeline once F is proved (`crate::basin`).
         basin: perch_shared::basin::Basin::empty(),
     };
-    Funnel::new(data).map_err(|e| err(e.to_string()))
+    Ok(Funnel::new(data)?)
 }

@@ -20,8 +20,10 @@ use crate::poly::Poly;
 use crate::roa::{self, AlgorithmResult, PolyProblem, StepKind};
 use crate::truth::Truth;
 
-/// One coordinate system's certification (everything of [`FunnelOutcome`] but the truth).
-pub(super) struct Certified {
+/// The first link of the pipeline's chain candidate → proved → artifact: one coordinate
+/// system's certified and validated funnel at level 1, not yet proved (its record says
+/// `none`), with what built it. [`super::proved::prove_certified`] makes it a `Proved`.
+pub(super) struct Candidate {
     pub(super) funnel: Funnel,
     pub(super) barriers: Vec<Barrier>,
     pub(super) scaling: Scaling,
@@ -106,7 +108,7 @@ pub(super) fn certify(
     map: StateMap,
     settings: &FunnelSettings,
     margins: &MarginGrids,
-) -> Result<Certified, PipelineError> {
+) -> Result<Candidate, PipelineError> {
     let mut times = PhaseTimes::default();
     let t1 = Instant::now();
     let region = *margins.region();
@@ -197,7 +199,7 @@ pub(super) fn certify(
         t.area_deg2_per_s,
         settings.taylor_order,
     )?;
-    Ok(Certified {
+    Ok(Candidate {
         funnel,
         barriers,
         scaling,

@@ -18,7 +18,7 @@ use serde::Serialize;
 
 use super::artifact::ArtifactError;
 use super::barrier::{self, Barrier, BarrierSettings, MarginGrids, Region};
-use super::certify::Certified;
+use super::certify::Candidate;
 use super::proved::{self, NotProved, ProofSummary, Proved, prove_certified};
 use super::taylor::{self, Scaling};
 use super::validation::Validation;
@@ -260,7 +260,7 @@ pub struct FunnelOutcome {
     /// parameter value) and the funnel's coverage of it.
     pub robust: Option<RobustCoverage>,
     /// The proved basin's synthesis, or why none was built (`None`: not asked for).
-    pub basin: Option<Result<crate::basin::BasinOutcome, String>>,
+    pub basin: Option<Result<crate::basin::BasinOutcome, crate::basin::BasinError>>,
     /// Why no polynomial funnel was written, when F is the quadratic core
     /// ([`super::quadratic`]); `None` for a polynomial funnel.
     pub core: Option<String>,
@@ -364,50 +364,65 @@ pub fn generate(
     settings: &FunnelSettings,
     progress: truth::Progress<'_>,
 ) -> Result<FunnelOutcome, PipelineError> {
-    generate_noting_truth(af, settings, progress).0
+    generate_noting_truth(af, settings, progress).map_err(|failed| failed.error)
 }
 
-/// [`generate`], and the true area (deg²/s) whenever the truth was computed, also when a
-/// later phase failed: a sweep's failed row still reports it, without a second truth.
+/// A design for which the pipeline wrote no funnel: why, and its true area (deg²/s) when the
+/// truth was computed before the later phase failed (a sweep's failed row reports it, without
+/// a second truth).
+#[derive(Debug, thiserror::Error)]
+#[error("{error}")]
+pub struct Failed {
+    /// Why no funnel was written.
+    pub error: PipelineError,
+    /// The true area, if the truth was computed.
+    pub true_area_deg2_s: Option<f64>,
+}
+
+impl From<PipelineError> for Failed {
+    fn from(error: PipelineError) -> Self {
+        Self {
+            error,
+            true_area_deg2_s: None,
+        }
+    }
+}
+
+/// [`generate`], with the true area also when a phase after the truth failed.
 pub fn generate_noting_truth(
     af: &Airframe,
     settings: &FunnelSettings,
     progress: truth::Progress<'_>,
-) -> (Result<FunnelOutcome, PipelineError>, Option<f64>) {
+) -> Result<FunnelOutcome, Failed> {
     // A funnel with its basin storage is about 50 KiB inline (`shared::basin::MAX_BASIN_CELLS`),
     // and the proof and the basin pass a few of them down their frames, past a test thread's
     // 2 MiB: the pipeline runs on a thread of its own with a deep stack. Not from a rayon
     // worker, which must not block on a thread whose rayon work its pool would then run (a
     // sweep's designs: their pool has workers of this stack instead, `pipeline_pool`).
     if rayon::current_thread_index().is_some() {
-        let mut true_area = None;
-        let result = generate_into(af, settings, progress, &mut true_area);
-        return (result, true_area);
+        return run(af, settings, progress);
     }
     std::thread::scope(|scope| {
         let worker = std::thread::Builder::new()
             .name("perch-pipeline".into())
             .stack_size(PIPELINE_STACK_BYTES)
-            .spawn_scoped(scope, || {
-                let mut true_area = None;
-                let result = generate_into(af, settings, progress, &mut true_area);
-                (result, true_area)
-            });
+            .spawn_scoped(scope, || run(af, settings, progress));
         match worker {
             Ok(handle) => handle
                 .join()
                 .unwrap_or_else(|panic| std::panic::resume_unwind(panic)),
-            Err(e) => (Err(PipelineError::Thread(e.to_string())), None),
+            Err(e) => Err(PipelineError::Thread(e.to_string()).into()),
         }
     })
 }
 
-fn generate_into(
+/// The chain: the truth, a candidate per coordinate system, the largest proved (or the
+/// quadratic core), then the artifact, assembled once.
+fn run(
     af: &Airframe,
     settings: &FunnelSettings,
     progress: truth::Progress<'_>,
-    true_area: &mut Option<f64>,
-) -> Result<FunnelOutcome, PipelineError> {
+) -> Result<FunnelOutcome, Failed> {
     let parameter_box = &settings.parameter_box;
     // A robust funnel is synthesised for the box's centre, which the artifact's header names.
     let centre;
@@ -419,26 +434,60 @@ fn generate_into(
     };
     let candidates = coordinate_candidates(settings.coordinates, parameter_box)?;
     let t0 = Instant::now();
-    let t = truth::compute(af, &settings.truth, progress)?;
+    let t = truth::compute(af, &settings.truth, progress).map_err(PipelineError::from)?;
     let truth_s = t0.elapsed().as_secs_f64();
-    *true_area = Some(t.area_deg2_per_s);
+    let true_area_deg2_s = Some(t.area_deg2_per_s);
+    let noting_truth = |error| Failed {
+        error,
+        true_area_deg2_s,
+    };
 
     let runs = certify_each(af, &t, candidates, settings);
     let (tried, best) = largest(runs);
     // The polynomial funnel, proved; where none fits or none is proved, the quadratic core.
     let polynomial = best.and_then(|c| prove_certified(c, parameter_box, &settings.proof_search));
-    let (proved, core) = choose_f(af, &t, candidates, settings, polynomial)?;
-    let Proved { c, funnel, proof } = *proved;
-    let mut data = funnel.data().clone();
-    data.summary.certified_area_deg2_s = proof.area_after_deg2_s;
-    data.summary.funnel_area_deg2_s = proof.area_after_deg2_s;
-    data.summary.coverage = Some((proof.area_after_deg2_s / t.area_deg2_per_s).clamp(0.0, 1.0));
-    let basin = settings
-        .basin
-        .as_ref()
-        .map(|b| crate::basin::attach(&mut data, &t, &c.region, b).map_err(|e| e.to_string()));
-    let robust = robust_coverage(&t, &funnel, &c.region, settings, &mut data)?;
-    let funnel = Funnel::new(data).map_err(|e| ArtifactError::from_message(e.to_string()))?;
+    let (proved, core) =
+        choose_f(af, &t, candidates, settings, polynomial).map_err(noting_truth)?;
+    assemble(*proved, t, truth_s, tried, core, settings).map_err(noting_truth)
+}
+
+/// The last link of the chain: the proved funnel with its basin and the summary that names
+/// the certified set (F ∪ basin) and what it covers, built once from the proved funnel by
+/// the artifact's typed steps (`Funnel::with_basin`, `Funnel::with_summary`).
+fn assemble(
+    proved: Proved,
+    t: Truth,
+    truth_s: f64,
+    tried: Tried,
+    core: Option<String>,
+    settings: &FunnelSettings,
+) -> Result<FunnelOutcome, PipelineError> {
+    let Proved { c, funnel, proof } = proved;
+    let mut summary = funnel.data().summary;
+    summary.certified_area_deg2_s = proof.area_after_deg2_s;
+    summary.funnel_area_deg2_s = proof.area_after_deg2_s;
+    summary.coverage = Some((proof.area_after_deg2_s / t.area_deg2_per_s).clamp(0.0, 1.0));
+    let (funnel, basin) = match &settings.basin {
+        None => (funnel, None),
+        // A basin refused (over a parameter box) leaves F as it was; the report says why.
+        Some(b) => match crate::basin::attach(&funnel, &t, &c.region, b) {
+            Err(e) => (funnel, Some(Err(e))),
+            Ok((with_basin, outcome, area)) => {
+                summary.certified_area_deg2_s = area;
+                if let Some(true_area) = summary.true_area_deg2_s.filter(|a| *a > 0.0) {
+                    summary.coverage = Some((area / true_area).clamp(0.0, 1.0));
+                }
+                (with_basin, Some(Ok(outcome)))
+            }
+        },
+    };
+    let robust = robust_coverage(&t, &funnel, &c.region, settings)?;
+    if let Some(r) = &robust {
+        // A robust funnel is measured against the robust true ROA, which its summary names.
+        summary.true_area_deg2_s = Some(r.truth.area());
+        summary.coverage = Some(r.coverage);
+    }
+    let funnel = funnel.with_summary(summary).map_err(ArtifactError::from)?;
     Ok(FunnelOutcome {
         funnel,
         proof,
@@ -466,7 +515,7 @@ fn certify_each(
     t: &Truth,
     candidates: &[Coordinates],
     settings: &FunnelSettings,
-) -> Vec<(Coordinates, Result<Certified, PipelineError>)> {
+) -> Vec<(Coordinates, Result<Candidate, PipelineError>)> {
     let parameter_box = &settings.parameter_box;
     // The region is the truth's (in x), the same in every coordinate system, and so are the
     // constraint margins on its grids: computed once, for every barrier fit of every run.
@@ -476,7 +525,7 @@ fn certify_each(
         &region,
         &settings.barriers,
     );
-    let run = |c: Coordinates| -> Result<Certified, PipelineError> {
+    let run = |c: Coordinates| -> Result<Candidate, PipelineError> {
         let map = StateMap::new(c, af).map_err(PipelineError::Coordinates)?;
         super::certify::certify(af, t, map, settings, &margins)
     };
@@ -508,8 +557,8 @@ type Tried = Vec<(Coordinates, Result<f64, String>)>;
 /// What each run gave (its validated area or its error), and the largest validated funnel;
 /// if none, the first run's error.
 fn largest(
-    runs: Vec<(Coordinates, Result<Certified, PipelineError>)>,
-) -> (Tried, Result<Certified, PipelineError>) {
+    runs: Vec<(Coordinates, Result<Candidate, PipelineError>)>,
+) -> (Tried, Result<Candidate, PipelineError>) {
     let tried = runs
         .iter()
         .map(|(c, r)| {
@@ -521,7 +570,7 @@ fn largest(
             )
         })
         .collect();
-    let mut best: Option<Certified> = None;
+    let mut best: Option<Candidate> = None;
     let mut first_error = None;
     for (_, r) in runs {
         match r {
@@ -582,40 +631,35 @@ fn choose_f(
     })
 }
 
-/// With a parameter box: the robust true ROA and the funnel's coverage of it, which the
-/// summary in `data` then names.
+/// With a parameter box: the robust true ROA (states that perch at every sampled parameter
+/// value) and the funnel's coverage of it.
 fn robust_coverage(
     t: &Truth,
     funnel: &Funnel,
     region: &Region,
     settings: &FunnelSettings,
-    data: &mut perch_shared::funnel::FunnelData,
 ) -> Result<Option<RobustCoverage>, PipelineError> {
     let parameter_box = &settings.parameter_box;
-    // A robust funnel is measured against the robust true ROA, which its summary then names.
-    Ok(if parameter_box.is_exact() {
-        None
+    if parameter_box.is_exact() {
+        return Ok(None);
+    }
+    let rs = RobustSettings {
+        truth: settings.truth.clone(),
+        ..RobustSettings::default()
+    };
+    let r = robust::compute(t, parameter_box, &rs, &|_, _| {})
+        .map_err(|e| PipelineError::RobustTruth(e.to_string()))?;
+    let inside = proved::area_inside_deg2_s(funnel, region, &|q, r_| r.contains(q, r_));
+    let coverage = if r.area() > 0.0 {
+        (inside / r.area()).clamp(0.0, 1.0)
     } else {
-        let rs = RobustSettings {
-            truth: settings.truth.clone(),
-            ..RobustSettings::default()
-        };
-        let r = robust::compute(t, parameter_box, &rs, &|_, _| {})
-            .map_err(|e| PipelineError::RobustTruth(e.to_string()))?;
-        let inside = proved::area_inside_deg2_s(funnel, region, &|q, r_| r.contains(q, r_));
-        let coverage = if r.area() > 0.0 {
-            (inside / r.area()).clamp(0.0, 1.0)
-        } else {
-            0.0
-        };
-        data.summary.true_area_deg2_s = Some(r.area());
-        data.summary.coverage = Some(coverage);
-        Some(RobustCoverage {
-            truth: r,
-            inside_deg2_s: inside,
-            coverage,
-        })
-    })
+        0.0
+    };
+    Ok(Some(RobustCoverage {
+        truth: r,
+        inside_deg2_s: inside,
+        coverage,
+    }))
 }
 
 /// The coordinates to try: `choice`'s, without the leg angle when a parameter that enters

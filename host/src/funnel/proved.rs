@@ -6,7 +6,7 @@
 //!
 //! Never writes an unproved funnel: every artifact this returns was proved as it stands.
 
-use super::certify::Certified;
+use super::certify::Candidate;
 use super::pipeline::PipelineError;
 use perch_shared::funnel::{Funnel, PROOF_METHOD_LEN, ProofRecord};
 use perch_shared::model::ParameterBox;
@@ -65,10 +65,7 @@ pub struct NotProved(pub String);
 
 /// `funnel` at `level`, with the proof record.
 fn at_level(funnel: &Funnel, level: f64, record: ProofRecord) -> Option<Funnel> {
-    let mut d = funnel.data().clone();
-    d.level = level;
-    d.proof = record;
-    Funnel::new(d).ok()
+    funnel.with_proof(level, record).ok()
 }
 
 /// The record of a funnel not yet proved, over `funnel`'s parameter box.
@@ -244,7 +241,7 @@ pub fn prove_and_shrink(
 /// passed on (two funnels with their basin storage are about 100 KiB: too much to move
 /// through the frames of a worker thread's 2 MiB stack).
 pub(super) struct Proved {
-    pub(super) c: Certified,
+    pub(super) c: Candidate,
     pub(super) funnel: Funnel,
     pub(super) proof: ProofSummary,
 }
@@ -252,14 +249,18 @@ pub(super) struct Proved {
 /// The proof on the true dynamics of a certified candidate, over the whole parameter box
 /// (the sampled validation was the pre-filter; the proof decides what is written).
 pub(super) fn prove_certified(
-    c: Certified,
+    c: Candidate,
     parameter_box: &ParameterBox,
     search: &LevelSearch,
 ) -> Result<Box<Proved>, PipelineError> {
-    let mut with_box = c.funnel.data().clone();
-    with_box.proof.parameter_box = parameter_box.clone();
-    let with_box = Funnel::new(with_box)
-        .map_err(|e| super::artifact::ArtifactError::from_message(e.to_string()))?;
+    let record = ProofRecord {
+        parameter_box: parameter_box.clone(),
+        ..unproved(&c.funnel)
+    };
+    let with_box = c
+        .funnel
+        .with_proof(c.funnel.data().level, record)
+        .map_err(super::artifact::ArtifactError::from)?;
     let (funnel, proof) = prove_and_shrink(&with_box, &c.region, search)?;
     Ok(Box::new(Proved { c, funnel, proof }))
 }

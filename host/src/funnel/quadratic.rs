@@ -18,7 +18,7 @@ use perch_shared::model::{Airframe, Constraint, Margins};
 
 use super::artifact;
 use super::barrier::Region;
-use super::certify::Certified;
+use super::certify::Candidate;
 use super::pipeline::{FunnelSettings, PipelineError, region_of, scaling_of};
 use super::proved::{Proved, prove_certified};
 use super::taylor::{self, Scaling};
@@ -157,7 +157,7 @@ pub(super) fn candidate_cores(
     region: &Region,
     settings: &FunnelSettings,
     why: &str,
-) -> Result<Vec<Result<Certified, PipelineError>>, PipelineError> {
+) -> Result<Vec<Result<Candidate, PipelineError>>, PipelineError> {
     check_rest_safe(af, t.equilibrium.q_a_rad)?;
     let scaling = scaling_of(t, map);
     let dynamics = taylor::polynomial_dynamics(af, &scaling, settings.taylor_order)?;
@@ -207,7 +207,7 @@ fn core_artifact(
     p: DMatrix<f64>,
     v: Poly,
     validation: validation::Validation,
-) -> Result<Certified, PipelineError> {
+) -> Result<Candidate, PipelineError> {
     let funnel = artifact::build_artifact(
         af,
         scaling,
@@ -227,7 +227,7 @@ fn core_artifact(
         radius_sq: 1.0,
     };
     let shape = [[p[(0, 0)], p[(0, 1)]], [p[(1, 0)], p[(1, 1)]]];
-    Ok(Certified {
+    Ok(Candidate {
         funnel,
         barriers: Vec::new(),
         scaling: *scaling,

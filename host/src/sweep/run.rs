@@ -158,8 +158,7 @@ pub fn run_design(
         .cloned()
         .zip(design.values.iter().copied())
         .collect();
-    let (result, true_area) =
-        pipeline::generate_noting_truth(&design.airframe, settings, &|_, _, _| {});
+    let result = pipeline::generate_noting_truth(&design.airframe, settings, &|_, _, _| {});
     let total_s = started.elapsed().as_secs_f64();
     match result {
         Ok(o) => {
@@ -191,7 +190,10 @@ pub fn run_design(
             };
             (row, Some(o))
         }
-        Err(e) => {
+        Err(pipeline::Failed {
+            error: e,
+            true_area_deg2_s: true_area,
+        }) => {
             let (failed_in, proved) = match &e {
                 PipelineError::Truth(_) => (Phase::Truth, Proof::NotRun),
                 PipelineError::NotProved(_) => (Phase::Proof, Proof::No),

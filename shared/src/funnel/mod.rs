@@ -562,6 +562,39 @@ impl Funnel {
         Ok(())
     }
 
+    /// The same set at V ≤ `level` with `proof` as its proof record: the step of the proof's
+    /// level search, and of stating the parameter box the proof covers. The header, V, the
+    /// barriers and the scaling are as this funnel's (already valid, and what the derived
+    /// fields come from); only the level and what depends on the record are checked again.
+    pub fn with_proof(&self, level: f64, proof: ProofRecord) -> Result<Self, FunnelError> {
+        if !(level.is_finite() && level > 0.0) {
+            return Err(FunnelError::BadLevel);
+        }
+        let mut f = self.clone();
+        f.data.level = level;
+        f.data.proof = proof;
+        f.data.validate_certificate()?;
+        // A basin stands only beside a proof for one airframe.
+        f.data.validate_summary()?;
+        Ok(f)
+    }
+
+    /// The same funnel with `basin` as its basin (checked; a basin stands only beside a proof
+    /// for one airframe). Membership is then F ∪ basin.
+    pub fn with_basin(mut self, basin: Basin) -> Result<Self, FunnelError> {
+        self.data.basin = basin;
+        self.data.validate_summary()?;
+        Ok(self)
+    }
+
+    /// The same funnel with `summary` as its summary (checked: finite areas, a coverage in
+    /// [0, 1]). The summary reports; it changes no membership.
+    pub fn with_summary(mut self, summary: Summary) -> Result<Self, FunnelError> {
+        self.data.summary = summary;
+        self.data.validate_summary()?;
+        Ok(self)
+    }
+
     /// The schema contents.
     pub fn data(&self) -> &FunnelData {
         &self.data
@@ -591,6 +624,60 @@ mod tests {
 
     fn deg(q: f64, qd: f64) -> [f64; 2] {
         [q * RAD_PER_DEG, qd * RAD_PER_DEG]
+    }
+
+    /// Each typed step gives what validating the edited data from scratch gives, and refuses
+    /// what it refuses.
+    #[test]
+    fn typed_steps_agree_with_validating_from_scratch() {
+        let f = example::ellipse_with_nose_barrier().unwrap();
+        let from_scratch = |edit: &dyn Fn(&mut FunnelData)| {
+            let mut d = f.data().clone();
+            edit(&mut d);
+            Funnel::new(d)
+        };
+        let mut record = f.data().proof.clone();
+        record.time_s = 2.5;
+        for level in [0.5, 1.0, 3.0, 0.0, -1.0, f64::NAN, f64::INFINITY] {
+            let r = record.clone();
+            assert_eq!(
+                f.with_proof(level, r.clone()),
+                from_scratch(&|d| {
+                    d.level = level;
+                    d.proof = r.clone();
+                }),
+                "level {level}"
+            );
+        }
+        assert!(f.with_proof(0.5, record.clone()).is_ok());
+        let mut bad_record = record.clone();
+        bad_record.time_s = f64::NAN;
+        assert!(f.with_proof(1.0, bad_record).is_err());
+
+        let mut summary = f.data().summary;
+        summary.coverage = Some(0.5);
+        for coverage in [Some(0.5), Some(1.5), Some(f64::NAN), None] {
+            summary.coverage = coverage;
+            assert_eq!(
+                f.clone().with_summary(summary),
+                from_scratch(&|d| d.summary = summary),
+                "coverage {coverage:?}"
+            );
+        }
+        summary.coverage = Some(0.5);
+        assert!(f.clone().with_summary(summary).is_ok());
+        let mut basin = Basin::empty();
+        basin.depth = 3;
+        basin.region = [[-1.0, 1.0], [-1.0, 1.0]];
+        assert_eq!(
+            f.clone().with_basin(basin.clone()),
+            from_scratch(&|d| d.basin = basin.clone())
+        );
+        basin.region = [[1.0, -1.0], [-1.0, 1.0]];
+        assert_eq!(
+            f.clone().with_basin(basin.clone()),
+            from_scratch(&|d| d.basin = basin.clone())
+        );
     }
 
     #[test]
