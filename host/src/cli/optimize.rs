@@ -13,7 +13,7 @@ use super::truth::{AirframeArgs, output_error};
 use crate::funnel::pipeline;
 use crate::sweep::optimize::{self, Objective, OptimizeSettings};
 use crate::sweep::rows::{SpecRecord, SweepDir};
-use crate::sweep::run::{airframe_of, funnel_settings};
+use crate::sweep::run::{airframe_of, design_settings};
 use crate::sweep::spec::{self, Plan, Resolution, Shard, SweepSpec};
 
 /// Arguments of `perch optimize`.
@@ -38,6 +38,9 @@ pub struct OptimizeArgs {
     /// always written at this resolution too).
     #[arg(long, value_enum, default_value_t = Resolution::Full)]
     pub resolution: Resolution,
+    /// Maximise F alone, without the proved basin (several times cheaper per design).
+    #[arg(long)]
+    pub no_basin: bool,
     /// Output directory (published whole, as `perch funnel`'s).
     #[arg(long, default_value = "out/optimize")]
     pub out: PathBuf,
@@ -78,6 +81,7 @@ pub fn run(args: &OptimizeArgs) -> Result<(), CliError> {
             vary: vary.clone(),
         },
         resolution: args.resolution,
+        basin: !args.no_basin,
     };
     check
         .designs()
@@ -100,6 +104,7 @@ pub fn run(args: &OptimizeArgs) -> Result<(), CliError> {
         max_iterations: args.max_iterations,
         area_tolerance: args.tolerance,
         resolution: args.resolution,
+        basin: !args.no_basin,
     };
     let started = std::time::Instant::now();
     let best = optimize::optimize(&settings).map_err(failed)?;
@@ -109,7 +114,7 @@ pub fn run(args: &OptimizeArgs) -> Result<(), CliError> {
         Some(o) => o,
         None => pipeline::generate(
             &airframe_of(&base, &keys, &best.values),
-            &funnel_settings(args.resolution),
+            &design_settings(args.resolution, !args.no_basin),
             &|_, _, _| {},
         )
         .map_err(|e| failed(format!("the best design has no funnel: {e}")))?,
@@ -128,12 +133,13 @@ pub fn run(args: &OptimizeArgs) -> Result<(), CliError> {
                 .collect(),
         },
         resolution: args.resolution,
+        basin: !args.no_basin,
     };
     let dir = SweepDir::new(set.staging());
     let record = SpecRecord {
         spec: trace_spec.clone(),
         shard: Shard::ALL,
-        settings: crate::sweep::run::settings_fingerprint(args.resolution),
+        settings: crate::sweep::run::settings_fingerprint(args.resolution, !args.no_basin),
     };
     write_atomic(
         &dir.spec_path(),

@@ -41,6 +41,10 @@ pub struct SweepArgs {
     /// How finely each design is computed (default full: `perch funnel`'s settings).
     #[arg(long, value_enum)]
     pub resolution: Option<Resolution>,
+    /// Certify F alone, without the proved basin (several times cheaper per design; the
+    /// certified area is then F's).
+    #[arg(long)]
+    pub no_basin: bool,
     /// Output directory (a sweep restarted with the same command and directory resumes).
     #[arg(long, default_value = "out/sweep")]
     pub out: PathBuf,
@@ -124,6 +128,7 @@ pub fn build_spec(args: &SweepArgs) -> Result<SweepSpec, CliError> {
         base,
         plan,
         resolution: args.resolution.or(resolution).unwrap_or_default(),
+        basin: !args.no_basin,
     };
     spec.check().map_err(input)?;
     Ok(spec)

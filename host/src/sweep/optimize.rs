@@ -19,7 +19,7 @@ use argmin::solver::neldermead::NelderMead;
 use perch_shared::model::{Airframe, AirframeField};
 
 use super::rows::Row;
-use super::run::{airframe_of, funnel_settings, run_design};
+use super::run::{airframe_of, design_settings, run_design};
 use super::spec::{Design, Range, Resolution};
 use crate::funnel::pipeline::FunnelOutcome;
 use crate::truth;
@@ -48,6 +48,8 @@ pub struct OptimizeSettings {
     pub area_tolerance: f64,
     /// How finely each design is computed.
     pub resolution: Resolution,
+    /// F ∪ basin (true) or F alone.
+    pub basin: bool,
 }
 
 /// The result of a search.
@@ -123,7 +125,7 @@ impl Search<'_> {
             airframe: airframe_of(&self.settings.base, &self.keys, &values),
             values: values.clone(),
         };
-        let settings = funnel_settings(self.settings.resolution);
+        let settings = design_settings(self.settings.resolution, self.settings.basin);
         let (row, outcome) = match objective {
             Objective::CertifiedArea => run_design(&self.keys, &design, &settings),
             Objective::TrueArea => (truth_row(&self.keys, &design, &settings.truth), None),

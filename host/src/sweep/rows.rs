@@ -583,6 +583,7 @@ mod tests {
             base: perch_shared::model::Airframe::nominal(),
             plan: Plan::Grid(vec![parse_axis("mass_kg=0.3:0.4:2").unwrap()]),
             resolution: Resolution::Fast,
+            basin: true,
         };
         let record = |settings: &str| SpecRecord {
             spec: spec.clone(),

@@ -111,6 +111,16 @@ pub fn funnel_settings(resolution: Resolution) -> FunnelSettings {
     }
 }
 
+/// The pipeline settings of a sweep's designs: `resolution`'s, without the basin when
+/// `basin` is false (F alone: `perch sweep --no-basin`).
+pub fn design_settings(resolution: Resolution, basin: bool) -> FunnelSettings {
+    let mut settings = funnel_settings(resolution);
+    if !basin {
+        settings.basin = None;
+    }
+    settings
+}
+
 /// The fast resolution's basin (see [`funnel_settings`]).
 fn fast_basin() -> BasinSettings {
     let full = BasinSettings::default();
@@ -126,12 +136,12 @@ fn fast_basin() -> BasinSettings {
     }
 }
 
-/// A short fingerprint of the pipeline settings `resolution` stands for in this build: the
-/// first 8 bytes of the SHA-256 of their debug form, in hex, after `resolution`'s name. Kept
-/// in `sweep-spec.json`, so that rows computed with other settings are never resumed or
-/// merged into this build's sweep.
-pub fn settings_fingerprint(resolution: Resolution) -> String {
-    let text = format!("{:?}", funnel_settings(resolution));
+/// A short fingerprint of the pipeline settings `resolution` (with or without the basin)
+/// stands for in this build: the first 8 bytes of the SHA-256 of their debug form, in hex,
+/// after `resolution`'s name. Kept in `sweep-spec.json`, so that rows computed with other
+/// settings are never resumed or merged into this build's sweep.
+pub fn settings_fingerprint(resolution: Resolution, basin: bool) -> String {
+    let text = format!("{:?}", design_settings(resolution, basin));
     let digest = perch_shared::funnel::signature::digest(text.as_bytes());
     let hex: String = digest.iter().take(8).map(|b| format!("{b:02x}")).collect();
     let name = resolution
@@ -292,7 +302,7 @@ pub fn run_sweep(
     let record = SpecRecord {
         spec: spec.clone(),
         shard: options.shard,
-        settings: settings_fingerprint(spec.resolution),
+        settings: settings_fingerprint(spec.resolution, spec.basin),
     };
     let done_rows = dir.open(&record)?;
     let done: BTreeSet<usize> = done_rows.iter().map(|r| r.design).collect();
@@ -301,7 +311,7 @@ pub fn run_sweep(
         .filter(|d| options.shard.contains(d.index) && !done.contains(&d.index))
         .collect();
     let keys = spec.keys();
-    let settings = funnel_settings(spec.resolution);
+    let settings = design_settings(spec.resolution, spec.basin);
     let journal = Mutex::new(Journal::open(&dir)?);
     let rows = Mutex::new(done_rows);
     let total = todo.len();
@@ -424,13 +434,13 @@ mod tests {
         assert!(fast.validation_grid < full.validation_grid);
     }
 
-    /// The fingerprint names the resolution, differs between them, and is the same on every
-    /// call (the settings' debug form is deterministic).
+    /// The fingerprint names the resolution, differs between them and with the basin off,
+    /// and is the same on every call (the settings' debug form is deterministic).
     #[test]
     fn settings_fingerprints_tell_the_resolutions_apart() {
         let (full, fast) = (
-            settings_fingerprint(Resolution::Full),
-            settings_fingerprint(Resolution::Fast),
+            settings_fingerprint(Resolution::Full, true),
+            settings_fingerprint(Resolution::Fast, true),
         );
         assert!(
             full.starts_with("full-") && fast.starts_with("fast-"),
@@ -438,6 +448,8 @@ mod tests {
         );
         assert_eq!(full.len(), "full-".len() + 16);
         assert_ne!(full[5..], fast[5..]);
-        assert_eq!(fast, settings_fingerprint(Resolution::Fast));
+        assert_eq!(fast, settings_fingerprint(Resolution::Fast, true));
+        assert_ne!(fast, settings_fingerprint(Resolution::Fast, false));
+        assert!(design_settings(Resolution::Fast, false).basin.is_none());
     }
 }

@@ -169,6 +169,19 @@ pub struct SweepSpec {
     pub plan: Plan,
     /// How finely.
     pub resolution: Resolution,
+    /// Whether each design's certified set is F ∪ its proved basin (the default) or F alone
+    /// (`--no-basin`). Written only when false, so a sweep with the basin keeps the identity
+    /// it had before the flag.
+    #[serde(default = "with_basin", skip_serializing_if = "is_with_basin")]
+    pub basin: bool,
+}
+
+fn with_basin() -> bool {
+    true
+}
+
+fn is_with_basin(basin: &bool) -> bool {
+    *basin
 }
 
 /// One design: its index in the plan, its values (in [`SweepSpec::keys`] order), its airframe.
@@ -582,6 +595,7 @@ mod tests {
             base: Airframe::nominal(),
             plan: Plan::Grid(axes),
             resolution: Resolution::Fast,
+            basin: true,
         }
     }
 
@@ -674,6 +688,7 @@ mod tests {
                 vary: vec![parse_range("mass_kg=0.3:0.5").unwrap()],
             },
             resolution: Resolution::Fast,
+            basin: true,
         };
         assert!(lhs.designs().is_err());
         assert_eq!(parse_count("3", "x").unwrap(), 3);

@@ -23,10 +23,7 @@ fn eval(funnel: &Path, points: &Path) -> Output {
 #[test]
 fn funnel_writes_artifacts_that_evaluate_identically_and_refuse_corruption() {
     let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("funnel");
-    let o = perch(&["funnel", "--out", out.to_str().unwrap()]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let summary = String::from_utf8_lossy(&o.stdout);
+    let (out, summary) = crate::nominal_set(dir.path(), "funnel");
     assert!(summary.contains("unsound states   0"), "{summary}");
     for f in ["funnel.json", "funnel.bin", "funnel.png", "funnel.svg"] {
         assert!(out.join(f).metadata().unwrap().len() > 100, "{f}");

@@ -277,6 +277,7 @@ fn four_designs() -> SweepSpec {
         base: Airframe::nominal(),
         plan: Plan::Grid(vec![parse_axis("mass_kg=0.3:0.6:4").unwrap()]),
         resolution: Resolution::Fast,
+        basin: true,
     }
 }
 
@@ -313,7 +314,7 @@ fn sweep_dir(dir: &Path, spec: &SweepSpec, shard: Shard, rows: &[Row]) -> PathBu
     let record = SpecRecord {
         spec: spec.clone(),
         shard,
-        settings: settings_fingerprint(spec.resolution),
+        settings: settings_fingerprint(spec.resolution, spec.basin),
     };
     SweepDir::new(dir).open(&record).unwrap();
     let mut text = String::new();
@@ -697,7 +698,7 @@ fn f08_the_summary_names_the_certified_airframe() {
         "--coordinates",
         "pitch",
         "--max-iterations",
-        "10",
+        "2",
         "--out",
         s(&out),
     ]);

@@ -25,7 +25,7 @@ fn run(args: &[&str], env: Option<(&str, &str)>) -> Output {
     c.output().expect("the perch binary runs")
 }
 
-/// A short funnel run (one alternation, pitch coordinates: about 2 s).
+/// A short funnel run (one alternation, pitch coordinates, no basin: about 1 s).
 fn funnel_args(out: &Path, mass_kg: &str) -> Vec<String> {
     [
         "funnel",
@@ -33,6 +33,7 @@ fn funnel_args(out: &Path, mass_kg: &str) -> Vec<String> {
         "1",
         "--coordinates",
         "pitch",
+        "--no-basin",
         "--set",
         &format!("mass_kg={mass_kg}"),
         "--out",

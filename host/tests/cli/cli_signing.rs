@@ -7,7 +7,6 @@
 use std::os::unix::fs::PermissionsExt as _;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
-use std::sync::OnceLock;
 
 use perch_shared::funnel::FunnelData;
 use perch_shared::funnel::file::{self, Encoding};
@@ -34,18 +33,12 @@ fn text(o: &Output) -> String {
     )
 }
 
-/// The real nominal funnel: `perch funnel`'s `funnel.json`, made once per test run (its
-/// bytes; the directory is gone afterwards).
+/// The real nominal funnel: `perch funnel`'s `funnel.json` (the binary's one nominal run,
+/// `crate::nominal_set`).
 fn nominal_json() -> Vec<u8> {
-    static JSON: OnceLock<Vec<u8>> = OnceLock::new();
-    JSON.get_or_init(|| {
-        let dir = tempfile::tempdir().unwrap();
-        let out = dir.path().join("nominal");
-        let o = perch(&["funnel", "--out", s(&out)]);
-        assert!(o.status.success(), "{}", text(&o));
-        std::fs::read(out.join("funnel.json")).unwrap()
-    })
-    .clone()
+    let dir = tempfile::tempdir().unwrap();
+    let (out, _) = crate::nominal_set(dir.path(), "nominal");
+    std::fs::read(out.join("funnel.json")).unwrap()
 }
 
 /// A key made by `perch keygen` in `dir`; its secret file and key ID.
@@ -219,7 +212,8 @@ fn funnel_sign_reads_its_key_before_any_work_and_signs_both_files() {
     assert_eq!(o.status.code(), Some(2), "{}", text(&o));
     assert!(!out.exists());
     let (key, id) = keygen(dir.path(), "k");
-    let o = perch(&["funnel", "--out", s(&out), "--sign", s(&key)]);
+    // Without the basin: what is tested is the signing of the set, not its contents.
+    let o = perch(&["funnel", "--no-basin", "--out", s(&out), "--sign", s(&key)]);
     assert!(o.status.success(), "{}", text(&o));
     assert!(
         text(&o).contains(&format!("signed by key {id}")),

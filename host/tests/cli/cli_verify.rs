@@ -34,19 +34,18 @@ fn assert_refuted(o: &Output, what: &str) {
 #[test]
 fn funnels_are_proved_and_edited_ones_refuted() {
     let dir = tempfile::tempdir().unwrap();
-    let nominal = dir.path().join("nominal");
     let light = dir.path().join("f200");
-    let o = perch(&["funnel", "--out", nominal.to_str().unwrap()]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let summary = String::from_utf8_lossy(&o.stdout);
+    let (nominal, summary) = crate::nominal_set(dir.path(), "nominal");
     assert!(
         summary.contains("proof            proved at level"),
         "{summary}"
     );
+    // The 200 g funnel without its basin: the basin's re-proof is tested on the nominal one.
     let o = perch(&[
         "funnel",
         "--set",
         "mass_kg=0.2",
+        "--no-basin",
         "--out",
         light.to_str().unwrap(),
     ]);
@@ -62,7 +61,8 @@ fn funnels_are_proved_and_edited_ones_refuted() {
             serde_json::from_slice(&std::fs::read(out.join("funnel.json")).unwrap()).unwrap();
         assert_eq!(json["proof"]["proved"], true);
         assert_eq!(json["header"]["format_version"], 5);
-        assert!(!json["basin"]["cells"].as_array().unwrap().is_empty());
+        let cells = json["basin"]["cells"].as_array().unwrap().len();
+        assert_eq!(cells > 0, out == &nominal, "{cells} basin cells");
     }
 
     let good: serde_json::Value =

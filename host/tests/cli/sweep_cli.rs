@@ -47,7 +47,9 @@ fn without_timing(path: &Path) -> String {
         .join("\n")
 }
 
-/// Four designs of the nominal airframe over stiffness × damping (fast resolution).
+/// Four designs of the nominal airframe over stiffness × damping (fast resolution, F alone:
+/// what is tested is the journal, the resume and the shards, not the basin, which
+/// `a_sweep_certifies_f_and_its_basin` covers).
 fn sweep_args(out: &Path) -> Vec<String> {
     [
         "sweep",
@@ -57,6 +59,7 @@ fn sweep_args(out: &Path) -> Vec<String> {
         "damping_nms_per_deg=0.0008:0.0016:2:log",
         "--resolution",
         "fast",
+        "--no-basin",
         "--out",
     ]
     .iter()
@@ -83,6 +86,13 @@ fn a_killed_sweep_resumes_to_the_uninterrupted_result_and_shards_merge_strictly(
     assert!(text.contains("4 run now, 0 resumed"), "{text}");
     let reference = without_timing(&whole.join("sweep.csv"));
     assert_eq!(reference.lines().count(), 5, "{reference}");
+    // F alone: the certified area is F's.
+    for row in csv_rows(&whole.join("sweep.csv")) {
+        assert_eq!(
+            row["certified_area_deg2_s"], row["funnel_area_deg2_s"],
+            "{row:?}"
+        );
+    }
     assert!(whole.join("sweep.png").exists() && whole.join("sweep.svg").exists());
 
     // Killed (SIGKILL) once the first design is in the journal, then restarted.
@@ -165,8 +175,63 @@ fn a_killed_sweep_resumes_to_the_uninterrupted_result_and_shards_merge_strictly(
     assert!(err.contains("overlapping shards: design 0"), "{err}");
 }
 
-/// The stiffness alone: Nelder–Mead's optimum of the certified area lies within one grid step
-/// of the best design of a 1-D sweep over the same bounds (the certified area peaks inside
+/// The rows of a `sweep.csv`, by column name.
+fn csv_rows(path: &Path) -> Vec<std::collections::HashMap<String, String>> {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
+    lines
+        .map(|l| {
+            header
+                .iter()
+                .cloned()
+                .zip(l.split(',').map(String::from))
+                .collect()
+        })
+        .collect()
+}
+
+/// A sweep certifies F ∪ basin by default: on both designs the certified area is F's and
+/// more, the basin's share of the true area is in the coverage, and F's own area has its
+/// column.
+#[test]
+fn a_sweep_certifies_f_and_its_basin() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("sweep");
+    ok(perch(&[
+        "sweep",
+        "--grid",
+        "stiffness_nm_per_deg=0.004:0.006:2",
+        "--resolution",
+        "fast",
+        "--out",
+        &out.display().to_string(),
+    ])
+    .output()
+    .unwrap());
+    let rows = csv_rows(&out.join("sweep.csv"));
+    assert_eq!(rows.len(), 2);
+    for row in rows {
+        let num = |k: &str| row[k].parse::<f64>().unwrap();
+        let (f, certified, truth) = (
+            num("funnel_area_deg2_s"),
+            num("certified_area_deg2_s"),
+            num("true_area_deg2_s"),
+        );
+        assert_eq!(row["proved"], "yes", "{row:?}");
+        assert_eq!(row["funnel_kind"], "polynomial", "{row:?}");
+        // The basin adds at least 2 % of the true area beyond F (it adds about 10 % at the
+        // nominal airframe), and the coverage is the certified set's.
+        assert!(certified >= f + 0.02 * truth, "{row:?}");
+        assert!(
+            (num("coverage") - certified / truth).abs() < 1e-9,
+            "{row:?}"
+        );
+    }
+}
+
+/// The stiffness alone: Nelder–Mead's optimum of the certified area (of F, `--no-basin`, both
+/// sides) lies within one grid step of the best design of a 1-D sweep over the same bounds (the certified area peaks inside
 /// them, near 0.016 N m/deg). The search starts near the lower bound.
 #[test]
 fn the_optimum_stiffness_agrees_with_a_one_dimensional_sweep() {
@@ -180,6 +245,7 @@ fn the_optimum_stiffness_agrees_with_a_one_dimensional_sweep() {
         &format!("stiffness_nm_per_deg={lo}:{hi}:{n}"),
         "--resolution",
         "fast",
+        "--no-basin",
         "--out",
         &sweep.display().to_string(),
     ])
@@ -209,6 +275,7 @@ fn the_optimum_stiffness_agrees_with_a_one_dimensional_sweep() {
         &format!("stiffness_nm_per_deg={lo}:{hi}"),
         "--resolution",
         "fast",
+        "--no-basin",
         "--max-iterations",
         "15",
         "--tolerance",
