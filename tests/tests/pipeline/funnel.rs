@@ -2,17 +2,9 @@
 //! by fresh true simulations, and carried through both encodings to the firmware's membership
 //! code.
 
-use perch_host::funnel::pipeline::{self, FunnelSettings};
+use perch_host::funnel::pipeline;
 use perch_shared::funnel::{Funnel, MAX_ENCODED_LEN};
-use perch_shared::model::{Airframe, RAD_PER_DEG};
-
-fn generate(mass_kg: f64) -> pipeline::FunnelOutcome {
-    let af = Airframe {
-        mass_kg,
-        ..Airframe::nominal()
-    };
-    pipeline::generate(&af, &FunnelSettings::default(), &|_, _, _| {}).expect("funnel")
-}
+use perch_shared::model::RAD_PER_DEG;
 
 /// Every state of a dense grid inside the funnel perches under the true dynamics: the
 /// soundness the aircraft relies on, checked by simulations the pipeline did not run.
@@ -24,15 +16,14 @@ fn assert_sound(o: &pipeline::FunnelOutcome) {
 
 #[test]
 fn funnels_are_sound_cover_the_roa_and_keep_the_paper_ordering() {
-    let heavy = generate(0.4);
-    let light = generate(0.2);
-    for o in [&heavy, &light] {
+    let (heavy, light) = (super::nominal(), super::light());
+    for o in [heavy, light] {
         assert_eq!(o.validation.unsound_cells, 0);
         assert_sound(o);
     }
     let coverage = |o: &pipeline::FunnelOutcome| o.funnel.data().summary.coverage.unwrap();
     // The paper certifies 78 % of both ROAs; we must do at least as well.
-    for o in [&heavy, &light] {
+    for o in [heavy, light] {
         assert!(
             coverage(o) >= 0.78,
             "m = {}: coverage {}",
@@ -43,16 +34,16 @@ fn funnels_are_sound_cover_the_roa_and_keep_the_paper_ordering() {
     // The lighter airframe has the larger funnel (the paper's design conclusion).
     let area = |o: &pipeline::FunnelOutcome| o.funnel.data().summary.certified_area_deg2_s;
     assert!(
-        area(&light) > area(&heavy),
+        area(light) > area(heavy),
         "{} vs {}",
-        area(&light),
-        area(&heavy)
+        area(light),
+        area(heavy)
     );
 
     // JSON and binary round-trip bit-exactly and evaluate identically, in whichever
     // coordinates each funnel was certified (the two airframes differ here: see
     // `CoordinateChoice`).
-    for o in [&heavy, &light] {
+    for o in [heavy, light] {
         let json = serde_json::to_string(&o.funnel).unwrap();
         let from_json: Funnel = serde_json::from_str(&json).unwrap();
         let mut buf = vec![0u8; MAX_ENCODED_LEN];

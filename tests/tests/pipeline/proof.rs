@@ -2,14 +2,11 @@
 //! prover alone, and a dense set of states inside it, re-simulated with `shared::sim`, all
 //! perch.
 
-use perch_host::funnel::pipeline::{self, FunnelSettings};
-use perch_shared::model::Airframe;
 use perch_shared::proof::{self, Settings};
 
 #[test]
 fn a_proved_funnel_perches_from_every_sampled_state() {
-    let af = Airframe::nominal();
-    let o = pipeline::generate(&af, &FunnelSettings::default(), &|_, _, _| {}).expect("funnel");
+    let o = super::nominal();
     assert!(o.funnel.data().proof.proved);
     // The shared prover, single-threaded, on the artifact as written.
     let report = proof::prove(&o.funnel, Settings::default());

@@ -10,7 +10,7 @@
 //!   basin was built (nominal 0.95: measured 0.969; b_h 0.003: 0.75, measured 0.806), with no
 //!   failing truth cell inside.
 
-use perch_host::funnel::pipeline::{self, FunnelOutcome, FunnelSettings};
+use perch_host::funnel::pipeline::FunnelOutcome;
 use perch_host::proof::verify_basin;
 use perch_shared::basin::{BasinCell, morton};
 use perch_shared::funnel::file::{self, Encoding};
@@ -20,10 +20,6 @@ use perch_shared::model::{self, Airframe, RAD_PER_DEG};
 use perch_shared::sim::{self, Outcome, SimSettings};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-
-fn outcome(af: &Airframe) -> FunnelOutcome {
-    pipeline::generate(af, &FunnelSettings::default(), &|_, _, _| {}).expect("a proved funnel")
-}
 
 /// The pitch state (rad, rad/s) of the point z of `funnel`.
 fn x_of(funnel: &Funnel, z: [f64; 2]) -> Option<[f64; 2]> {
@@ -136,8 +132,8 @@ fn with_cell_outside_the_roa(o: &FunnelOutcome) -> Funnel {
     Funnel::new(data).expect("the tampered basin still validates")
 }
 
-fn check_design(af: &Airframe, floor: f64, seed: u64) {
-    let o = outcome(af);
+fn check_design(o: &FunnelOutcome, floor: f64, seed: u64) {
+    let af = &o.funnel.data().header.airframe;
     let funnel = &o.funnel;
     let b = &funnel.data().basin;
     let basin_outcome = o
@@ -179,7 +175,7 @@ fn check_design(af: &Airframe, floor: f64, seed: u64) {
     let check = verify_basin(funnel);
     assert!(check.failed.is_none(), "{:?}", check.failed);
     assert_eq!(check.cells, b.cells.len());
-    let tampered = with_cell_outside_the_roa(&o);
+    let tampered = with_cell_outside_the_roa(o);
     assert!(verify_basin(&tampered).failed.is_some());
     let canonical = file::encode_binary(&tampered).unwrap();
     let seal = Seal::sign(&[0x5a; 32], &canonical);
@@ -191,7 +187,7 @@ fn check_design(af: &Airframe, floor: f64, seed: u64) {
 
 #[test]
 fn the_nominal_basin_perches_reproves_and_refutes_a_cell_outside_the_roa() {
-    check_design(&Airframe::nominal(), 0.95, 1);
+    check_design(super::nominal(), 0.95, 1);
 }
 
 #[test]
@@ -200,19 +196,14 @@ fn the_high_damping_basin_perches_reproves_and_refutes_a_cell_outside_the_roa() 
         damping_nms_per_rad: 0.003 / RAD_PER_DEG,
         ..Airframe::nominal()
     };
-    check_design(&af, 0.75, 2);
+    check_design(&super::outcome(&af), 0.75, 2);
 }
 
 /// The synthesis never keeps a cell the truth marks as failing at its centre, whatever the
 /// design: the basin's own coverage check (its unsound count) on the lighter airframe.
 #[test]
 fn the_200g_basin_holds_no_failing_truth_cell() {
-    let af = Airframe {
-        mass_kg: 0.2,
-        ..Airframe::nominal()
-    };
-    let o = outcome(&af);
-    let b = o.basin.unwrap().unwrap();
+    let b = super::light().basin.as_ref().unwrap().as_ref().unwrap();
     assert_eq!(b.coverage.unsound_cells, 0);
     assert!(b.coverage.certified_deg2_s >= b.coverage.funnel_deg2_s);
 }
