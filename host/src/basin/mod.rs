@@ -47,7 +47,11 @@ pub struct BasinSettings {
     pub cell: CellSettings,
     /// Width of a round's band of time to reach F (s, default 0.02).
     pub band_s: f64,
-    /// Most passes over the cells that failed (default 4).
+    /// Most passes over the cells (default 5). A pass splits each cell that failed once, so
+    /// a candidate of the coarse size reaches the smallest only after
+    /// `coarse_log2 − min_cell_log2 + 1` passes: fewer leave failed cells above the smallest
+    /// size unproved (2 passes at coarse 4 left 73–96 % of the true area of high-damping
+    /// designs uncertified that 4 passes prove).
     pub max_passes: usize,
 }
 
@@ -59,7 +63,7 @@ impl Default for BasinSettings {
             min_cell_log2: 1,
             cell: CellSettings::default(),
             band_s: 0.02,
-            max_passes: 4,
+            max_passes: 5,
         }
     }
 }

@@ -63,8 +63,8 @@ use perch_shared::output_set::{LockedDir, OutputError};
 ///   `docs/funnel.md`).
 ///
 /// - the basin on a coarser grid: 256 × 256 fine cells instead of 512 × 512, first cells of
-///   16 × 16 of them, two passes over the failed cells instead of four, a 3 s horizon
-///   instead of 6 (`docs/basin.md` has what each costs).
+///   16 × 16 of them (so four passes bring a cell to the smallest size, against five), a 3 s
+///   horizon instead of 6 (`docs/basin.md` has what each costs).
 ///
 /// Both certify F ∪ basin, and keep F's own area in the row.
 ///
@@ -127,7 +127,9 @@ fn fast_basin() -> BasinSettings {
     BasinSettings {
         depth: 8,
         coarse_log2: 4,
-        max_passes: 2,
+        // Enough for a coarse cell to be split down to the smallest (16 → 8 → 4 → 2 fine
+        // cells): see `BasinSettings::max_passes`.
+        max_passes: 4,
         cell: CellSettings {
             horizon_s: 3.0,
             ..full.cell
@@ -423,10 +425,17 @@ mod tests {
             format!("{:?}", FunnelSettings::default()),
             "full is perch funnel's settings"
         );
-        // Both build a basin; the fast one on a coarser grid, with fewer passes and a shorter
-        // horizon, the way each cell is proved otherwise the same.
+        // Both build a basin; the fast one on a coarser grid with a shorter horizon, the way
+        // each cell is proved otherwise the same.
         let (bf, bs) = (full.basin.unwrap(), fast.basin.unwrap());
-        assert!(bs.depth < bf.depth && bs.max_passes < bf.max_passes);
+        assert!(bs.depth < bf.depth && bs.coarse_log2 < bf.coarse_log2);
+        // Each has the passes to split a coarse cell down to the smallest.
+        for b in [bf, bs] {
+            assert_eq!(
+                b.max_passes,
+                usize::from(b.coarse_log2 - b.min_cell_log2) + 1
+            );
+        }
         assert!(bs.cell.horizon_s < bf.cell.horizon_s);
         assert_eq!(bs.cell.max_step_s, bf.cell.max_step_s);
         assert_eq!(bs.cell.step_norm, bf.cell.step_norm);
