@@ -5,6 +5,7 @@
 //! without passing validation on the true dynamics.
 
 pub mod artifact;
+mod assemble;
 pub mod barrier;
 pub mod certify;
 pub mod pipeline;

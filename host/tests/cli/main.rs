@@ -20,7 +20,9 @@ use std::sync::OnceLock;
 /// written into `dir/name` for each test that reads it, so that the tests of what the run
 /// writes, of `perch verify` and of `perch sign` share one run.
 pub fn nominal_set(dir: &Path, name: &str) -> (PathBuf, String) {
-    static SET: OnceLock<(Vec<(String, Vec<u8>)>, String)> = OnceLock::new();
+    /// Each file's name and bytes, and the run's stdout.
+    type Set = (Vec<(String, Vec<u8>)>, String);
+    static SET: OnceLock<Set> = OnceLock::new();
     let (files, stdout) = SET.get_or_init(|| {
         let tmp = tempfile::tempdir().unwrap();
         let out = tmp.path().join("nominal");

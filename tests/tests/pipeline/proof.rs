@@ -11,6 +11,6 @@ fn a_proved_funnel_perches_from_every_sampled_state() {
     // The shared prover, single-threaded, on the artifact as written.
     let report = proof::prove(&o.funnel, Settings::default());
     assert!(report.outcome.is_proved(), "{report:?}");
-    let inside = perch_tests::assert_grid_inside_perches(&o, 120, 0.41);
+    let inside = perch_tests::assert_grid_inside_perches(o, 120, 0.41);
     assert!(inside > 1000, "{inside} states inside");
 }
