@@ -50,8 +50,8 @@ pub struct BasinSettings {
     /// Most passes over the cells (default 5). A pass splits each cell that failed once, so
     /// a candidate of the coarse size reaches the smallest only after
     /// `coarse_log2 − min_cell_log2 + 1` passes: fewer leave failed cells above the smallest
-    /// size unproved (2 passes at coarse 4 left 73–96 % of the true area of high-damping
-    /// designs uncertified that 4 passes prove).
+    /// size unproved (at coarse 4, two passes certified 4–27 % of the true area of three
+    /// high-damping designs where four passes certify 76–91 %).
     pub max_passes: usize,
 }
 

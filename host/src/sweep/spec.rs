@@ -599,6 +599,26 @@ mod tests {
         }
     }
 
+    /// A spec without a `basin` key (every sweep before `--no-basin`) is a sweep with the
+    /// basin; such a spec writes no key, and `false` round-trips.
+    #[test]
+    fn the_basin_flag_defaults_to_true_and_is_written_only_when_false() {
+        let with = grid(vec![parse_axis("mass_kg=0.3:0.4:2").unwrap()]);
+        let json = serde_json::to_value(&with).unwrap();
+        assert!(json.get("basin").is_none(), "{json}");
+        let back: SweepSpec = serde_json::from_value(json).unwrap();
+        assert_eq!(back, with);
+        let without = SweepSpec {
+            basin: false,
+            ..with.clone()
+        };
+        let json = serde_json::to_value(&without).unwrap();
+        assert_eq!(json["basin"], false);
+        let back: SweepSpec = serde_json::from_value(json).unwrap();
+        assert_eq!(back, without);
+        assert_ne!(back, with);
+    }
+
     #[test]
     fn grids_are_full_factorial_first_axis_slowest_and_log_spaced_on_request() {
         let a = parse_axis("stiffness_nm_per_deg=0.001:0.016:5:log").unwrap();

@@ -121,6 +121,15 @@ fn a_killed_sweep_resumes_to_the_uninterrupted_result_and_shards_merge_strictly(
     assert!(text.contains("0 run now, 4 resumed"), "{text}");
     assert_eq!(without_timing(&killed.join("sweep.csv")), reference);
 
+    // The same sweep with the basin is another sweep: refused before any design runs.
+    let with_basin: Vec<String> = sweep_args(&killed)
+        .into_iter()
+        .filter(|a| a != "--no-basin")
+        .collect();
+    let out = perch(&args_ref(&with_basin)).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("holds a different sweep"));
+
     // A different sweep in the same directory is refused.
     let mut other = sweep_args(&killed);
     other[2] = "stiffness_nm_per_deg=0.003:0.006:3".into();
@@ -225,6 +234,40 @@ fn a_sweep_certifies_f_and_its_basin() {
         assert!(certified >= f + 0.02 * truth, "{row:?}");
         assert!(
             (num("coverage") - certified / truth).abs() < 1e-9,
+            "{row:?}"
+        );
+    }
+}
+
+/// `perch optimize` certifies F ∪ basin by default: its sweep identity records no `basin`
+/// key (the default), and the best design's artifact carries basin cells.
+#[test]
+fn optimize_certifies_f_and_its_basin_by_default() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("opt");
+    ok(perch(&[
+        "optimize",
+        "--vary",
+        "stiffness_nm_per_deg=0.004:0.006",
+        "--resolution",
+        "fast",
+        "--max-iterations",
+        "1",
+        "--out",
+        &out.display().to_string(),
+    ])
+    .output()
+    .unwrap());
+    let spec: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("sweep-spec.json")).unwrap()).unwrap();
+    assert!(spec["spec"].get("basin").is_none(), "{spec}");
+    let funnel: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("funnel.json")).unwrap()).unwrap();
+    assert!(!funnel["basin"]["cells"].as_array().unwrap().is_empty());
+    for row in csv_rows(&out.join("sweep.csv")) {
+        let num = |k: &str| row[k].parse::<f64>().unwrap();
+        assert!(
+            num("certified_area_deg2_s") > num("funnel_area_deg2_s"),
             "{row:?}"
         );
     }

@@ -678,6 +678,36 @@ mod tests {
             f.clone().with_basin(basin.clone()),
             from_scratch(&|d| d.basin = basin.clone())
         );
+
+        // A non-empty basin, then a proof over a parameter box beside it: refused by both
+        // (a basin stands only beside a proof for one airframe).
+        let mut cells = Basin::empty();
+        cells.region = [[-2.0, 2.0], [-1.5, 1.5]];
+        cells.depth = 3;
+        cells
+            .cells
+            .push(crate::basin::BasinCell {
+                i: 0,
+                j: 0,
+                size_log2: 1,
+                round: 0,
+            })
+            .unwrap();
+        cells.record.method = String::try_from(crate::basin::METHOD).unwrap();
+        cells.record.rounds = 1;
+        let with_cells = f.clone().with_basin(cells.clone());
+        assert_eq!(with_cells, from_scratch(&|d| d.basin = cells.clone()));
+        let with_cells = with_cells.expect("a valid basin");
+        let mut boxed = with_cells.data().proof.clone();
+        let mass = crate::model::UncertainParameter::parse("mass_kg=0.39:0.41").unwrap();
+        boxed.parameter_box =
+            ParameterBox::new(&with_cells.data().header.airframe, &[mass]).unwrap();
+        let level = with_cells.data().level;
+        let edited = with_cells.with_proof(level, boxed.clone());
+        assert!(edited.is_err());
+        let mut d = with_cells.data().clone();
+        d.proof = boxed;
+        assert_eq!(edited, Funnel::new(d));
     }
 
     #[test]

@@ -6,9 +6,9 @@
 //! - the artifact round-trips through both encodings and the in-place decoder with its basin;
 //! - `perch verify`'s basin check re-proves it, and refutes it once a cell outside the true
 //!   ROA is added, also when the tampered artifact is re-sealed by a new key;
-//! - the coverage of the true ROA on the truth's cells is at least the floor measured when the
-//!   basin was built (nominal 0.95: measured 0.969; b_h 0.003: 0.75, measured 0.806), with no
-//!   failing truth cell inside.
+//! - the coverage of the true ROA on the truth's cells is at least a floor a little below what
+//!   was measured (nominal 0.96: measured 0.976; b_h 0.003: 0.93, measured 0.959; commit
+//!   d244016), with no failing truth cell inside.
 
 use perch_host::funnel::pipeline::FunnelOutcome;
 use perch_host::proof::verify_basin;
@@ -187,7 +187,7 @@ fn check_design(o: &FunnelOutcome, floor: f64, seed: u64) {
 
 #[test]
 fn the_nominal_basin_perches_reproves_and_refutes_a_cell_outside_the_roa() {
-    check_design(super::nominal(), 0.95, 1);
+    check_design(super::nominal(), 0.96, 1);
 }
 
 #[test]
@@ -196,7 +196,7 @@ fn the_high_damping_basin_perches_reproves_and_refutes_a_cell_outside_the_roa() 
         damping_nms_per_rad: 0.003 / RAD_PER_DEG,
         ..Airframe::nominal()
     };
-    check_design(&super::outcome(&af), 0.75, 2);
+    check_design(&super::outcome(&af), 0.93, 2);
 }
 
 /// The synthesis never keeps a cell the truth marks as failing at its centre, whatever the
