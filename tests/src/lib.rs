@@ -70,3 +70,45 @@ pub fn python_tools(target_dir: &std::path::Path) -> PythonTools {
         mavlogdump: bin.join("mavlogdump.py"),
     }
 }
+
+/// The `perch-sitl` binary of this build: `PERCH_SITL_BIN` if set, else built once per test
+/// binary with the same profile and target directory as the test itself (cargo gives an
+/// integration test only its own package's binaries).
+pub fn sitl_bin() -> &'static std::path::Path {
+    use std::path::{Path, PathBuf};
+    static BIN: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    BIN.get_or_init(|| {
+        if let Ok(p) = std::env::var("PERCH_SITL_BIN") {
+            return PathBuf::from(p);
+        }
+        let exe = std::env::current_exe().expect("test executable path");
+        // target/<profile>/deps/<test> -> target/<profile>
+        let profile_dir = exe
+            .parent()
+            .and_then(Path::parent)
+            .expect("target profile dir")
+            .to_path_buf();
+        let profile = profile_dir
+            .file_name()
+            .and_then(|n| n.to_str())
+            .unwrap_or("debug")
+            .to_owned();
+        let target_dir = profile_dir.parent().expect("target dir").to_path_buf();
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+        let mut cmd = std::process::Command::new(cargo);
+        cmd.args(["build", "--quiet", "-p", "perch-hil", "--bin", "perch-sitl"]);
+        match profile.as_str() {
+            "debug" => {}
+            "release" => {
+                cmd.arg("--release");
+            }
+            other => {
+                cmd.args(["--profile", other]);
+            }
+        }
+        cmd.env("CARGO_TARGET_DIR", &target_dir);
+        let status = cmd.status().expect("run cargo build for perch-sitl");
+        assert!(status.success(), "building perch-sitl failed");
+        profile_dir.join("perch-sitl")
+    })
+}

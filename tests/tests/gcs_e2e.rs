@@ -4,7 +4,7 @@
 //! and every decision's STATUSTEXT; a bad `--gcs` string exits 2 before any work.
 
 use std::net::UdpSocket;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
@@ -12,29 +12,8 @@ use std::time::{Duration, Instant};
 use mavlink::dialects::common::{MavMessage, MavType};
 use perch_firmware::FrameDecoder;
 
-fn bin() -> PathBuf {
-    if let Ok(p) = std::env::var("PERCH_SITL_BIN") {
-        return PathBuf::from(p);
-    }
-    let exe = std::env::current_exe().expect("test executable path");
-    let profile_dir = exe
-        .parent()
-        .and_then(Path::parent)
-        .expect("target profile dir")
-        .to_path_buf();
-    let release = profile_dir.file_name().and_then(|n| n.to_str()) == Some("release");
-    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let mut cmd = Command::new(cargo);
-    cmd.args(["build", "--quiet", "-p", "perch-hil", "--bin", "perch-sitl"]);
-    if release {
-        cmd.arg("--release");
-    }
-    cmd.env(
-        "CARGO_TARGET_DIR",
-        profile_dir.parent().expect("target dir"),
-    );
-    assert!(cmd.status().expect("cargo build").success(), "build failed");
-    profile_dir.join("perch-sitl")
+fn bin() -> &'static Path {
+    perch_tests::sitl_bin()
 }
 
 fn run(args: &[&str], limit: Duration) -> std::process::Output {

@@ -18,31 +18,7 @@ use serde_json::Value;
 
 /// The `perch-sitl` binary (built with this test's profile, or `$PERCH_SITL_BIN`).
 fn bin() -> &'static Path {
-    static BIN: OnceLock<PathBuf> = OnceLock::new();
-    BIN.get_or_init(|| {
-        if let Ok(p) = std::env::var("PERCH_SITL_BIN") {
-            return PathBuf::from(p);
-        }
-        let exe = std::env::current_exe().expect("test executable path");
-        let profile_dir = exe
-            .parent()
-            .and_then(Path::parent)
-            .expect("target profile dir")
-            .to_path_buf();
-        let release = profile_dir.file_name().and_then(|n| n.to_str()) == Some("release");
-        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-        let mut cmd = Command::new(cargo);
-        cmd.args(["build", "--quiet", "-p", "perch-hil", "--bin", "perch-sitl"]);
-        if release {
-            cmd.arg("--release");
-        }
-        cmd.env(
-            "CARGO_TARGET_DIR",
-            profile_dir.parent().expect("target dir"),
-        );
-        assert!(cmd.status().expect("cargo build").success(), "build failed");
-        profile_dir.join("perch-sitl")
-    })
+    perch_tests::sitl_bin()
 }
 
 fn target_dir() -> &'static Path {
