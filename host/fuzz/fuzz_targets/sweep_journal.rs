@@ -25,6 +25,7 @@ fn spec() -> &'static SweepSpec {
             parse_axis("mass_kg=0.3:0.6:4").unwrap_or_else(|e| panic!("{e}")),
         ]),
         resolution: Resolution::Fast,
+        basin: true,
     })
 }
 

@@ -23,6 +23,7 @@ fn check_spec(plan: Plan) {
         base: Airframe::nominal(),
         plan,
         resolution: Resolution::Fast,
+        basin: true,
     };
     if s.check().is_ok() {
         let n = s.len();
