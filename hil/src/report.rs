@@ -131,6 +131,23 @@ pub fn read_jsonl<T: serde::de::DeserializeOwned>(path: &Path) -> Result<Vec<T>,
         .collect()
 }
 
+/// A stopped supervisor's statistics: written atomically to `path` if given, and printed on
+/// stderr on one line (what both the iceoryx2 and the MAVLink supervisors report).
+pub fn report_supervisor_stats<T: serde::Serialize>(
+    stats: &T,
+    path: Option<&Path>,
+) -> Result<(), ReportError> {
+    let text = pretty_json(stats)?;
+    if let Some(p) = path {
+        write_atomic(p, &text)?;
+    }
+    eprintln!(
+        "supervisor: stopped: {}",
+        String::from_utf8_lossy(&text).replace('\n', " ")
+    );
+    Ok(())
+}
+
 /// A value as pretty-printed JSON.
 pub fn pretty_json<T: serde::Serialize>(value: &T) -> Result<Vec<u8>, ReportError> {
     serde_json::to_vec_pretty(value).map_err(|e| ReportError::Input(e.to_string()))

@@ -61,13 +61,6 @@ pub fn serve(s: &SupervisorRun, url: &str, options: HostOptions) -> Result<(), R
     );
     let stats = host::run(&mut socket, &mut core, options)
         .map_err(|e| RunError::Link(crate::link::LinkError::Mavlink(format!("{url}: {e}"))))?;
-    let text = report::pretty_json(&stats)?;
-    if let Some(p) = &s.stats {
-        report::write_atomic(p, &text)?;
-    }
-    eprintln!(
-        "supervisor: stopped: {}",
-        String::from_utf8_lossy(&text).replace('\n', " ")
-    );
+    report::report_supervisor_stats(&stats, s.stats.as_deref())?;
     Ok(())
 }

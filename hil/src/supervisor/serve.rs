@@ -131,14 +131,7 @@ pub fn serve(s: &SupervisorRun) -> Result<(), SupervisorError> {
         s.funnel.display()
     );
     let stats = run(&t, &mut core, s.options)?;
-    let text = report::pretty_json(&stats)?;
-    if let Some(p) = &s.stats {
-        report::write_atomic(p, &text)?;
-    }
-    eprintln!(
-        "supervisor: stopped: {}",
-        String::from_utf8_lossy(&text).replace('\n', " ")
-    );
+    report::report_supervisor_stats(&stats, s.stats.as_deref())?;
     Ok(())
 }
 

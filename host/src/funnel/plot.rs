@@ -15,7 +15,7 @@ use crate::plot::{
     Chart, Picture, PlotError, TRUE_ROA_GREEN, constraint_colour, draw_legend, flow_arrows,
     write_picture, zero_contour,
 };
-use crate::truth::plot::{draw_robust_roa, success_runs, view_box};
+use crate::truth::plot::{draw_robust_roa, phase_chart, success_runs, view_box};
 
 /// The picture's axes: (q_A (deg), q̇_A (deg/s)) ranges.
 type View = ((f64, f64), (f64, f64));
@@ -245,22 +245,7 @@ fn draw<DB: DrawingBackend>(
     let err = |e: DrawingAreaErrorKind<DB::ErrorType>| PlotError::new("funnel picture", e);
     root.fill(&WHITE).map_err(err)?;
     let view = view_box(&o.truth);
-    let (x, y) = view;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(caption(o), ("sans-serif", 22))
-        .margin(12)
-        .x_label_area_size(45)
-        .y_label_area_size(65)
-        .build_cartesian_2d(x.0..x.1, y.0..y.1)
-        .map_err(err)?;
-    chart
-        .configure_mesh()
-        .light_line_style(WHITE)
-        .x_desc("q_A (deg)")
-        .y_desc("dq_A/dt (deg/s)")
-        .label_style(("sans-serif", 15))
-        .draw()
-        .map_err(err)?;
+    let mut chart = phase_chart(&root, &caption(o), 22, view, "funnel picture")?;
     draw_truth_and_flow(&mut chart, o, view)?;
     draw_certified(&mut chart, o, view)?;
     draw_level_and_barriers(&mut chart, o, view)?;

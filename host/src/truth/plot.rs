@@ -237,6 +237,42 @@ pub fn draw_robust_roa<DB: DrawingBackend>(
     Ok(())
 }
 
+/// A chart of the phase plane (q_A °, q̇_A °/s) over `view`, captioned, with its mesh and
+/// axis labels drawn: the frame of the truth's and the funnel's pictures (`what` names the
+/// picture in an error).
+pub(crate) fn phase_chart<'a, DB: DrawingBackend>(
+    root: &'a DrawingArea<DB, Shift>,
+    caption: &str,
+    caption_size: u32,
+    view: ((f64, f64), (f64, f64)),
+    what: &str,
+) -> Result<
+    ChartContext<
+        'a,
+        DB,
+        Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+    >,
+    PlotError,
+> {
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| PlotError::new(what, e);
+    let mut chart = ChartBuilder::on(root)
+        .caption(caption, ("sans-serif", caption_size))
+        .margin(12)
+        .x_label_area_size(45)
+        .y_label_area_size(65)
+        .build_cartesian_2d(view.0.0..view.0.1, view.1.0..view.1.1)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .light_line_style(WHITE)
+        .x_desc("q_A (deg)")
+        .y_desc("dq_A/dt (deg/s)")
+        .label_style(("sans-serif", 15))
+        .draw()
+        .map_err(err)?;
+    Ok(chart)
+}
+
 fn draw_phase<DB: DrawingBackend>(
     root: DrawingArea<DB, Shift>,
     truth: &Truth,
@@ -256,21 +292,7 @@ fn draw_phase<DB: DrawingBackend>(
             truth.airframe.mass_kg
         ),
     };
-    let mut chart = ChartBuilder::on(&root)
-        .caption(caption, ("sans-serif", 24))
-        .margin(12)
-        .x_label_area_size(45)
-        .y_label_area_size(65)
-        .build_cartesian_2d(view.0.0..view.0.1, view.1.0..view.1.1)
-        .map_err(err)?;
-    chart
-        .configure_mesh()
-        .light_line_style(WHITE)
-        .x_desc("q_A (deg)")
-        .y_desc("dq_A/dt (deg/s)")
-        .label_style(("sans-serif", 15))
-        .draw()
-        .map_err(err)?;
+    let mut chart = phase_chart(&root, &caption, 24, view, "phase portrait")?;
     match robust {
         None => draw_truth_layers(&mut chart, truth, view, true)?,
         Some(r) => {
